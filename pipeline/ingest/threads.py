@@ -1,0 +1,53 @@
+"""An ordered, bounded thread map for the ingest hot path.
+
+SQLite, the decompressors and numpy's large-array loops release the GIL, so topics of a
+bag can be fetched and decoded on several cores at once (as pyarrow reads Parquet).
+Results come back in input order, so the output does not depend on thread timing.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from itertools import islice
+from typing import TypeVar
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+def usable_cpus() -> int:
+    """Cores this process may run on (its affinity mask, not the machine's count)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return os.cpu_count() or 1
+
+
+def ordered_map(
+    fn: Callable[[T], R], items: Iterable[T], workers: int | None = None
+) -> Iterator[R]:
+    """``map(fn, items)`` on ``workers`` threads (default: the usable cores).
+
+    Items are drawn in the caller's thread, at most ``workers`` of them ahead of the
+    result being consumed (memory holds few results at once); results are yielded in
+    input order and an exception from ``fn`` is raised where its result is due. With one
+    worker it is the plain ``map``, in the caller's thread.
+    """
+    workers = usable_cpus() if workers is None else workers
+    if workers <= 1:
+        yield from map(fn, items)
+        return
+    todo = iter(items)
+    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="reconflab-ingest")
+    try:
+        running = deque(pool.submit(fn, item) for item in islice(todo, workers))
+        while running:
+            result = running.popleft().result()
+            for item in islice(todo, 1):
+                running.append(pool.submit(fn, item))
+            yield result
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
