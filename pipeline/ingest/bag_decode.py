@@ -636,13 +636,20 @@ def _compact(batch: RawBatch) -> RawBatch:
 
 
 def _uniform(
-    batch: RawBatch, tokens: tuple[Any, ...], wanted: _Wanted, cdr: bool, order: str
+    batch: RawBatch,
+    tokens: tuple[Any, ...],
+    wanted: _Wanted,
+    cdr: bool,
+    order: str,
+    views: bool = False,
 ) -> dict[str, Any] | None:
     """:func:`decode_batch` for the usual batch: messages of one size at a few constant
     strides, every string and sequence as long as in the first message. Then every field
     sits at the same offset in every message: the layout is worked out on the first
     message, the length words of all messages are checked against it, and each wanted
-    field is copied once, straight from the messages, through strided structured views.
+    field is copied once, straight from the messages, through strided structured views
+    (with ``views``, when the messages lie at one stride, not copied: the strided views
+    themselves are returned).
 
     None when the batch is not like that (the general walk then decodes it, and reports
     any damage).
@@ -734,11 +741,6 @@ def _uniform(
                     prims.append((tok.path, tok.dtype, count))
             pos += count * tok.size
     layout = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": width})
-    cols: dict[str, np.ndarray] = {}
-    for name, _, _, span in blocks:
-        cols[name] = np.empty(n, dtype=f"V{span}")
-    for path, dtype, count in prims:
-        cols[path] = np.empty((n, abs(count)), dtype=dtype)
     runs = record_runs(batch.buf, batch.start, layout)
     for _, _, rec in runs:
         for name, value in checks:
@@ -746,21 +748,63 @@ def _uniform(
                 return None
     same = {path: raw for path, (words, raw) in texts.items()
             if all((rec[name] == v).all() for _, _, rec in runs for name, v in words)}  # fmt: skip
-    for a, b, rec in runs:
-        for name, col in cols.items():
-            if col.ndim == 1 or col.shape[1]:
-                col[a:b] = rec[name]
     out: dict[str, Any] = {}
-    for name, hits, lo, _ in blocks:
-        _block_values(cols[name].view(np.uint8).reshape(n, -1), hits, lo, order, out)
-    for path, _, _ in prims:
-        out[path] = cols[path]
+    if views and len(runs) == 1:
+        _strided_values(runs[0][2], layout, blocks, prims, order, out)
+    else:
+        cols: dict[str, np.ndarray] = {}
+        for name, _, _, span in blocks:
+            cols[name] = np.empty(n, dtype=f"V{span}")
+        for path, dtype, count in prims:
+            cols[path] = np.empty((n, abs(count)), dtype=dtype)
+        for a, b, rec in runs:
+            for name, col in cols.items():
+                if col.ndim == 1 or col.shape[1]:
+                    col[a:b] = rec[name]
+        for name, hits, lo, _ in blocks:
+            _block_values(cols[name].view(np.uint8).reshape(n, -1), hits, lo, order, out)
+        for path, _, _ in prims:
+            out[path] = cols[path]
     for path, at, length in strings:
         out[path] = Strings(
             batch.buf, batch.start + at, np.full(n, length, dtype=np.int64),
             b"" if length == 0 else same.get(path),
         )  # fmt: skip
     return {k: out[k] for k in _in_token_order(tokens, out)}
+
+
+def _strided_values(
+    rec: np.ndarray,
+    layout: np.dtype,
+    blocks: list[tuple[str, list[_Prim], int, int]],
+    prims: list[tuple[str, str, int]],
+    order: str,
+    out: dict[str, Any],
+) -> None:
+    """The wanted primitives as read-only strided views of the records ``rec`` (one run of
+    messages at one stride, in the batch's buffer): no copy, but for a foreign byte order."""
+    fields: dict[str, tuple[np.dtype, int]] = {}
+    for name, hits, lo, _ in blocks:
+        at = layout.fields[name][1] - lo  # where the block starts in the message
+        for p in hits:
+            shape = () if p.count == 1 else (p.count,)
+            fields[p.path] = (np.dtype((f"{order}{p.dtype}", shape)), at + p.rel)
+    for path, dtype, count in prims:
+        if count:
+            fields[path] = (np.dtype((f"{order}{dtype}", (count,))), layout.fields[path][1])
+    typed = np.dtype({
+        "names": list(fields), "formats": [f for f, _ in fields.values()],
+        "offsets": [o for _, o in fields.values()], "itemsize": layout.itemsize,
+    })  # fmt: skip
+    view = rec.view(typed)  # same item size: a view of the same records, other fields
+    for path in fields:
+        vals = view[path]
+        if not vals.dtype.isnative:  # a foreign byte order: converted, so a copy
+            vals = vals.astype(vals.dtype.newbyteorder("="))
+        out[path] = vals
+    for path, dtype, count in prims:
+        if count == 0:
+            out[path] = np.empty((rec.shape[0], 0), dtype=dtype)
 
 
 def _in_token_order(tokens: tuple[Any, ...], out: dict[str, Any]) -> list[str]:
@@ -779,12 +823,15 @@ def decode_batch(
     typename: str,
     cdr: bool,
     wanted: Collection[str] | None = None,
+    views: bool = False,
 ) -> dict[str, Any]:
     """Decode the fields ``wanted`` (leaf paths, default all) of every message in ``batch``.
 
     Returns path -> (n,) array (fixed arrays (n, k)), :class:`Strings` for strings; inside
     a sequence of messages ``seq[].field`` holds one entry per element, in message-major
     order, with ``seq[]#msg`` (message index) and ``seq[]#index`` (element index).
+    ``views``: arrays may be read-only views into ``batch.buf`` (no copy; valid while the
+    buffer is: for a caller that copies what it keeps).
 
     Raises:
         LayoutUnsupported: the batch needs per-message deserialisation.
@@ -810,7 +857,7 @@ def decode_batch(
     else:
         order = "<"
     want = _wanted(None if wanted is None else frozenset(wanted))
-    fast = _uniform(batch, tokens, want, cdr, order)
+    fast = _uniform(batch, tokens, want, cdr, order, views)
     if fast is not None:
         return fast
     batch = _compact(batch)

@@ -266,5 +266,12 @@ def test_uniform_batches_equal_rosbags(
         fast = _uniform(batch, tokens, _wanted(frozenset(wanted)), dialect == "cdr",
                         "<" if little else ">")  # fmt: skip
         assert (fast is None) == mixed
-        bulk = decode_batch(batch, store, msgtype, dialect == "cdr", wanted)
-        assert_same(bulk, reference(batch, msgtype, dialect, wanted))
+        ref = reference(batch, msgtype, dialect, wanted)
+        for views in (False, True):  # copied fields, and views of the messages where they can be
+            bulk = decode_batch(batch, store, msgtype, dialect == "cdr", wanted, views=views)
+            assert_same(bulk, ref)
+            arrays = [v for v in bulk.values() if isinstance(v, np.ndarray) and v.size]
+            shared = [np.shares_memory(v, batch.buf) for v in arrays]
+            # one stride throughout: in place, unless the byte order is foreign
+            assert any(shared) == (views and not mixed and little)
+            assert not any(v.flags.writeable for v, sh in zip(arrays, shared, strict=True) if sh)
