@@ -4,7 +4,7 @@
   and the index-data records after each chunk — parsed with numpy; each chunk that holds
   a wanted connection is read and decompressed once (none, bz2, lz4) and its message
   records located from the index offsets in one vectorised pass.
-- ROS2 sqlite3: one SQL query per topic for its blobs.
+- ROS2 sqlite3: one SQL query per topic for its blobs (topics fetched in parallel threads).
 - ROS2 mcap: the chunk indexes (via rosbags' McapReader) and the per-chunk message-index
   records; each chunk decompressed once, message records located from the offsets.
 
@@ -21,8 +21,10 @@ import mmap
 import sqlite3
 import struct
 import sys
-from collections.abc import Collection, Iterator
+from collections.abc import Callable, Collection, Iterator
+from contextlib import closing
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO
 
@@ -30,6 +32,7 @@ import numpy as np
 from lz4.frame import decompress as lz4_decompress  # type: ignore[import-untyped]
 
 from .bag_decode import RawBatch, record_runs
+from .threads import ordered_map, usable_cpus
 
 if sys.version_info >= (3, 14):  # pragma: no cover
     from compression import zstd
@@ -327,13 +330,36 @@ class _Batcher:
             self.direct = {}
         self.direct.setdefault(topic, []).append((span, stamp))
 
+    def locate_mapped(
+        self,
+        parts: dict[str, list[tuple[np.ndarray, ...]]],
+        locate: Callable[..., np.ndarray],
+    ) -> None:
+        """The messages of the uncompressed chunks, located all at once per topic from
+        ``parts`` (topic -> per chunk: file offsets, channel ids, chunk ends, record ns):
+        ``locate(buf, offsets, ids, ends)`` gives their (n, 2) spans. Each topic's index
+        arrays are let go as soon as its spans are known."""
+        if not parts:
+            return
+        assert self.mapped is not None
+        for topic in list(parts):
+            off, ids, limit, stamp = (
+                np.concatenate(x) for x in zip(*parts.pop(topic), strict=True)
+            )
+            span = locate(self.mapped, off, ids, limit)
+            del off, ids, limit
+            self.add_mapped(topic, span, stamp)
+
     def flush(self, final: bool = False) -> Iterator[Piece]:
         if final and self.direct and self.mapped is not None:
-            for topic, parts in self.direct.items():
-                span = np.concatenate([sp for sp, _ in parts])
-                stamp = np.concatenate([ns for _, ns in parts])
+            for topic in list(self.direct):  # each topic's parts let go once it is a piece
+                parts = self.direct.pop(topic)
+                span, stamp = parts[0] if len(parts) == 1 else (
+                    np.concatenate([sp for sp, _ in parts]),
+                    np.concatenate([ns for _, ns in parts]),
+                )  # fmt: skip
+                del parts
                 yield Piece(topic, RawBatch(self.mapped, span[:, 0], span[:, 1]), stamp)
-            self.direct = {}
         if not self.chunks:
             return
         if len(self.chunks) == 1:
@@ -393,11 +419,7 @@ def ros1_pieces(f: BinaryIO, index: Ros1Index, topics: Collection[str]) -> Itera
                 mapped.setdefault(topic, []).append((offsets, conns, limit, stamp))
         if batcher.size >= BATCH_BYTES:
             yield from batcher.flush()
-    for topic, parts in mapped.items():
-        offsets, conns, limit, stamp = (np.concatenate(x) for x in zip(*parts, strict=True))
-        assert batcher.mapped is not None
-        span = _ros1_locate(batcher.mapped, offsets, conns, limit)
-        batcher.add_mapped(topic, span, stamp)
+    batcher.locate_mapped(mapped, _ros1_locate)
     yield from batcher.flush(final=True)
 
 
@@ -519,74 +541,112 @@ class Sqlite3Storage:
         self.db.close()
 
     def pieces(self, topics: Collection[str], message_compressed: bool) -> Iterator[Piece]:
-        """One piece per topic, each from one query that concatenates its blobs in SQLite."""
+        """One piece per topic, each from one query that concatenates its blobs in SQLite.
+
+        With several topics and cores, the next topics' queries run ahead in worker
+        threads, each on a connection of its own (SQLite releases the GIL while it steps
+        through the table), at most one topic per core in flight.
+        """
         ids = {t.id: t.name for t in self.topics if t.name in topics}
         if not ids:
             return
         try:
             # timestamps are fetched relative to the earliest (found via the index): less text
             (t0,) = self.db.execute("SELECT min(timestamp) FROM messages").fetchone()
-            for tid in ids:
-                if message_compressed:
-                    stamps, batch = self._rows(tid, decompress=True)
-                else:
-                    stamps, batch = self._concat(tid, t0 or 0)
-                if stamps.shape[0] == 0:
-                    continue
-                # rows come in insertion order; arrival order is by timestamp
-                order = np.argsort(stamps, kind="stable")
-                if not np.all(order[1:] > order[:-1]):
-                    stamps = stamps[order]
-                    batch = RawBatch(batch.buf, batch.start[order], batch.end[order])
-                yield Piece(ids[tid], batch, stamps)
+            fetch = partial(_fetch, t0=t0 or 0, decompress=message_compressed)
+            own = partial(_on_own_connection, self.path, fetch)
+            with closing(ordered_map(own, ids, min(len(ids), usable_cpus()))) as results:
+                yield from self._ordered(ids, results)
         except DB_ERRORS as err:
             raise BagCorrupt(f"{self.path.name}: cannot read messages: {err}") from err
 
-    def _concat(self, tid: int, t0: int) -> tuple[np.ndarray, RawBatch]:
-        """All blobs of a topic concatenated inside SQLite (no Python object per message)."""
-        query = (
-            "SELECT CAST(group_concat(data, '') AS BLOB), group_concat(length(data)), "
-            "group_concat(timestamp - ?) FROM messages WHERE topic_id = ?"
-        )
-        try:
-            blob, lengths, stamps = self.db.execute(query, (t0, tid)).fetchone()
-        except TOO_BIG:  # result beyond SQLITE_MAX_LENGTH: row by row
-            return self._rows(tid, decompress=False)
-        if blob is None:
-            empty = np.zeros(0, np.int64)
-            return empty, RawBatch(np.zeros(0, np.uint8), empty, empty)
-        sizes = _sizes(lengths)
-        end = np.cumsum(sizes)
-        if end[-1] != len(blob):  # a blob stored as TEXT counts characters: row by row
-            return self._rows(tid, decompress=False)
-        buf = np.frombuffer(blob, dtype=np.uint8)
-        return _ints(stamps) + np.int64(t0), RawBatch(buf, end - sizes, end)
-
-    def _rows(self, tid: int, decompress: bool) -> tuple[np.ndarray, RawBatch]:
-        rows = self.db.execute(
-            "SELECT timestamp, data FROM messages WHERE topic_id = ?", (tid,)
-        ).fetchall()
-        stamps = np.fromiter((r[0] for r in rows), dtype=np.int64, count=len(rows))
-        blobs = [_zstd(r[1]) if decompress else bytes(r[1]) for r in rows]
-        return stamps, RawBatch.from_list(blobs)
+    @staticmethod
+    def _ordered(
+        ids: dict[int, str], results: Iterator[tuple[np.ndarray, RawBatch]]
+    ) -> Iterator[Piece]:
+        """The fetched topics as pieces, each in arrival (record time) order."""
+        for tid, (stamps, batch) in zip(ids, results, strict=True):
+            if stamps.shape[0] == 0:
+                continue
+            # rows come in insertion order; arrival order is by timestamp
+            order = np.argsort(stamps, kind="stable")
+            if not np.all(order[1:] > order[:-1]):
+                stamps = stamps[order]
+                batch = RawBatch(batch.buf, batch.start[order], batch.end[order])
+            yield Piece(ids[tid], batch, stamps)
 
 
-def _sizes(text: str) -> np.ndarray:
-    """Blob lengths as group_concat writes them; one length throughout (the usual case) is
-    recognised by comparing the text with its repetition, faster than parsing it."""
-    head = text.partition(",")[0]
-    n = text.count(",") + 1
-    same = len(text) == n * (len(head) + 1) - 1 and text == (head + ",") * (n - 1) + head
-    if head.isdigit() and same:
-        return np.full(n, int(head), dtype=np.int64)
-    return _ints(text)
+def _on_own_connection(
+    path: Path, fetch: Callable[[Any, int], tuple[np.ndarray, RawBatch]], tid: int
+) -> tuple[np.ndarray, RawBatch]:
+    """``fetch(db, tid)`` through a connection of this thread's own."""
+    db = _connect(path)
+    try:
+        return fetch(db, tid)
+    finally:
+        db.close()
+
+
+def _fetch(db: Any, tid: int, t0: int, decompress: bool) -> tuple[np.ndarray, RawBatch]:
+    """Record times and raw messages of topic ``tid`` through connection ``db``."""
+    if decompress:
+        return _rows(db, tid, decompress=True)
+    return _concat(db, tid, t0)
+
+
+def _concat(db: Any, tid: int, t0: int) -> tuple[np.ndarray, RawBatch]:
+    """All blobs of a topic concatenated inside SQLite (no Python object per message).
+
+    The blobs are split by their lengths: when the concatenation is n times the longest
+    (in bytes), every blob has that length (the usual case); otherwise the lengths are
+    fetched too.
+    """
+    query = (
+        "SELECT CAST(group_concat(data, '') AS BLOB), max(length(CAST(data AS BLOB))), "
+        "group_concat(timestamp - ?) FROM messages WHERE topic_id = ?"
+    )
+    try:
+        blob, longest, stamps = db.execute(query, (t0, tid)).fetchone()
+    except TOO_BIG:  # result beyond SQLITE_MAX_LENGTH: row by row
+        return _rows(db, tid, decompress=False)
+    if blob is None:
+        empty = np.zeros(0, np.int64)
+        return empty, RawBatch(np.zeros(0, np.uint8), empty, empty)
+    times = _ints(stamps) + np.int64(t0)
+    n = times.shape[0]
+    if n * longest == len(blob):
+        end = np.arange(1, n + 1, dtype=np.int64) * longest
+        return times, RawBatch(np.frombuffer(blob, dtype=np.uint8), end - longest, end)
+    (lengths,) = db.execute(
+        "SELECT group_concat(length(data)) FROM messages WHERE topic_id = ?", (tid,)
+    ).fetchone()
+    sizes = _ints(lengths)
+    end = np.cumsum(sizes)
+    if sizes.shape[0] != n or end[-1] != len(blob):  # TEXT counts characters: row by row
+        return _rows(db, tid, decompress=False)
+    return times, RawBatch(np.frombuffer(blob, dtype=np.uint8), end - sizes, end)
+
+
+def _rows(db: Any, tid: int, decompress: bool) -> tuple[np.ndarray, RawBatch]:
+    """Record times and blobs of a topic, row by row (data held as TEXT: its bytes)."""
+    rows = db.execute(
+        "SELECT timestamp, CAST(data AS BLOB) FROM messages WHERE topic_id = ?", (tid,)
+    ).fetchall()
+    if any(r[1] is None for r in rows):
+        raise BagCorrupt("a message row holds no data")
+    stamps = np.fromiter((r[0] for r in rows), dtype=np.int64, count=len(rows))
+    blobs = [_zstd(r[1]) if decompress else bytes(r[1]) for r in rows]
+    return stamps, RawBatch.from_list(blobs)
 
 
 def _ints(text: str) -> np.ndarray:
     """Comma-separated integers (as group_concat writes them) to int64, parsed in C."""
-    values = np.fromstring(text, dtype=np.int64, sep=",")
+    try:  # numpy stops at the first non-integer (and warns; later versions raise)
+        values = np.fromstring(text, dtype=np.int64, sep=",")
+    except ValueError:
+        values = np.zeros(0, np.int64)
     if values.shape[0] != text.count(",") + 1:
-        raise BagCorrupt("message table holds non-integer timestamps or ids")
+        raise BagCorrupt("message table holds non-integer timestamps or lengths")
     return values
 
 
@@ -687,11 +747,7 @@ def _mcap_iter(
                 batcher.add(chunk, topic, np.column_stack([start, end]), stamp)
         if batcher.size >= BATCH_BYTES:
             yield from batcher.flush()
-    for topic, parts in mapped.items():
-        off, chan, limit, stamp = (np.concatenate(x) for x in zip(*parts, strict=True))
-        assert batcher.mapped is not None
-        start, end = _mcap_locate(batcher.mapped, off, chan, limit)
-        batcher.add_mapped(topic, np.column_stack([start, end]), stamp)
+    batcher.locate_mapped(mapped, _mcap_spans)
     yield from batcher.flush(final=True)
 
 
@@ -701,6 +757,14 @@ _MCAP_MESSAGE_HEAD = np.dtype({
     "offsets": [0, 1, 9],
     "itemsize": 11,
 })  # fmt: skip
+
+
+def _mcap_spans(
+    buf: np.ndarray, off: np.ndarray, chan: np.ndarray, limit: np.ndarray
+) -> np.ndarray:
+    """:func:`_mcap_locate` as (n, 2) spans."""
+    start, end = _mcap_locate(buf, off, chan, limit)
+    return np.column_stack([start, end])
 
 
 def _mcap_locate(

@@ -421,11 +421,17 @@ def test_bad_time_source(good_bag: Path) -> None:
         read_poses(good_bag, {"A": "/mocap/a"}, time_source="wall")
 
 
-@pytest.mark.parametrize(
-    "text", ["80,80,80", "80,81,80", "7", "80,80,8", "8,80,80", "1,1", "100,100", "12,1,2"]
-)
-def test_sqlite_blob_sizes_match_parsing(text: str) -> None:
-    """The one-length shortcut for group_concat's lengths gives what parsing gives."""
-    from pipeline.ingest.bag_bulk import _ints, _sizes
+@pytest.mark.parametrize("text", ["80,80,80", "7", "12,1,2", "0,599996000000"])
+def test_sqlite_integer_lists_parse(text: str) -> None:
+    """group_concat's integer lists (record times, blob lengths) parse exactly."""
+    from pipeline.ingest.bag_bulk import _ints
 
-    assert _sizes(text).tolist() == _ints(text).tolist() == [int(v) for v in text.split(",")]
+    assert _ints(text).tolist() == [int(v) for v in text.split(",")]
+
+
+@pytest.mark.parametrize("text", ["80,x,80", "1.5,2", "80,,80"])
+def test_sqlite_integer_lists_reject_other_text(text: str) -> None:
+    from pipeline.ingest.bag_bulk import BagCorrupt, _ints
+
+    with pytest.raises(BagCorrupt, match="non-integer"):
+        _ints(text)
