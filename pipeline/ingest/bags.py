@@ -16,7 +16,9 @@ the bag's own start).
 from __future__ import annotations
 
 from collections.abc import Collection, Mapping
+from contextlib import closing
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +33,7 @@ from .bag_bulk import BagCorrupt, Piece
 from .bag_decode import CorruptMessages, LayoutUnsupported, RawBatch, Strings, Text, decode_batch
 from .bag_open import Bag
 from .pose import BodyTrack, drop_unordered, pose_table, track_from_stamps
+from .threads import ordered_map
 
 TIME_SOURCES = ("header", "record")
 
@@ -65,7 +68,8 @@ def _decode_piece(bag: Bag, piece: Piece, msgtype: str, wanted: Collection[str])
     """Decode one piece in bulk, or message by message when the layout needs it."""
     decoder = "bulk"
     try:
-        got = decode_batch(piece.batch, bag.typestore, msgtype, bag.cdr, wanted)
+        # views of the piece's bytes where possible: the callers copy what they keep
+        got = decode_batch(piece.batch, bag.typestore, msgtype, bag.cdr, wanted, views=True)
     except LayoutUnsupported:
         decoder = "per-message"
         try:
@@ -206,19 +210,17 @@ def _piece_samples(dec: _Decoded, msgtype: str, child: str | None, every: bool =
         return _Samples(
             none, record, np.zeros((0, 3)), np.zeros((0, 4)), Text((), none), children.take(none)
         )
-    sec = fields[prefix + STAMP[0]][sel].astype(np.int64)
-    nsec = fields[prefix + STAMP[1]][sel].astype(np.int64)
+    stamp = fields[prefix + STAMP[0]][sel].astype(np.int64)  # sec, then ns since the epoch
+    stamp *= 1_000_000_000
+    stamp += fields[prefix + STAMP[1]][sel]
     xyz = [fields[f"{pos}.{a}"][sel] for a in "xyz"]
-    position = _adjacent(xyz)  # a read-only view: the track makes the one copy
-    if position is None or position.flags.c_contiguous:
-        position = np.empty((record.shape[0], 3))
-        _put_columns(position, xyz)
+    # own copies (the track takes them over): the decoded fields go with the piece
+    position = np.empty((record.shape[0], 3))
+    _put_columns(position, xyz)
     quaternion = np.empty((record.shape[0], 4))
     quaternion[:, 0] = fields[f"{rot}.w"][sel]
     _put_columns(quaternion[:, 1:], [fields[f"{rot}.{a}"][sel] for a in "xyz"])
     frames: Text = fields[f"{prefix}header.frame_id"]
-    stamp = sec * 1_000_000_000
-    stamp += nsec
     if isinstance(sel, slice):  # every message
         return _Samples(stamp, record, position, quaternion, frames, children)
     return _Samples(stamp, record, position, quaternion, frames.take(sel), children.take(sel))
@@ -326,16 +328,16 @@ def read_poses(
         parts: dict[str, list[_Samples]] = {name: [] for name in specs}
         decoders: dict[str, set[str]] = {t: set() for t in by_topic}
         static_parts: list[_Samples] = []
+        work = partial(_pose_piece, bag, by_topic, frozenset(statics))
         try:
-            for piece in bag.pieces(set(by_topic) | set(statics)):
-                msgtype = bag.topics[piece.topic].msgtype
-                dec = _decode_piece(bag, piece, msgtype, _pose_wanted(msgtype)[0])
-                for name, child in by_topic.get(piece.topic, []):
-                    parts[name].append(_piece_samples(dec, msgtype, child))
-                    decoders[piece.topic].add(dec.decoder)
-                if piece.topic in statics:
-                    static_parts.append(_piece_samples(dec, msgtype, None, every=True))
-                del dec, piece
+            pieces = bag.pieces(set(by_topic) | set(statics))
+            with closing(ordered_map(work, pieces)) as done:
+                for topic, decoder, named, static in done:
+                    for name, got in named:
+                        parts[name].append(got)
+                        decoders[topic].add(decoder)
+                    if static is not None:
+                        static_parts.append(static)
         except BagCorrupt as err:
             raise IngestError(path, f"corrupt or truncated bag: {err}") from err
         storage = bag.storage
@@ -351,28 +353,19 @@ def read_poses(
     if not nonempty:
         raise IngestError(path, "the selected topics hold no messages")
     start_ns = int(min(int(v.min()) for v in nonempty))
-    tracks: list[BodyTrack] = []
+    track = partial(_body_track, start_ns=start_ns, min_repeats=min_repeats)
+    # each body's samples are its own: the tracks take them over, side by side
+    tracks = list(ordered_map(track, [(name, samples[name], stamps[name]) for name in specs]))
     bodies_meta: dict[str, dict[str, Any]] = {}
-    for name in specs:
-        s = samples.pop(name)
-        order = np.argsort(s.record_ns, kind="stable")  # arrival order
-        if np.all(order[1:] > order[:-1]):
-            order = slice(None)
-        tracks.append(
-            track_from_stamps(
-                name, stamps.pop(name)[order], s.position[order], s.quaternion[order],
-                start_ns, min_repeats, copy=False,  # the samples are this body's own
-            )
-        )  # fmt: skip
-        topic, child = specs[name]
+    for name, (topic, child) in specs.items():
         bodies_meta[name] = {
             "topic": topic,
             "child_frame": child,
             "msgtype": msgtypes[name],
-            "frame_ids": sorted(s.frames.used()),
+            "frame_ids": sorted(samples[name].frames.used()),
             "decoder": "+".join(sorted(decoders[topic])) or "bulk",
         }
-        del s
+    del samples, stamps
     metadata = {
         "source": str(path),
         "storage": storage,
@@ -383,6 +376,36 @@ def read_poses(
         "static_transforms": _static_meta(_Samples.concat(static_parts)),
     }
     return pose_table(tracks, metadata)
+
+
+def _body_track(
+    body: tuple[str, _Samples, np.ndarray], start_ns: int, min_repeats: int
+) -> BodyTrack:
+    """The track of one body from its samples (name, samples, stamps ns), in arrival order."""
+    name, s, stamps = body
+    order = np.argsort(s.record_ns, kind="stable")  # arrival order
+    if np.all(order[1:] > order[:-1]):
+        order = slice(None)
+    return track_from_stamps(
+        name, stamps[order], s.position[order], s.quaternion[order], start_ns, min_repeats,
+        copy=False,  # the samples are this body's own
+    )  # fmt: skip
+
+
+def _pose_piece(
+    bag: Bag,
+    by_topic: Mapping[str, list[tuple[str, str | None]]],
+    statics: frozenset[str],
+    piece: Piece,
+) -> tuple[str, str, list[tuple[str, _Samples]], _Samples | None]:
+    """One piece decoded: (topic, decoder, [(body, its samples)], static transforms or None)."""
+    msgtype = bag.topics[piece.topic].msgtype
+    dec = _decode_piece(bag, piece, msgtype, _pose_wanted(msgtype)[0])
+    named = [
+        (name, _piece_samples(dec, msgtype, child)) for name, child in by_topic.get(piece.topic, [])
+    ]
+    static = _piece_samples(dec, msgtype, None, every=True) if piece.topic in statics else None
+    return piece.topic, dec.decoder, named, static
 
 
 def _check_selection(path: Path, s: _Samples, topic: str, child: str | None, msgtype: str) -> None:

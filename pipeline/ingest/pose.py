@@ -15,10 +15,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
 import pandas as pd
+
+from .threads import ordered_map
 
 POSE_FIELDS = ("x", "y", "z", "qw", "qx", "qy", "qz", "roll", "pitch", "yaw")
 """Per-body column suffixes of the pose table, in order."""
@@ -342,11 +345,31 @@ EULER_CHUNK = 16384
 """Samples per step of the table's Euler angles (the 7 arrays of a step fit in cache)."""
 
 
-def _scratch(held: list[np.ndarray], n: int) -> np.ndarray:
-    """A (3, n) float64 scratch array, allocated once per table."""
-    if not held:
-        held.append(np.empty((3, n)))
-    return held[0]
+def _fill_body(block: np.ndarray, body: tuple[int, BodyTrack, np.ndarray]) -> None:
+    """Write one body's columns (from row ``c0`` of the column-major ``block``): position,
+    quaternion, Euler angles; NaN where its sample is invalid."""
+    c0, tr, row = body
+    rows: np.ndarray | slice = row
+    if row.shape[0] == block.shape[1] and np.all(row[1:] > row[:-1]):
+        rows = slice(None)  # every row, in order: plain slices instead of fancy indexing
+    if isinstance(rows, slice):  # the block's own quaternion rows are contiguous
+        block[c0 : c0 + 3] = tr.position.T
+        block[c0 + 3 : c0 + 7] = tr.quaternion.T
+        w, x, y, z = block[c0 + 3 : c0 + 7]
+        tmp = np.empty((3, min(EULER_CHUNK, block.shape[1])))
+        for a in range(0, block.shape[1], EULER_CHUNK):  # in pieces that stay in cache
+            b = min(a + EULER_CHUNK, block.shape[1])
+            _euler_into(w[a:b], x[a:b], y[a:b], z[a:b], block[c0 + 7 : c0 + 10, a:b],
+                        tmp[:, : b - a])  # fmt: skip
+    else:
+        euler = quat_to_euler_zyx(tr.quaternion)
+        for j in range(3):
+            block[c0 + j, rows] = tr.position[:, j]
+            block[c0 + 7 + j, rows] = euler[:, j]
+        for j in range(4):
+            block[c0 + 3 + j, rows] = tr.quaternion[:, j]
+    if not tr.valid.all():
+        block[c0 : c0 + len(POSE_FIELDS), row[~tr.valid]] = np.nan
 
 
 def pose_table(
@@ -381,29 +404,10 @@ def pose_table(
     shape = (len(columns), row_t.shape[0])
     block = np.empty(shape) if full else np.full(shape, np.nan)
     block[0] = row_t
-    scratch: list[np.ndarray] = []
-    for i, (tr, row) in enumerate(zip(tracks, rows, strict=True)):
-        c0 = 1 + i * len(POSE_FIELDS)
-        if row.shape[0] == block.shape[1] and np.all(row[1:] > row[:-1]):
-            row = slice(None)  # every row, in order: plain slices instead of fancy indexing
-        if isinstance(row, slice):  # the block's own quaternion rows are contiguous
-            block[c0 : c0 + 3] = tr.position.T
-            block[c0 + 3 : c0 + 7] = tr.quaternion.T
-            w, x, y, z = block[c0 + 3 : c0 + 7]
-            tmp = _scratch(scratch, min(EULER_CHUNK, block.shape[1]))
-            for a in range(0, block.shape[1], EULER_CHUNK):  # in pieces that stay in cache
-                b = min(a + EULER_CHUNK, block.shape[1])
-                _euler_into(w[a:b], x[a:b], y[a:b], z[a:b], block[c0 + 7 : c0 + 10, a:b],
-                            tmp[:, : b - a])  # fmt: skip
-        else:
-            euler = quat_to_euler_zyx(tr.quaternion)
-            for j in range(3):
-                block[c0 + j, row] = tr.position[:, j]
-                block[c0 + 7 + j, row] = euler[:, j]
-            for j in range(4):
-                block[c0 + 3 + j, row] = tr.quaternion[:, j]
-        if not tr.valid.all():
-            block[c0 : c0 + len(POSE_FIELDS), rows[i][~tr.valid]] = np.nan
+    first_columns = [1 + i * len(POSE_FIELDS) for i in range(len(tracks))]
+    bodies = zip(first_columns, tracks, rows, strict=True)
+    for _ in ordered_map(partial(_fill_body, block), bodies):
+        pass  # the bodies' columns are disjoint: filled side by side
     df = pd.DataFrame(block.T, columns=columns, copy=False)  # takes the block as it is
     df.attrs["metadata"] = meta
     return df
