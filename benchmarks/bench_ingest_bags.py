@@ -5,7 +5,9 @@ as ROS1 .bag, ROS2 sqlite3 and ROS2 mcap (cached under benchmarks/results/), the
 one run and side by side, three ways:
 
 - rosbags: AnyReader, ``deserialize`` of every message, fields gathered into arrays;
-- bulk:    ``pipeline.ingest.read_poses`` (bulk raw fetch + vectorised decode + pose table);
+- bulk:    ``pipeline.ingest.read_poses`` (bulk raw fetch + vectorised decode + pose table),
+           on the usable cores (topics fetched and decoded side by side, as pyarrow reads
+           Parquet on them) and, for comparison, in one thread (``RECONFLAB_THREADS=1``);
 - parquet: ``pandas.read_parquet`` of the same pose table.
 
 Also the peak traced memory (tracemalloc) of the bulk read relative to the size of the
@@ -38,6 +40,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from pipeline.ingest import read_poses
 from pipeline.ingest.bag_write import PoseStream, write_bag
+from pipeline.ingest.threads import THREADS_VARIABLE, usable_cpus
 from pipeline.io import Provenance, write_json
 
 RESULTS = Path(__file__).resolve().parent / "results" / "ingest_bags"
@@ -130,11 +133,17 @@ def main() -> int:
         plain = pd.DataFrame(df)
         plain.attrs = {}
         plain.to_parquet(pq)
-        # bulk and parquet timed alternately, best of N each: the machine's load drifts
-        t_bulk = t_pq = np.inf
+        # bulk (on every usable core, and in one thread) and parquet timed alternately, best
+        # of N each: the machine's load drifts
+        t_bulk = t_one = t_pq = np.inf
         for _ in range(args.repeat):
             t_bulk = min(t_bulk, best_of(lambda p=path: read_poses(p, BODIES), 1)[0])
             t_pq = min(t_pq, best_of(lambda p=pq: pd.read_parquet(p), 1)[0])
+            os.environ[THREADS_VARIABLE] = "1"
+            try:
+                t_one = min(t_one, best_of(lambda p=path: read_poses(p, BODIES), 1)[0])
+            finally:
+                os.environ.pop(THREADS_VARIABLE)
         decoded = int(df.memory_usage(index=False, deep=True).sum())
         del df
         gc.collect()
@@ -143,18 +152,21 @@ def main() -> int:
         _, peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()
         del df2
-        rows.append((label, sum(len(v) for v in ref.values()), t_ros, t_bulk, t_pq, peak, decoded))
+        n = sum(len(v) for v in ref.values())
+        rows.append((label, n, t_ros, t_bulk, t_one, t_pq, peak, decoded))
     print(f"bag ingest: {DURATION_S:.0f} s x {RATE_HZ:.0f} Hz x {len(BODIES)} bodies, PoseStamped")
+    print(f"bulk on {usable_cpus()} threads; '1 thread': the same with {THREADS_VARIABLE}=1")
     head = (
-        f"{'format':<14}{'messages':>9}{'rosbags s':>11}{'bulk s':>9}{'parquet s':>11}"
-        f"{'rosbags/bulk':>14}{'bulk/parquet':>14}{'peak MB':>9}{'table MB':>10}{'peak/table':>12}"
+        f"{'format':<14}{'messages':>9}{'rosbags s':>11}{'bulk s':>9}{'1 thread s':>11}"
+        f"{'parquet s':>11}{'rosbags/bulk':>14}{'bulk/parquet':>14}{'1 thread/pq':>13}"
+        f"{'peak MB':>9}{'table MB':>10}{'peak/table':>12}"
     )
     print(head)
     print("-" * len(head))
-    for label, n, t_ros, t_bulk, t_pq, peak, decoded in rows:
+    for label, n, t_ros, t_bulk, t_one, t_pq, peak, decoded in rows:
         print(
-            f"{label:<14}{n:>9}{t_ros:>11.3f}{t_bulk:>9.3f}{t_pq:>11.4f}"
-            f"{t_ros / t_bulk:>13.1f}x{t_bulk / t_pq:>13.1f}x"
+            f"{label:<14}{n:>9}{t_ros:>11.3f}{t_bulk:>9.3f}{t_one:>11.3f}{t_pq:>11.4f}"
+            f"{t_ros / t_bulk:>13.1f}x{t_bulk / t_pq:>13.1f}x{t_one / t_pq:>12.1f}x"
             f"{peak / 1e6:>9.1f}{decoded / 1e6:>10.1f}{peak / decoded:>11.2f}x"
         )
     print("targets: rosbags/bulk >= 10x, bulk/parquet <= 5x, peak/table < 3x")
@@ -168,19 +180,21 @@ def main() -> int:
         "started_utc": started.isoformat(timespec="seconds"),
         "load_average_before": load_before,
         "load_average_after": load_after,
+        "threads": usable_cpus(),
         "rows": [
             {
                 "format": label,
                 "messages": n,
                 "rosbags_s": t_ros,
                 "bulk_s": t_bulk,
+                "bulk_one_thread_s": t_one,
                 "parquet_s": t_pq,
                 "rosbags_over_bulk": t_ros / t_bulk,
                 "bulk_over_parquet": t_bulk / t_pq,
                 "peak_bytes": peak,
                 "table_bytes": decoded,
             }
-            for label, n, t_ros, t_bulk, t_pq, peak, decoded in rows
+            for label, n, t_ros, t_bulk, t_one, t_pq, peak, decoded in rows
         ],
     }
     out = RESULTS.parent / "bench_ingest_bags.json"

@@ -3,6 +3,8 @@
 SQLite, the decompressors and numpy's large-array loops release the GIL, so topics of a
 bag can be fetched and decoded on several cores at once (as pyarrow reads Parquet).
 Results come back in input order, so the output does not depend on thread timing.
+``RECONFLAB_THREADS=N`` caps the threads (for a shared machine; 1 runs everything in
+the calling thread).
 """
 
 from __future__ import annotations
@@ -14,16 +16,29 @@ from concurrent.futures import ThreadPoolExecutor
 from itertools import islice
 from typing import TypeVar
 
+from pipeline.errors import PipelineError
+
 T = TypeVar("T")
 R = TypeVar("R")
 
 
+THREADS_VARIABLE = "RECONFLAB_THREADS"
+"""Environment variable capping the ingest threads (1: all work in the calling thread)."""
+
+
 def usable_cpus() -> int:
-    """Cores this process may run on (its affinity mask, not the machine's count)."""
+    """Threads the ingest may use: the cores this process may run on (its affinity mask,
+    not the machine's count), at most ``$RECONFLAB_THREADS`` when that is set."""
     try:
-        return len(os.sched_getaffinity(0))
+        cores = len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not on Linux
-        return os.cpu_count() or 1
+        cores = os.cpu_count() or 1
+    cap = os.environ.get(THREADS_VARIABLE, "").strip()
+    if not cap:
+        return cores
+    if not cap.isdigit() or int(cap) < 1:
+        raise PipelineError(THREADS_VARIABLE, f"must be a whole number >= 1, got {cap!r}")
+    return min(cores, int(cap))
 
 
 def ordered_map(

@@ -90,3 +90,11 @@ def test_wrong_type(tmp_path: Path, capsys) -> None:
     argv = ["ingest", "mocap", str(VICON_BAG), "--body", "A=/camera/gyro/sample", "--out",
             str(out)]  # fmt: skip
     one_error_line(capsys, argv, out, VICON_BAG, "has type sensor_msgs/msg/Imu, not a pose type")
+
+
+def test_bad_thread_cap(tmp_path: Path, capsys, monkeypatch: pytest.MonkeyPatch) -> None:
+    bag = small_bag(tmp_path, "sqlite3")
+    monkeypatch.setenv("RECONFLAB_THREADS", "zero")
+    out = tmp_path / "o.parquet"
+    argv = ["ingest", "mocap", str(bag), "--body", "A=/p", "--out", str(out)]
+    one_error_line(capsys, argv, out, Path("RECONFLAB_THREADS"), "must be a whole number >= 1")

@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pipeline.errors import PipelineError
 from pipeline.ingest.threads import ordered_map, usable_cpus
 
 
@@ -64,3 +65,19 @@ def test_closing_early_leaves_no_threads() -> None:
 
 def test_usable_cpus_is_positive() -> None:
     assert usable_cpus() >= 1
+
+
+def test_the_environment_caps_the_threads(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("RECONFLAB_THREADS", "1")
+    assert usable_cpus() == 1
+    names = list(ordered_map(lambda _: threading.current_thread().name, range(3)))
+    assert names == [threading.current_thread().name] * 3
+    monkeypatch.setenv("RECONFLAB_THREADS", "999")
+    assert usable_cpus() >= 1
+
+
+@pytest.mark.parametrize("value", ["0", "two", "-1", "1.5"])
+def test_a_bad_thread_cap_is_named(monkeypatch: pytest.MonkeyPatch, value: str) -> None:
+    monkeypatch.setenv("RECONFLAB_THREADS", value)
+    with pytest.raises(PipelineError, match=r"RECONFLAB_THREADS: must be a whole number >= 1"):
+        usable_cpus()
