@@ -330,8 +330,10 @@ def read_poses(
         static_parts: list[_Samples] = []
         work = partial(_pose_piece, bag, by_topic, frozenset(statics))
         try:
-            pieces = bag.pieces(set(by_topic) | set(statics))
-            with closing(ordered_map(work, pieces)) as done:
+            with (
+                closing(bag.pieces(set(by_topic) | set(statics))) as pieces,
+                closing(ordered_map(work, pieces)) as done,  # pieces decoded side by side
+            ):
                 for topic, decoder, named, static in done:
                     for name, got in named:
                         parts[name].append(got)
