@@ -40,8 +40,8 @@ from rosbags.typesys import Stores, get_typestore
 
 from pipeline.ingest import read_poses
 from pipeline.ingest.bag_write import PoseStream, write_bag
-from pipeline.ingest.threads import THREADS_VARIABLE, usable_cpus
 from pipeline.io import Provenance, write_json
+from pipeline.threads import THREADS_VARIABLE, usable_cpus
 
 RESULTS = Path(__file__).resolve().parent / "results" / "ingest_bags"
 DURATION_S = 600.0

@@ -56,6 +56,7 @@ import pandas as pd
 from scipy import signal
 
 from pipeline.errors import FilterError
+from pipeline.threads import ordered_map
 
 STREAMS = ("mocap", "loadcell")
 EDGE_MODES = ("report", "trim")
@@ -609,26 +610,34 @@ def filter_pose_table(table: pd.DataFrame, params: FilterParams,
     if not names:
         raise FilterError(where, "no bodies (no NAME.qw columns); is this a pose table?")
     t, tc = _clean_stamps(table, where)
-    data: dict[str, tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]] = {}
-    for name in names:
+
+    def samples(name: str) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         x = _numeric(table, [f"{name}.{c}" for c in POSE_CHANNELS], tc.keep, where)
         causes = invalid_pose_samples(x, params.frozen_min_repeats)
         valid = ~(causes["nan"] | causes["zeros"] | causes["frozen"])
         if not valid.any():
             raise FilterError(where, f"body {name} has no valid samples (all NaN, zeros or "
                                      "frozen repeats); check the body's topic or column mapping")
-        data[name] = (x, valid, causes)
+        return x, valid, causes
+
+    # the bodies side by side (scipy's filters and numpy's loops release the GIL)
+    data = dict(zip(names, ordered_map(samples, names), strict=True))
     tb = _time_base(params, t, [t[v] for _, v, _ in data.values()], where)
-    columns: dict[str, np.ndarray] = {"t": tb.grid_out}
-    groups: dict[str, Any] = {}
-    for k, (name, (x, valid, causes)) in enumerate(data.items()):
+
+    def filtered(k: int) -> tuple[np.ndarray, dict[str, Any], np.ndarray]:
+        x, valid, causes = data[names[k]]
         y, rep = _filter_group(t, x, valid, tb, params, quaternion=slice(3, 7),
                                group_rate=tb.group_rates[k])
-        rep["invalid_by_cause"] = {k: int(v.sum()) for k, v in causes.items()}
+        rep["invalid_by_cause"] = {c: int(v.sum()) for c, v in causes.items()}
+        return y, rep, quat_to_euler_zyx(y[3:].T)  # NaN rows stay NaN
+
+    columns: dict[str, np.ndarray] = {"t": tb.grid_out}
+    groups: dict[str, Any] = {}
+    for name, (y, rep, euler) in zip(names, ordered_map(filtered, range(len(names))),
+                                     strict=True):
         groups[name] = rep
         for i, c in enumerate(POSE_CHANNELS):
             columns[f"{name}.{c}"] = y[i]
-        euler = quat_to_euler_zyx(y[3:].T)  # NaN rows stay NaN
         for i, c in enumerate(EULER_CHANNELS):
             columns[f"{name}.{c}"] = np.ascontiguousarray(euler[:, i])
     out = _trim_rows(pd.DataFrame(columns), params)

@@ -511,3 +511,30 @@ def test_moving_mean_equals_its_definition(n, window, seed, axis):
                          for k in range(n)])
     np.testing.assert_allclose(np.moveaxis(moving_mean(x, window, axis=axis), axis, 0),
                                expected, atol=1e-12)
+
+
+def test_bodies_filtered_side_by_side_equal_one_thread(monkeypatch):
+    """Threads change nothing: the same table, report and errors on 1 and 3 threads."""
+    from pipeline import threads
+
+    rng = np.random.default_rng(5)
+    n = 3000
+    t = np.arange(n) / FS + rng.uniform(-1e-5, 1e-5, n)
+    bodies = {}
+    for k in range(4):
+        pos = np.column_stack([np.sin(0.3 * t + k), np.cos(0.2 * t), 0.01 * t + k])
+        pos[rng.random(n) < 0.01] = np.nan
+        pos[1000 + 300 * k:1100 + 300 * k] = np.nan  # a long gap per body, at its own time
+        bodies[f"B{k}"] = (pos, roll_quat(0.3 * np.sin(t + k)))
+    table = pose_frame(t, bodies)
+    runs = {}
+    for cpus in (1, 3):
+        monkeypatch.setattr(threads, "usable_cpus", lambda c=cpus: c)
+        runs[cpus] = filter_pose_table(table, FilterParams("mocap", 5.0, mean_window=50))
+    pd.testing.assert_frame_equal(runs[1], runs[3])
+    assert runs[1].attrs == runs[3].attrs
+    assert runs[1].attrs["metadata"]["filter"]["groups"]["B2"]["long_gaps"] == 1
+    bad = table.copy()
+    bad[["B2.x", "B2.y", "B2.z"]] = np.nan  # the third body's error, whichever thread meets it
+    with pytest.raises(FilterError, match=r"body B2 has no valid samples"):
+        filter_pose_table(bad, FilterParams("mocap", 5.0))

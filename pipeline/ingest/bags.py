@@ -28,12 +28,12 @@ from numpy.lib.stride_tricks import as_strided
 from rosbags.serde import SerdeError
 
 from pipeline.errors import IngestError
+from pipeline.threads import ordered_map
 
 from .bag_bulk import BagCorrupt, Piece
 from .bag_decode import CorruptMessages, LayoutUnsupported, RawBatch, Strings, Text, decode_batch
 from .bag_open import Bag
 from .pose import BodyTrack, drop_unordered, pose_table, track_from_stamps
-from .threads import ordered_map
 
 TIME_SOURCES = ("header", "record")
 

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .threads import ordered_map
+from pipeline.threads import ordered_map
 
 POSE_FIELDS = ("x", "y", "z", "qw", "qx", "qy", "qz", "roll", "pitch", "yaw")
 """Per-body column suffixes of the pose table, in order."""

@@ -9,8 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pipeline import threads
 from pipeline.errors import IngestError
-from pipeline.ingest import bag_bulk, read_poses, threads
+from pipeline.ingest import bag_bulk, read_poses
 from pipeline.ingest.bag_write import PoseStream, pose_message, typestore_for, write_bag
 
 T0 = 1_700_000_000_000_000_000  # ns

@@ -1,10 +1,10 @@
-"""An ordered, bounded thread map for the ingest hot path.
+"""An ordered, bounded thread map for the ingest and filter hot paths.
 
-SQLite, the decompressors and numpy's large-array loops release the GIL, so topics of a
-bag can be fetched and decoded on several cores at once (as pyarrow reads Parquet).
-Results come back in input order, so the output does not depend on thread timing.
-``RECONFLAB_THREADS=N`` caps the threads (for a shared machine; 1 runs everything in
-the calling thread).
+SQLite, the decompressors, scipy's filters and numpy's large-array loops release the GIL,
+so the topics of a bag, or the bodies of a table, can be processed on several cores at once
+(as pyarrow reads Parquet). Results come back in input order, so the output does not
+depend on thread timing. ``RECONFLAB_THREADS=N`` caps the threads (for a shared machine;
+1 runs everything in the calling thread).
 """
 
 from __future__ import annotations
@@ -23,11 +23,11 @@ R = TypeVar("R")
 
 
 THREADS_VARIABLE = "RECONFLAB_THREADS"
-"""Environment variable capping the ingest threads (1: all work in the calling thread)."""
+"""Environment variable capping the threads (1: all work in the calling thread)."""
 
 
 def usable_cpus() -> int:
-    """Threads the ingest may use: the cores this process may run on (its affinity mask,
+    """Threads the pipeline may use: the cores this process may run on (its affinity mask,
     not the machine's count), at most ``$RECONFLAB_THREADS`` when that is set."""
     try:
         cores = len(os.sched_getaffinity(0))

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pipeline.errors import PipelineError
-from pipeline.ingest.threads import ordered_map, usable_cpus
+from pipeline.threads import ordered_map, usable_cpus
 
 
 @settings(max_examples=30, deadline=None)
