@@ -56,7 +56,7 @@ def ordered_map(
         yield from map(fn, items)
         return
     todo = iter(items)
-    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="reconflab-ingest")
+    pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="reconflab")
     try:
         running = deque(pool.submit(fn, item) for item in islice(todo, workers))
         while running:
