@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from scipy.optimize import curve_fit
-from thrust_data import G0, t200_points
+from thrust_data import G0, T200, t200_points
 
 from pipeline.errors import ThrustFitError
 from pipeline.thrust import (
@@ -152,7 +152,7 @@ def test_eq34_preferred_over_the_classic_law_by_aic() -> None:
 
 @pytest.mark.parametrize(("unit", "scale"), [("kgf", 1.0), ("gf", 1000.0), ("N", G0)])
 def test_force_units_convert_to_newtons(unit: str, scale: float) -> None:
-    df = pd.read_csv(__import__("conftest").T200 / "T200_16V.csv")
+    df = pd.read_csv(T200 / "T200_16V.csv")
     table = pd.DataFrame({"pwm": df["PWM (µs)"], "force": df["Force (Kg f)"] * scale})
     pts, cols = points_from_table(table, force_unit=unit)
     assert cols == {"pwm_column": "pwm", "force_column": "force", "force_unit": unit}
