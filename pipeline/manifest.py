@@ -88,6 +88,65 @@ class PwmSchedule:
     dwell_s: float
 
 
+FIT_REVERSE = ("auto", "joint", "separate")
+FIT_OFFSET = ("auto", "fit", "none")
+FIT_DEADBAND_FORMS = ("shifted", "zeroed")
+
+
+@dataclass(frozen=True)
+class ThrustFitSettings:
+    """How a thrust run's PWM-to-thrust curve is fitted (``[fit]``, ``[runs.X.fit]``; the
+    options of ``reconflab thrust`` / ``thrust-run``, which override these).
+
+    Attributes:
+        reverse: ``"auto"`` (two curves when the data has both directions and an F-test
+            rejects one common curve), ``"joint"`` (one curve) or ``"separate"`` (two).
+        deadband: half-width of the deadband around neutral, us, or ``"auto"`` (estimated
+            from the zero-force range).
+        deadband_form: ``"shifted"`` (n measured from the deadband edge) or ``"zeroed"``.
+        offset: a nuisance force offset: ``"auto"`` (for load-cell records, not for tables
+            of points), ``"fit"`` or ``"none"``.
+        weighted: weight the points by their standard errors (False: ordinary least squares).
+        pwm_range: (lo, hi): fit only the points with lo <= PWM <= hi, us (None: all).
+        trim_s: (start, end) cut after each PWM step and before the next, s (None: from the
+            settling of the filtered force).
+        min_dwell_s: shortest PWM plateau, s.
+        pwm_tolerance_us: PWM jitter within one plateau, us.
+    """
+
+    reverse: str = "auto"
+    deadband: float | str = 0.0
+    deadband_form: str = "shifted"
+    offset: str = "auto"
+    weighted: bool = True
+    pwm_range: tuple[float, float] | None = None
+    trim_s: tuple[float, float] | None = None
+    min_dwell_s: float = 5.0
+    pwm_tolerance_us: float = 2.0
+
+    def problems(self) -> dict[str, str]:
+        """Field -> what is wrong with its value (empty when every value is usable)."""
+        out = {}
+        for name, allowed in (("reverse", FIT_REVERSE), ("offset", FIT_OFFSET),
+                              ("deadband_form", FIT_DEADBAND_FORMS)):
+            if getattr(self, name) not in allowed:
+                out[name] = (f"must be one of {', '.join(allowed)}, "
+                             f"got {getattr(self, name)!r}")
+        if isinstance(self.deadband, str):
+            if self.deadband != "auto":
+                out["deadband"] = f"expected 'auto' or a half-width in us, got {self.deadband!r}"
+        elif not self.deadband >= 0:
+            out["deadband"] = f"must be >= 0 us, got {self.deadband}"
+        if self.pwm_range is not None and not self.pwm_range[0] < self.pwm_range[1]:
+            out["pwm_range"] = f"needs lo < hi, got {list(self.pwm_range)}"
+        if self.trim_s is not None and min(self.trim_s) < 0:
+            out["trim_s"] = f"must be >= 0 s, got {list(self.trim_s)}"
+        for name in ("min_dwell_s", "pwm_tolerance_us"):
+            if not getattr(self, name) > 0:
+                out[name] = f"must be positive, got {getattr(self, name)}"
+        return out
+
+
 @dataclass(frozen=True)
 class Vehicle:
     """A vehicle (module type) used in the campaign.
@@ -123,6 +182,8 @@ class Run:
         pwm_schedule: PWM staircase when the load-cell log has no PWM channel.
         loadcell: the rig calibration (campaign default merged with the run's overrides).
         filter: filter settings (campaign default merged with the run's overrides).
+        fit: thrust-curve fit settings of a thrust run (campaign default merged with the
+            run's overrides).
         csv: column mapping and units for plain-CSV motion capture (see docs/formats.md).
         notes: free text for the report.
     """
@@ -142,6 +203,7 @@ class Run:
     pwm_schedule: PwmSchedule | None = None
     loadcell: LoadCellCalibration = field(default_factory=LoadCellCalibration)
     filter: FilterSettings = field(default_factory=FilterSettings)
+    fit: ThrustFitSettings = field(default_factory=ThrustFitSettings)
     csv: Mapping[str, Any] = field(default_factory=dict)
     notes: str = ""
 
@@ -351,6 +413,39 @@ def _loadcell(t: _Table | None, base: LoadCellCalibration) -> LoadCellCalibratio
     return cal
 
 
+def _pair(t: _Table, k: str, default: tuple[float, float] | None, sizes: tuple[int, ...]
+          ) -> tuple[float, float] | None:
+    values = _float_list(t, k)
+    if not values:
+        return default
+    if len(values) not in sizes:
+        raise t.fail(k, f"expected {' or '.join(map(str, sizes))} numbers, got {len(values)}")
+    return values[0], values[-1]
+
+
+def _fit_settings(t: _Table | None, base: ThrustFitSettings) -> ThrustFitSettings:
+    if t is None:
+        return base
+    deadband = t.get("deadband", (float, str), base.deadband)
+    s = replace(
+        base,
+        reverse=t.get("reverse", str, base.reverse),
+        deadband=deadband,
+        deadband_form=t.get("deadband_form", str, base.deadband_form),
+        offset=t.get("offset", str, base.offset),
+        weighted=t.get("weighted", bool, base.weighted),
+        pwm_range=_pair(t, "pwm_range", base.pwm_range, (2,)),
+        trim_s=_pair(t, "trim_s", base.trim_s, (1, 2)),
+        min_dwell_s=t.get("min_dwell_s", float, base.min_dwell_s),
+        pwm_tolerance_us=t.get("pwm_tolerance_us", float, base.pwm_tolerance_us),
+    )
+    t.finish()
+    if problems := s.problems():
+        k, message = next(iter(problems.items()))
+        raise t.fail(k, message)
+    return s
+
+
 def _schedule(t: _Table | None) -> PwmSchedule | None:
     if t is None:
         return None
@@ -377,7 +472,8 @@ def _schedule(t: _Table | None) -> PwmSchedule | None:
 
 
 def _run(name: str, t: _Table, root: Path, fdefault: FilterSettings,
-         ldefault: LoadCellCalibration, vehicles: Mapping[str, Vehicle]) -> Run:
+         ldefault: LoadCellCalibration, fitdefault: ThrustFitSettings,
+         vehicles: Mapping[str, Vehicle]) -> Run:
     kind = t.get("kind", str, required=True)
     if kind not in RUN_KINDS:
         raise t.fail("kind", f"must be one of {', '.join(RUN_KINDS)}, got {kind!r}")
@@ -389,6 +485,9 @@ def _run(name: str, t: _Table, root: Path, fdefault: FilterSettings,
     time_source = t.get("time_source", str, "header")
     if time_source not in ("header", "record"):
         raise t.fail("time_source", f"must be 'header' or 'record', got {time_source!r}")
+    fit_table = t.sub("fit")
+    if fit_table is not None and kind != "thrust":
+        raise t.fail("fit", f"only thrust runs fit a thrust curve; this is a {kind} run")
     vehicle = t.get("vehicle", str, None)
     if vehicle is not None and vehicle not in vehicles:
         known = ", ".join(vehicles) or "none"
@@ -409,6 +508,7 @@ def _run(name: str, t: _Table, root: Path, fdefault: FilterSettings,
         pwm_schedule=_schedule(t.sub("pwm_schedule")),
         loadcell=_loadcell(t.sub("loadcell"), ldefault),
         filter=_filter_settings(t.sub("filter"), fdefault),
+        fit=_fit_settings(fit_table, fitdefault),
         csv=dict(t.get("csv", dict, {})),
         notes=t.get("notes", str, ""),
     )
@@ -455,6 +555,7 @@ def load_campaign(path: str | Path) -> Campaign:
         head.finish()
     fdefault = _filter_settings(top.sub("filter"), FilterSettings())
     ldefault = _loadcell(top.sub("loadcell"), LoadCellCalibration())
+    fitdefault = _fit_settings(top.sub("fit"), ThrustFitSettings())
     vehicles: dict[str, Vehicle] = {}
     vt = top.sub("vehicles")
     if vt is not None:
@@ -478,7 +579,7 @@ def load_campaign(path: str | Path) -> Campaign:
                                    "text not starting with '-'")
         sub = rt.sub(rname)
         assert sub is not None
-        runs[rname] = _run(rname, sub, root, fdefault, ldefault, vehicles)
+        runs[rname] = _run(rname, sub, root, fdefault, ldefault, fitdefault, vehicles)
     rt.finish()
     top.finish()
     for run in runs.values():

@@ -129,3 +129,50 @@ def test_slugs_are_safe_and_keep_distinct_names_distinct(names):
     slugs = [run_slug(n) for n in names]
     assert all(re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", s) for s in slugs)
     assert len(set(slugs)) == len(names)
+
+
+FIT = (GOOD + """
+[runs.thrust_std.fit]
+reverse = "joint"
+deadband = "auto"
+pwm_range = [1500, 1540]
+trim_s = [2.0, 1.0]
+
+[runs.thrust_two]
+kind = "thrust"
+vehicle = "standard"
+files = ["thrust.csv"]
+""").replace("[runs.hs1]", "[fit]\nweighted = false\nmin_dwell_s = 8\n\n[runs.hs1]")
+
+
+def test_fit_settings_merge_campaign_and_run(tmp_path):
+    c = load_campaign(make_campaign(tmp_path / "c", FIT))
+    one, two = c.run("thrust_std").fit, c.run("thrust_two").fit
+    assert (one.reverse, one.deadband, one.pwm_range, one.trim_s) == (
+        "joint", "auto", (1500.0, 1540.0), (2.0, 1.0))
+    assert (one.weighted, one.min_dwell_s) == (False, 8.0)  # from the campaign's [fit]
+    assert (two.reverse, two.deadband, two.weighted, two.min_dwell_s) == ("auto", 0.0, False, 8.0)
+    assert c.run("hs1").fit == two  # the campaign's settings (a hydrostatic run fits nothing)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "match"),
+    [
+        ('reverse = "joint"', 'reverse = "both"', r"runs\.thrust_std\.fit\.reverse: must be one of auto, joint, separate"),
+        ('deadband = "auto"', 'deadband = "wide"', r"fit\.deadband: expected 'auto' or a half-width in us"),
+        ('deadband = "auto"', 'deadband = -4', r"fit\.deadband: must be >= 0 us"),
+        ('pwm_range = [1500, 1540]', 'pwm_range = [1540, 1500]', r"fit\.pwm_range: needs lo < hi"),
+        ('pwm_range = [1500, 1540]', 'pwm_range = [1500]', r"fit\.pwm_range: expected 2 numbers, got 1"),
+        ('trim_s = [2.0, 1.0]', 'trim_s = [-1.0]', r"fit\.trim_s: must be >= 0 s"),
+        ('trim_s = [2.0, 1.0]', 'trim = [2.0]', r"unknown key runs\.thrust_std\.fit\.trim;"),
+        ('min_dwell_s = 8', 'min_dwell_s = 0', r"^.*: fit\.min_dwell_s: must be positive"),
+        ('weighted = false', 'weighted = "no"', r"fit\.weighted: expected bool"),
+        ('[runs.thrust_std.fit]', '[runs.hs1.fit]\nreverse = "joint"\n[runs.thrust_std.fit]',
+         r"runs\.hs1\.fit: only thrust runs fit a thrust curve; this is a hydrostatic run"),
+    ],
+)
+def test_bad_fit_settings_name_the_key(tmp_path, old, new, match):
+    text = FIT.replace(old, new)
+    assert text != FIT
+    with pytest.raises(ManifestError, match=match):
+        load_campaign(make_campaign(tmp_path / "c", text))

@@ -15,13 +15,17 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.errors import ThrustFitError
+from pipeline.manifest import (
+    FIT_DEADBAND_FORMS,
+    FIT_OFFSET,
+    FIT_REVERSE,
+    ThrustFitSettings,
+)
 
 KINDS = ("auto", "filtered", "loadcell", "log", "table")
 
 
-def _range(text: str | None) -> tuple[float, float] | None:
-    if text is None:
-        return None
+def _range(text: str) -> tuple[float, float]:
     try:
         lo, hi = (float(v) for v in text.split(":"))
     except ValueError:
@@ -45,9 +49,7 @@ def _deadband(text: str) -> float | str:
     return value
 
 
-def _trim(text: str | None) -> tuple[float | None, float | None]:
-    if text is None:
-        return None, None
+def _trim(text: str) -> tuple[float, float]:
     try:
         parts = [float(v) for v in text.split(":")]
     except ValueError:
@@ -72,39 +74,65 @@ def _per_cell(text: str | None, k: int, option: str) -> tuple[float, ...]:
     return tuple(values)
 
 
-def _add_fit_options(p: argparse.ArgumentParser, neutral_default: str) -> None:
-    g = p.add_argument_group("fit")
+def _add_fit_options(p: argparse.ArgumentParser, neutral_default: str, defaults: str) -> None:
+    """The fit options; each left out takes its value from ``defaults`` (the built-in
+    settings, or the run's ``[fit]`` in the manifest)."""
+    g = p.add_argument_group("fit", f"options left out take {defaults}")
     g.add_argument("--neutral", type=float, default=None,
                    help=f"neutral PWM, us (default: {neutral_default})")
     g.add_argument("--range", dest="pwm_range", metavar="LO:HI",
-                   help="fit only the points with LO <= PWM <= HI, us")
-    g.add_argument("--separate-reverse", dest="reverse", action="store_const", default="auto",
+                   help="fit only the points with LO <= PWM <= HI, us (default: all)")
+    g.add_argument("--separate-reverse", dest="reverse", action="store_const", default=None,
                    const="separate", help="fit forward (n > 0) and reverse (n < 0) thrust as "
                                           "two curves (same as --reverse separate)")
-    g.add_argument("--reverse", choices=("joint", "separate", "auto"), default="auto",
+    g.add_argument("--reverse", choices=FIT_REVERSE, default=None,
                    help="one curve for both directions, two, or auto: two when the data has "
                         "both and an F-test rejects one common curve at 1 %% (default: auto)")
-    g.add_argument("--deadband", default="0", metavar="auto|US",
+    g.add_argument("--deadband", default=None, metavar="auto|US",
                    help="deadband half-width around neutral, us, or 'auto' to estimate it "
                         "from the zero-force range (default: 0)")
-    g.add_argument("--deadband-form", choices=("shifted", "zeroed"), default="shifted",
+    g.add_argument("--deadband-form", choices=FIT_DEADBAND_FORMS, default=None,
                    help="shifted: n measured from the deadband edge (fits the T200); zeroed: "
                         "the curve at n, zero inside (default: shifted)")
-    g.add_argument("--offset", choices=("auto", "fit", "none"), default="auto",
+    g.add_argument("--offset", choices=FIT_OFFSET, default=None,
                    help="fit a nuisance force offset (residual tare); auto: for load-cell "
                         "records, not for tables of points (default: auto)")
-    g.add_argument("--unweighted", action="store_true",
+    g.add_argument("--unweighted", action="store_true", default=None,
                    help="ordinary least squares even when the points have standard errors")
     g.add_argument("--trim", metavar="START[:END]",
                    help="seconds cut after each PWM step (and before the next); default: from "
                         "the settling of the filtered force")
-    g.add_argument("--min-dwell", type=float, default=5.0,
-                   help="shortest PWM plateau, s (default: %(default)s)")
-    g.add_argument("--pwm-tolerance", type=float, default=2.0,
-                   help="PWM jitter within one plateau, us (default: %(default)s)")
+    g.add_argument("--min-dwell", type=float, default=None,
+                   help="shortest PWM plateau, s (default: 5)")
+    g.add_argument("--pwm-tolerance", type=float, default=None,
+                   help="PWM jitter within one plateau, us (default: 2)")
     g.add_argument("--vehicle", help="vehicle name recorded in the fit")
     g.add_argument("--figure", type=Path, metavar="FIG.svg|pdf|png",
                    help="also draw the fit (points, curve with 95 %% band, residuals)")
+
+
+def _fit(args: argparse.Namespace, base: ThrustFitSettings) -> ThrustFitSettings:
+    """``base`` with the fit options given on the command line."""
+    given: dict[str, Any] = {
+        "reverse": args.reverse,
+        "deadband_form": args.deadband_form,
+        "offset": args.offset,
+        "weighted": None if args.unweighted is None else not args.unweighted,
+        "min_dwell_s": args.min_dwell,
+        "pwm_tolerance_us": args.pwm_tolerance,
+    }
+    if args.deadband is not None:
+        given["deadband"] = _deadband(args.deadband)
+    if args.pwm_range is not None:
+        given["pwm_range"] = _range(args.pwm_range)
+    if args.trim is not None:
+        given["trim_s"] = _trim(args.trim)
+    fit = replace(base, **{k: v for k, v in given.items() if v is not None})
+    option = {"min_dwell_s": "--min-dwell", "pwm_tolerance_us": "--pwm-tolerance"}
+    if problems := fit.problems():
+        k, message = next(iter(problems.items()))
+        raise ThrustFitError(option.get(k, "fit"), f"{k} {message}")
+    return fit
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -140,7 +168,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--cutoff", type=float, default=2.0, help="Butterworth cutoff, Hz")
     g.add_argument("--order", type=int, default=6, help="Butterworth order")
     g.add_argument("--mean-window", type=int, default=500, help="moving-mean window, samples")
-    _add_fit_options(p, "the table's metadata, else 1500")
+    _add_fit_options(p, "the table's metadata, else 1500", "the built-in defaults")
     p.set_defaults(func=run_thrust)
 
     q = sub.add_parser(
@@ -153,7 +181,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--in", dest="input", type=Path, required=True,
                    help="the run's loadcell_filtered.parquet")
     q.add_argument("--out", type=Path, required=True, help="the thrust_fit.json to write")
-    _add_fit_options(q, "the run's [loadcell] neutral_pwm")
+    _add_fit_options(q, "the run's [loadcell] neutral_pwm",
+                     "the run's [fit] in the manifest (else the built-in defaults)")
     q.set_defaults(func=run_thrust_run)
 
     f = sub.add_parser(
@@ -169,32 +198,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.set_defaults(func=run_thrust_figure)
 
 
-def _settings(args: argparse.Namespace, min_trim_s: float) -> Any:
+def _settings(fit: ThrustFitSettings, min_trim_s: float) -> Any:
     from pipeline.thrust.plateaus import PlateauSettings
 
-    start, end = _trim(args.trim)
-    return PlateauSettings(pwm_tolerance_us=args.pwm_tolerance, min_duration_s=args.min_dwell,
+    start, end = fit.trim_s if fit.trim_s is not None else (None, None)
+    return PlateauSettings(pwm_tolerance_us=fit.pwm_tolerance_us, min_duration_s=fit.min_dwell_s,
                            trim_start_s=start, trim_end_s=end, min_trim_s=min_trim_s)
 
 
-def _options(args: argparse.Namespace, neutral: float, is_log: bool) -> Any:
+def _options(fit: ThrustFitSettings, neutral: float, is_log: bool) -> Any:
     from pipeline.thrust.fit import FitOptions
 
-    offset = {"auto": is_log, "fit": True, "none": False}[args.offset]
-    return FitOptions(neutral_pwm=neutral, pwm_range=_range(args.pwm_range),
-                      reverse=args.reverse, deadband=_deadband(args.deadband),
-                      deadband_form=args.deadband_form, weighted=not args.unweighted,
-                      offset=offset)
+    offset = {"auto": is_log, "fit": True, "none": False}[fit.offset]
+    return FitOptions(neutral_pwm=neutral, pwm_range=fit.pwm_range, reverse=fit.reverse,
+                      deadband=fit.deadband, deadband_form=fit.deadband_form,
+                      weighted=fit.weighted, offset=offset)
 
 
-def _fit_series(series: Any, args: argparse.Namespace, neutral: float, source: str
+def _fit_series(series: Any, fit: ThrustFitSettings, neutral: float, source: str
                 ) -> tuple[Any, Any, dict[str, Any]]:
     from pipeline.thrust.fit import fit_calibration
     from pipeline.thrust.plateaus import detect_plateaus
 
-    settings = _settings(args, series.settle_s)
+    settings = _settings(fit, series.settle_s)
     plateaus = detect_plateaus(series.t, series.pwm, series.force, settings, source)
-    cal = fit_calibration(plateaus.points(), _options(args, neutral, True), source)
+    cal = fit_calibration(plateaus.points(), _options(fit, neutral, True), source)
     params = {"plateaus": vars(settings), "fit": _fit_params(cal.options),
               "filter_settle_s": series.settle_s}
     return cal, plateaus, params
@@ -267,6 +295,7 @@ def run_thrust(args: argparse.Namespace) -> int:
 
     path: Path = args.input
     source = str(path)
+    fit = _fit(args, ThrustFitSettings())
     kind, df = _detect_kind(path, args)
     meta = df.attrs.get("metadata") or {}
     neutral = args.neutral if args.neutral is not None else float(meta.get("neutral_pwm", 1500.0))
@@ -275,7 +304,7 @@ def run_thrust(args: argparse.Namespace) -> int:
         pts, cols = points_from_table(df, pwm_column=args.pwm_column,
                                       force_column=args.force_column,
                                       force_unit=args.force_unit, source=source)
-        cal = fit_calibration(pts, _options(args, neutral, False), source)
+        cal = fit_calibration(pts, _options(fit, neutral, False), source)
         extra["columns"] = cols
         doc = fit_document(cal, vehicle=args.vehicle, source=source,
                            source_sha256=sha256_file(path), extra=extra)
@@ -296,7 +325,7 @@ def run_thrust(args: argparse.Namespace) -> int:
         cal_ = LoadCellCalibration(cells=tuple(cells), units="N", time_column="t",
                                    pwm_column=args.pwm_column or "pwm", neutral_pwm=neutral)
         series = series_from_log(df, source=source, calibration=cal_, filter_params=filt,
-                                 pwm_tolerance_us=args.pwm_tolerance)
+                                 pwm_tolerance_us=fit.pwm_tolerance_us)
     else:
         cells = ([c.strip() for c in args.cells.split(",") if c.strip()] if args.cells
                  else cell_columns(df.columns))
@@ -314,8 +343,8 @@ def run_thrust(args: argparse.Namespace) -> int:
                                    scale=scale, offset=offset, time_column=args.time_column,
                                    pwm_column=args.pwm_column or "pwm", neutral_pwm=neutral)
         series = series_from_log(df, source=source, calibration=cal_, filter_params=filt,
-                                 pwm_tolerance_us=args.pwm_tolerance)
-    cal, plateaus, params = _fit_series(series, args, neutral, source)
+                                 pwm_tolerance_us=fit.pwm_tolerance_us)
+    cal, plateaus, params = _fit_series(series, fit, neutral, source)
     params = {"kind": kind, **params}
     if kind != "filtered":
         params["filter"] = filt.as_dict()
@@ -344,7 +373,7 @@ def run_thrust_run(args: argparse.Namespace) -> int:
         f = run.filter
         series = replace(series, settle_s=step_settle_s(
             series.sample_rate_hz, f.loadcell_cutoff_hz, f.order, f.mean_window))
-    cal, plateaus, params = _fit_series(series, args, neutral, source)
+    cal, plateaus, params = _fit_series(series, _fit(args, run.fit), neutral, source)
     meta = series.metadata or {}
     extra = {"input_kind": "filtered",
              "loadcell": {k: meta.get(k) for k in ("rating_kg", "resolution_n", "neutral_pwm")

@@ -129,8 +129,9 @@ def test_raw_log_end_to_end_with_figure(cli, tmp_path: Path) -> None:
     assert (tmp_path / "fit.svg.provenance.json").exists()
 
 
-def _campaign(tmp: Path, schedule: bool) -> tuple[Path, Path]:
-    """A campaign with one thrust run and its filtered table made by the pipeline stages."""
+def _campaign(tmp: Path, schedule: bool, fit: str = "") -> tuple[Path, Path]:
+    """A campaign with one thrust run and its filtered table made by the pipeline stages
+    (``fit``: the run's [fit] table, TOML)."""
     raw = make_log(RIG, 2)
     (tmp / "standard.toml").write_text("name = 'standard'\n")
     raw.to_csv(tmp / "thrust_standard.csv", index=False)
@@ -144,6 +145,7 @@ def _campaign(tmp: Path, schedule: bool) -> tuple[Path, Path]:
         "[loadcell]\nunits = 'N'\nrating_kg = 18.0\nresolution_n = 0.05\n\n"
         "[runs.thrust_standard]\nkind = 'thrust'\nvehicle = 'standard'\n"
         "files = ['thrust_standard.csv']\n" + sched
+        + (f"[runs.thrust_standard.fit]\n{fit}\n" if fit else "")
         + "\n[runs.hydro]\nkind = 'thrust'\nvehicle = 'standard'\nfiles = ['thrust_standard.csv']\n")
     cal = LoadCellCalibration(units="N", rating_kg=18.0, resolution_n=0.05)
     t = raw["t"].to_numpy()
@@ -180,6 +182,40 @@ def test_thrust_run_from_the_manifest(cli, tmp_path: Path, schedule: bool) -> No
         other = json.loads(out2.read_text())
         assert other["input_kind"] == "filtered"
         assert other["K_L"] == pytest.approx(doc["K_L"], rel=1e-12)
+
+
+def test_thrust_run_takes_the_fit_settings_of_the_manifest(cli, tmp_path: Path) -> None:
+    """[runs.X.fit] steers thrust-run (which make calls without options); an option given on
+    the command line wins over it."""
+    fit = "deadband = 12.0\nweighted = false\npwm_range = [1500, 1660]\nmin_dwell_s = 8.0"
+    manifest, filtered = _campaign(tmp_path, False, fit)
+    out = tmp_path / "fit.json"
+    assert cli("thrust-run", manifest, "thrust_standard", "--in", filtered, "--out", out) == (0, "")
+    doc = json.loads(out.read_text())
+    assert (doc["deadband"], doc["weighted"], doc["pwm_range_requested"]) == (12.0, False, [1500, 1660])
+    assert max(p["pwm"] for p in doc["plateaus"] if p["used"]) == 1660
+    params = doc["provenance"]["parameters"]
+    assert params["plateaus"]["min_duration_s"] == 8.0 and params["fit"]["deadband"] == 12.0
+    plain = tmp_path / "plain.json"
+    (tmp_path / "plain").mkdir()
+    manifest2, _ = _campaign(tmp_path / "plain", False)
+    assert cli("thrust-run", manifest2, "thrust_standard", "--in", filtered, "--out", plain) == (0, "")
+    assert json.loads(plain.read_text())["K_L"] != doc["K_L"]  # the settings change the fit
+    over = tmp_path / "over.json"
+    status, err = cli("thrust-run", manifest, "thrust_standard", "--in", filtered, "--out", over,
+                      "--deadband", "0", "--range", "1500:1700")
+    assert (status, err) == (0, "")
+    doc2 = json.loads(over.read_text())
+    assert (doc2["deadband"], doc2["weighted"], doc2["pwm_range_requested"]) == (0.0, False, [1500, 1700])
+
+
+def test_bad_fit_option_is_one_line(cli, tmp_path: Path) -> None:
+    manifest, filtered = _campaign(tmp_path, False)
+    out = tmp_path / "fit.json"
+    status, err = cli("thrust-run", manifest, "thrust_standard", "--in", filtered, "--out", out,
+                      "--min-dwell", "0")
+    assert status == 2 and err.startswith("error: --min-dwell: min_dwell_s must be positive")
+    assert not out.exists()
 
 
 def test_thrust_run_rejects_unknown_runs(cli, tmp_path: Path) -> None:
