@@ -163,19 +163,19 @@ class BandedSolver:
             c = 6 * pos[:, None, None] + jj
             self.diag_flat = ((r - c) * size + c)[:, low]
             self.diag_low = low
-        if len(pairs):
-            pj, pk = self.pairs[:, 0], self.pairs[:, 2]
-            swap = pos[pj] < pos[pk]  # store block (row = later position, col = earlier)
-            self.row_j = np.where(swap, pk, pj)
-            self.row_s = np.where(swap, self.pairs[:, 3], self.pairs[:, 1])
-            self.col_j = np.where(swap, pj, pk)
-            self.col_s = np.where(swap, self.pairs[:, 1], self.pairs[:, 3])
-            r = 6 * pos[self.row_j][:, None, None] + ii
-            c = 6 * pos[self.col_j][:, None, None] + jj
-            if self.dense:
-                self.off_idx = (r, c)
-            else:
-                self.off_flat = (r - c) * size + c
+        # the coupling blocks (empty without pairs)
+        pj, pk = self.pairs[:, 0], self.pairs[:, 2]
+        swap = pos[pj] < pos[pk]  # store block (row = later position, col = earlier)
+        self.row_j = np.where(swap, pk, pj)
+        self.row_s = np.where(swap, self.pairs[:, 3], self.pairs[:, 1])
+        self.col_j = np.where(swap, pj, pk)
+        self.col_s = np.where(swap, self.pairs[:, 1], self.pairs[:, 3])
+        r = 6 * pos[self.row_j][:, None, None] + ii
+        c = 6 * pos[self.col_j][:, None, None] + jj
+        if self.dense:
+            self.off_idx = (r, c)
+        else:
+            self.off_flat = (r - c) * size + c
         self.size = size
 
     def accelerations(self, A_a: Array, A_b: Array, b: Array, a_u: Array) -> Array:

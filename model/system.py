@@ -26,7 +26,7 @@ from model.joints import (
     constraint_rates,
     dense_matrix,
 )
-from model.rotation import quat_multiply, quat_rate, rotation_matrix
+from model.rotation import quat_conjugate, quat_multiply, quat_rate, rotation_matrix
 from model.scenario import InitialState, Scenario
 from model.solver import (
     BandedSolver,
@@ -129,7 +129,9 @@ class System:
     def unconstrained(self, t: float, y: Array) -> tuple[Array, Array]:
         """Per-module forces F (N, 6) (M nu_dot = F) and unconstrained accelerations
         a = M^{-1} F (N, 6), body frame, for state y at time t."""
-        s = self.split(y)
+        return self._unconstrained(t, self.split(y))
+
+    def _unconstrained(self, t: float, s: StateView) -> tuple[Array, Array]:
         F = module_forces(self.modules, s.R, s.nu, self.current, self.applied(t))
         return F, np.einsum("nij,nj->ni", self.modules.M_inv, F)
 
@@ -158,9 +160,10 @@ class System:
 
     def accelerations(self, t: float, y: Array) -> Array:
         """Constrained nu_dot (N, 6) at state y (the chosen solver, stabilised rows)."""
-        s = self.split(y)
-        F = module_forces(self.modules, s.R, s.nu, self.current, self.applied(t))
-        a_u = np.einsum("nij,nj->ni", self.modules.M_inv, F)
+        return self._accelerations(t, self.split(y))
+
+    def _accelerations(self, t: float, s: StateView) -> Array:
+        _, a_u = self._unconstrained(t, s)
         if self.rows.n == 0:
             return a_u
         A_a, A_b, b = constraint_blocks(self.rows, s.R, s.nu)
@@ -172,8 +175,7 @@ class System:
         from model.kernels import pack
 
         ms, js, bs = self.modules, self.tree_joints, self.banded
-        empty = np.zeros(0, dtype=np.intp)
-        pairs = (bs.row_j, bs.row_s, bs.col_j, bs.col_s) if len(bs.pairs) else (empty,) * 4
+        pairs = (bs.row_j, bs.row_s, bs.col_j, bs.col_s)
         return pack(ms.M_RB, ms.M_A, ms.M_inv, ms.D_L, ms.D_Q, ms.r_g, ms.r_b, ms.W, ms.B,
                     self.current, float(self.alpha if alpha is None else alpha),
                     float(QUAT_GAIN), js.ia, js.ib,
@@ -216,7 +218,7 @@ class System:
         if self._kernel_args is not None:
             return self.rhs_fast(t, y)
         s = self.split(y)
-        nu_dot = self.accelerations(t, y)
+        nu_dot = self._accelerations(t, s)
         p_dot = np.einsum("nij,nj->ni", s.R, s.nu[:, :3])
         u_dot = quat_rate(s.u, s.nu[:, 3:], QUAT_GAIN)
         return np.concatenate([p_dot.ravel(), u_dot.ravel(), nu_dot.ravel()])
@@ -325,7 +327,7 @@ def _place(joint, known: str, state: InitialState) -> InitialState:
         v_point = Rk @ (v + np.cross(w, joint.r_a))
         r_other = joint.r_b
     else:
-        q = quat_multiply(state.quaternion, np.array([1.0, -1.0, -1.0, -1.0]) * joint.q_rel)
+        q = quat_multiply(state.quaternion, quat_conjugate(joint.q_rel))
         Ro = Rk @ R_rel.T
         point = state.position + Rk @ joint.r_b
         v_point = Rk @ (v + np.cross(w, joint.r_b))
