@@ -190,8 +190,7 @@ def read_csv_pose(path: str | Path, spec: CsvPoseSpec) -> pd.DataFrame:
         lost = np.all(pos == 0, axis=1) & zero_rot
         pos[lost] = np.nan
         quat[lost] = np.nan
-        tracks.append(track_from_stamps(body, stamps_ns, pos, quat, 0,
-                                         spec.min_repeats or np.iinfo(np.int64).max))
+        tracks.append(track_from_stamps(body, stamps_ns, pos, quat, 0, spec.min_repeats))
         if not tracks[-1].valid.any():
             raise IngestError(p, f"body {body} has no valid samples (all blank, NaN or zeros) "
                                  "in its columns")

@@ -265,7 +265,7 @@ def track_from_stamps(
         quaternion: (n, 4) [w, x, y, z]; rows whose norm differs from 1 by more than
             ``UNIT_TOL`` are normalised, zero or non-finite rows count as lost.
         start_ns: the run's absolute start, ns; t = (stamp - start_ns) / 1e9 s.
-        min_repeats: see :func:`detect_frozen_repeats`.
+        min_repeats: see :func:`detect_frozen_repeats`; 0 turns the detection off.
         copy: False lets the track take float64 C-contiguous ``position`` and
             ``quaternion`` as they are and modify them (the caller's own fresh arrays).
     """
@@ -279,7 +279,10 @@ def track_from_stamps(
         stamps = stamps_ns
         pos = np.array(position, dtype=np.float64, copy=True if copy else None, order="C")
         quat = np.array(quaternion, dtype=np.float64, copy=True if copy else None, order="C")
-    frozen = detect_frozen_repeats(pos, quat, min_repeats)
+    if min_repeats:
+        frozen = detect_frozen_repeats(pos, quat, min_repeats)
+    else:
+        frozen = np.zeros(stamps.shape[0], dtype=bool)
     norm = np.sqrt(np.einsum("ij,ij->i", quat, quat))
     valid = _finite_rows(pos) & np.isfinite(norm) & (norm > 0)
     valid &= ~frozen

@@ -343,8 +343,7 @@ def read_qtm(
         pos = pos.copy()
         pos[lost] = np.nan
         quat[lost] = np.nan
-        tracks.append(track_from_stamps(name, stamps_ns, pos, quat, 0,
-                                        min_repeats or np.iinfo(np.int64).max))
+        tracks.append(track_from_stamps(name, stamps_ns, pos, quat, 0, min_repeats))
         residual = values[:, block["Residual"]] if "Residual" in block else None
         res_ok = residual[~lost & np.isfinite(residual)] if residual is not None else None
         bodies_meta[name] = {

@@ -106,6 +106,16 @@ def test_frozen_repeats() -> None:
         detect_frozen_repeats(pos, quat, min_repeats=0)
 
 
+def test_tracks_with_frozen_detection_off() -> None:
+    """min_repeats = 0 (csv/qtm ``min_repeats = 0``): repeated poses stay valid samples."""
+    pos = np.repeat([[1.0, 2.0, 3.0]], 8, axis=0)
+    quat = np.repeat([[1.0, 0.0, 0.0, 0.0]], 8, axis=0)
+    stamps = np.arange(8, dtype=np.int64) * 4_000_000
+    assert track_from_stamps("A", stamps, pos, quat, 0, 3).frozen.sum() == 7
+    off = track_from_stamps("A", stamps, pos, quat, 0, 0)
+    assert not off.frozen.any() and off.valid.all()
+
+
 def test_drop_unordered() -> None:
     keep, dups, ooo = drop_unordered(np.array([0, 1, 1, 3, 2, 4, 4, 4, 5]))
     assert keep.tolist() == [True, True, False, True, False, True, False, False, True]
