@@ -163,16 +163,12 @@ def fit_document(
 
 def curve_from_document(doc: Mapping[str, Any], pwm: np.ndarray,
                         branch: Mapping[str, Any] | None = None) -> np.ndarray:
-    """Evaluate a document's curve (no offset) at PWM commands, N; the reverse branch is
-    used for n < 0 when present (or only ``branch`` when given)."""
-    from pipeline.thrust.fit import effective_n
+    """Evaluate a document's curve (no offset) at PWM commands, N: the model's
+    :class:`~model.params.ThrustCurve` of the document, so the reverse branch is used for
+    n < 0 when present (or only ``branch`` when given)."""
+    from model.params import ThrustCurve
 
-    m = effective_n(np.asarray(pwm, dtype=float), float(doc["neutral_pwm"]),
-                    float(doc.get("deadband") or 0.0), str(doc.get("deadband_form", "zeroed")))
     src = branch or doc
-    kl, kq = float(src["K_L"]), float(src["K_Q"])
-    rev = doc.get("reverse") if branch is None else None
-    if rev:
-        kl = np.where(m < 0, float(rev["K_L"]), kl)
-        kq = np.where(m < 0, float(rev["K_Q"]), kq)
-    return kl * m + kq * np.abs(m) * m
+    one = {**doc, "K_L": src["K_L"], "K_Q": src["K_Q"],
+           "reverse": doc.get("reverse") if branch is None else None}
+    return np.asarray(ThrustCurve.from_fit(one).thrust(np.asarray(pwm, dtype=float)))
