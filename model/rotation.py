@@ -24,6 +24,12 @@ def skew(v: ArrayLike) -> Array:
     return s
 
 
+def axis_angle_matrix(axis: ArrayLike, angle: float) -> Array:
+    """Rotation by ``angle`` (rad) about the unit vector ``axis`` (Rodrigues' formula)."""
+    k = skew(axis)
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
 def rotation_matrix(u: ArrayLike) -> Array:
     """R_b^n(u) of eq. 2 for a unit quaternion; shape (..., 3, 3).
 

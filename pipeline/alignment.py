@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from model.rotation import (
+    axis_angle_matrix,
     continuous_sign,
     quat_conjugate,
     quat_from_matrix,
@@ -249,10 +250,7 @@ def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
             axis = np.cross(a, [0.0, 1.0, 0.0])
         axis /= np.linalg.norm(axis)
         return 2.0 * np.outer(axis, axis) - np.eye(3)
-    k = v / s
-    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    angle = np.arctan2(s, c)
-    return np.eye(3) + np.sin(angle) * kx + (1 - np.cos(angle)) * kx @ kx
+    return axis_angle_matrix(v / s, np.arctan2(s, c))
 
 
 def split_tilt_yaw(rotation: np.ndarray) -> tuple[np.ndarray, float]:

@@ -34,7 +34,7 @@ import numpy as np
 import pandas as pd
 
 import model
-from model.rotation import quat_from_matrix, rotation_matrix
+from model.rotation import axis_angle_matrix, quat_from_matrix, rotation_matrix
 from pipeline.alignment import (
     RigidTransform,
     body_velocities,
@@ -407,9 +407,7 @@ def _tilt_of(v: np.ndarray) -> np.ndarray:
     angle = float(np.linalg.norm(w))
     if angle < 1e-15:
         return np.eye(3)
-    k = w / angle
-    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + np.sin(angle) * kx + (1 - np.cos(angle)) * kx @ kx
+    return axis_angle_matrix(w / angle, angle)
 
 
 def _vec_of(tilt: np.ndarray) -> np.ndarray:

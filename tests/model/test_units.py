@@ -11,6 +11,7 @@ from model_builders import make_module
 from model import InputSignal, ModelError, ThrustCurve
 from model.dynamics import ModuleSet, restoring
 from model.rotation import (
+    axis_angle_matrix,
     quat_from_matrix,
     quat_from_rpy,
     quat_multiply,
@@ -33,6 +34,18 @@ def test_rotation_matrix_is_a_rotation_and_a_homomorphism(p, q):
     u = np.asarray(p) / np.linalg.norm(p)
     back = quat_from_matrix(Rp)
     assert np.allclose(back, u, atol=1e-9) or np.allclose(back, -u, atol=1e-9)
+
+
+@given(quats, st.floats(-3.1, 3.1))
+def test_axis_angle_matrix_is_the_quaternion_rotation(axis, angle):
+    """Rodrigues' formula equals the rotation of the quaternion [cos a/2, sin a/2 k]."""
+    k = np.asarray(axis[:3]) / np.linalg.norm(axis[:3]) if np.linalg.norm(axis[:3]) > 0.1 \
+        else np.array([0.0, 0.0, 1.0])
+    q = np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * k])
+    assert np.allclose(axis_angle_matrix(k, angle), rotation_matrix(q), atol=1e-12)
+    c, s = np.cos(angle), np.sin(angle)
+    assert np.allclose(axis_angle_matrix([0.0, 0.0, 1.0], angle),
+                       [[c, -s, 0], [s, c, 0], [0, 0, 1]], atol=1e-15)
 
 
 @given(angles)
