@@ -325,6 +325,11 @@ def decay_channels(sim_model: Mapping[str, tuple], bodies: Sequence[str]) -> lis
     return out
 
 
+UNITS = {"position": "m", "angle": "rad", "mse_position": "m^2", "mse_angle": "rad^2",
+         "time": "s"}
+"""The units of a comparison document's numbers (its ``units`` entry)."""
+
+
 def compare(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str], kind: str,
             event: EventReport, joints: Sequence[JointGeometry] = (),
             setup: SimSetup | None = None, options: CompareOptions | None = None,
@@ -486,6 +491,7 @@ def compare(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str], ki
         "mse": mse,
         "joint_integrity": integrity,
         "warnings": warnings,
+        "units": UNITS,
     })
     if kind == "hydrostatic":
         doc["free_decay"] = free

@@ -100,8 +100,9 @@ def _joints(scenario) -> list:
 def _event(meta: dict[str, Any], measured, bodies, kind: str, t_event: float | None,
            manifest_time: float | None):
     from pipeline.events import EventReport, find_event
+    from pipeline.runsim import KIND_EVENT
 
-    event_name = "release" if kind == "hydrostatic" else "onset"
+    event_name = KIND_EVENT[kind]
     if t_event is not None:
         return EventReport(event_name, t_event, "given (--t-event)", False, None, None,
                            "given", None)
@@ -148,8 +149,6 @@ def run_compare_run(args: argparse.Namespace) -> int:
                       SimSetup.from_metadata(meta.get("run_simulation")), _options(args),
                       run=r.name, where=str(args.measured))
     doc["campaign"] = campaign.name
-    doc["units"] = {"position": "m", "angle": "rad", "mse_position": "m^2",
-                    "mse_angle": "rad^2", "time": "s"}
     write_json(args.out, doc, Provenance(
         "compare", (str(args.manifest), str(args.sim), str(args.measured), str(r.scenario)),
         _params(args, run=r.name)))
@@ -181,8 +180,6 @@ def run_compare(args: argparse.Namespace) -> int:
         doc = compare(sim, measured, bodies, kind, event, joints,
                       SimSetup.from_metadata(meta.get("run_simulation")), _options(args),
                       run=str(meta.get("run", "")), where=str(args.measured))
-    doc["units"] = {"position": "m", "angle": "rad", "mse_position": "m^2",
-                    "mse_angle": "rad^2", "time": "s"}
     write_json(args.out, doc, Provenance(
         "compare", existing([args.sim, args.measured, *([args.scenario] if args.scenario
                                                         else [])]),
