@@ -192,6 +192,12 @@ def read_json(path: str | Path) -> dict[str, Any]:
     return doc
 
 
+def check_table_path(path: str | Path) -> None:
+    """A PipelineError unless ``path`` names a table file this module reads and writes."""
+    if Path(path).suffix not in TABLE_SUFFIXES:
+        raise PipelineError(path, f"unknown table format; use one of {', '.join(TABLE_SUFFIXES)}")
+
+
 def write_table(
     path: str | Path,
     table: pd.DataFrame,
@@ -211,8 +217,7 @@ def write_table(
     import pyarrow.parquet as pq
 
     target = Path(path)
-    if target.suffix not in TABLE_SUFFIXES:
-        raise PipelineError(target, f"unknown table format; use one of {', '.join(TABLE_SUFFIXES)}")
+    check_table_path(target)
     record = provenance.record()
     meta = to_jsonable(dict(metadata or {}))
     _write_sidecar(target, {**record, "metadata": meta})
@@ -250,7 +255,7 @@ def read_table(path: str | Path) -> pd.DataFrame:
             info = json.loads(side.read_text()) if side.exists() else {}
             info = {"provenance": info, "metadata": info.get("metadata", {})}
         else:
-            raise PipelineError(p, f"unknown table format; use one of {', '.join(TABLE_SUFFIXES)}")
+            check_table_path(p)
     except (OSError, ValueError) as err:
         if isinstance(err, PipelineError):
             raise

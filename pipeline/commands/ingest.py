@@ -7,8 +7,6 @@ from pathlib import Path
 
 from pipeline.errors import IngestError, PipelineError
 
-TABLE_SUFFIXES = (".parquet", ".csv")
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -70,8 +68,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def check_out(out: Path, inputs: list[Path]) -> None:
     """The output must be a table file and must not be one of the inputs."""
-    if out.suffix not in TABLE_SUFFIXES:
-        raise PipelineError(out, f"unknown table format; use one of {', '.join(TABLE_SUFFIXES)}")
+    from pipeline.io import check_table_path
+
+    check_table_path(out)
     resolved = out.resolve()
     for p in inputs:
         if p.exists() and p.resolve() == resolved:

@@ -24,12 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import model
-    from pipeline.errors import PipelineError
-    from pipeline.io import TABLE_SUFFIXES, Provenance, write_table
+    from pipeline.io import Provenance, check_table_path, write_table
 
-    if args.out.suffix not in TABLE_SUFFIXES:
-        raise PipelineError(args.out,
-            f"unknown table format; use one of {', '.join(TABLE_SUFFIXES)}")
+    check_table_path(args.out)
     scenario = model.load_scenario(args.scenario)
     table = model.simulate(scenario, duration=args.duration, rate=args.rate)
     files = [args.scenario, *_module_files(args.scenario)]
