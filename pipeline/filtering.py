@@ -538,14 +538,9 @@ def frozen_repeats(x: np.ndarray, min_repeats: int) -> np.ndarray:
     frozen = np.zeros(n, dtype=bool)
     if n < 2 or not min_repeats:
         return frozen
-    same = (x[:, 1:] == x[:, :-1]).all(axis=0)
-    if not same.any():
-        return frozen
-    edges = np.flatnonzero(np.diff(np.concatenate([[False], same, [False]]).astype(np.int8)))
-    for a, b in zip(edges[0::2], edges[1::2], strict=True):
-        if b - a >= min_repeats:
-            frozen[a + 1:b + 1] = True
-    return frozen
+    from pipeline.ingest.pose import mark_repeat_runs
+
+    return mark_repeat_runs((x[:, 1:] == x[:, :-1]).all(axis=0), min_repeats)
 
 
 def sign_continuous(q: np.ndarray) -> np.ndarray:

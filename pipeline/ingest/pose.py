@@ -219,6 +219,13 @@ def detect_frozen_repeats(
         return frozen
     qrows = quat.view(np.dtype((np.void, 32))).ravel()
     same[cand] = (qrows[cand + 1] == qrows[cand]) & np.isfinite(pos[cand + 1, 0])
+    return mark_repeat_runs(same, min_repeats)
+
+
+def mark_repeat_runs(same: np.ndarray, min_repeats: int) -> np.ndarray:
+    """(n,) mask of the copies in runs of ``min_repeats`` or more: ``same[i]`` (n - 1,)
+    says sample i + 1 is a copy of sample i; each run's original stays unmarked."""
+    frozen = np.zeros(same.shape[0] + 1, dtype=bool)
     if not same.any():
         return frozen
     # runs of consecutive `same` flags
