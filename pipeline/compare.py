@@ -296,13 +296,13 @@ def _initial_residual(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequenc
 
 
 def _channels(sim_model: Mapping[str, tuple], measured_model: Mapping[str, tuple],
-              bodies: Sequence[str]) -> dict[str, dict[str, Any]]:
+              euler: Mapping[str, tuple[np.ndarray, np.ndarray]], bodies: Sequence[str]
+              ) -> dict[str, dict[str, Any]]:
+    """Per channel MSE, RMSE and bias; ``euler``: per body (measured, simulated) angles."""
     out: dict[str, dict[str, Any]] = {}
     for b in bodies:
-        pm, qm = measured_model[b]
-        ps, qs = sim_model[b]
-        es = rpy_from_quat(qs)
-        em = rpy_from_quat(qm)
+        pm, ps = measured_model[b][0], sim_model[b][0]
+        em, es = euler[b]
         for i, a in enumerate(POSITION_AXES):
             e = pm[:, i] - ps[:, i]
             mse = float(np.mean(e * e))
@@ -316,11 +316,12 @@ def _channels(sim_model: Mapping[str, tuple], measured_model: Mapping[str, tuple
     return out
 
 
-def decay_channels(sim_model: Mapping[str, tuple], bodies: Sequence[str]) -> list[str]:
-    """Per body the Euler channel with the largest simulated range (the roll, in the paper)."""
+def decay_channels(sim_euler: Mapping[str, np.ndarray], bodies: Sequence[str]) -> list[str]:
+    """Per body the Euler channel with the largest simulated range (the roll, in the paper);
+    ``sim_euler``: per body the simulated (n, 3) roll, pitch, yaw, rad."""
     out = []
     for b in bodies:
-        e = np.unwrap(rpy_from_quat(sim_model[b][1]), axis=0)
+        e = np.unwrap(sim_euler[b], axis=0)
         out.append(f"{b}.{EULER_AXES[int(np.argmax(np.ptp(e, axis=0)))]}")
     return out
 
@@ -382,7 +383,10 @@ def compare(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str], ki
         pm, qm = positions(measured, b)[idx], quaternions(measured, b)[idx]
         meas_model[b] = (inv.apply_points(pm), continuous_sign(inv.apply_quaternions(qm)))
         sim_model[b] = sim_at(sim, b, tau)
-    channels = _channels(sim_model, meas_model, bodies)
+    # Euler angles once per body: (measured, simulated)
+    euler = {b: (rpy_from_quat(meas_model[b][1]), rpy_from_quat(sim_model[b][1]))
+             for b in bodies}
+    channels = _channels(sim_model, meas_model, euler, bodies)
     pos = [channels[f"{b}.{a}"]["mse"] for b in bodies for a in POSITION_AXES]
     ang = [channels[f"{b}.{a}"]["mse"] for b in bodies for a in EULER_AXES]
     mse: dict[str, Any] = {"position_m2": float(np.mean(pos)), "angle_rad2": float(np.mean(ang))}
@@ -390,7 +394,7 @@ def compare(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str], ki
     doc: dict[str, Any] = {"run": run, "kind": kind, "bodies": list(bodies)}
     free: dict[str, Any] = {}
     if kind == "hydrostatic":
-        prim = decay_channels(sim_model, bodies)
+        prim = decay_channels({b: euler[b][1] for b in bodies}, bodies)
         mse.update(primary=float(np.mean([channels[c]["mse"] for c in prim])),
                    primary_unit="rad^2", primary_channels=prim,
                    primary_definition="mean MSE of the free-decay channels (per body the Euler "
@@ -399,8 +403,8 @@ def compare(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str], ki
         for c in prim:
             b, a = c.split(".")
             i = EULER_AXES.index(a)
-            xm = np.unwrap(rpy_from_quat(meas_model[b][1])[:, i])
-            xs = np.unwrap(rpy_from_quat(sim_model[b][1])[:, i])
+            xm = np.unwrap(euler[b][0][:, i])
+            xs = np.unwrap(euler[b][1][:, i])
             # the same branch for both: shift the measured by whole turns to the simulated
             xm = xm + 2 * np.pi * np.round((xs[0] - xm[0]) / (2 * np.pi))
             dm, ds = decay_metrics(tau, xm), decay_metrics(tau, xs)
