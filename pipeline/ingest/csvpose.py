@@ -144,31 +144,20 @@ def read_csv_pose(path: str | Path, spec: CsvPoseSpec) -> pd.DataFrame:
         IngestError: unreadable or empty file, missing columns, non-numeric cells, no valid
             samples.
     """
-    from pipeline.ingest.loadcell import numeric_column, read_csv_frame, require_columns
+    from pipeline.ingest.loadcell import (
+        numeric_column,
+        read_csv_frame,
+        require_columns,
+        time_column,
+    )
     from pipeline.ingest.pose import pose_table, track_from_stamps
     from pipeline.ingest.rotations import quat_from_euler_zyx
 
     p = Path(path)
-    if spec.delimiter == ",":
-        df = read_csv_frame(p)
-    else:
-        try:
-            df = pd.read_csv(p, sep=spec.delimiter, skipinitialspace=True)
-        except FileNotFoundError:
-            raise IngestError(p, "file not found") from None
-        except pd.errors.EmptyDataError:
-            raise IngestError(p, "empty file; expected a CSV file with a header line") from None
-        except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as err:
-            raise IngestError(p, f"not a readable CSV file ({err})") from err
-        df.columns = [str(c).strip() for c in df.columns]
-        if df.empty:
-            raise IngestError(p, "no data rows after the header line")
+    df = read_csv_frame(p, sep=spec.delimiter)
     require_columns(df, [spec.time_column, *spec.columns.values()], p,
                     "fix the run's [runs.X.csv] columns in the manifest")
-    t_raw = numeric_column(df, spec.time_column, p, allow_blank=False)
-    if not np.all(np.isfinite(t_raw)):
-        i = int(np.flatnonzero(~np.isfinite(t_raw))[0])
-        raise IngestError(p, f"column {spec.time_column!r} has a non-finite time on line {i + 2}")
+    t_raw = time_column(df, spec.time_column, p)
     t_s = t_raw * TIME_UNITS[spec.time_unit]
     stamps_ns = np.round((t_s - t_s[0]) * 1e9).astype(np.int64)
     pscale = POSITION_UNITS[spec.position_unit]

@@ -50,15 +50,16 @@ def pwm_from_schedule(t: np.ndarray, schedule: PwmSchedule, neutral_pwm: float) 
     return out
 
 
-def read_csv_frame(path: str | Path) -> pd.DataFrame:
-    """Read a CSV file with a header line, as strings-or-numbers; IngestError when unreadable."""
+def read_csv_frame(path: str | Path, sep: str = ",") -> pd.DataFrame:
+    """Read a CSV file with a header line (cells separated by ``sep``), as strings-or-numbers;
+    IngestError when unreadable."""
     p = Path(path)
     try:
-        df = pd.read_csv(p, skipinitialspace=True)
+        df = pd.read_csv(p, sep=sep, skipinitialspace=True)
     except FileNotFoundError:
         raise IngestError(p, "file not found") from None
     except pd.errors.EmptyDataError:
-        raise IngestError(p, "empty file; expected a CSV log with a header line") from None
+        raise IngestError(p, "empty file; expected a CSV file with a header line") from None
     except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as err:
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise IngestError(p, f"not a readable CSV file ({first})") from err
@@ -66,6 +67,15 @@ def read_csv_frame(path: str | Path) -> pd.DataFrame:
         raise IngestError(p, "no data rows after the header line")
     df.columns = [str(c).strip() for c in df.columns]
     return df
+
+
+def time_column(df: pd.DataFrame, column: str, path: str | Path) -> np.ndarray:
+    """The time column as float64, every cell a finite number (IngestError naming the line)."""
+    t = numeric_column(df, column, path, allow_blank=False)
+    if not np.all(np.isfinite(t)):
+        i = int(np.flatnonzero(~np.isfinite(t))[0])
+        raise IngestError(path, f"column {column!r} has a non-finite time on line {i + 2}")
+    return t
 
 
 def numeric_column(df: pd.DataFrame, column: str, path: str | Path, *,
@@ -207,11 +217,7 @@ def read_loadcell(path: str | Path, cal: LoadCellCalibration,
     require_columns(df, needed, p, hint)
     meta: dict[str, Any] = {}
     if cal.time_column:
-        t_raw = numeric_column(df, cal.time_column, p, allow_blank=False)
-        if not np.all(np.isfinite(t_raw)):
-            i = int(np.flatnonzero(~np.isfinite(t_raw))[0])
-            raise IngestError(p, f"column {cal.time_column!r} has a non-finite time on line "
-                                 f"{i + 2}")
+        t_raw = time_column(df, cal.time_column, p)
         t = t_raw - t_raw[0]
         meta["absolute_start"] = float(t_raw[0])
         meta["time"] = {"source": "column", "column": cal.time_column}
