@@ -2,11 +2,11 @@
 
 Rows, each the best of several repeats in one run:
 
-- stage: :func:`pipeline.filtering.filter_pose_table` (time cleaning, invalid-sample
+- stage: :func:`pipeline.filter.filtering.filter_pose_table` (time cleaning, invalid-sample
   detection incl. frozen repeats, uniform resampling, gaps, sign continuity, Butterworth
   order 6 SOS zero-phase, re-normalisation, Euler recomputed); once with the mocap default
   (no mean filter) and once with the paper's mean filter of 500 samples as well;
-- sos all channels: :func:`pipeline.filtering.butter_lowpass` on the 14 channels at once;
+- sos all channels: :func:`pipeline.filter.filtering.butter_lowpass` on the 14 channels at once;
 - sos per channel: ``scipy.signal.sosfiltfilt`` in a Python loop over the channels;
 - tf per channel: ``scipy.signal.filtfilt`` with the (b, a) transfer function (lfilter based),
   looped over the channels — the textbook baseline (and numerically fragile at order 6);
@@ -31,7 +31,7 @@ import pandas as pd
 from scipy import signal
 from timing import best_times
 
-from pipeline.filtering import FilterParams, butter_lowpass, filter_pose_table
+from pipeline.filter.filtering import FilterParams, butter_lowpass, filter_pose_table
 
 FS = 250.0
 DURATION_S = 600.0

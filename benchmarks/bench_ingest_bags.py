@@ -5,7 +5,7 @@ as ROS1 .bag, ROS2 sqlite3 and ROS2 mcap (cached under benchmarks/results/), the
 one run and side by side, three ways:
 
 - rosbags: AnyReader, ``deserialize`` of every message, fields gathered into arrays;
-- bulk:    ``pipeline.ingest.read_poses`` (bulk raw fetch + vectorised decode + pose table),
+- bulk:    ``pipeline.ingest.bags.read_poses`` (bulk raw fetch + vectorised decode + pose table),
            on the usable cores (topics fetched and decoded side by side, as pyarrow reads
            Parquet on them) and, for comparison, in one thread (``RECONFLAB_THREADS=1``);
 - parquet: ``pandas.read_parquet`` of the same pose table.
@@ -38,10 +38,10 @@ import pandas as pd
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from pipeline.ingest import read_poses
+from pipeline.core.io import Provenance, write_json
+from pipeline.core.threads import THREADS_VARIABLE, usable_cpus
 from pipeline.ingest.bag_write import PoseStream, write_bag
-from pipeline.io import Provenance, write_json
-from pipeline.threads import THREADS_VARIABLE, usable_cpus
+from pipeline.ingest.bags import read_poses
 
 RESULTS = Path(__file__).resolve().parent / "results" / "ingest_bags"
 DURATION_S = 600.0

@@ -57,7 +57,7 @@ import model
 from model.rotation import quat_from_rpy, rotation_matrix, rpy_from_quat
 from model.simulation import integrate, sample_times
 from model.system import System
-from pipeline.io import Provenance, write_json
+from pipeline.core.io import Provenance, write_json
 
 try:  # optional: also pins BLAS pools that ignore the environment
     from threadpoolctl import threadpool_limits

@@ -15,7 +15,7 @@ import sys
 from collections.abc import Sequence
 
 from pipeline import __version__, commands
-from pipeline.errors import PipelineError
+from pipeline.core.errors import PipelineError
 
 EXIT_BAD_INPUT = 2
 

@@ -9,8 +9,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy import signal
 
-from pipeline.errors import FilterError
-from pipeline.filtering import (
+from pipeline.core.errors import FilterError
+from pipeline.core.manifest import FilterSettings
+from pipeline.filter.filtering import (
     FilterParams,
     butter_lowpass,
     butterworth_settle_samples,
@@ -24,7 +25,6 @@ from pipeline.filtering import (
     sign_continuous,
     uniform_grid,
 )
-from pipeline.manifest import FilterSettings
 
 FS = 250.0
 
@@ -440,7 +440,7 @@ def test_table_without_bodies_or_time():
 @given(runs=st.lists(st.tuples(st.integers(0, 390), st.integers(1, 8)), max_size=6),
        min_repeats=st.integers(1, 5), seed=st.integers(0, 2**16))
 def test_frozen_repeats_equals_ingest_detection(runs, min_repeats, seed):
-    from pipeline.ingest.pose import detect_frozen_repeats
+    from pipeline.core.posetable import detect_frozen_repeats
 
     rng = np.random.default_rng(seed)
     x = rng.standard_normal((7, 400))
@@ -454,7 +454,7 @@ def test_frozen_repeats_equals_ingest_detection(runs, min_repeats, seed):
 @settings(max_examples=30, deadline=None)
 @given(seed=st.integers(0, 2**16), flip_rate=st.floats(0.0, 0.9))
 def test_sign_continuous_equals_ingest_helper(seed, flip_rate):
-    from pipeline.ingest.pose import make_sign_continuous
+    from pipeline.core.posetable import make_sign_continuous
 
     rng = np.random.default_rng(seed)
     q = roll_quat(np.cumsum(0.05 * rng.standard_normal(300)))
@@ -487,7 +487,7 @@ def test_downsampling_filters_first_so_nothing_aliases():
 @given(seed=st.integers(0, 2**16), n=st.integers(2, 400), fs=st.floats(1.0, 60.0))
 def test_resampling_equals_numpy_interp(seed, n, fs):
     """The counting search of the stage's resampler against np.interp, channel by channel."""
-    from pipeline.filtering import _resample
+    from pipeline.filter.filtering import _resample
 
     rng = np.random.default_rng(seed)
     ts = np.sort(rng.uniform(0.0, 10.0, n))
@@ -515,7 +515,7 @@ def test_moving_mean_equals_its_definition(n, window, seed, axis):
 
 def test_bodies_filtered_side_by_side_equal_one_thread(monkeypatch):
     """Threads change nothing: the same table, report and errors on 1 and 3 threads."""
-    from pipeline import threads
+    from pipeline.core import threads
 
     rng = np.random.default_rng(5)
     n = 3000

@@ -1,4 +1,4 @@
-"""The atomic writer and provenance records (pipeline.io)."""
+"""The atomic writer and provenance records (pipeline.core.io)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import pandas as pd
 import pytest
 
 from pipeline import __version__
-from pipeline.errors import PipelineError
-from pipeline.io import (
+from pipeline.core.errors import PipelineError
+from pipeline.core.io import (
     SIDECAR_SUFFIX,
     Provenance,
     atomic_open,

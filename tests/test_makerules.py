@@ -1,4 +1,4 @@
-"""Generated make rules: touching one raw file rebuilds exactly its run (pipeline.makerules)."""
+"""Generated make rules: touching one raw file rebuilds exactly its run (pipeline.rules.makerules)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.makerules import render_rules, stage_sources
-from pipeline.manifest import load_campaign
+from pipeline.core.manifest import load_campaign
+from pipeline.rules.makerules import render_rules, stage_sources
 
 pytestmark = pytest.mark.skipif(shutil.which("make") is None, reason="needs GNU make")
 
@@ -143,8 +143,11 @@ def test_odd_run_names_get_safe_targets(project):
 
 def test_stage_sources_are_the_real_files(project_root):
     ingest = stage_sources("ingest", project_root)
-    assert "pipeline/manifest.py" in ingest and "pipeline/io.py" in ingest
+    assert "pipeline/core/manifest.py" in ingest and "pipeline/core/io.py" in ingest
     assert "pipeline/ingest/bags.py" in ingest
+    for later in ("filter", "thrust", "simulate", "compare", "summary", "report"):
+        # editing the bag decoder re-ingests, and nothing else
+        assert "pipeline/ingest/bag_decode.py" not in stage_sources(later, project_root), later
     assert all((project_root / f).is_file() for f in ingest)
     assert "model/kernels.py" not in ingest and "model/simulation.py" not in ingest  # no physics
     assert "model/kernels.py" in stage_sources("simulate", project_root)
@@ -154,7 +157,7 @@ def test_stage_sources_are_the_real_files(project_root):
 
 
 def test_stage_sources_follow_imports_inside_functions(tmp_path):
-    from pipeline.makerules import STAGE_COMMANDS
+    from pipeline.rules.makerules import STAGE_COMMANDS
 
     body = {"ingest": "def run():\n    import pipeline.b.c\n",
             "filter": "from pipeline.b import L\n"}

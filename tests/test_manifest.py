@@ -1,4 +1,4 @@
-"""Campaign manifests (pipeline.manifest)."""
+"""Campaign manifests (pipeline.core.manifest)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from pipeline.errors import ManifestError
-from pipeline.manifest import load_campaign, run_slug
+from pipeline.core.errors import ManifestError
+from pipeline.core.manifest import load_campaign, run_slug
 
 GOOD = """
 [campaign]

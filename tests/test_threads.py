@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.errors import PipelineError
-from pipeline.threads import ordered_map, usable_cpus
+from pipeline.core.errors import PipelineError
+from pipeline.core.threads import ordered_map, usable_cpus
 
 
 @settings(max_examples=30, deadline=None)

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.commands.runsim import located
-from pipeline.errors import CompareError
+from pipeline.core.errors import CompareError
 
 
 def _window(text: str) -> tuple[float, float]:
@@ -82,8 +82,8 @@ def _check_json_out(out: Path, inputs: list[Path]) -> None:
 
 
 def _options(args: argparse.Namespace):
-    from pipeline.alignment import JointThresholds
-    from pipeline.compare import CompareOptions
+    from pipeline.compare.compare import CompareOptions
+    from pipeline.compare.joints import JointThresholds
 
     return CompareOptions(window=args.window, align_window=args.align_window,
                           alignment=args.alignment, rotation=args.rotation,
@@ -92,15 +92,15 @@ def _options(args: argparse.Namespace):
 
 
 def _joints(scenario) -> list:
-    from pipeline.compare import JointGeometry
+    from pipeline.compare.compare import JointGeometry
 
     return [JointGeometry(j.name, j.a, j.b, j.r_a, j.r_b, j.q_rel) for j in scenario.joints]
 
 
 def _event(meta: dict[str, Any], measured, bodies, kind: str, t_event: float | None,
            manifest_time: float | None):
-    from pipeline.events import EventReport, find_event
-    from pipeline.runsim import KIND_EVENT
+    from pipeline.runsim.events import EventReport, find_event
+    from pipeline.runsim.simulate import KIND_EVENT
 
     event_name = KIND_EVENT[kind]
     if t_event is not None:
@@ -121,10 +121,10 @@ def _params(args: argparse.Namespace, **extra: Any) -> dict[str, Any]:
 
 def run_compare_run(args: argparse.Namespace) -> int:
     import model
-    from pipeline.compare import SimSetup, compare
-    from pipeline.io import Provenance, read_table, write_json
-    from pipeline.manifest import load_campaign
-    from pipeline.runsim import check_scenario_bodies
+    from pipeline.compare.compare import SimSetup, compare
+    from pipeline.core.io import Provenance, read_table, write_json
+    from pipeline.core.manifest import load_campaign
+    from pipeline.runsim.simulate import check_scenario_bodies
 
     _check_json_out(args.out, [args.manifest, args.sim, args.measured])
     campaign = load_campaign(args.manifest)
@@ -157,8 +157,8 @@ def run_compare_run(args: argparse.Namespace) -> int:
 
 def run_compare(args: argparse.Namespace) -> int:
     import model
-    from pipeline.compare import SimSetup, compare
-    from pipeline.io import Provenance, existing, read_table, write_json
+    from pipeline.compare.compare import SimSetup, compare
+    from pipeline.core.io import Provenance, existing, read_table, write_json
 
     _check_json_out(args.out, [args.sim, args.measured])
     sim = read_table(args.sim)

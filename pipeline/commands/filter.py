@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pipeline.errors import FilterError
+from pipeline.core.errors import FilterError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -42,7 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _filter(table, params, where: Path):
-    from pipeline.filtering import filter_table
+    from pipeline.filter.filtering import filter_table
 
     try:
         return filter_table(table, params, where=str(where))
@@ -53,7 +53,7 @@ def _filter(table, params, where: Path):
 
 
 def _params(settings, stream: str, where: Path, **overrides):
-    from pipeline.filtering import FilterParams
+    from pipeline.filter.filtering import FilterParams
 
     try:
         return FilterParams.from_settings(settings, stream, **overrides)
@@ -62,17 +62,16 @@ def _params(settings, stream: str, where: Path, **overrides):
 
 
 def _write(out: Path, table, inputs: tuple[str, ...], params, extra: dict) -> None:
-    from pipeline.io import Provenance, write_table
+    from pipeline.core.io import Provenance, write_table
 
     write_table(out, table, Provenance("filter", inputs, {**extra, **params.as_dict()}),
                 metadata=table.attrs.get("metadata", {}))
 
 
 def run_filter(args: argparse.Namespace) -> int:
-    from pipeline.commands.ingest import check_out
-    from pipeline.filtering import guess_stream
-    from pipeline.io import read_table
-    from pipeline.manifest import FilterSettings
+    from pipeline.core.io import check_out, read_table
+    from pipeline.core.manifest import FilterSettings
+    from pipeline.filter.filtering import guess_stream
 
     check_out(args.out, [args.input])
     table = read_table(args.input)
@@ -86,9 +85,8 @@ def run_filter(args: argparse.Namespace) -> int:
 
 
 def run_filter_run(args: argparse.Namespace) -> int:
-    from pipeline.commands.ingest import check_out
-    from pipeline.io import read_table
-    from pipeline.manifest import load_campaign
+    from pipeline.core.io import check_out, read_table
+    from pipeline.core.manifest import load_campaign
 
     campaign = load_campaign(args.manifest)
     run = campaign.run(args.run)

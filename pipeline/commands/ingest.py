@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pipeline.errors import IngestError, PipelineError
+from pipeline.core.errors import IngestError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -66,16 +66,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.set_defaults(func=run_ingest_run)
 
 
-def check_out(out: Path, inputs: list[Path]) -> None:
-    """The output must be a table file and must not be one of the inputs."""
-    from pipeline.io import check_table_path
-
-    check_table_path(out)
-    resolved = out.resolve()
-    for p in inputs:
-        if p.exists() and p.resolve() == resolved:
-            raise PipelineError(out, "the output would overwrite an input; choose another --out")
-
 
 def _pairs(values: list[str], option: str, where: Path) -> dict[str, str]:
     out: dict[str, str] = {}
@@ -105,8 +95,8 @@ def _csv_table(pairs: dict[str, str]) -> dict[str, object]:
 
 
 def run_mocap(args: argparse.Namespace) -> int:
+    from pipeline.core.io import Provenance, check_out, write_table
     from pipeline.ingest.dispatch import mocap_format, read_mocap
-    from pipeline.io import Provenance, write_table
 
     check_out(args.out, [args.file])
     bodies = _pairs(args.body, "--body", args.file)
@@ -130,7 +120,7 @@ def run_mocap(args: argparse.Namespace) -> int:
 def _loadcell_calibration(args: argparse.Namespace):
     from dataclasses import replace
 
-    from pipeline.manifest import LoadCellCalibration
+    from pipeline.core.manifest import LoadCellCalibration
 
     base = LoadCellCalibration()
     time_column = args.time_column if args.time_column else (
@@ -165,8 +155,8 @@ def _loadcell_calibration(args: argparse.Namespace):
 def run_loadcell(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
+    from pipeline.core.io import Provenance, check_out, write_table
     from pipeline.ingest.loadcell import read_loadcell
-    from pipeline.io import Provenance, write_table
 
     check_out(args.out, [args.file])
     cal = _loadcell_calibration(args)
@@ -178,12 +168,14 @@ def run_loadcell(args: argparse.Namespace) -> int:
 
 
 def run_ingest_run(args: argparse.Namespace) -> int:
+    from pipeline.core.io import Provenance, write_table
+    from pipeline.core.manifest import load_campaign
     from pipeline.ingest.dispatch import ingest_run
-    from pipeline.io import Provenance, write_table
-    from pipeline.manifest import load_campaign
 
     campaign = load_campaign(args.manifest)
     run = campaign.run(args.run)
+    from pipeline.core.io import check_out
+
     check_out(args.out, [Path(f) for f in run.files] + [campaign.manifest])
     result = ingest_run(campaign, args.run, args.stream)
     write_table(args.out, result.table, Provenance("ingest", result.inputs, result.parameters),

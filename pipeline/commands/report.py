@@ -10,8 +10,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import ReportError
-from pipeline.io import Provenance
+from pipeline.core.errors import ReportError
+from pipeline.core.io import Provenance
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -65,7 +65,7 @@ def _check_out(out: Path, suffix: str) -> None:
 
 
 def _provenance(stage: str, inputs: list[Path], params: dict[str, Any]) -> RecordedProvenance:
-    from pipeline.io import existing
+    from pipeline.core.io import existing
 
     base = Provenance(stage, existing(inputs), params)
     return RecordedProvenance(base.stage, base.inputs, base.parameters, base.record())
@@ -80,8 +80,8 @@ def _view(prov: RecordedProvenance, command: str) -> Any:
 
 
 def run_page(args: argparse.Namespace) -> int:
-    from pipeline.io import write_text
-    from pipeline.manifest import load_campaign
+    from pipeline.core.io import write_text
+    from pipeline.core.manifest import load_campaign
     from pipeline.report.inputs import load_run
     from pipeline.report.render import run_nav
     from pipeline.report.render import run_page as render
@@ -99,8 +99,8 @@ def run_page(args: argparse.Namespace) -> int:
 
 
 def campaign_page(args: argparse.Namespace) -> int:
-    from pipeline.io import write_text
-    from pipeline.manifest import load_campaign
+    from pipeline.core.io import write_text
+    from pipeline.core.manifest import load_campaign
     from pipeline.report.inputs import load_campaign_data
     from pipeline.report.render import campaign_page as render
 
@@ -116,8 +116,8 @@ def campaign_page(args: argparse.Namespace) -> int:
 
 
 def paper(args: argparse.Namespace) -> int:
-    from pipeline.io import write_bytes, write_json
-    from pipeline.manifest import load_campaign
+    from pipeline.core.io import write_bytes, write_json
+    from pipeline.core.manifest import load_campaign
     from pipeline.report.inputs import load_campaign_data, load_run
     from pipeline.report.render import paper_figures, paper_manifest, paper_tables
 

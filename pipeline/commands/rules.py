@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pipeline.errors import ManifestError
+from pipeline.core.errors import ManifestError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -25,9 +25,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.io import write_text
-    from pipeline.makerules import render_rules
-    from pipeline.manifest import MANIFEST_NAME, load_campaign
+    from pipeline.core.io import write_text
+    from pipeline.core.manifest import MANIFEST_NAME, load_campaign
+    from pipeline.rules.makerules import render_rules
 
     if not args.raw.is_dir():
         raise ManifestError(args.raw, "raw folder not found")

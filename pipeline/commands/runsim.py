@@ -7,7 +7,7 @@ import contextlib
 from collections.abc import Iterator
 from pathlib import Path
 
-from pipeline.errors import CompareError
+from pipeline.core.errors import CompareError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -59,10 +59,9 @@ def parse_fits(items: list[str]) -> dict[str, Path]:
 
 def run(args: argparse.Namespace) -> int:
     import model
-    from pipeline.commands.ingest import check_out
-    from pipeline.io import Provenance, existing, read_json, read_table, write_table
-    from pipeline.manifest import load_campaign
-    from pipeline.runsim import SimOptions, check_scenario_bodies, simulate_run
+    from pipeline.core.io import Provenance, check_out, existing, read_json, read_table, write_table
+    from pipeline.core.manifest import load_campaign
+    from pipeline.runsim.simulate import SimOptions, check_scenario_bodies, simulate_run
 
     fit_paths = parse_fits(args.fit)
     inputs = [args.manifest, args.measured, *([args.pwm] if args.pwm else []),

@@ -24,7 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import model
-    from pipeline.io import Provenance, check_table_path, write_table
+    from pipeline.core.io import Provenance, check_table_path, write_table
 
     check_table_path(args.out)
     scenario = model.load_scenario(args.scenario)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pipeline.errors import CompareError
+from pipeline.core.errors import CompareError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -23,10 +23,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.io import Provenance, read_json, write_json
-    from pipeline.makerules import run_outputs
-    from pipeline.manifest import load_campaign
-    from pipeline.summary import summarize
+    from pipeline.compare.summary import summarize
+    from pipeline.core.io import Provenance, read_json, write_json
+    from pipeline.core.layout import run_outputs
+    from pipeline.core.manifest import load_campaign
 
     if args.out.suffix != ".json":
         raise CompareError(args.out, "the summary is JSON; name the output *.json")

@@ -14,8 +14,8 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import ThrustFitError
-from pipeline.manifest import (
+from pipeline.core.errors import ThrustFitError
+from pipeline.core.manifest import (
     FIT_DEADBAND_FORMS,
     FIT_OFFSET,
     FIT_REVERSE,
@@ -234,7 +234,7 @@ def _fit_params(opts: Any) -> dict[str, Any]:
 
 def _write(args: argparse.Namespace, doc: dict[str, Any], inputs: list[str],
            params: dict[str, Any]) -> None:
-    from pipeline.io import Provenance, write_bytes, write_json
+    from pipeline.core.io import Provenance, write_bytes, write_json
 
     prov = Provenance("thrust", tuple(inputs), params)
     blob = None
@@ -255,7 +255,7 @@ def _detect_kind(path: Path, args: argparse.Namespace) -> tuple[str, Any]:
     """(kind, table) of the input; see --kind."""
     import pandas as pd
 
-    from pipeline.io import read_table
+    from pipeline.core.io import read_table
 
     if not path.exists():
         raise ThrustFitError(path, "file not found")
@@ -285,9 +285,9 @@ def _detect_kind(path: Path, args: argparse.Namespace) -> tuple[str, Any]:
 
 
 def run_thrust(args: argparse.Namespace) -> int:
-    from pipeline.filtering import FilterParams
-    from pipeline.io import sha256_file
-    from pipeline.manifest import LoadCellCalibration
+    from pipeline.core.io import sha256_file
+    from pipeline.core.manifest import LoadCellCalibration
+    from pipeline.filter.filtering import FilterParams
     from pipeline.thrust.document import fit_document
     from pipeline.thrust.fit import fit_calibration
     from pipeline.thrust.points import points_from_table
@@ -355,8 +355,8 @@ def run_thrust(args: argparse.Namespace) -> int:
 
 
 def run_thrust_run(args: argparse.Namespace) -> int:
-    from pipeline.io import read_table, sha256_file
-    from pipeline.manifest import load_campaign
+    from pipeline.core.io import read_table, sha256_file
+    from pipeline.core.manifest import load_campaign
     from pipeline.thrust.document import fit_document
     from pipeline.thrust.series import series_from_table, step_settle_s
 
@@ -386,7 +386,7 @@ def run_thrust_run(args: argparse.Namespace) -> int:
 
 
 def run_thrust_figure(args: argparse.Namespace) -> int:
-    from pipeline.io import Provenance, read_json, write_bytes
+    from pipeline.core.io import Provenance, read_json, write_bytes
     from pipeline.thrust.figure import figure_bytes, thrust_figure
 
     fmt = args.out.suffix.lstrip(".").lower()

@@ -4,28 +4,6 @@ The bag readers live in :mod:`pipeline.ingest.bags` (opening in ``bag_open``, bu
 access in ``bag_bulk``, vectorised decoding in ``bag_decode``, synthetic bags in
 ``bag_write``); pose-table assembly shared by every mocap reader in
 :mod:`pipeline.ingest.pose`.
+Nothing is imported here: a stage that needs one reader imports that module alone.
 """
 
-from __future__ import annotations
-
-from .bags import list_topics, read_array_topic, read_poses
-from .pose import (
-    BodyTrack,
-    detect_frozen_repeats,
-    make_sign_continuous,
-    pose_table,
-    quat_to_euler_zyx,
-    track_from_stamps,
-)
-
-__all__ = [
-    "BodyTrack",
-    "detect_frozen_repeats",
-    "list_topics",
-    "make_sign_continuous",
-    "pose_table",
-    "quat_to_euler_zyx",
-    "read_array_topic",
-    "read_poses",
-    "track_from_stamps",
-]

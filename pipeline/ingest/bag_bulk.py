@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any, BinaryIO
 import numpy as np
 from lz4.frame import decompress as lz4_decompress  # type: ignore[import-untyped]
 
-from pipeline.threads import ordered_map, usable_cpus
+from pipeline.core.threads import ordered_map, usable_cpus
 
 from .bag_decode import RawBatch, record_runs
 

@@ -30,7 +30,7 @@ from rosbags.typesys.msg import normalize_msgtype
 from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
-from pipeline.errors import IngestError
+from pipeline.core.errors import IngestError
 
 from . import bag_bulk
 from .bag_bulk import BagCorrupt, Piece

@@ -27,8 +27,8 @@ import pandas as pd
 from numpy.lib.stride_tricks import as_strided
 from rosbags.serde import SerdeError
 
-from pipeline.errors import IngestError
-from pipeline.threads import ordered_map
+from pipeline.core.errors import IngestError
+from pipeline.core.threads import ordered_map
 
 from .bag_bulk import BagCorrupt, Piece
 from .bag_decode import CorruptMessages, LayoutUnsupported, RawBatch, Strings, Text, decode_batch

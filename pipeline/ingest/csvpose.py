@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pipeline.errors import IngestError, ManifestError
+from pipeline.core.errors import IngestError, ManifestError
 
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 POSITION_UNITS = {"m": 1.0, "mm": 1e-3}

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pipeline.errors import IngestError, ManifestError
+from pipeline.core.errors import IngestError, ManifestError
 
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
 STREAMS = ("mocap", "pwm", "loadcell")
@@ -159,7 +159,8 @@ def _pwm_table(run: Any, bag: Path, manifest: Path) -> tuple[pd.DataFrame, dict[
 
 
 def ingest_run(campaign: Any, run_name: str, stream: str) -> RunIngest:
-    """Ingest one stream of one run of a parsed campaign (:func:`pipeline.manifest.load_campaign`).
+    """Ingest one stream of one run of a parsed campaign
+    (:func:`pipeline.core.manifest.load_campaign`).
 
     Raises:
         ManifestError: unknown run or stream, missing manifest keys for the stream.

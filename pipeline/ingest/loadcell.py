@@ -1,7 +1,7 @@
 """Load-cell logs (thrust runs): CSV in, the load-cell table of DESIGN.md out.
 
 The log is a CSV file with a header line. Its columns (named by the manifest's
-``[loadcell]`` table, :class:`pipeline.manifest.LoadCellCalibration`):
+``[loadcell]`` table, :class:`pipeline.core.manifest.LoadCellCalibration`):
 
 - time, s (``time_column``), or none: then ``t = i / sample_rate_hz``;
 - the PWM command, us (``pwm_column``), or none: then the run's ``[runs.X.pwm_schedule]``
@@ -29,8 +29,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pipeline.errors import IngestError
-from pipeline.manifest import LoadCellCalibration, PwmSchedule
+from pipeline.core.errors import IngestError
+from pipeline.core.manifest import LoadCellCalibration, PwmSchedule
 
 STANDARD_GRAVITY = 9.80665  # m/s^2, kg -> N for the cells' rating
 NEUTRAL_TOLERANCE_US = 0.5

@@ -21,7 +21,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pipeline.threads import ordered_map
+from pipeline.core.posetable import (
+    detect_frozen_repeats,
+    euler_into,
+    finite_rows,
+    quat_to_euler_zyx,
+    sign_continuous_inplace,
+)
+from pipeline.core.threads import ordered_map
 
 POSE_FIELDS = ("x", "y", "z", "qw", "qx", "qy", "qz", "roll", "pitch", "yaw")
 """Per-body column suffixes of the pose table, in order."""
@@ -93,151 +100,6 @@ class BodyTrack:
         }
 
 
-def quat_to_euler_zyx(q: np.ndarray) -> np.ndarray:
-    """Roll, pitch, yaw (rad, ZYX convention) of unit quaternions [w, x, y, z].
-
-    roll = atan2(2(w x + y z), 1 - 2(x² + y²)), pitch = asin(2(w y - z x)) (clipped to
-    [-1, 1]), yaw = atan2(2(w z + x y), 1 - 2(y² + z²)) — Fossen (2011) eq. 2.83 inverted.
-    NaN rows stay NaN.
-    """
-    q = np.asarray(q, dtype=np.float64)
-    out = np.empty((*q.shape[:-1], 3))
-    if q.ndim == 2 and q.shape[0]:
-        cols = np.empty((7, q.shape[0]))
-        cols[:4] = q.T  # contiguous components: the ufuncs below stream through them
-        angles = np.empty((3, q.shape[0]))
-        _euler_into(cols[0], cols[1], cols[2], cols[3], angles, cols[4:])
-        out[:] = angles.T
-        return out
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    _euler_into(w, x, y, z, np.moveaxis(out, -1, 0), np.empty((3, *w.shape)))
-    return out
-
-
-def _euler_into(
-    w: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray, out: np.ndarray, tmp: np.ndarray
-) -> None:
-    """:func:`quat_to_euler_zyx` of the components into ``out`` (3, ...): roll, pitch, yaw,
-    with the scratch space ``tmp`` (3, ...); every operation in the same order as the
-    formula, so the results are bit-identical to it."""
-    a, b, c = tmp[0], tmp[1], tmp[2]
-    # roll = atan2(2 (w x + y z), 1 - 2 (x x + y y))
-    np.multiply(w, x, out=a)
-    np.multiply(y, z, out=c)
-    a += c
-    a *= 2.0
-    np.multiply(x, x, out=b)
-    np.multiply(y, y, out=c)
-    b += c
-    b *= 2.0
-    np.subtract(1.0, b, out=b)
-    np.arctan2(a, b, out=out[0])
-    # pitch = asin(clip(2 (w y - z x), -1, 1))
-    np.multiply(w, y, out=a)
-    np.multiply(z, x, out=c)
-    a -= c
-    a *= 2.0
-    np.clip(a, -1.0, 1.0, out=a)
-    np.arcsin(a, out=out[1])
-    # yaw = atan2(2 (w z + x y), 1 - 2 (y y + z z))
-    np.multiply(w, z, out=a)
-    np.multiply(x, y, out=c)
-    a += c
-    a *= 2.0
-    np.multiply(y, y, out=b)
-    np.multiply(z, z, out=c)
-    b += c
-    b *= 2.0
-    np.subtract(1.0, b, out=b)
-    np.arctan2(a, b, out=out[2])
-
-
-def make_sign_continuous(q: np.ndarray) -> np.ndarray:
-    """Flip quaternion signs so consecutive valid samples lie in the same hemisphere.
-
-    q and -q are the same rotation; a sample is negated when its dot product with the
-    previous finite sample (after that one's own flip) is negative. NaN rows are skipped
-    and returned unchanged. Returns a new (n, 4) array.
-    """
-    q = np.array(q, dtype=np.float64, copy=True)
-    return _sign_continuous_inplace(q)
-
-
-def _sign_continuous_inplace(q: np.ndarray, ok: np.ndarray | None = None) -> np.ndarray:
-    """:func:`make_sign_continuous` on ``q`` itself; ``ok``: its finite rows, if known."""
-    ok = _finite_rows(q) if ok is None else ok
-    every = bool(ok.all())
-    finite = None if every else np.flatnonzero(ok)
-    qf = q if every else q[finite]
-    if qf.shape[0] < 2:
-        return q
-    negative = np.einsum("ij,ij->i", qf[1:], qf[:-1]) < 0
-    if not negative.any():
-        return q
-    flip = np.zeros(qf.shape[0], dtype=bool)
-    np.not_equal(np.cumsum(negative) % 2, 0, out=flip[1:])
-    np.negative(qf, out=qf, where=flip[:, None])
-    if not every:
-        q[finite] = qf
-    return q
-
-
-def _finite_rows(a: np.ndarray) -> np.ndarray:
-    """(n,) True where every element of the row is finite (column by column: a reduction
-    over a short last axis is slow in numpy)."""
-    ok = np.isfinite(a[:, 0])
-    for j in range(1, a.shape[1]):
-        ok &= np.isfinite(a[:, j])
-    return ok
-
-
-def detect_frozen_repeats(
-    position: np.ndarray, quaternion: np.ndarray, min_repeats: int = 3
-) -> np.ndarray:
-    """Mask of frozen repeats: samples bit-identical to the sample before them.
-
-    A mocap driver that loses a body republishes its last pose unchanged. A run of a pose
-    followed by k >= ``min_repeats`` bit-identical copies marks the k copies (not the
-    original, which was measured); shorter runs are kept, as a still body can repeat by
-    chance at the system's resolution. NaN samples are never frozen (they are lost).
-    The caller guarantees advancing stamps (one sample per stamp).
-    """
-    if min_repeats < 1:
-        msg = f"min_repeats must be >= 1, got {min_repeats}"
-        raise ValueError(msg)
-    pos = np.ascontiguousarray(position, dtype=np.float64)
-    quat = np.ascontiguousarray(quaternion, dtype=np.float64)
-    n = pos.shape[0]
-    frozen = np.zeros(n, dtype=bool)
-    if n < 2:
-        return frozen
-    # one bit pattern per row; the quaternion compared only where the position repeats
-    rows = pos.view(np.dtype((np.void, 24))).ravel()
-    same = rows[1:] == rows[:-1]
-    cand = np.flatnonzero(same)
-    if cand.size == 0:
-        return frozen
-    qrows = quat.view(np.dtype((np.void, 32))).ravel()
-    same[cand] = (qrows[cand + 1] == qrows[cand]) & np.isfinite(pos[cand + 1, 0])
-    return mark_repeat_runs(same, min_repeats)
-
-
-def mark_repeat_runs(same: np.ndarray, min_repeats: int) -> np.ndarray:
-    """(n,) mask of the copies in runs of ``min_repeats`` or more: ``same[i]`` (n - 1,)
-    says sample i + 1 is a copy of sample i; each run's original stays unmarked."""
-    frozen = np.zeros(same.shape[0] + 1, dtype=bool)
-    if not same.any():
-        return frozen
-    # runs of consecutive `same` flags
-    padded = np.concatenate([[False], same, [False]])
-    edges = np.flatnonzero(padded[1:] != padded[:-1])
-    starts, stops = edges[0::2], edges[1::2]  # same[starts:stops] all True
-    for a, b in zip(starts, stops, strict=True):
-        if b - a >= min_repeats:
-            frozen[a + 1 : b + 1] = True
-    return frozen
-
-
 def drop_unordered(stamps: np.ndarray) -> tuple[np.ndarray, int, int]:
     """Keep the samples whose stamp exceeds every earlier one (in arrival order).
 
@@ -291,7 +153,7 @@ def track_from_stamps(
     else:
         frozen = np.zeros(stamps.shape[0], dtype=bool)
     norm = np.sqrt(np.einsum("ij,ij->i", quat, quat))
-    valid = _finite_rows(pos) & np.isfinite(norm) & (norm > 0)
+    valid = finite_rows(pos) & np.isfinite(norm) & (norm > 0)
     valid &= ~frozen
     # re-normalise only what is not unit already, so exact input values pass through
     off = valid & (np.abs(norm - 1.0) > UNIT_TOL)
@@ -300,7 +162,7 @@ def track_from_stamps(
     if not valid.all():
         pos[~valid] = np.nan
         quat[~valid] = np.nan
-    quat = _sign_continuous_inplace(quat, valid)  # the valid rows are the finite ones
+    quat = sign_continuous_inplace(quat, valid)  # the valid rows are the finite ones
     t = (stamps - np.int64(start_ns)).astype(np.float64) / 1e9
     return BodyTrack(name, t, pos, quat, valid, frozen, dups, ooo)
 
@@ -369,7 +231,7 @@ def _fill_body(block: np.ndarray, body: tuple[int, BodyTrack, np.ndarray]) -> No
         tmp = np.empty((3, min(EULER_CHUNK, block.shape[1])))
         for a in range(0, block.shape[1], EULER_CHUNK):  # in pieces that stay in cache
             b = min(a + EULER_CHUNK, block.shape[1])
-            _euler_into(w[a:b], x[a:b], y[a:b], z[a:b], block[c0 + 7 : c0 + 10, a:b],
+            euler_into(w[a:b], x[a:b], y[a:b], z[a:b], block[c0 + 7 : c0 + 10, a:b],
                         tmp[:, : b - a])  # fmt: skip
     else:
         euler = quat_to_euler_zyx(tr.quaternion)

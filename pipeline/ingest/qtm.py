@@ -31,7 +31,7 @@ QTM's Euler-angle settings; otherwise the Euler columns are read in QTM's defaul
 in QTM"). Exports made with another Euler definition must include the matrix.
 
 Lost frames (NaN, or all-zero pose) are invalid; frozen repeats are detected as for bags
-(:func:`pipeline.ingest.pose.detect_frozen_repeats`). Positions are converted to m. The
+(:func:`pipeline.core.posetable.detect_frozen_repeats`). Positions are converted to m. The
 frame is QTM's global frame, as measured (the comparison stage aligns frames).
 ``attrs["metadata"]`` holds the header values, ``absolute_start`` (TIME_STAMP as UTC plus
 the first frame's time; QTM writes local time without a zone, noted in
@@ -49,7 +49,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pipeline.errors import IngestError
+from pipeline.core.errors import IngestError
 
 REQUIRED_KEYS = ("NO_OF_FRAMES", "NO_OF_BODIES", "FREQUENCY", "DATA_INCLUDED", "BODY_NAMES")
 INT_KEYS = ("NO_OF_FRAMES", "NO_OF_CAMERAS", "NO_OF_BODIES", "NO_OF_ANALOG")

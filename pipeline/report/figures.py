@@ -21,7 +21,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from model.rotation import quat_multiply, rotation_matrix, rpy_from_quat
-from pipeline.errors import ReportError
+from pipeline.core.errors import ReportError
 
 #: Two-column paper sizes, inches (IEEE: 3.5 in column, 7.16 in full text width).
 COLUMN_WIDTH_IN = 3.5
@@ -71,7 +71,7 @@ def align_measured(measured: pd.DataFrame, bodies: Sequence[str],
 
     Time: ``t - t_event`` (simulation t = 0 at release or onset). Frame: comparison.json's
     one rigid transform of the run maps the model frame {n} into the tracking frame {t}
-    (pipeline.alignment: p^t = R p^n + translation, u^t = q (x) u^n), so the measured
+    (pipeline.core.frames: p^t = R p^n + translation, u^t = q (x) u^n), so the measured
     poses are brought back with its inverse, p^n = R^T (p^t - translation) and
     u^n = q* (x) u^t; Euler angles are recomputed from the aligned quaternion.
     """

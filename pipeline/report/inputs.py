@@ -13,10 +13,10 @@ from typing import Any
 
 import pandas as pd
 
-from pipeline.errors import ReportError
-from pipeline.io import SIDECAR_SUFFIX, read_json, read_table
-from pipeline.makerules import run_outputs
-from pipeline.manifest import Campaign, Run
+from pipeline.core.errors import ReportError
+from pipeline.core.io import SIDECAR_SUFFIX, read_json, read_table
+from pipeline.core.layout import run_outputs
+from pipeline.core.manifest import Campaign, Run
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ from urllib.parse import quote
 
 import jinja2
 
-from pipeline.manifest import Campaign, Run
+from pipeline.core.manifest import Campaign, Run
 from pipeline.report import figures, latex, tables
 from pipeline.report.inputs import CampaignData, RunData
 from pipeline.report.tables import Column, Table
@@ -97,7 +97,7 @@ class RunNav:
 def provenance_view(record: Mapping[str, Any], command: str,
                     upstream: Mapping[str, Mapping[str, Any] | None] | None = None,
                     base: Path | None = None) -> ProvenanceView:
-    """The provenance block from a :meth:`pipeline.io.Provenance.record`.
+    """The provenance block from a :meth:`pipeline.core.io.Provenance.record`.
 
     Args:
         record: the page's provenance record (the same one its sidecar holds).

@@ -17,7 +17,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from pipeline.errors import ReportError
+from pipeline.core.errors import ReportError
 
 #: The paper's Table II: MSE between simulation and data for its five hydrostatic runs.
 PAPER_TABLE_II: tuple[float, ...] = (0.002, 0.0042, 0.0038, 0.0154, 0.0064)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-from pipeline.errors import PipelineError
+from pipeline.core.errors import PipelineError
 
 
 class SynthError(PipelineError):

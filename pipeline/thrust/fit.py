@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
-from pipeline.errors import ThrustFitError
+from pipeline.core.errors import ThrustFitError
 from pipeline.thrust.points import ThrustPoints
 
 QUADRATIC = "K_L n + K_Q |n| n"

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.errors import ThrustFitError
+from pipeline.core.errors import ThrustFitError
 from pipeline.thrust.points import ThrustPoints
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from pipeline.errors import ThrustFitError
+from pipeline.core.errors import ThrustFitError
 
 G0 = 9.80665  #: standard gravity, m/s^2 (kgf -> N)
 FORCE_UNITS: dict[str, float] = {"N": 1.0, "kgf": G0, "gf": G0 / 1000.0}

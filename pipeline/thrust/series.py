@@ -8,7 +8,7 @@ Two routes:
 - :func:`series_from_log`: a raw log (time, PWM, cells) that still needs the ingest and
   filter stages: it goes through exactly the functions make runs,
   :func:`pipeline.ingest.loadcell.loadcell_table` (calibration, tare on the initial
-  neutral segment, sum) and :func:`pipeline.filtering.filter_loadcell_table` (uniform
+  neutral segment, sum) and :func:`pipeline.filter.filtering.filter_loadcell_table` (uniform
   time base, short gaps bridged, long gaps split, 6th-order zero-phase Butterworth then
   the moving mean of 500 samples); their errors become :class:`ThrustFitError`.
 
@@ -27,9 +27,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pipeline.errors import FilterError, IngestError, ThrustFitError
-from pipeline.filtering import butter_lowpass, moving_mean
-from pipeline.manifest import LoadCellCalibration, PwmSchedule
+from pipeline.core.errors import FilterError, IngestError, ThrustFitError
+from pipeline.core.manifest import LoadCellCalibration, PwmSchedule
+from pipeline.filter.filtering import butter_lowpass, moving_mean
 from pipeline.thrust.plateaus import check_pwm_steps
 from pipeline.thrust.points import check_pwm_plausible
 
@@ -186,11 +186,11 @@ def series_from_log(df: pd.DataFrame, *, source: str, calibration: LoadCellCalib
         df: the raw log (columns named by ``calibration``).
         source: file name for error messages.
         calibration: the rig (cells, units, scale, time and PWM columns, neutral, tare).
-        filter_params: :class:`pipeline.filtering.FilterParams` of the load-cell stream.
+        filter_params: :class:`pipeline.filter.filtering.FilterParams` of the load-cell stream.
         schedule: PWM schedule when the log has no PWM column.
         pwm_tolerance_us: PWM jitter that is not a step, us (constant-PWM check).
     """
-    from pipeline.filtering import filter_loadcell_table
+    from pipeline.filter.filtering import filter_loadcell_table
     from pipeline.ingest.loadcell import loadcell_table
 
     cal = calibration
@@ -222,4 +222,4 @@ def series_from_log(df: pd.DataFrame, *, source: str, calibration: LoadCellCalib
     return ForceSeries(tt, out["pwm"].to_numpy(float), out["thrust"].to_numpy(float), fs,
                        settle, meta,
                        (note, "ingested and filtered by pipeline.ingest.loadcell and "
-                              "pipeline.filtering"))
+                              "pipeline.filter.filtering"))

@@ -51,12 +51,12 @@ def test_main_returns_2_without_traceback(tmp_path, capsys):
 
 
 def test_unexpected_crash_keeps_its_traceback(monkeypatch, tmp_path):
-    import pipeline.makerules
+    import pipeline.rules.makerules
 
     def boom(*a, **k):
         raise ZeroDivisionError("a bug")
 
-    monkeypatch.setattr(pipeline.makerules, "render_rules", boom)
+    monkeypatch.setattr(pipeline.rules.makerules, "render_rules", boom)
     raw = tmp_path / "raw"
     raw.mkdir()
     with pytest.raises(ZeroDivisionError):

@@ -16,7 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "ingest"))
 from _campaign import make_campaign
 
 from pipeline.cli import main
-from pipeline.io import read_table, sha256_file
+from pipeline.core.io import read_table, sha256_file
 
 
 @pytest.fixture(scope="module")

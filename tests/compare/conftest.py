@@ -17,7 +17,8 @@ import pytest
 
 import model
 from model.rotation import quat_from_rpy, quat_multiply
-from pipeline.alignment import RigidTransform, pose_frame, positions, quaternions
+from pipeline.core.frames import RigidTransform
+from pipeline.core.posetable import pose_frame, positions, quaternions
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "model" / "scenarios"
 RATE = 100.0  # Hz, the "motion capture" of the generated runs

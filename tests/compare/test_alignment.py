@@ -8,19 +8,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from model.rotation import quat_from_rpy, quat_multiply, rotation_matrix
-from pipeline.alignment import (
-    JointThresholds,
-    RigidTransform,
-    body_velocities,
-    joint_integrity,
-    pose_frame,
-    rot_z,
-    split_tilt_yaw,
-    static_tilt,
-    umeyama_rigid,
-    umeyama_yaw,
-)
-from pipeline.errors import CompareError
+from pipeline.compare.joints import JointThresholds, joint_integrity
+from pipeline.core.errors import CompareError
+from pipeline.core.frames import RigidTransform, rot_z, split_tilt_yaw, umeyama_rigid, umeyama_yaw
+from pipeline.core.posetable import body_velocities, pose_frame
+from pipeline.runsim.tilt import static_tilt
 
 angles = st.floats(-np.pi, np.pi)
 

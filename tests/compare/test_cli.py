@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from pipeline.cli import main
-from pipeline.io import Provenance, read_json, read_table, write_table
+from pipeline.core.io import Provenance, read_json, read_table, write_table
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "model" / "scenarios"
 SIGMA = 1e-3

@@ -16,13 +16,13 @@ import pytest
 
 import model
 from model.rotation import rotation_matrix
-from pipeline.alignment import RigidTransform, rot_z, split_tilt_yaw
 from pipeline.cli import main
-from pipeline.compare import PAPER_TABLE_II
-from pipeline.io import read_json
-from pipeline.makerules import run_outputs
-from pipeline.manifest import load_campaign
-from pipeline.summary import summarize
+from pipeline.compare.compare import PAPER_TABLE_II
+from pipeline.compare.summary import summarize
+from pipeline.core.frames import RigidTransform, rot_z, split_tilt_yaw
+from pipeline.core.io import read_json
+from pipeline.core.layout import run_outputs
+from pipeline.core.manifest import load_campaign
 
 pytestmark = pytest.mark.slow
 

@@ -9,9 +9,9 @@ import pandas as pd
 import pytest
 
 from model.rotation import quat_from_rpy
-from pipeline.alignment import pose_frame
-from pipeline.errors import CompareError
-from pipeline.events import EventSettings, find_event, static_window
+from pipeline.core.errors import CompareError
+from pipeline.core.posetable import pose_frame
+from pipeline.runsim.events import EventSettings, find_event, static_window
 
 RATE = 250.0
 

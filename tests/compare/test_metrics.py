@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.compare import decay_metrics
-from pipeline.errors import CompareError
-from pipeline.summary import mse_table, paper_table_ii, summarize
+from pipeline.compare.compare import decay_metrics
+from pipeline.compare.summary import mse_table, paper_table_ii, summarize
+from pipeline.core.errors import CompareError
 
 
 @pytest.mark.parametrize(("period", "delta", "x_eq"), [(8.4, 0.25, -0.785), (3.0, 0.6, 0.2)])

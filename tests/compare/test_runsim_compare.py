@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.alignment import RigidTransform
-from pipeline.compare import CompareOptions, JointGeometry, SimSetup, compare
-from pipeline.errors import CompareError
-from pipeline.runsim import SimOptions, simulate_run
+from pipeline.compare.compare import CompareOptions, JointGeometry, SimSetup, compare
+from pipeline.core.errors import CompareError
+from pipeline.core.frames import RigidTransform
+from pipeline.runsim.simulate import SimOptions, simulate_run
 
 RATE = 100.0  # Hz, as in conftest
 BODIES = ["A", "B"]

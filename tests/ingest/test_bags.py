@@ -11,9 +11,9 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from pipeline.errors import IngestError, PipelineError
-from pipeline.ingest import list_topics, read_array_topic, read_poses
+from pipeline.core.errors import IngestError, PipelineError
 from pipeline.ingest.bag_write import COMPRESSIONS, KINDS, PoseStream, pose_message, write_bag
+from pipeline.ingest.bags import list_topics, read_array_topic, read_poses
 
 T0 = 1_700_000_000_000_000_000  # ns
 N = 40

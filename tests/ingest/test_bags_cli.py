@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from pipeline.cli import main
+from pipeline.core.io import read_table
 from pipeline.ingest.bag_write import PoseStream, write_bag
-from pipeline.io import read_table
 
 VICON_BAG = Path(__file__).resolve().parent.parent / "data" / "vicon_transformstamped.bag"
 VICON = "/vicon/t265_tracker/t265_tracker"

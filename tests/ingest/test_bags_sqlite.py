@@ -9,10 +9,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import threads
-from pipeline.errors import IngestError
-from pipeline.ingest import bag_bulk, read_poses
+from pipeline.core import threads
+from pipeline.core.errors import IngestError
+from pipeline.ingest import bag_bulk
 from pipeline.ingest.bag_write import PoseStream, pose_message, typestore_for, write_bag
+from pipeline.ingest.bags import read_poses
 
 T0 = 1_700_000_000_000_000_000  # ns
 N = 90

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from pipeline.ingest import list_topics, read_poses
+from pipeline.ingest.bags import list_topics, read_poses
 
 BAG = Path(__file__).resolve().parent.parent / "data" / "vicon_transformstamped.bag"
 VICON = "/vicon/t265_tracker/t265_tracker"

@@ -6,9 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.errors import IngestError, ManifestError
+from pipeline.core.errors import IngestError, ManifestError
+from pipeline.core.posetable import quat_to_euler_zyx
 from pipeline.ingest.csvpose import CsvPoseSpec, read_csv_pose
-from pipeline.ingest.pose import quat_to_euler_zyx
 from pipeline.ingest.rotations import quat_from_euler_zyx
 
 

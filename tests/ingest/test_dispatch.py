@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from _campaign import PWM_DELAY_S, make_campaign
 
-from pipeline.errors import IngestError, ManifestError
+from pipeline.core.errors import IngestError, ManifestError
+from pipeline.core.manifest import load_campaign
 from pipeline.ingest.dispatch import ingest_run, is_bag, mocap_format, read_mocap
-from pipeline.manifest import load_campaign
 
 REAL_BAG = Path(__file__).resolve().parents[1] / "data" / "vicon_transformstamped.bag"
 
@@ -103,7 +103,7 @@ def test_bag_errors_come_through(campaign):
 @pytest.mark.skipif(not REAL_BAG.exists(), reason="the real Vicon bag is vendored by the "
                                                   "bag readers' tests (tests/data)")
 def test_real_vicon_bag_through_dispatch_and_filter():
-    from pipeline.filtering import FilterParams, filter_pose_table
+    from pipeline.filter.filtering import FilterParams, filter_pose_table
 
     table = read_mocap(REAL_BAG, {"T": "/vicon/t265_tracker/t265_tracker"})
     assert len(table) > 50 and table["T.x"].notna().all()

@@ -9,9 +9,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.errors import IngestError
+from pipeline.core.errors import IngestError
+from pipeline.core.manifest import LoadCellCalibration, PwmSchedule
 from pipeline.ingest.loadcell import pwm_from_schedule, read_loadcell
-from pipeline.manifest import LoadCellCalibration, PwmSchedule
 
 CAL = LoadCellCalibration(
     cells=("c1", "c2", "c3"), units="counts", scale=(0.005, 0.004, 0.006),

@@ -7,14 +7,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pipeline.core.posetable import detect_frozen_repeats, make_sign_continuous, quat_to_euler_zyx
 from pipeline.ingest.pose import (
     POSE_FIELDS,
     BodyTrack,
-    detect_frozen_repeats,
     drop_unordered,
-    make_sign_continuous,
     pose_table,
-    quat_to_euler_zyx,
     track_from_stamps,
 )
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pipeline.errors import IngestError
+from pipeline.core.errors import IngestError
 from pipeline.ingest.qtm import read_qtm
 from pipeline.ingest.rotations import (
     matrix_from_quat,

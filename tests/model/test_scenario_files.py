@@ -13,7 +13,7 @@ from model_builders import SCENARIOS
 import model
 from model.simulation import LOADS, POSE, VELOCITY
 from pipeline.cli import main
-from pipeline.io import read_table
+from pipeline.core.io import read_table
 
 MODULE = (SCENARIOS / "vehicles" / "standard.toml").read_text()
 SCENARIO = (SCENARIOS / "hydrodynamic_identical.toml").read_text()

@@ -1,6 +1,6 @@
 """A small, realistic processed campaign for the report tests.
 
-Built once per session in a temporary folder through pipeline.io, in the layout of
+Built once per session in a temporary folder through pipeline.core.io, in the layout of
 docs/formats.md: a manifest with two vehicles, hydrostatic runs (one named
 ``<script>alert(1)</script>``), a hydrodynamic run and two thrust runs; pose tables at
 250 Hz (measured, in a tracking frame offset by a known rigid transform) and 50 Hz
@@ -18,8 +18,8 @@ import pandas as pd
 import pytest
 
 from pipeline.cli import main
-from pipeline.io import Provenance, write_json, write_table
-from pipeline.manifest import load_campaign, run_slug
+from pipeline.core.io import Provenance, write_json, write_table
+from pipeline.core.manifest import load_campaign, run_slug
 
 XSS = "<script>alert(1)</script>"
 CAMPAIGN = "labweek"

@@ -114,7 +114,7 @@ def test_run_page_tables_hold_the_comparison(browser, built, labweek):
 
 
 def test_xss_run_name_is_text_and_runs_no_script(browser, built):
-    from pipeline.manifest import run_slug
+    from pipeline.core.manifest import run_slug
 
     v = Visit(browser, built / "runs" / f"{run_slug(XSS)}.html")
     _check_clean(v)

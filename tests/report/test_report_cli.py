@@ -46,7 +46,7 @@ def test_paper_manifest_lists_every_export_with_its_hash(built):
 
 def test_paper_exports_are_deterministic(built, labweek):
     """Tables and figures made again from the same inputs have the MANIFEST's hashes."""
-    from pipeline.manifest import load_campaign
+    from pipeline.core.manifest import load_campaign
     from pipeline.report.inputs import load_campaign_data, load_run
     from pipeline.report.render import paper_figures, paper_tables
 
@@ -130,8 +130,9 @@ def test_unknown_run_and_wrong_suffix(labweek, tmp_path, capsys):
 def test_make_rules_rebuild_only_what_depends_on_a_run(labweek, project_root):
     """A run page depends on its own processed files and the manifest (and the report's
     sources), never on another run's; the index and paper exports depend on the summary."""
-    from pipeline.makerules import campaign_rules, run_outputs
-    from pipeline.manifest import load_campaign
+    from pipeline.core.layout import run_outputs
+    from pipeline.core.manifest import load_campaign
+    from pipeline.rules.makerules import campaign_rules
 
     c = load_campaign(labweek.manifest)
     lines, _targets = campaign_rules(c, project_root)

@@ -17,9 +17,9 @@ from pathlib import Path
 import pytest
 
 from pipeline.cli import main
-from pipeline.io import read_json
-from pipeline.makerules import run_outputs
-from pipeline.manifest import load_campaign
+from pipeline.core.io import read_json
+from pipeline.core.layout import run_outputs
+from pipeline.core.manifest import load_campaign
 
 pytestmark = pytest.mark.slow
 

@@ -12,8 +12,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from model import rotation
-from pipeline.errors import ReportError
-from pipeline.manifest import load_campaign
+from pipeline.core.errors import ReportError
+from pipeline.core.manifest import load_campaign
 from pipeline.report import figures
 from pipeline.report.inputs import load_run
 
@@ -152,10 +152,10 @@ def test_unwrapped_yaw_is_continuous():
 
 @pytest.mark.filterwarnings("ignore::scipy.optimize.OptimizeWarning")
 def test_overlay_alignment_reproduces_the_compare_stage(run1):
-    """The overlay shows what was compared: the channel MSEs of pipeline.compare, computed
+    """The overlay shows what was compared: the channel MSEs of pipeline.compare.compare, computed
     again from the report's aligned measurement, agree to 1e-3 relative."""
-    from pipeline.compare import CompareOptions, compare
-    from pipeline.events import EventReport
+    from pipeline.compare.compare import CompareOptions, compare
+    from pipeline.runsim.events import EventReport
 
     event = EventReport("release", 3.0, "given", True, None, 3.0, "rate", None)
     doc = compare(run1.sim, run1.measured, ["A", "B"], "hydrostatic", event,

@@ -16,8 +16,8 @@ from urllib.parse import unquote
 
 import pytest
 
-from pipeline.io import Provenance
-from pipeline.manifest import load_campaign
+from pipeline.core.io import Provenance
+from pipeline.core.manifest import load_campaign
 from pipeline.report import latex
 from pipeline.report.inputs import load_campaign_data, load_run
 from pipeline.report.render import (

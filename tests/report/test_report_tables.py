@@ -12,8 +12,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from pipeline.errors import ReportError
-from pipeline.manifest import load_campaign
+from pipeline.core.errors import ReportError
+from pipeline.core.manifest import load_campaign
 from pipeline.report import latex, tables
 from pipeline.report.inputs import load_campaign_data
 from pipeline.report.render import campaign_tables, parameter_tables

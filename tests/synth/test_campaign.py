@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from pipeline.cli import main
-from pipeline.manifest import load_campaign
+from pipeline.core.manifest import load_campaign
 from pipeline.synth import SynthConfig, SynthError, generate_campaign
 from pipeline.synth import campaign as campaign_module
 

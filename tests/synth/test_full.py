@@ -32,8 +32,8 @@ def test_full_campaign_is_deterministic_and_small(full: Path, tmp_path: Path) ->
 
 
 def test_full_campaign_has_the_lab_week(full: Path) -> None:
+    from pipeline.core.manifest import load_campaign
     from pipeline.ingest.dispatch import ingest_run
-    from pipeline.manifest import load_campaign
 
     truth = tomllib.loads((full / "truth.toml").read_text())
     c = load_campaign(full)

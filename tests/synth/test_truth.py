@@ -147,8 +147,8 @@ def test_dropout_and_frozen_counts(small_campaign: Path, truth: dict) -> None:
 
 
 def test_every_file_opens_with_the_ingest_stage(small_campaign: Path, truth: dict) -> None:
+    from pipeline.core.manifest import load_campaign
     from pipeline.ingest.dispatch import ingest_run
-    from pipeline.manifest import load_campaign
 
     c = load_campaign(small_campaign)
     for run in c.runs.values():
@@ -174,8 +174,8 @@ def test_every_file_opens_with_the_ingest_stage(small_campaign: Path, truth: dic
 
 def test_thrust_logs_give_the_true_curve(small_campaign: Path, truth: dict) -> None:
     """Tared plateau means of the ingested load-cell table match the true thrust."""
+    from pipeline.core.manifest import load_campaign
     from pipeline.ingest.dispatch import ingest_run
-    from pipeline.manifest import load_campaign
 
     c = load_campaign(small_campaign)
     rig = truth["loadcell_rig"]

@@ -12,11 +12,11 @@ import pandas as pd
 import pytest
 from thrust_synth import Rig, make_log
 
-from pipeline.errors import ThrustFitError
-from pipeline.filtering import FilterParams, filter_loadcell_table
+from pipeline.core.errors import ThrustFitError
+from pipeline.core.io import Provenance, write_table
+from pipeline.core.manifest import FilterSettings, LoadCellCalibration
+from pipeline.filter.filtering import FilterParams, filter_loadcell_table
 from pipeline.ingest.loadcell import loadcell_table
-from pipeline.io import Provenance, write_table
-from pipeline.manifest import FilterSettings, LoadCellCalibration
 from pipeline.thrust import PlateauSettings, detect_plateaus, series_from_log
 
 FS = 200.0

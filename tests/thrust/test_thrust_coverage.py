@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from thrust_synth import Rig, make_log
 
-from pipeline.filtering import FilterParams
-from pipeline.manifest import FilterSettings, LoadCellCalibration
+from pipeline.core.manifest import FilterSettings, LoadCellCalibration
+from pipeline.filter.filtering import FilterParams
 from pipeline.thrust import (
     FitOptions,
     PlateauSettings,

@@ -18,8 +18,8 @@ import pandas as pd
 import pytest
 from thrust_data import GOLDEN
 
-from pipeline.filtering import butter_lowpass, moving_mean
-from pipeline.io import Provenance, write_table
+from pipeline.core.io import Provenance, write_table
+from pipeline.filter.filtering import butter_lowpass, moving_mean
 
 UPDATE = os.environ.get("RECONFLAB_UPDATE_GOLDEN") == "1"
 VOLATILE = ("provenance", "source")

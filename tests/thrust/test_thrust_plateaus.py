@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.errors import ThrustFitError
-from pipeline.filtering import butter_lowpass, moving_mean
-from pipeline.manifest import PwmSchedule
+from pipeline.core.errors import ThrustFitError
+from pipeline.core.manifest import PwmSchedule
+from pipeline.filter.filtering import butter_lowpass, moving_mean
 from pipeline.thrust import (
     FitOptions,
     PlateauSettings,

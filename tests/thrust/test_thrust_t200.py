@@ -11,7 +11,7 @@ import pytest
 from scipy.optimize import curve_fit
 from thrust_data import G0, T200, t200_points
 
-from pipeline.errors import ThrustFitError
+from pipeline.core.errors import ThrustFitError
 from pipeline.thrust import (
     CLASSIC,
     QUADRATIC,

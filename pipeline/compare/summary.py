@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.compare import PAPER_TABLE_II
-from pipeline.errors import CompareError
+from pipeline.compare.compare import PAPER_TABLE_II
+from pipeline.core.errors import CompareError
 
 FIT_KEYS = ("K_L", "K_Q", "K_L_se", "K_Q_se", "K_L_ci95", "K_Q_ci95", "R2", "rmse",
             "neutral_pwm", "deadband")
@@ -63,7 +63,7 @@ def mse_table(comparisons: Mapping[str, Mapping[str, Any]], kind: str) -> dict[s
 def paper_table_ii() -> dict[str, Any]:
     """The paper's Table II (five hydrostatic runs) with its mean and spread."""
     return {"values": list(PAPER_TABLE_II), **_spread(list(PAPER_TABLE_II)),
-            "unit": "rad^2 (inferred: the paper states none; see pipeline.compare)",
+            "unit": "rad^2 (inferred: the paper states none; see pipeline.compare.compare)",
             "source": "Nielsen et al., Table II: Mean Square Error between simulation and data"}
 
 

@@ -12,7 +12,7 @@ What the stage does, in order, for one table:
 2. **Invalid samples** become gaps. Motion capture, per body: any NaN, a position of exactly
    (0, 0, 0) or a quaternion of exactly zero (lost frames written as zeros), and frozen
    repeats of the last pose (:func:`frozen_repeats`, the channels-first twin of
-   :func:`pipeline.ingest.pose.detect_frozen_repeats`). Load
+   :func:`pipeline.core.posetable.detect_frozen_repeats`). Load
    cells: any NaN in a cell (zeros are real readings there).
 3. **Uniform time base** at the stream's nominal rate (1/median step, rounded to a whole
    Hz when within 0.1 %), from the first kept stamp to the last; the filters run there. With
@@ -55,8 +55,8 @@ import numpy as np
 import pandas as pd
 from scipy import signal
 
-from pipeline.errors import FilterError
-from pipeline.threads import ordered_map
+from pipeline.core.errors import FilterError
+from pipeline.core.threads import ordered_map
 
 STREAMS = ("mocap", "loadcell")
 EDGE_MODES = ("report", "trim")
@@ -174,7 +174,7 @@ class FilterParams:
     @classmethod
     def from_settings(cls, settings: Any, stream: str, **overrides: Any) -> FilterParams:
         """The parameters of ``stream`` from manifest settings
-        (:class:`pipeline.manifest.FilterSettings`), with keyword overrides (None = keep)."""
+        (:class:`pipeline.core.manifest.FilterSettings`), with keyword overrides (None = keep)."""
         if stream not in STREAMS:
             raise FilterError("filter", f"stream must be one of {', '.join(STREAMS)}, "
                                         f"got {stream!r}")
@@ -528,7 +528,7 @@ def pose_bodies(table: pd.DataFrame) -> list[str]:
 
 
 def frozen_repeats(x: np.ndarray, min_repeats: int) -> np.ndarray:
-    """Channels-first twin of :func:`pipeline.ingest.pose.detect_frozen_repeats`.
+    """Channels-first twin of :func:`pipeline.core.posetable.detect_frozen_repeats`.
 
     ``x`` is (c, n) finite samples; a sample equal in every channel to the one before it
     is a copy, and a run of ``min_repeats`` or more copies marks the copies (not the
@@ -538,13 +538,13 @@ def frozen_repeats(x: np.ndarray, min_repeats: int) -> np.ndarray:
     frozen = np.zeros(n, dtype=bool)
     if n < 2 or not min_repeats:
         return frozen
-    from pipeline.ingest.pose import mark_repeat_runs
+    from pipeline.core.posetable import mark_repeat_runs
 
     return mark_repeat_runs((x[:, 1:] == x[:, :-1]).all(axis=0), min_repeats)
 
 
 def sign_continuous(q: np.ndarray) -> np.ndarray:
-    """Channels-first twin of :func:`pipeline.ingest.pose.make_sign_continuous` for (4, n)
+    """Channels-first twin of :func:`pipeline.core.posetable.make_sign_continuous` for (4, n)
     finite quaternions: negate samples so consecutive ones have a non-negative dot product.
     Works in place and returns ``q``."""
     if q.shape[1] < 2:
@@ -598,7 +598,7 @@ def filter_pose_table(table: pd.DataFrame, params: FilterParams,
         The filtered pose table; ``attrs["metadata"]`` holds the input's metadata plus the
         filter report under ``"filter"``.
     """
-    from pipeline.ingest.pose import quat_to_euler_zyx
+    from pipeline.core.posetable import quat_to_euler_zyx
 
     meta_in, table = _without_attrs(table)
     names = list(bodies) if bodies is not None else pose_bodies(table)

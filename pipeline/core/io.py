@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline import __version__
-from pipeline.errors import PipelineError
+from pipeline.core.errors import PipelineError
 
 METADATA_KEY = b"reconflab"
 SIDECAR_SUFFIX = ".provenance.json"
@@ -268,3 +268,12 @@ def read_table(path: str | Path) -> pd.DataFrame:
 def existing(paths: Iterable[str | Path]) -> tuple[str, ...]:
     """The given paths that exist, as strings (for provenance input lists)."""
     return tuple(str(p) for p in paths if Path(p).exists())
+
+
+def check_out(out: Path, inputs: list[Path]) -> None:
+    """The output must be a table file and must not be one of the inputs."""
+    check_table_path(out)
+    resolved = out.resolve()
+    for p in inputs:
+        if p.exists() and p.resolve() == resolved:
+            raise PipelineError(out, "the output would overwrite an input; choose another --out")

@@ -1,7 +1,7 @@
 """Campaign manifests: raw/<campaign>/campaign.toml parsed into frozen dataclasses.
 
 The format is documented in docs/formats.md. Unknown keys, wrong types and missing files
-are :class:`~pipeline.errors.ManifestError` naming the key path or the file.
+are :class:`~pipeline.core.errors.ManifestError` naming the key path or the file.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import ManifestError
+from pipeline.core.errors import ManifestError
 
 RUN_KINDS = ("hydrostatic", "hydrodynamic", "thrust")
 MANIFEST_NAME = "campaign.toml"

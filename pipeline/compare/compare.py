@@ -3,7 +3,7 @@
 Time alignment: sim t = 0 at the event (release / onset); the measured series is shifted by
 ``t_event`` and interpolated onto the simulation's samples inside the compared window.
 
-Frame alignment (:mod:`pipeline.alignment`): one rigid transform per run, shared by all
+Frame alignment (:mod:`pipeline.core.frames`): one rigid transform per run, shared by all
 bodies, ``tracking = R model + t``. Two estimates are computed and both reported:
 
 - ``umeyama``: Umeyama's least squares (no scale) of the measured against the simulated
@@ -59,23 +59,20 @@ import pandas as pd
 from scipy.optimize import curve_fit
 
 from model.rotation import continuous_sign, rpy_from_quat
-from pipeline.alignment import (
+from pipeline.compare.joints import JointThresholds, joint_integrity
+from pipeline.core.errors import CompareError
+from pipeline.core.frames import RigidTransform, umeyama_rigid, umeyama_yaw
+from pipeline.core.posetable import (
     EULER_AXES,
     POSITION_AXES,
-    JointThresholds,
-    RigidTransform,
     check_bodies,
     drop_invalid,
-    joint_integrity,
     positions,
     quaternions,
     spline_pose,
-    umeyama_rigid,
-    umeyama_yaw,
     wrap_angle,
 )
-from pipeline.errors import CompareError
-from pipeline.events import EventReport
+from pipeline.runsim.events import EventReport
 
 ROTATIONS = ("auto", "rigid", "yaw")
 ALIGNMENTS = ("auto", "umeyama", "initial")

@@ -12,7 +12,8 @@ import ast
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
-from pipeline.manifest import Campaign, Run
+from pipeline.core.layout import run_outputs
+from pipeline.core.manifest import Campaign
 
 #: The CLI module of each stage; a stage's sources are the project modules it imports,
 #: followed transitively (imports inside functions included), plus its package data.
@@ -147,22 +148,6 @@ def _q(arg: str) -> str:
     """Quote a shell argument for a recipe line (make passes the line to /bin/sh)."""
     return "'" + arg.replace("$", "$$").replace("'", "'\\''") + "'"
 
-
-def run_outputs(campaign: Campaign, run: Run, processed: str) -> dict[str, str]:
-    """The processed files of a run, by role (``mocap``, ``sim``, ``fit``, ...)."""
-    d = f"{processed}/{campaign.root.name}/{run.slug}"
-    if run.kind == "thrust":
-        return {
-            "loadcell": f"{d}/loadcell.parquet",
-            "loadcell_filtered": f"{d}/loadcell_filtered.parquet",
-            "fit": f"{d}/thrust_fit.json",
-        }
-    out = {"mocap": f"{d}/mocap.parquet", "mocap_filtered": f"{d}/mocap_filtered.parquet"}
-    if run.kind == "hydrodynamic" and run.pwm_topic:
-        out["pwm"] = f"{d}/pwm.parquet"
-    out["sim"] = f"{d}/sim.parquet"
-    out["comparison"] = f"{d}/comparison.json"
-    return out
 
 
 def campaign_rules(campaign: Campaign, project_root: Path, processed: str = "processed",

@@ -20,8 +20,8 @@ import numpy as np
 import pandas as pd
 from scipy import signal
 
-from pipeline.alignment import body_velocities, positions, quaternions
-from pipeline.errors import CompareError
+from pipeline.core.errors import CompareError
+from pipeline.core.posetable import body_velocities, positions, quaternions
 
 MAD_TO_STD = 1.4826
 

@@ -2,8 +2,8 @@
 
 For one hydrostatic or hydrodynamic run:
 
-1. find sim t = 0 (release / onset, :mod:`pipeline.events`; a manifest value overrides);
-2. estimate the tilt of the tracking frame (``R = R_tilt Rz(psi)``, :mod:`pipeline.alignment`):
+1. find sim t = 0 (release / onset, :mod:`pipeline.runsim.events`; a manifest value overrides);
+2. estimate the tilt of the tracking frame (``R = R_tilt Rz(psi)``, :mod:`pipeline.core.frames`):
    ``static`` from the held segment before the event, where the modules rest at a known
    equilibrium (level modules: the hydrodynamic runs); ``zero`` (the hydrostatic runs, whose
    held pose is not an equilibrium); ``joint``: start from the static (or zero) estimate, then
@@ -35,23 +35,19 @@ import pandas as pd
 
 import model
 from model.rotation import axis_angle_matrix, quat_from_matrix, rotation_matrix
-from pipeline.alignment import (
-    RigidTransform,
+from pipeline.core.errors import CompareError
+from pipeline.core.frames import RigidTransform, mean_quaternion, rot_z, split_tilt_yaw, umeyama_yaw
+from pipeline.core.posetable import (
     body_velocities,
     check_bodies,
     drop_invalid,
     interpolate_pose,
-    mean_quaternion,
     positions,
     quaternions,
-    rot_z,
     spline_pose,
-    split_tilt_yaw,
-    static_tilt,
-    umeyama_yaw,
 )
-from pipeline.errors import CompareError
-from pipeline.events import EventReport, EventSettings, find_event, static_window
+from pipeline.runsim.events import EventReport, EventSettings, find_event, static_window
+from pipeline.runsim.tilt import static_tilt
 
 TILT_MODES = ("auto", "zero", "static", "joint")
 KIND_EVENT = {"hydrostatic": "release", "hydrodynamic": "onset"}

@@ -1,0 +1,22 @@
+"""The processed layout: where each stage writes a run's outputs below ``processed/``."""
+
+from __future__ import annotations
+
+from pipeline.core.manifest import Campaign, Run
+
+
+def run_outputs(campaign: Campaign, run: Run, processed: str) -> dict[str, str]:
+    """The processed files of a run, by role (``mocap``, ``sim``, ``fit``, ...)."""
+    d = f"{processed}/{campaign.root.name}/{run.slug}"
+    if run.kind == "thrust":
+        return {
+            "loadcell": f"{d}/loadcell.parquet",
+            "loadcell_filtered": f"{d}/loadcell_filtered.parquet",
+            "fit": f"{d}/thrust_fit.json",
+        }
+    out = {"mocap": f"{d}/mocap.parquet", "mocap_filtered": f"{d}/mocap_filtered.parquet"}
+    if run.kind == "hydrodynamic" and run.pwm_topic:
+        out["pwm"] = f"{d}/pwm.parquet"
+    out["sim"] = f"{d}/sim.parquet"
+    out["comparison"] = f"{d}/comparison.json"
+    return out
