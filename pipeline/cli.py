@@ -56,7 +56,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as err:
         if not _is_bad_input(err):
             raise
-        print(f"error: {err.path}: {err.message}", file=sys.stderr)  # type: ignore[attr-defined]
+        where = getattr(err, "path", None) or "<input>"
+        print(f"error: {where}: {err.message}", file=sys.stderr)  # type: ignore[attr-defined]
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
