@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
-from collections.abc import Iterator
 from pathlib import Path
 
-from pipeline.core.errors import CompareError
+from pipeline.core.errors import CompareError, located
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -35,38 +33,30 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-@contextlib.contextmanager
-def located(where: Path) -> Iterator[None]:
-    """Give library CompareErrors that name no file the file being processed."""
-    try:
-        yield
-    except CompareError as err:
-        if Path(err.path).exists():
-            raise
-        raise CompareError(where, f"{err.path}: {err.message}") from err
-
-
 def parse_fits(items: list[str]) -> dict[str, Path]:
     """``MODULE.THRUSTER=FIT`` arguments -> {thruster: path}."""
     out: dict[str, Path] = {}
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or "." not in key or not value:
-            raise CompareError(item, "--fit takes MODULE.THRUSTER=FIT.json, e.g. A.T1=fit.json")
+            raise CompareError(None, f"--fit takes MODULE.THRUSTER=FIT.json, e.g. "
+                                     f"A.T1=fit.json; got {item!r}")
         out[key] = Path(value)
     return out
 
 
 def run(args: argparse.Namespace) -> int:
     import model
+    from pipeline.commands.origins import run_origins
     from pipeline.core.io import Provenance, check_out, existing, read_json, read_table, write_table
     from pipeline.core.manifest import load_campaign
-    from pipeline.runsim.simulate import SimOptions, check_scenario_bodies, simulate_run
+    from pipeline.runsim.simulate import SimOptions, Sources, check_scenario_bodies, simulate_run
 
     fit_paths = parse_fits(args.fit)
     inputs = [args.manifest, args.measured, *([args.pwm] if args.pwm else []),
               *fit_paths.values()]
     check_out(args.out, inputs)
+    options = SimOptions(tilt=args.tilt, rate=args.rate, duration=args.duration)
     campaign = load_campaign(args.manifest)
     r = campaign.run(args.run)
     if r.kind not in ("hydrostatic", "hydrodynamic"):
@@ -74,21 +64,23 @@ def run(args: argparse.Namespace) -> int:
                                               "hydrostatic and hydrodynamic runs are simulated")
     assert r.scenario is not None  # the manifest requires it for these kinds
     template = model.load_scenario(r.scenario)
-    check_scenario_bodies(template, list(r.bodies), str(r.scenario))
+    with located(r.scenario):
+        check_scenario_bodies(template, list(r.bodies))
     measured = read_table(args.measured)
     pwm = read_table(args.pwm) if args.pwm else None
     fits = {k: read_json(v) for k, v in fit_paths.items()}
-    with located(args.measured):
-        options = SimOptions(tilt=args.tilt, rate=args.rate, duration=args.duration)
-        manifest_time = r.release_time if r.kind == "hydrostatic" else r.onset_time
+    manifest_time = r.release_time if r.kind == "hydrostatic" else r.onset_time
+    origins = run_origins(campaign, r, ("release_time", "onset_time", "pwm_channels",
+                                        "thrust_fits"))
+    with located(args.measured, origins):
         result = simulate_run(template, r.kind, list(r.bodies), measured,
-                              manifest_time=manifest_time, pwm=pwm, fits=fits,
-                              options=options, where=str(args.measured))
+                              manifest_time=manifest_time, pwm=pwm, fits=fits, options=options,
+                              sources=Sources(args.measured, args.pwm, r.scenario, fit_paths))
     meta = dict(result.table.attrs.get("metadata", {}))
     meta.update(campaign=campaign.name, run=r.name, kind=r.kind, bodies=list(r.bodies),
                 time="sim time, s: t = 0 at the event (run_simulation.event.t_event in the "
                      "measured table's time base)",
-                run_simulation=result.metadata())
+                run_simulation=result.record.to_document())
     params = {"run": r.name, "kind": r.kind, "tilt": args.tilt, "rate": args.rate,
               "duration": args.duration, "fits": {k: str(v) for k, v in fit_paths.items()},
               "manifest_time": manifest_time}

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -22,6 +23,7 @@ from scipy import signal
 
 from pipeline.core.errors import CompareError
 from pipeline.core.posetable import body_velocities, positions, quaternions
+from pipeline.runsim.document import Fields
 
 MAD_TO_STD = 1.4826
 
@@ -61,8 +63,8 @@ class EventSettings:
                      "refine_before_s", "refine_after_s", "smooth_hz", "pwm_step_us",
                      "manifest_tolerance_s"):
             if not getattr(self, name) > 0:
-                raise CompareError("event settings", f"{name} must be positive, "
-                                                     f"got {getattr(self, name)}")
+                raise CompareError(None, f"{name} must be positive, got "
+                                         f"{getattr(self, name)}", key=name)
 
 
 @dataclass(frozen=True)
@@ -91,22 +93,24 @@ class EventReport:
     threshold: float | None
     warnings: tuple[str, ...] = field(default_factory=tuple)
 
-    def document(self) -> dict[str, object]:
-        """The comparison JSON's ``time_alignment`` block."""
+    def to_document(self) -> dict[str, Any]:
+        """The comparison JSON's ``time_alignment`` block (and run_simulation's ``event``)."""
         return {"event": self.event, "t_event": self.t_event, "method": self.method,
                 "from_manifest": self.from_manifest, "detected": self.detected,
                 "manifest": self.manifest, "signal": self.signal,
                 "threshold": self.threshold, "warnings": list(self.warnings)}
 
     @classmethod
-    def from_document(cls, doc: dict[str, object]) -> EventReport:
-        return cls(event=str(doc["event"]), t_event=float(doc["t_event"]),  # type: ignore[arg-type]
-                   method=str(doc["method"]), from_manifest=bool(doc["from_manifest"]),
-                   detected=None if doc.get("detected") is None else float(doc["detected"]),  # type: ignore[arg-type]
-                   manifest=None if doc.get("manifest") is None else float(doc["manifest"]),  # type: ignore[arg-type]
-                   signal=str(doc.get("signal", "")),
-                   threshold=None if doc.get("threshold") is None else float(doc["threshold"]),  # type: ignore[arg-type]
-                   warnings=tuple(str(w) for w in doc.get("warnings", ())))  # type: ignore[attr-defined]
+    def from_fields(cls, f: Fields) -> EventReport:
+        return cls(event=f.text("event"), t_event=f.num("t_event"), method=f.text("method"),
+                   from_manifest=f.flag("from_manifest"), detected=f.opt_num("detected"),
+                   manifest=f.opt_num("manifest"), signal=f.text("signal"),
+                   threshold=f.opt_num("threshold"), warnings=f.texts("warnings"))
+
+    @classmethod
+    def from_document(cls, doc: Any, path: str | None = None) -> EventReport:
+        """Read the block; a CompareError naming ``path`` and the field if malformed."""
+        return cls.from_fields(Fields(doc, path, "event"))
 
 
 def activity(table: pd.DataFrame, bodies: Sequence[str], kind: str,
@@ -191,8 +195,7 @@ class _Detection:
 
 
 def detect_motion(table: pd.DataFrame, bodies: Sequence[str], kind: str,
-                  settings: EventSettings, where: str = "measured",
-                  floor_end: float | None = None) -> _Detection:
+                  settings: EventSettings, floor_end: float | None = None) -> _Detection:
     """The first sustained departure of the activity from the static noise floor, refined.
 
     Raises:
@@ -200,7 +203,7 @@ def detect_motion(table: pd.DataFrame, bodies: Sequence[str], kind: str,
     """
     t = table["t"].to_numpy(dtype=float)
     if len(t) < 10:
-        raise CompareError(where, f"only {len(t)} samples; a run needs a record to compare")
+        raise CompareError(None, f"only {len(t)} samples; a run needs a record to compare")
     a = activity(table, bodies, kind, settings.smooth_hz)
     fe = t[0] + settings.floor_s if floor_end is None else floor_end
     minimum = settings.min_rate_rad_s if kind == "rate" else settings.min_speed_m_s
@@ -212,36 +215,36 @@ def detect_motion(table: pd.DataFrame, bodies: Sequence[str], kind: str,
     if len(cross) == 0:
         unit = "rad/s" if kind == "rate" else "m/s"
         label = "angular rate" if kind == "rate" else "speed"
-        raise CompareError(where, f"no motion found: the {label} never stays above "
+        raise CompareError(None, f"no motion found: the {label} never stays above "
                                   f"{thr:.3g} {unit} for {settings.sustain_s:g} s after the "
                                   f"first {fe - t[0]:.2f} s; a run with no motion cannot "
                                   "be compared (check the file and the run's kind)")
     return _Detection(_hinge_refine(t, a, int(cross[0]), settings), thr, cross)
 
 
-def detect_pwm_onset(pwm: pd.DataFrame, settings: EventSettings,
-                     where: str = "pwm") -> tuple[float, float]:
+def detect_pwm_onset(pwm: pd.DataFrame, settings: EventSettings) -> tuple[float, float]:
     """Time of the first PWM command change (s) and the step size (us, largest channel)."""
     chans = [c for c in pwm.columns if c != "t"]
     if "t" not in pwm or not chans or len(pwm) < 2:
-        raise CompareError(where, "a PWM table needs a t column and one column per thruster")
+        raise CompareError(None, "a PWM table needs a t column and one column per thruster")
     t = pwm["t"].to_numpy(dtype=float)
     v = pwm[chans].to_numpy(dtype=float)
     dev = np.nanmax(np.abs(v - v[0]), axis=1)
     idx = np.flatnonzero(dev > settings.pwm_step_us)
     if len(idx) == 0:
-        raise CompareError(where, f"the PWM commands never change by more than "
+        raise CompareError(None, f"the PWM commands never change by more than "
                                   f"{settings.pwm_step_us:g} us: no thrust step to compare")
     return float(t[idx[0]]), float(np.nanmax(np.abs(v[idx[0]] - v[0])))
 
 
 def find_event(table: pd.DataFrame, bodies: Sequence[str], event: str,
-               manifest_time: float | None, pwm: pd.DataFrame | None = None,
-               settings: EventSettings | None = None, where: str = "measured") -> EventReport:
+               manifest_time: float | None, pwm_onset: tuple[float, float] | None = None,
+               settings: EventSettings | None = None) -> EventReport:
     """Locate sim t = 0 for a run (``event`` = ``"release"`` or ``"onset"``).
 
-    Detection: release -> angular-rate departure; onset -> the PWM table's first step, or the
-    linear-speed departure without a PWM table. A manifest value overrides; it is checked
+    Detection: release -> angular-rate departure; onset -> the PWM table's first step
+    (``pwm_onset``: :func:`detect_pwm_onset`, s and us), or the linear-speed departure
+    without a PWM table. A manifest value overrides; it is checked
     against the data and a disagreement (strong motion long before it, or nothing happening
     at it) becomes a warning.
 
@@ -250,19 +253,19 @@ def find_event(table: pd.DataFrame, bodies: Sequence[str], event: str,
     """
     s = settings or EventSettings()
     if event not in ("release", "onset"):
-        raise CompareError(where, f"unknown event {event!r}; use 'release' or 'onset'")
+        raise CompareError(None, f"unknown event {event!r}; use 'release' or 'onset'")
     key = "release_time" if event == "release" else "onset_time"
     t = table["t"].to_numpy(dtype=float)
     if manifest_time is not None and not t[0] <= manifest_time <= t[-1]:
-        raise CompareError(where, f"the manifest's {key} = {manifest_time:g} s lies outside "
-                                  f"the record ({t[0]:.3f}..{t[-1]:.3f} s); fix {key}")
+        raise CompareError(None, f"the manifest's {key} = {manifest_time:g} s lies outside "
+                                 f"the record ({t[0]:.3f}..{t[-1]:.3f} s); fix {key}", key=key)
     kind = "rate" if event == "release" else "speed"
     floor_end = None
     if manifest_time is not None and manifest_time < t[0] + s.floor_s + s.sustain_s:
         floor_end = t[0] + 0.8 * (manifest_time - t[0])
-    motion = detect_motion(table, bodies, kind, s, where, floor_end)
-    if event == "onset" and pwm is not None:
-        detected, step = detect_pwm_onset(pwm, s)
+    motion = detect_motion(table, bodies, kind, s, floor_end)
+    if event == "onset" and pwm_onset is not None:
+        detected, step = pwm_onset
         signal, thr = "pwm", s.pwm_step_us
         how = f"first PWM command step ({step:.0f} us) in the PWM table"
     else:

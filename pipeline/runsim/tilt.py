@@ -31,7 +31,7 @@ def static_tilt(table: pd.DataFrame, bodies: Sequence[str], window: tuple[float,
     t = table["t"].to_numpy(dtype=float)
     sel = (t >= window[0]) & (t <= window[1])
     if sel.sum() < 2:
-        raise CompareError("frame alignment",
+        raise CompareError(None,
                            f"static segment {window[0]:.3f}..{window[1]:.3f} s holds "
                            f"{int(sel.sum())} samples; need at least 2")
     downs = []
