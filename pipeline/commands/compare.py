@@ -4,11 +4,11 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from pipeline.commands.runsim import located
-from pipeline.core.errors import CompareError
+from pipeline.core.errors import CompareError, located
 
 
 def _window(text: str) -> tuple[float, float]:
@@ -81,6 +81,13 @@ def _check_json_out(out: Path, inputs: list[Path]) -> None:
             raise CompareError(out, "the output would overwrite an input; choose another --out")
 
 
+def _setup(sim_path: Path, sim):
+    """The simulation's run_simulation record (None: not written by simulate-run)."""
+    from pipeline.runsim.record import run_simulation_of
+
+    return run_simulation_of(sim, sim_path)
+
+
 def _options(args: argparse.Namespace):
     from pipeline.compare.compare import CompareOptions
     from pipeline.compare.joints import JointThresholds
@@ -97,8 +104,9 @@ def _joints(scenario) -> list:
     return [JointGeometry(j.name, j.a, j.b, j.r_a, j.r_b, j.q_rel) for j in scenario.joints]
 
 
-def _event(meta: dict[str, Any], measured, bodies, kind: str, t_event: float | None,
+def _event(setup, measured, bodies, kind: str, t_event: float | None,
            manifest_time: float | None):
+    """The time alignment: given, else the simulation's, else detected in the measurement."""
     from pipeline.runsim.events import EventReport, find_event
     from pipeline.runsim.simulate import KIND_EVENT
 
@@ -106,9 +114,8 @@ def _event(meta: dict[str, Any], measured, bodies, kind: str, t_event: float | N
     if t_event is not None:
         return EventReport(event_name, t_event, "given (--t-event)", False, None, None,
                            "given", None)
-    stored = (meta.get("run_simulation") or {}).get("event")
-    if stored:
-        return EventReport.from_document(stored)
+    if setup is not None:
+        return setup.event
     return find_event(measured, bodies, event_name, manifest_time)
 
 
@@ -121,12 +128,15 @@ def _params(args: argparse.Namespace, **extra: Any) -> dict[str, Any]:
 
 def run_compare_run(args: argparse.Namespace) -> int:
     import model
-    from pipeline.compare.compare import SimSetup, compare
-    from pipeline.core.io import Provenance, read_table, write_json
+    from pipeline.commands.origins import run_origins
+    from pipeline.compare.compare import CompareSources, compare
+    from pipeline.compare.result import write_comparison
+    from pipeline.core.io import Provenance, read_table
     from pipeline.core.manifest import load_campaign
     from pipeline.runsim.simulate import check_scenario_bodies
 
     _check_json_out(args.out, [args.manifest, args.sim, args.measured])
+    options = _options(args)
     campaign = load_campaign(args.manifest)
     r = campaign.run(args.run)
     if r.kind not in ("hydrostatic", "hydrodynamic"):
@@ -135,21 +145,21 @@ def run_compare_run(args: argparse.Namespace) -> int:
     assert r.scenario is not None
     scenario = model.load_scenario(r.scenario)
     bodies = list(r.bodies)
-    check_scenario_bodies(scenario, bodies, str(r.scenario))
+    with located(r.scenario):
+        check_scenario_bodies(scenario, bodies)
     sim = read_table(args.sim)
     measured = read_table(args.measured)
     meta = sim.attrs.get("metadata", {}) or {}
     if meta.get("run") not in (None, r.name):
         raise CompareError(args.sim, f"this simulation is of run {meta.get('run')!r}, not "
                                      f"{r.name!r}; rebuild it with simulate-run")
-    with located(args.measured):
-        manifest_time = r.release_time if r.kind == "hydrostatic" else r.onset_time
-        event = _event(meta, measured, bodies, r.kind, None, manifest_time)
-        doc = compare(sim, measured, bodies, r.kind, event, _joints(scenario),
-                      SimSetup.from_metadata(meta.get("run_simulation")), _options(args),
-                      run=r.name, where=str(args.measured))
-    doc["campaign"] = campaign.name
-    write_json(args.out, doc, Provenance(
+    setup = _setup(args.sim, sim)
+    manifest_time = r.release_time if r.kind == "hydrostatic" else r.onset_time
+    with located(args.measured, run_origins(campaign, r, ("release_time", "onset_time"))):
+        event = _event(setup, measured, bodies, r.kind, None, manifest_time)
+        result = compare(sim, measured, bodies, r.kind, event, _joints(scenario), setup,
+                         options, run=r.name, sources=CompareSources(args.sim, args.measured))
+    write_comparison(args.out, replace(result, campaign=campaign.name), Provenance(
         "compare", (str(args.manifest), str(args.sim), str(args.measured), str(r.scenario)),
         _params(args, run=r.name)))
     return 0
@@ -157,10 +167,12 @@ def run_compare_run(args: argparse.Namespace) -> int:
 
 def run_compare(args: argparse.Namespace) -> int:
     import model
-    from pipeline.compare.compare import SimSetup, compare
-    from pipeline.core.io import Provenance, existing, read_table, write_json
+    from pipeline.compare.compare import CompareSources, compare
+    from pipeline.compare.result import write_comparison
+    from pipeline.core.io import Provenance, existing, read_table
 
     _check_json_out(args.out, [args.sim, args.measured])
+    options = _options(args)
     sim = read_table(args.sim)
     measured = read_table(args.measured)
     meta = sim.attrs.get("metadata", {}) or {}
@@ -175,12 +187,13 @@ def run_compare(args: argparse.Namespace) -> int:
     if not bodies:
         raise CompareError(args.sim, "no bodies named in the table's metadata; give --bodies")
     joints = _joints(model.load_scenario(args.scenario)) if args.scenario else []
+    setup = _setup(args.sim, sim)
     with located(args.measured):
-        event = _event(meta, measured, bodies, kind, args.t_event, None)
-        doc = compare(sim, measured, bodies, kind, event, joints,
-                      SimSetup.from_metadata(meta.get("run_simulation")), _options(args),
-                      run=str(meta.get("run", "")), where=str(args.measured))
-    write_json(args.out, doc, Provenance(
+        event = _event(setup, measured, bodies, kind, args.t_event, None)
+        result = compare(sim, measured, bodies, kind, event, joints, setup, options,
+                         run=str(meta.get("run", "")),
+                         sources=CompareSources(args.sim, args.measured))
+    write_comparison(args.out, result, Provenance(
         "compare", existing([args.sim, args.measured, *([args.scenario] if args.scenario
                                                         else [])]),
         _params(args, t_event=args.t_event, kind=kind, bodies=bodies)))

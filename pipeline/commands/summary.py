@@ -23,7 +23,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.compare.summary import summarize
+    from pipeline.compare.result import read_comparison
+    from pipeline.compare.summary import check_fit, summarize
+    from pipeline.core.errors import located
     from pipeline.core.io import Provenance, read_json, write_json
     from pipeline.core.layout import run_outputs
     from pipeline.core.manifest import load_campaign
@@ -37,16 +39,19 @@ def run(args: argparse.Namespace) -> int:
         outs = run_outputs(campaign, r, str(args.processed))
         if r.kind == "thrust":
             doc = read_json(outs["fit"])
+            with located(outs["fit"]):
+                check_fit(doc)
             doc.setdefault("vehicle", r.vehicle)
             fits[name] = doc
             runs[name] = {"kind": r.kind, "slug": r.slug, "fit": outs["fit"],
                           "vehicle": r.vehicle}
             inputs.append(outs["fit"])
         else:
-            comparisons[name] = read_json(outs["comparison"])
+            comparisons[name] = read_comparison(outs["comparison"])
             runs[name] = {"kind": r.kind, "slug": r.slug, "comparison": outs["comparison"]}
             inputs.append(outs["comparison"])
-    doc = summarize(campaign.name, campaign.synthetic, runs, comparisons, fits)
+    with located(campaign.manifest):
+        doc = summarize(campaign.name, campaign.synthetic, runs, comparisons, fits)
     write_json(args.out, doc, Provenance("summary", tuple(inputs),
                                          {"processed": str(args.processed)}))
     return 0

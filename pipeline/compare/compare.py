@@ -41,25 +41,38 @@ in m^2 would be 4.5-12 cm RMSE on a motion of a few centimetres of the CG. So fo
 angle with the largest simulated range, the roll of every module in the paper's set-up. For a
 thrust step (hydrodynamic run) it is ``position_m2`` (m^2): Fig. 6 compares trajectories.
 
-Free decays: per decay channel the damped-sinusoid fit ``x(t) = x_eq + a exp(-sigma t)
-cos(omega_d t + phi)`` gives the period ``2 pi / omega_d`` (s), the logarithmic decrement
-``sigma 2 pi / omega_d`` and the equilibrium ``x_eq`` (rad), measured and simulated side by
-side, cross-checked by the zero-crossing period and the peak-to-peak decrement.
+Free decays: per decay channel the period (s), logarithmic decrement and equilibrium (rad),
+measured and simulated side by side (:mod:`pipeline.compare.decay`).
+
+The result is a :class:`~pipeline.compare.result.Comparison`; :func:`compare` runs the steps
+(samples and windows, frame alignment, channels, metrics, decay, joint check), one function
+each.
 """
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import curve_fit
 
 from model.rotation import continuous_sign, rpy_from_quat
-from pipeline.compare.joints import JointThresholds, joint_integrity
+from pipeline.compare.decay import decay_channels, decay_metrics
+from pipeline.compare.joints import JointCheck, JointThresholds, joint_integrity
+from pipeline.compare.paper import PAPER_TABLE_II
+from pipeline.compare.result import (
+    ChannelError,
+    Comparison,
+    DecayComparison,
+    Difference,
+    FrameAlignment,
+    FrameEstimate,
+    MseSummary,
+    Pair,
+    Window,
+)
 from pipeline.core.errors import CompareError
 from pipeline.core.frames import RigidTransform, umeyama_rigid, umeyama_yaw
 from pipeline.core.posetable import (
@@ -72,11 +85,14 @@ from pipeline.core.posetable import (
     spline_pose,
     wrap_angle,
 )
+from pipeline.runsim.document import TransformRecord, concerning
 from pipeline.runsim.events import EventReport
+from pipeline.runsim.record import RunSimulation
+
+__all__ = ["PAPER_TABLE_II", "CompareOptions", "CompareSources", "JointGeometry", "compare"]
 
 ROTATIONS = ("auto", "rigid", "yaw")
 ALIGNMENTS = ("auto", "umeyama", "initial")
-PAPER_TABLE_II = (0.002, 0.0042, 0.0038, 0.0154, 0.0064)
 
 
 @dataclass(frozen=True)
@@ -122,119 +138,41 @@ class CompareOptions:
 
     def __post_init__(self) -> None:
         if self.alignment not in ALIGNMENTS:
-            raise CompareError("compare", f"alignment must be one of {', '.join(ALIGNMENTS)}, "
-                                          f"got {self.alignment!r}")
+            raise CompareError(None, f"alignment must be one of {', '.join(ALIGNMENTS)}, "
+                                     f"got {self.alignment!r}", key="alignment")
         if self.rotation not in ROTATIONS:
-            raise CompareError("compare", f"rotation must be one of {', '.join(ROTATIONS)}, "
-                                          f"got {self.rotation!r}")
+            raise CompareError(None, f"rotation must be one of {', '.join(ROTATIONS)}, "
+                                     f"got {self.rotation!r}", key="rotation")
         for name in ("window", "align_window"):
             w = getattr(self, name)
             if w is not None and not (len(w) == 2 and w[1] > w[0]):
-                raise CompareError("compare", f"{name} must be START:END with END > START, "
-                                              f"got {w}")
+                raise CompareError(None, f"{name} must be START:END with END > START, "
+                                         f"got {w}", key=name)
 
 
 @dataclass(frozen=True)
-class SimSetup:
-    """What the run-matched simulation assumed (sim.parquet metadata ``run_simulation``).
+class CompareSources:
+    """The files compared, named by the errors about their data (None: unknown)."""
 
-    Attributes:
-        tilt: R_tilt used for the initial state (identity if unknown).
-        tilt_method: how the tilt was obtained (``zero: ...``, ``static: ...``, ``joint: ...``).
-        initial_alignment: model -> tracking transform implied by the initial state, if known.
-    """
+    sim: Path | None = None
+    measured: Path | None = None
 
-    tilt: np.ndarray = field(default_factory=lambda: np.eye(3))
-    tilt_method: str = "zero: assumed"
-    initial_alignment: RigidTransform | None = None
+
+@dataclass(frozen=True)
+class Assumed:
+    """What the simulation assumed: its tilt (R_tilt and how it was found) and the
+    model -> tracking transform of its initial state (None: not written by simulate-run)."""
+
+    tilt: np.ndarray
+    tilt_method: str
+    initial: RigidTransform | None
 
     @classmethod
-    def from_metadata(cls, meta: Mapping[str, Any] | None) -> SimSetup:
-        if not meta:
-            return cls()
-        tilt = meta.get("tilt", {})
-        ia = meta.get("initial_state_alignment")
-        return cls(
-            tilt=RigidTransform.from_quaternion(tilt.get("quaternion", [1, 0, 0, 0]),
-                                                [0, 0, 0]).rotation,
-            tilt_method=str(tilt.get("method", "zero: assumed")),
-            initial_alignment=None if not ia else RigidTransform.from_quaternion(
-                ia["quaternion"], ia["translation_m"]),
-        )
-
-
-def _damped(t: np.ndarray, x_eq: float, a: float, sigma: float, omega: float,
-            phi: float) -> np.ndarray:
-    return x_eq + a * np.exp(-sigma * t) * np.cos(omega * t + phi)
-
-
-def _crossings(t: np.ndarray, d: np.ndarray) -> tuple[float | None, float | None]:
-    """Zero-crossing period (s) and mean peak decrement of ``d`` (a decay about zero).
-
-    The crossings use hysteresis: the sign only flips once ``|d|`` exceeds ``h`` (5 noise
-    sigmas, at least 2 % of the largest excursion), so that the noise about the settled
-    equilibrium adds none. The decrement per cycle is ``2 ln(a_k / a_k+1)`` over successive
-    half-cycle peaks above 10 noise sigmas.
-    """
-    noise = float(np.median(np.abs(np.diff(d)))) / (0.6745 * np.sqrt(2.0))
-    h = max(5.0 * noise, 0.02 * float(np.max(np.abs(d))))
-    state = 0
-    tc_list, marks = [], []
-    for i in np.flatnonzero(np.abs(d) > h):
-        sgn = 1 if d[i] > 0 else -1
-        if sgn != state:
-            if state != 0:
-                j = i
-                while j > 0 and np.sign(d[j - 1]) == sgn:
-                    j -= 1
-                if j > 0:  # interpolate the zero crossing between j - 1 and j
-                    tc_list.append(t[j - 1] - d[j - 1] * (t[j] - t[j - 1]) / (d[j] - d[j - 1]))
-                    marks.append(j)
-            state = sgn
-    if len(tc_list) < 3:
-        return None, None
-    period = float(2.0 * np.mean(np.diff(tc_list)))
-    pk = np.asarray([np.max(np.abs(d[a:b])) for a, b in itertools.pairwise(marks)])
-    pk = pk[pk > 10.0 * max(noise, 1e-12)]
-    dec = float(2.0 * np.mean(np.log(pk[:-1] / pk[1:]))) if len(pk) >= 2 else None
-    return period, dec
-
-
-def decay_metrics(t: np.ndarray, x: np.ndarray) -> dict[str, float | None]:
-    """Period (s), logarithmic decrement and equilibrium (signal unit) of a free decay.
-
-    A damped-sinusoid least-squares fit ``x_eq + a exp(-sigma t) cos(omega t + phi)``,
-    started from the zero crossings about the final mean; the zero-crossing period and the
-    mean decrement of successive peaks about the fitted equilibrium are cross-checks.
-    """
-    t = np.asarray(t, dtype=float) - t[0]
-    x = np.asarray(x, dtype=float)
-    out: dict[str, float | None] = {"period_s": None, "log_decrement": None,
-                                    "equilibrium": None, "period_zero_crossings_s": None,
-                                    "log_decrement_peaks": None, "fit_rms": None}
-    n = len(t)
-    if n < 20:
-        return out
-    x_eq0 = float(np.mean(x[int(0.7 * n):]))
-    period0, dec0 = _crossings(t, x - x_eq0)
-    out["period_zero_crossings_s"], out["log_decrement_peaks"] = period0, dec0
-    omega0 = 2 * np.pi / period0 if period0 else 2 * np.pi / max(t[-1] / 2, 1e-3)
-    d0 = x - x_eq0
-    a0 = float(d0[0]) if abs(d0[0]) > 1e-9 else float(np.max(np.abs(d0)))
-    sigma0 = max(omega0 * (dec0 or 0.1) / (2 * np.pi), 1e-3)
-    try:
-        popt, _ = curve_fit(_damped, t, x, p0=[x_eq0, a0, sigma0, omega0, 0.0], maxfev=20000)
-    except (RuntimeError, ValueError):
-        return out
-    x_eq, _a, sigma, omega, _phi = popt
-    if not (omega > 0 and np.isfinite(popt).all()):
-        return out
-    out["period_s"] = float(2 * np.pi / omega)
-    out["log_decrement"] = float(sigma * 2 * np.pi / omega)
-    out["equilibrium"] = float(x_eq)
-    out["fit_rms"] = float(np.sqrt(np.mean((x - _damped(t, *popt)) ** 2)))
-    out["period_zero_crossings_s"], out["log_decrement_peaks"] = _crossings(t, x - x_eq)
-    return out
+    def of(cls, setup: RunSimulation | None) -> Assumed:
+        if setup is None:
+            return cls(np.eye(3), "zero: assumed", None)
+        return cls(setup.tilt.rotation, setup.tilt.method,
+                   setup.initial_state_alignment.transform)
 
 
 def _samples(sim: pd.DataFrame, measured: pd.DataFrame, t_event: float,
@@ -249,9 +187,9 @@ def _samples(sim: pd.DataFrame, measured: pd.DataFrame, t_event: float,
         lo, hi = max(lo, window[0]), min(hi, window[1])
     idx = np.flatnonzero((tau >= lo - 1e-9) & (tau <= hi + 1e-9))
     if len(idx) < 10:
-        raise CompareError("compare", f"the simulation and the measurement overlap in only "
-                                      f"{len(idx)} samples (window {lo:.3f}..{hi:.3f} s "
-                                      "after the event); check the window and t_event")
+        raise CompareError(None, f"the simulation and the measurement overlap in only "
+                                 f"{len(idx)} samples (window {lo:.3f}..{hi:.3f} s "
+                                 "after the event); check the window and t_event")
     return idx, np.clip(tau[idx], ts[0], ts[-1]), (float(tau[idx][0]), float(tau[idx][-1]))
 
 
@@ -261,22 +199,32 @@ def sim_at(sim: pd.DataFrame, body: str, tau: np.ndarray) -> tuple[np.ndarray, n
                        quaternions(sim, body), tau)
 
 
+def _degenerate(points: np.ndarray, rotation: str) -> bool:
+    """Points that fix no rotation: on a line (rigid) or without horizontal spread (yaw)."""
+    x = points[np.isfinite(points).all(axis=1)]
+    if len(x) < 3:
+        return True
+    xc = x - x.mean(axis=0)
+    if rotation == "yaw":
+        return float(np.sum(xc[:, :2] ** 2)) < 1e-18
+    d = np.linalg.svd(xc, compute_uv=False)
+    return bool(d[1] < 1e-9 * max(d[0], 1e-300))
+
+
 def frame_alignment(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str],
                     t_event: float, window: tuple[float, float] | None, rotation: str,
-                    tilt: np.ndarray) -> tuple[RigidTransform, float, tuple[float, float], int]:
+                    tilt: np.ndarray, sources: CompareSources | None = None
+                    ) -> tuple[RigidTransform, float, tuple[float, float], int]:
     """Umeyama alignment (model -> tracking) of measured against simulated positions of all
     bodies over ``window`` (sim time); returns the transform, its RMS residual (m), the
-    window used and the number of point pairs."""
+    window used and the number of point pairs. A degenerate point set is blamed on the
+    simulation when its points fix no rotation, else on the measurement."""
+    src = sources or CompareSources()
     idx, tau, win = _samples(sim, measured, t_event, window)
-    xs, ys = [], []
-    for b in bodies:
-        xs.append(sim_at(sim, b, tau)[0])
-        ys.append(positions(measured, b)[idx])
-    x, y = np.concatenate(xs), np.concatenate(ys)
-    if rotation == "yaw":
-        tr, rms = umeyama_yaw(x, y, tilt)
-    else:
-        tr, rms = umeyama_rigid(x, y)
+    x = np.concatenate([sim_at(sim, b, tau)[0] for b in bodies])
+    y = np.concatenate([positions(measured, b)[idx] for b in bodies])
+    with concerning(src.sim if _degenerate(x, rotation) else src.measured):
+        tr, rms = umeyama_yaw(x, y, tilt) if rotation == "yaw" else umeyama_rigid(x, y)
     return tr, rms, win, len(x)
 
 
@@ -292,47 +240,177 @@ def _initial_residual(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequenc
     return float(np.sqrt(np.mean(np.sum(np.square(d), axis=1))))
 
 
-def _channels(sim_model: Mapping[str, tuple], measured_model: Mapping[str, tuple],
-              euler: Mapping[str, tuple[np.ndarray, np.ndarray]], bodies: Sequence[str]
-              ) -> dict[str, dict[str, Any]]:
+def resolve_methods(kind: str, opts: CompareOptions, assumed: Assumed) -> tuple[str, str]:
+    """(alignment applied, Umeyama rotation) for ``auto`` settings (module docstring)."""
+    rotation = opts.rotation
+    if rotation == "auto":
+        rotation = "rigid" if assumed.tilt_method.startswith("static") else "yaw"
+    method = opts.alignment
+    if method == "auto":
+        method = "umeyama" if kind == "hydrostatic" or assumed.initial is None else "initial"
+    if method == "initial" and assumed.initial is None:
+        raise CompareError(None, "the initial-pose alignment needs a simulation written by "
+                                 "simulate-run (its metadata holds the initial state); use "
+                                 "--alignment umeyama", key="alignment")
+    return method, rotation
+
+
+UMEYAMA_DESCRIPTION = ("least-squares rigid transform without scale, tracking = R model + t, "
+                       "of the measured against the simulated positions of all bodies over "
+                       "the window")
+INITIAL_DESCRIPTION = ("tracking = R model + t implied by the measured pose at the event "
+                       "(held segment: tilt from the level equilibrium, yaw and position "
+                       "from the reference body) and the simulation's initial pose; not "
+                       "biased by a trajectory that diverges from the model")
+
+
+def _difference(a: RigidTransform, b: RigidTransform) -> Difference:
+    """Angle (deg) of a^T b and distance (m) of the translations."""
+    return Difference(RigidTransform(a.rotation.T @ b.rotation, np.zeros(3)).angle_deg,
+                      float(np.linalg.norm(b.translation - a.translation)))
+
+
+def alignment_record(method: str, rotation: str, um: FrameEstimate, um_tr: RigidTransform,
+                     applied: RigidTransform, initial_rms: float,
+                     assumed: Assumed) -> FrameAlignment:
+    """The frame alignment applied (``method``) with its cross-check."""
+    tilt = TransformRecord.of(RigidTransform(assumed.tilt, np.zeros(3)))
+    if method == "initial":
+        est = FrameEstimate("initial-pose", INITIAL_DESCRIPTION, TransformRecord.of(applied),
+                            initial_rms, (0.0, 0.0),
+                            residual="RMS distance of the bodies at the event, m")
+        return FrameAlignment(est, assumed.tilt_method, tilt, um, _difference(applied, um_tr))
+    if assumed.initial is None:
+        return FrameAlignment(um, assumed.tilt_method, tilt)
+    ia = assumed.initial
+    return FrameAlignment(um, assumed.tilt_method, tilt, initial_state=TransformRecord.of(ia),
+                          initial_difference=Difference(
+                              RigidTransform(ia.rotation.T @ applied.rotation,
+                                             np.zeros(3)).angle_deg,
+                              float(np.linalg.norm(ia.translation - applied.translation))),
+                          initial_description="the transform implied by placing the measured "
+                                              "state at the event on the template's initial "
+                                              "position and yaw")
+
+
+def model_frame_poses(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str],
+                      idx: np.ndarray, tau: np.ndarray, tr: RigidTransform
+                      ) -> tuple[dict[str, tuple], dict[str, tuple]]:
+    """(measured, simulated) per body: positions (m) and attitudes in the model frame at the
+    compared samples; the measured mapped by the inverse of ``tr``."""
+    inv = tr.inverse()
+    meas, simp = {}, {}
+    for b in bodies:
+        pm, qm = positions(measured, b)[idx], quaternions(measured, b)[idx]
+        meas[b] = (inv.apply_points(pm), continuous_sign(inv.apply_quaternions(qm)))
+        simp[b] = sim_at(sim, b, tau)
+    return meas, simp
+
+
+def channel_errors(sim_model: Mapping[str, tuple], measured_model: Mapping[str, tuple],
+                   euler: Mapping[str, tuple[np.ndarray, np.ndarray]], bodies: Sequence[str]
+                   ) -> dict[str, ChannelError]:
     """Per channel MSE, RMSE and bias; ``euler``: per body (measured, simulated) angles."""
-    out: dict[str, dict[str, Any]] = {}
+    out: dict[str, ChannelError] = {}
     for b in bodies:
         pm, ps = measured_model[b][0], sim_model[b][0]
         em, es = euler[b]
         for i, a in enumerate(POSITION_AXES):
             e = pm[:, i] - ps[:, i]
             mse = float(np.mean(e * e))
-            out[f"{b}.{a}"] = {"mse": mse, "rmse": float(np.sqrt(mse)), "unit": "m",
-                               "mse_unit": "m^2", "bias": float(np.mean(e))}
+            out[f"{b}.{a}"] = ChannelError(mse, float(np.sqrt(mse)), "m", "m^2",
+                                           float(np.mean(e)))
         for i, a in enumerate(EULER_AXES):
             e = wrap_angle(em[:, i] - es[:, i])
             mse = float(np.mean(e * e))
-            out[f"{b}.{a}"] = {"mse": mse, "rmse": float(np.sqrt(mse)), "unit": "rad",
-                               "mse_unit": "rad^2", "bias": float(np.mean(e))}
+            out[f"{b}.{a}"] = ChannelError(mse, float(np.sqrt(mse)), "rad", "rad^2",
+                                           float(np.mean(e)))
     return out
 
 
-def decay_channels(sim_euler: Mapping[str, np.ndarray], bodies: Sequence[str]) -> list[str]:
-    """Per body the Euler channel with the largest simulated range (the roll, in the paper);
-    ``sim_euler``: per body the simulated (n, 3) roll, pitch, yaw, rad."""
-    out = []
-    for b in bodies:
-        e = np.unwrap(sim_euler[b], axis=0)
-        out.append(f"{b}.{EULER_AXES[int(np.argmax(np.ptp(e, axis=0)))]}")
+def mse_summary(channels: Mapping[str, ChannelError], bodies: Sequence[str], kind: str,
+                sim_euler: Mapping[str, np.ndarray]) -> MseSummary:
+    """The run's MSE figures; ``primary``: the decay channels' mean (rad^2) for a free decay,
+    the position channels' (m^2) for a thrust step (module docstring)."""
+    pos = float(np.mean([channels[f"{b}.{a}"].mse for b in bodies for a in POSITION_AXES]))
+    ang = float(np.mean([channels[f"{b}.{a}"].mse for b in bodies for a in EULER_AXES]))
+    if kind == "hydrostatic":
+        prim = decay_channels(sim_euler, bodies)
+        return MseSummary(pos, ang, float(np.mean([channels[c].mse for c in prim])), "rad^2",
+                          tuple(prim), "mean MSE of the free-decay channels (per body the "
+                          "Euler angle with the largest simulated range), rad^2; the paper's "
+                          "Table II metric")
+    return MseSummary(pos, ang, pos, "m^2",
+                      tuple(f"{b}.{a}" for b in bodies for a in POSITION_AXES),
+                      "mean MSE of the position channels of all bodies, m^2")
+
+
+DECAY_METHOD = ("damped-sinusoid least-squares fit x_eq + a exp(-sigma t) cos(omega t + phi) "
+                "over the window; cross-checks: zero crossings about the final mean, "
+                "successive peaks")
+
+
+def decay_comparisons(tau: np.ndarray, euler: Mapping[str, tuple[np.ndarray, np.ndarray]],
+                      channels: Sequence[str]) -> dict[str, DecayComparison]:
+    """Free-decay metrics of the decay channels, measured beside simulated."""
+    out = {}
+    for c in channels:
+        b, a = c.split(".")
+        i = EULER_AXES.index(a)
+        xm = np.unwrap(euler[b][0][:, i])
+        xs = np.unwrap(euler[b][1][:, i])
+        # the same branch for both: shift the measured by whole turns to the simulated
+        xm = xm + 2 * np.pi * np.round((xs[0] - xm[0]) / (2 * np.pi))
+        dm, ds = decay_metrics(tau, xm), decay_metrics(tau, xs)
+
+        def pair(key: str, dm=dm, ds=ds) -> Pair:
+            return Pair(dm[key], ds[key])
+
+        out[c] = DecayComparison(pair("period_s"), pair("period_zero_crossings_s"),
+                                 pair("log_decrement"), pair("log_decrement_peaks"),
+                                 pair("equilibrium"), pair("fit_rms"), DECAY_METHOD)
     return out
 
 
-UNITS = {"position": "m", "angle": "rad", "mse_position": "m^2", "mse_angle": "rad^2",
-         "time": "s"}
-"""The units of a comparison document's numbers (its ``units`` entry)."""
+def joint_checks(measured: pd.DataFrame, joints: Sequence[JointGeometry],
+                 bodies: Sequence[str], thresholds: JointThresholds,
+                 window: tuple[float, float]) -> dict[str, JointCheck]:
+    """The joint check of every joint between compared bodies (``window``: measured time)."""
+    return {f"{j.a}-{j.b}": joint_integrity(measured, j.a, j.b, j.r_a, j.r_b, j.q_rel,
+                                            thresholds, window, j.name)
+            for j in joints if j.a in bodies and j.b in bodies}
+
+
+def warnings_of(event: EventReport, decay: Mapping[str, DecayComparison] | None,
+                joints: Mapping[str, JointCheck], fa: FrameAlignment) -> tuple[str, ...]:
+    """What the comparison found suspicious, in the document's order."""
+    out = list(event.warnings)
+    for c, d in (decay or {}).items():
+        if d.period_s.measured is None:
+            out.append(f"{c}: no free-decay oscillation found in the measurement")
+    for j in joints.values():
+        if not j.ok:
+            th = j.thresholds
+            out.append(
+                f"joint {j.joint} ({j.bodies[0]}-{j.bodies[1]}) did not hold: distance varied "
+                f"by up to {j.distance.max_dev * 1000:.1f} mm, relative attitude by up to "
+                f"{j.relative_angle.max_dev:.2f} deg (limits {th.distance_m * 1000:g} mm, "
+                f"{th.angle_deg:g} deg): broken or slipping")
+    if fa.umeyama is not None and fa.umeyama_difference is not None \
+            and fa.umeyama_difference.deg > 1.0:
+        out.append(
+            f"the trajectory alignment (Umeyama) differs from the initial-pose alignment "
+            f"by {fa.umeyama_difference.deg:.1f} deg (RMS residual "
+            f"{fa.umeyama.rms_residual_m:.3g} m): the measured trajectory diverges from the "
+            "simulated one")
+    return tuple(out)
 
 
 def compare(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str], kind: str,
             event: EventReport, joints: Sequence[JointGeometry] = (),
-            setup: SimSetup | None = None, options: CompareOptions | None = None,
-            run: str = "", where: str = "compare") -> dict[str, Any]:
-    """The comparison document (docs/formats.md, "Comparison JSON") without provenance.
+            setup: RunSimulation | None = None, options: CompareOptions | None = None,
+            run: str = "", sources: CompareSources | None = None) -> Comparison:
+    """The comparison of one run (docs/formats.md, "Comparison JSON").
 
     Args:
         sim: simulated pose table (sim time, model frame).
@@ -341,159 +419,49 @@ def compare(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str], ki
         kind: ``hydrostatic`` (free decay metrics) or ``hydrodynamic``.
         event: the time alignment (``t_event`` in the measured time base).
         joints: the scenario's joints, for the joint check.
-        setup: what the simulation assumed (tilt, initial-state alignment).
+        setup: how the simulation was set up (tilt, initial state); None: unknown.
         options: windows and alignment settings.
-        run: run name for the document.
-        where: file name for error messages.
+        run: run name for the result.
+        sources: the files compared, named by the errors about their data.
     """
     opts = options or CompareOptions()
-    setup = setup or SimSetup()
+    src = sources or CompareSources()
+    assumed = Assumed.of(setup)
     if not bodies:
-        raise CompareError(where, "no bodies to compare")
-    check_bodies(sim, bodies, where)
-    check_bodies(measured, bodies, where)
-    measured, n_invalid = drop_invalid(measured, bodies, where)
+        raise CompareError(None, "no bodies to compare", key="bodies")
+    with concerning(src.sim):
+        check_bodies(sim, bodies, None)  # type: ignore[arg-type]
+    with concerning(src.measured):
+        check_bodies(measured, bodies, None)  # type: ignore[arg-type]
+        measured, n_invalid = drop_invalid(measured, bodies, None)  # type: ignore[arg-type]
     t_event = event.t_event
-    rotation = opts.rotation
-    if rotation == "auto":
-        rotation = "rigid" if setup.tilt_method.startswith("static") else "yaw"
-    method = opts.alignment
-    if method == "auto":
-        method = "umeyama" if kind == "hydrostatic" or setup.initial_alignment is None \
-            else "initial"
-    if method == "initial" and setup.initial_alignment is None:
-        raise CompareError(where, "the initial-pose alignment needs a simulation written by "
-                                  "simulate-run (its metadata holds the initial state); use "
-                                  "--alignment umeyama")
+    method, rotation = resolve_methods(kind, opts, assumed)
     idx, tau, win = _samples(sim, measured, t_event, opts.window)
-    um, um_rms, awin, n_pairs = frame_alignment(sim, measured, bodies, t_event,
-                                                opts.align_window or win, rotation, setup.tilt)
+    um_tr, um_rms, awin, n_pairs = frame_alignment(sim, measured, bodies, t_event,
+                                                   opts.align_window or win, rotation,
+                                                   assumed.tilt, src)
+    um = FrameEstimate(f"umeyama-{rotation}", UMEYAMA_DESCRIPTION + (
+        "; rotation restricted to the simulation's tilt times a yaw" if rotation == "yaw"
+        else ""), TransformRecord.of(um_tr), um_rms, awin, n_pairs)
+    tr, initial_rms = um_tr, um_rms
     if method == "initial":
-        assert setup.initial_alignment is not None
-        tr = setup.initial_alignment
-        rms = _initial_residual(sim, measured, bodies, t_event, tr)
-    else:
-        tr, rms = um, um_rms
-    inv = tr.inverse()
-    meas_model, sim_model = {}, {}
-    for b in bodies:
-        pm, qm = positions(measured, b)[idx], quaternions(measured, b)[idx]
-        meas_model[b] = (inv.apply_points(pm), continuous_sign(inv.apply_quaternions(qm)))
-        sim_model[b] = sim_at(sim, b, tau)
+        assert assumed.initial is not None
+        tr = assumed.initial
+        initial_rms = _initial_residual(sim, measured, bodies, t_event, tr)
+    fa = alignment_record(method, rotation, um, um_tr, tr, initial_rms, assumed)
+    meas_model, sim_model = model_frame_poses(sim, measured, bodies, idx, tau, tr)
     # Euler angles once per body: (measured, simulated)
     euler = {b: (rpy_from_quat(meas_model[b][1]), rpy_from_quat(sim_model[b][1]))
              for b in bodies}
-    channels = _channels(sim_model, meas_model, euler, bodies)
-    pos = [channels[f"{b}.{a}"]["mse"] for b in bodies for a in POSITION_AXES]
-    ang = [channels[f"{b}.{a}"]["mse"] for b in bodies for a in EULER_AXES]
-    mse: dict[str, Any] = {"position_m2": float(np.mean(pos)), "angle_rad2": float(np.mean(ang))}
-    warnings = list(event.warnings)
-    doc: dict[str, Any] = {"run": run, "kind": kind, "bodies": list(bodies)}
-    free: dict[str, Any] = {}
-    if kind == "hydrostatic":
-        prim = decay_channels({b: euler[b][1] for b in bodies}, bodies)
-        mse.update(primary=float(np.mean([channels[c]["mse"] for c in prim])),
-                   primary_unit="rad^2", primary_channels=prim,
-                   primary_definition="mean MSE of the free-decay channels (per body the Euler "
-                                      "angle with the largest simulated range), rad^2; the "
-                                      "paper's Table II metric")
-        for c in prim:
-            b, a = c.split(".")
-            i = EULER_AXES.index(a)
-            xm = np.unwrap(euler[b][0][:, i])
-            xs = np.unwrap(euler[b][1][:, i])
-            # the same branch for both: shift the measured by whole turns to the simulated
-            xm = xm + 2 * np.pi * np.round((xs[0] - xm[0]) / (2 * np.pi))
-            dm, ds = decay_metrics(tau, xm), decay_metrics(tau, xs)
-            free[c] = {
-                "period_s": {"measured": dm["period_s"], "simulated": ds["period_s"]},
-                "log_decrement": {"measured": dm["log_decrement"],
-                                  "simulated": ds["log_decrement"]},
-                "equilibrium_rad": {"measured": dm["equilibrium"],
-                                    "simulated": ds["equilibrium"]},
-                "period_zero_crossings_s": {"measured": dm["period_zero_crossings_s"],
-                                            "simulated": ds["period_zero_crossings_s"]},
-                "log_decrement_peaks": {"measured": dm["log_decrement_peaks"],
-                                        "simulated": ds["log_decrement_peaks"]},
-                "fit_rms_rad": {"measured": dm["fit_rms"], "simulated": ds["fit_rms"]},
-                "method": "damped-sinusoid least-squares fit x_eq + a exp(-sigma t) "
-                          "cos(omega t + phi) over the window; cross-checks: zero crossings "
-                          "about the final mean, successive peaks",
-            }
-            if dm["period_s"] is None:
-                warnings.append(f"{c}: no free-decay oscillation found in the measurement")
-    else:
-        mse.update(primary=mse["position_m2"], primary_unit="m^2",
-                   primary_channels=[f"{b}.{a}" for b in bodies for a in POSITION_AXES],
-                   primary_definition="mean MSE of the position channels of all bodies, m^2")
-    integrity: dict[str, Any] = {}
-    for j in joints:
-        if j.a in bodies and j.b in bodies:
-            rep = joint_integrity(measured, j.a, j.b, j.r_a, j.r_b, j.q_rel,
-                                  opts.joint_thresholds, (t_event + win[0], t_event + win[1]))
-            rep["joint"] = j.name
-            integrity[f"{j.a}-{j.b}"] = rep
-            if not rep["ok"]:
-                warnings.append(
-                    f"joint {j.name} ({j.a}-{j.b}) did not hold: distance varied by up to "
-                    f"{rep['distance_m']['max_dev'] * 1000:.1f} mm, relative attitude by up to "
-                    f"{rep['relative_angle_deg']['max_dev']:.2f} deg (limits "
-                    f"{opts.joint_thresholds.distance_m * 1000:g} mm, "
-                    f"{opts.joint_thresholds.angle_deg:g} deg): broken or slipping")
-    um_doc = {
-        "method": f"umeyama-{rotation}",
-        "description": ("least-squares rigid transform without scale, tracking = R model + t, "
-                        "of the measured against the simulated positions of all bodies over "
-                        "the window" + ("; rotation restricted to the simulation's tilt times "
-                                        "a yaw" if rotation == "yaw" else "")),
-        **um.document(), "rms_residual_m": um_rms, "window": list(awin), "samples": n_pairs,
-    }
-    if method == "initial":
-        fa: dict[str, Any] = {
-            "method": "initial-pose",
-            "description": "tracking = R model + t implied by the measured pose at the event "
-                           "(held segment: tilt from the level equilibrium, yaw and position "
-                           "from the reference body) and the simulation's initial pose; not "
-                           "biased by a trajectory that diverges from the model",
-            **tr.document(), "rms_residual_m": rms, "window": [0.0, 0.0],
-            "residual": "RMS distance of the bodies at the event, m",
-        }
-    else:
-        fa = dict(um_doc)
-    fa["tilt_used_by_simulation"] = {"method": setup.tilt_method,
-                                     **RigidTransform(setup.tilt, np.zeros(3)).document()}
-    if method == "initial":
-        fa["umeyama"] = {**um_doc, "difference_deg": RigidTransform(
-            tr.rotation.T @ um.rotation, np.zeros(3)).angle_deg,
-            "difference_m": float(np.linalg.norm(um.translation - tr.translation))}
-        if fa["umeyama"]["difference_deg"] > 1.0:
-            warnings.append(
-                f"the trajectory alignment (Umeyama) differs from the initial-pose alignment "
-                f"by {fa['umeyama']['difference_deg']:.1f} deg (RMS residual {um_rms:.3g} m): "
-                "the measured trajectory diverges from the simulated one")
-    elif setup.initial_alignment is not None:
-        ia = setup.initial_alignment
-        fa["initial_state_alignment"] = {
-            **ia.document(),
-            "difference_deg": RigidTransform(ia.rotation.T @ tr.rotation,
-                                             np.zeros(3)).angle_deg,
-            "difference_m": float(np.linalg.norm(ia.translation - tr.translation)),
-            "description": "the transform implied by placing the measured state at the event "
-                           "on the template's initial position and yaw",
-        }
-    doc.update({
-        "window": {"start": win[0], "end": win[1], "unit": "s", "reference": event.event,
-                   "samples": len(idx), "record_samples_without_pose": n_invalid,
-                   "time_base": "measured samples; the simulation is evaluated at "
-                                "t - t_event (cubic spline)"},
-        "time_alignment": event.document(),
-        "frame_alignment": fa,
-        "channels": channels,
-        "mse": mse,
-        "joint_integrity": integrity,
-        "warnings": warnings,
-        "units": UNITS,
-    })
-    if kind == "hydrostatic":
-        doc["free_decay"] = free
-    return doc
+    channels = channel_errors(sim_model, meas_model, euler, bodies)
+    mse = mse_summary(channels, bodies, kind, {b: euler[b][1] for b in bodies})
+    decay = decay_comparisons(tau, euler, mse.primary_channels) \
+        if kind == "hydrostatic" else None
+    with concerning(src.measured):
+        checks = joint_checks(measured, joints, bodies, opts.joint_thresholds,
+                              (t_event + win[0], t_event + win[1]))
+    window = Window(win[0], win[1], event.event, len(idx), n_invalid,
+                    "measured samples; the simulation is evaluated at t - t_event (cubic "
+                    "spline)")
+    return Comparison(run, kind, tuple(bodies), window, event, fa, channels, mse, checks,
+                      warnings_of(event, decay, checks, fa), decay)

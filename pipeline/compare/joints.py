@@ -12,6 +12,7 @@ from pipeline.core.errors import CompareError
 from pipeline.core.frames import mean_quaternion, quat_angle_deg
 from pipeline.core.posetable import positions, quaternions
 from pipeline.filter.filtering import moving_mean
+from pipeline.runsim.document import Fields
 
 
 @dataclass(frozen=True)
@@ -30,12 +31,106 @@ class JointThresholds:
 
     def __post_init__(self) -> None:
         if self.distance_m <= 0 or self.angle_deg <= 0 or self.smooth_s <= 0:
-            raise CompareError("joint thresholds", "thresholds must be positive")
+            raise CompareError(None, "joint thresholds must be positive, got "
+                                     f"{self.distance_m * 1000:g} mm, {self.angle_deg:g} deg, "
+                                     f"{self.smooth_s:g} s", key="joint_thresholds")
+
+
+@dataclass(frozen=True)
+class DistanceStats:
+    """Centre distance of a joined pair over the window, m.
+
+    Attributes:
+        mean, std: of the distance. max_dev: largest deviation of its moving mean from the
+        mean. max_dev_raw: sample by sample. nominal: the model's. offset_from_nominal:
+        mean - nominal. drift: last tenth minus first tenth.
+    """
+
+    mean: float
+    std: float
+    max_dev: float
+    max_dev_raw: float
+    nominal: float
+    offset_from_nominal: float
+    drift: float
+
+    def to_document(self) -> dict[str, float]:
+        return dict(vars(self))
+
+    @classmethod
+    def from_fields(cls, f: Fields) -> DistanceStats:
+        return cls(*(f.num(k) for k in ("mean", "std", "max_dev", "max_dev_raw", "nominal",
+                                        "offset_from_nominal", "drift")))
+
+
+@dataclass(frozen=True)
+class AngleStats:
+    """Relative attitude of a joined pair over the window, degrees.
+
+    Attributes:
+        mean_dev, std: deviation of its moving mean from the mean attitude. max_dev: the
+        largest; max_dev_raw: sample by sample. from_nominal: mean attitude from the model's.
+        drift: last tenth against first tenth.
+    """
+
+    mean_dev: float
+    std: float
+    max_dev: float
+    max_dev_raw: float
+    from_nominal: float
+    drift: float
+
+    def to_document(self) -> dict[str, float]:
+        return dict(vars(self))
+
+    @classmethod
+    def from_fields(cls, f: Fields) -> AngleStats:
+        return cls(*(f.num(k) for k in ("mean_dev", "std", "max_dev", "max_dev_raw",
+                                        "from_nominal", "drift")))
+
+
+@dataclass(frozen=True)
+class JointCheck:
+    """How well one rigid joint held (:func:`joint_integrity`).
+
+    Attributes:
+        joint: its name. bodies: the joined pair.
+        distance: centre distance, m. relative_angle: relative attitude, degrees.
+        thresholds: the limits applied. ok: both deviations within them.
+    """
+
+    joint: str
+    bodies: tuple[str, str]
+    distance: DistanceStats
+    relative_angle: AngleStats
+    thresholds: JointThresholds
+    ok: bool
+
+    def to_document(self) -> dict[str, object]:
+        th = self.thresholds
+        return {"joint": self.joint, "bodies": list(self.bodies),
+                "distance_m": self.distance.to_document(),
+                "relative_angle_deg": self.relative_angle.to_document(),
+                "thresholds": {"distance_m": th.distance_m, "angle_deg": th.angle_deg,
+                               "smooth_s": th.smooth_s},
+                "ok": self.ok}
+
+    @classmethod
+    def from_fields(cls, f: Fields) -> JointCheck:
+        th = f.obj("thresholds")
+        bodies = f.texts("bodies")
+        if len(bodies) != 2:
+            f.fail("expected two bodies", "bodies")
+        return cls(f.text("joint"), (bodies[0], bodies[1]),
+                   DistanceStats.from_fields(f.obj("distance_m")),
+                   AngleStats.from_fields(f.obj("relative_angle_deg")),
+                   JointThresholds(th.num("distance_m"), th.num("angle_deg"),
+                                   th.num("smooth_s")), f.flag("ok"))
 
 
 def joint_integrity(table: pd.DataFrame, a: str, b: str, r_a: np.ndarray, r_b: np.ndarray,
                     q_rel: np.ndarray, thresholds: JointThresholds,
-                    window: tuple[float, float] | None = None) -> dict[str, object]:
+                    window: tuple[float, float] | None = None, name: str = "") -> JointCheck:
     """How well a rigid joint held in a measured pose table (frame-invariant quantities).
 
     Distance ``d = |p_B - p_A|`` (nominal ``|r_a - R(q_rel) r_b|`` from
@@ -52,11 +147,13 @@ def joint_integrity(table: pd.DataFrame, a: str, b: str, r_a: np.ndarray, r_b: n
         q_rel: the fixed relative attitude u_A* (x) u_B of the model.
         thresholds: limits for flagging.
         window: (start, end) in the table's time base; default all samples.
+        name: the joint's name.
     """
     t = table["t"].to_numpy(dtype=float)
     sel = np.ones(len(t), bool) if window is None else (t >= window[0]) & (t <= window[1])
     if sel.sum() < 2:
-        raise CompareError("joint integrity", "no samples in the window")
+        raise CompareError(None, f"no measured samples of {a} and {b} in the window for the "
+                                 "joint check")
     pa, pb = positions(table, a)[sel], positions(table, b)[sel]
     qa, qb = quaternions(table, a)[sel], quaternions(table, b)[sel]
     d = np.linalg.norm(pb - pa, axis=1)
@@ -77,20 +174,12 @@ def joint_integrity(table: pd.DataFrame, a: str, b: str, r_a: np.ndarray, r_b: n
     drift_a = float(quat_angle_deg(mean_quaternion(rel[-k:])[None, :],
                                    mean_quaternion(rel[:k]))[0])
     ok = bool(d_dev.max() <= thresholds.distance_m and dev.max() <= thresholds.angle_deg)
-    return {
-        "bodies": [a, b],
-        "distance_m": {"mean": float(d.mean()), "std": float(d.std()),
-                       "max_dev": float(d_dev.max()), "max_dev_raw": float(d_raw.max()),
-                       "nominal": nominal,
-                       "offset_from_nominal": float(d.mean() - nominal), "drift": drift_d},
-        "relative_angle_deg": {"mean_dev": float(dev.mean()), "std": float(dev.std()),
-                               "max_dev": float(dev.max()),
-                               "max_dev_raw": float(dev_raw.max()),
-                               "from_nominal": float(quat_angle_deg(
-                                   mean_rel[None, :], np.asarray(q_rel, dtype=float))[0]),
-                               "drift": drift_a},
-        "thresholds": {"distance_m": thresholds.distance_m, "angle_deg": thresholds.angle_deg,
-                       "smooth_s": thresholds.smooth_s},
-        "ok": ok,
-    }
-
+    return JointCheck(
+        joint=name, bodies=(a, b),
+        distance=DistanceStats(float(d.mean()), float(d.std()), float(d_dev.max()),
+                               float(d_raw.max()), nominal, float(d.mean() - nominal), drift_d),
+        relative_angle=AngleStats(float(dev.mean()), float(dev.std()), float(dev.max()),
+                                  float(dev_raw.max()), float(quat_angle_deg(
+                                      mean_rel[None, :], np.asarray(q_rel, dtype=float))[0]),
+                                  drift_a),
+        thresholds=thresholds, ok=ok)

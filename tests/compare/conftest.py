@@ -119,3 +119,43 @@ def pwm_table(scenario: model.Scenario, duration: float, rate: float = 50.0,
 def pwm_from() -> Callable[..., pd.DataFrame]:
     """The :func:`pwm_table` factory."""
     return pwm_table
+
+
+def sample_comparison(kind: str = "hydrostatic", primary: float = 0.003,
+                      unit: str = "rad^2", joint_ok: bool = True, run: str = "r"):
+    """A complete, typed Comparison with made-up numbers (for the summary and round trips)."""
+    from pipeline.compare.joints import AngleStats, DistanceStats, JointCheck, JointThresholds
+    from pipeline.compare.result import (
+        ChannelError,
+        Comparison,
+        DecayComparison,
+        Difference,
+        FrameAlignment,
+        FrameEstimate,
+        MseSummary,
+        Pair,
+        Window,
+    )
+    from pipeline.runsim.document import TransformRecord
+    from pipeline.runsim.events import EventReport
+
+    tr = TransformRecord.of(RigidTransform.from_quaternion(quat_from_rpy(0.01, -0.02, 0.5),
+                                                           [0.1, -0.2, 0.3]))
+    est = FrameEstimate("umeyama-yaw", "fit", tr, 0.002, (0.0, 20.0), 3000)
+    fa = FrameAlignment(est, "zero: assumed", TransformRecord.of(RigidTransform.identity()),
+                        initial_state=tr, initial_difference=Difference(0.1, 0.002),
+                        initial_description="initial")
+    event = EventReport("release", 2.0, "detected", False, 2.0, None, "angular_rate", 0.01,
+                        ("a warning",))
+    joint = JointCheck("rod", ("A", "B"), DistanceStats(0.596, 1e-4, 2e-4, 5e-4, 0.596, 0.0,
+                                                        1e-5),
+                       AngleStats(0.01, 0.01, 0.05, 0.2, 0.02, 0.001), JointThresholds(),
+                       joint_ok)
+    decay = DecayComparison(Pair(8.4, 8.3), Pair(8.5, None), Pair(0.2, 0.25), Pair(None, None),
+                            Pair(-0.78, -0.785), Pair(1e-3, 1e-9), "fit")
+    return Comparison(
+        run, kind, ("A", "B"), Window(0.0, 20.0, "release", 2000, 0, "measured samples"),
+        event, fa, {"A.x": ChannelError(1e-6, 1e-3, "m", "m^2", 1e-5),
+                    "A.roll": ChannelError(4e-3, 0.063, "rad", "rad^2", -0.01)},
+        MseSummary(1e-6, 2e-3, primary, unit, ("A.roll",), "mean MSE"),
+        {"A-B": joint}, ("a warning",), {"A.roll": decay} if kind == "hydrostatic" else None)

@@ -123,25 +123,25 @@ def test_joint_integrity_of_a_rigid_pair_is_ok():
     table, q_rel = _pair(500)
     rep = joint_integrity(table, "A", "B", np.array([0.0, 0.298, 0.0]),
                           np.array([0.0, 0.0, 0.298]), q_rel, JointThresholds())
-    assert rep["ok"]
-    assert rep["distance_m"]["mean"] == pytest.approx(0.596, abs=1e-9)
-    assert rep["distance_m"]["nominal"] == pytest.approx(0.596, abs=1e-12)
-    assert rep["relative_angle_deg"]["max_dev"] < 1e-6
-    assert rep["relative_angle_deg"]["from_nominal"] < 1e-6
+    assert rep.ok
+    assert rep.distance.mean == pytest.approx(0.596, abs=1e-9)
+    assert rep.distance.nominal == pytest.approx(0.596, abs=1e-12)
+    assert rep.relative_angle.max_dev < 1e-6
+    assert rep.relative_angle.from_nominal < 1e-6
 
 
 def test_a_slipping_joint_is_flagged():
     table, q_rel = _pair(500, slip_deg=4.0)
     rep = joint_integrity(table, "A", "B", np.array([0.0, 0.298, 0.0]),
                           np.array([0.0, 0.0, 0.298]), q_rel, JointThresholds())
-    assert not rep["ok"]
-    assert rep["relative_angle_deg"]["drift"] == pytest.approx(3.6, abs=0.2)  # tenths: 0.05..0.95
-    assert rep["relative_angle_deg"]["max_dev"] == pytest.approx(2.0, abs=0.05)
+    assert not rep.ok
+    assert rep.relative_angle.drift == pytest.approx(3.6, abs=0.2)  # tenths: 0.05..0.95
+    assert rep.relative_angle.max_dev == pytest.approx(2.0, abs=0.05)
 
 
 def test_a_stretching_joint_is_flagged():
     table, q_rel = _pair(500, stretch_m=0.02)
     rep = joint_integrity(table, "A", "B", np.array([0.0, 0.298, 0.0]),
                           np.array([0.0, 0.0, 0.298]), q_rel, JointThresholds())
-    assert not rep["ok"]
-    assert rep["distance_m"]["max_dev"] == pytest.approx(0.01, abs=5e-4)
+    assert not rep.ok
+    assert rep.distance.max_dev == pytest.approx(0.01, abs=5e-4)

@@ -17,7 +17,8 @@ import pytest
 import model
 from model.rotation import rotation_matrix
 from pipeline.cli import main
-from pipeline.compare.compare import PAPER_TABLE_II
+from pipeline.compare.paper import PAPER_TABLE_II
+from pipeline.compare.result import Comparison
 from pipeline.compare.summary import summarize
 from pipeline.core.frames import RigidTransform, rot_z, split_tilt_yaw
 from pipeline.core.io import read_json
@@ -118,7 +119,8 @@ def test_demo_mse_table_beside_the_papers_table_ii(demo, capsys):
     campaign, docs, _, _ = demo
     runs = {n: {"kind": r.kind, "slug": r.slug} for n, r in campaign.runs.items()
             if n in docs}
-    summary = summarize(campaign.name, campaign.synthetic, runs, docs, {})
+    comparisons = {n: Comparison.from_document(d) for n, d in docs.items()}
+    summary = summarize(campaign.name, campaign.synthetic, runs, comparisons, {})
     table = summary["mse_table"]
     assert table["unit"] == "rad^2"
     assert table["columns"] == [n for n, r in campaign.runs.items() if r.kind == "hydrostatic"]

@@ -11,7 +11,7 @@ import pytest
 from model.rotation import quat_from_rpy
 from pipeline.core.errors import CompareError
 from pipeline.core.posetable import pose_frame
-from pipeline.runsim.events import EventSettings, find_event, static_window
+from pipeline.runsim.events import EventSettings, detect_pwm_onset, find_event, static_window
 
 RATE = 250.0
 
@@ -86,7 +86,8 @@ def test_onset_from_the_pwm_table():
     table = _release(3.0)
     t = 0.007 + np.arange(500) / 50.0
     pwm = pd.DataFrame({"t": t, "A.T1": np.where(t >= 2.9, 1600.0, 1500.0)})
-    ev = find_event(table, ["A", "B"], "onset", None, pwm=pwm)
+    ev = find_event(table, ["A", "B"], "onset", None,
+                    pwm_onset=detect_pwm_onset(pwm, EventSettings()))
     assert ev.signal == "pwm"
     assert ev.t_event == pytest.approx(t[t >= 2.9][0])
     assert "(100 us)" in ev.method

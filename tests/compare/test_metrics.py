@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.compare.compare import decay_metrics
+from pipeline.compare.decay import decay_metrics
 from pipeline.compare.summary import mse_table, paper_table_ii, summarize
 from pipeline.core.errors import CompareError
+from tests.compare.conftest import sample_comparison
 
 
 @pytest.mark.parametrize(("period", "delta", "x_eq"), [(8.4, 0.25, -0.785), (3.0, 0.6, 0.2)])
@@ -31,9 +32,8 @@ def test_decay_metrics_without_oscillation_give_no_period():
     assert m["period_zero_crossings_s"] is None
 
 
-def _doc(kind: str, primary: float, unit: str) -> dict:
-    return {"kind": kind, "mse": {"primary": primary, "primary_unit": unit},
-            "warnings": [], "joint_integrity": {"A-B": {"ok": True}}}
+def _doc(kind: str, primary: float, unit: str):
+    return sample_comparison(kind, primary, unit)
 
 
 def test_mse_table_runs_as_columns_with_mean_and_spread():

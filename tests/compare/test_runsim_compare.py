@@ -5,9 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.compare.compare import CompareOptions, JointGeometry, SimSetup, compare
+from pipeline.compare.compare import CompareOptions, JointGeometry, compare
+from pipeline.compare.result import Comparison
 from pipeline.core.errors import CompareError
 from pipeline.core.frames import RigidTransform
+from pipeline.runsim.record import RunSimulation
 from pipeline.runsim.simulate import SimOptions, simulate_run
 
 RATE = 100.0  # Hz, as in conftest
@@ -22,8 +24,13 @@ def _joints(scenario):
 def _run(scenario, kind, measured, options=None, compare_options=None, **kwargs):
     rs = simulate_run(scenario, kind, BODIES, measured,
                       options=options or SimOptions(rate=RATE), **kwargs)
-    doc = compare(rs.table, measured, BODIES, kind, rs.event, _joints(scenario),
-                  SimSetup.from_metadata(rs.metadata()), compare_options)
+    # what compare-run sees: the record as stored in sim.parquet, read back
+    record = RunSimulation.from_document(rs.record.to_document())
+    assert record == rs.record
+    result = compare(rs.table, measured, BODIES, kind, record.event, _joints(scenario),
+                     record, compare_options)
+    doc = result.to_document()
+    assert Comparison.from_document(doc) == result
     return rs, doc
 
 
@@ -45,7 +52,7 @@ def noisy_decay(hydrostatic_scenario, hydrostatic_truth):
 def test_model_run_with_sensor_noise_compares_at_the_noise_floor(noisy_decay):
     _, rs, doc = noisy_decay
     # the release is found to well under a sample
-    assert rs.event.t_event == pytest.approx(2.0, abs=1e-3)
+    assert rs.record.event.t_event == pytest.approx(2.0, abs=1e-3)
     # every channel's MSE is the noise variance: 1000 samples -> +-4.5 % (1 sigma)
     for name, ch in doc["channels"].items():
         assert ch["mse"] / SIGMA**2 == pytest.approx(1.0, abs=0.15), name
@@ -89,7 +96,7 @@ def test_frame_offset_of_a_thrust_step_is_recovered(hydrodynamic_scenario, hydro
                              seed=2)
     pwm = pwm_from(hydrodynamic_scenario, 10.0)
     rs, doc = _run(hydrodynamic_scenario, "hydrodynamic", measured, pwm=pwm)
-    assert rs.event.signal == "pwm" and rs.event.t_event == pytest.approx(2.0)
+    assert rs.record.event.signal == "pwm" and rs.record.event.t_event == pytest.approx(2.0)
     fa = doc["frame_alignment"]
     assert fa["method"] == "initial-pose"
     angle, shift = _differs(fa, true)
@@ -124,8 +131,9 @@ def test_a_tilted_frame_is_recovered_by_the_joint_estimate(hydrostatic_scenario,
     rs, doc = _run(hydrostatic_scenario, "hydrostatic", measured,
                    options=SimOptions(rate=RATE, tilt="joint"),
                    compare_options=CompareOptions(rotation="rigid"))
-    assert rs.tilt_method.startswith("joint")
-    assert rs.iterations[-1]["change_deg"] < 0.005
+    assert rs.record.tilt.method.startswith("joint")
+    assert rs.record.iterations[-1].change_deg < 0.005
+    assert not rs.record.notes  # converged
     angle, shift = _differs(doc["frame_alignment"], true)
     assert angle < 0.1 and shift < 1e-3
     assert doc["mse"]["primary"] / SIGMA**2 == pytest.approx(1.0, abs=0.2)
@@ -135,7 +143,7 @@ def test_a_wrong_manifest_release_time_is_reported(hydrostatic_scenario, noisy_d
     measured = noisy_decay[0]
     rs, doc = _run(hydrostatic_scenario, "hydrostatic", measured, manifest_time=5.0)
     # in motion at the manifest's time: the state is taken there, velocity included
-    assert rs.state_method.startswith("pose at the event")
+    assert rs.record.initial_state.method.startswith("pose at the event")
     assert np.linalg.norm(rs.scenario.initial["A"].velocity[3:]) > 0.1  # rad/s
     ta = doc["time_alignment"]
     assert ta["from_manifest"] and ta["t_event"] == 5.0
