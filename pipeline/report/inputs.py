@@ -1,5 +1,7 @@
-"""Reading what the report shows: processed outputs, the manifest's parameter files and
-the provenance sidecars of every input. The only module of the report that opens files.
+"""Reading what the report shows: processed outputs (comparisons as typed
+:class:`~pipeline.compare.result.Comparison`), the module parameters through the model's own
+loaders, and the provenance sidecars of every input. The only module of the report that
+opens files.
 """
 
 from __future__ import annotations
@@ -13,6 +15,8 @@ from typing import Any
 
 import pandas as pd
 
+import model
+from pipeline.compare.result import Comparison, read_comparison
 from pipeline.core.errors import ReportError
 from pipeline.core.io import SIDECAR_SUFFIX, read_json, read_table
 from pipeline.core.layout import run_outputs
@@ -26,7 +30,7 @@ class RunData:
     Attributes:
         run: the manifest entry.
         files: role (``comparison``, ``sim``, ...) -> processed file that was read.
-        comparison: comparison.json (hydrostatic and hydrodynamic runs).
+        comparison: the run's comparison (hydrostatic and hydrodynamic runs).
         measured: filtered motion-capture pose table.
         sim: simulated pose table.
         fit: thrust_fit.json (thrust runs).
@@ -35,7 +39,7 @@ class RunData:
 
     run: Run
     files: Mapping[str, Path]
-    comparison: Mapping[str, Any] | None = None
+    comparison: Comparison | None = None
     measured: pd.DataFrame | None = None
     sim: pd.DataFrame | None = None
     fit: Mapping[str, Any] | None = None
@@ -49,12 +53,13 @@ class ParameterSet:
     Attributes:
         name: vehicle name, or module name of a scenario.
         path: the module parameter file.
-        params: the parsed (and, for scenario modules, overridden) mapping.
+        params: the module as the model loads it (for scenario modules, with the
+            scenario's inline overrides).
     """
 
     name: str
     path: Path
-    params: Mapping[str, Any]
+    params: model.ModuleParams
 
 
 @dataclass(frozen=True)
@@ -65,7 +70,7 @@ class CampaignData:
         campaign: the parsed manifest.
         summary: summary.json.
         summary_path: its path.
-        comparisons: run name -> comparison.json, for the runs that have one.
+        comparisons: run name -> comparison, for the runs that have one.
         fits: thrust run name -> thrust_fit.json.
         vehicles: vehicle name -> its parameter set.
         scenarios: scenario file -> (run names using it, its modules' parameter sets).
@@ -75,7 +80,7 @@ class CampaignData:
     campaign: Campaign
     summary: Mapping[str, Any]
     summary_path: Path
-    comparisons: Mapping[str, Mapping[str, Any]]
+    comparisons: Mapping[str, Comparison]
     fits: Mapping[str, Mapping[str, Any]]
     vehicles: Mapping[str, ParameterSet]
     scenarios: Mapping[Path, tuple[tuple[str, ...], tuple[ParameterSet, ...]]]
@@ -102,46 +107,31 @@ def load_run(campaign: Campaign, run: Run, processed: str | Path) -> RunData:
     if run.kind == "thrust":
         return RunData(run, files, fit=read_json(files["fit"]),
                        loadcell=read_table(files["loadcell_filtered"]))
-    return RunData(run, files, comparison=read_json(files["comparison"]),
+    return RunData(run, files, comparison=read_comparison(files["comparison"]),
                    sim=read_table(files["sim"]), measured=read_table(files["mocap_filtered"]))
 
 
-def read_toml(path: Path) -> dict[str, Any]:
-    """A TOML file as a mapping; a ReportError naming the file otherwise."""
+def _module_files(path: Path) -> dict[str, Path]:
+    """Module name -> the parameter file a scenario names for it (``params``), or the
+    scenario itself for a module defined inline; the values are the model's to read."""
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise ReportError(path, "file not found (named by the manifest or a scenario)") from None
+        raise ReportError(path, "file not found (named by the manifest)") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ReportError(path, f"not valid TOML ({err})") from err
-
-
-def _merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = _merge(out[k], v) if isinstance(v, Mapping) and isinstance(
-            out.get(k), Mapping) else v
-    return out
+    modules = doc.get("modules") if isinstance(doc.get("modules"), Mapping) else {}
+    return {name: (path.parent / str(entry["params"])).resolve()
+            if isinstance(entry, Mapping) and "params" in entry else path
+            for name, entry in modules.items()}
 
 
 def scenario_modules(path: Path) -> tuple[ParameterSet, ...]:
-    """The module parameter sets of a scenario file: ``params`` plus inline overrides."""
-    doc = read_toml(path)
-    modules = doc.get("modules")
-    if not isinstance(modules, Mapping) or not modules:
-        raise ReportError(path, "no [modules.NAME] tables; a scenario names its modules")
-    out = []
-    for name, entry in modules.items():
-        if not isinstance(entry, Mapping):
-            raise ReportError(path, f"modules.{name} must be a table")
-        inline = {k: v for k, v in entry.items() if k != "params"}
-        if "params" in entry:
-            ppath = (path.parent / str(entry["params"])).resolve()
-            params = _merge(read_toml(ppath), inline)
-        else:
-            ppath, params = path, inline
-        out.append(ParameterSet(name, ppath, params))
-    return tuple(out)
+    """The module parameter sets of a scenario file, as the model loads them."""
+    scenario = model.load_scenario(path)
+    files = _module_files(path)
+    return tuple(ParameterSet(name, files.get(name, path), params)
+                 for name, params in scenario.modules.items())
 
 
 def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignData:
@@ -150,18 +140,21 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
     summary = read_json(spath)
     files: list[Path] = [campaign.manifest, spath]
     where: dict[str, str] = {}
-    comparisons: dict[str, Mapping[str, Any]] = {}
+    comparisons: dict[str, Comparison] = {}
     fits: dict[str, Mapping[str, Any]] = {}
     for run in campaign.runs.values():
         outs = run_outputs(campaign, run, str(processed))
-        key = "fit" if run.kind == "thrust" else "comparison"
-        p = Path(outs[key])
-        (fits if run.kind == "thrust" else comparisons)[run.name] = read_json(p)
+        if run.kind == "thrust":
+            p = Path(outs["fit"])
+            fits[run.name] = read_json(p)
+        else:
+            p = Path(outs["comparison"])
+            comparisons[run.name] = read_comparison(p)
         files.append(p)
         where[run.name] = str(p)
     vehicles = {}
     for v in campaign.vehicles.values():
-        vehicles[v.name] = ParameterSet(v.name, v.params, read_toml(v.params))
+        vehicles[v.name] = ParameterSet(v.name, v.params, model.load_module(v.params))
         files.append(v.params)
     scenarios: dict[Path, tuple[tuple[str, ...], tuple[ParameterSet, ...]]] = {}
     for run in campaign.runs.values():

@@ -177,7 +177,8 @@ def figure_view(fig: Any, fig_id: str, alt: str, caption: str, css: str = "") ->
 
 def overlay_figures(data: RunData, width: float = figures.FULL_WIDTH_IN) -> list[tuple[str, Any]]:
     """(body, Figure) of every module of a compared run (Figs. 5 and 6)."""
-    comp = data.comparison or {}
+    # the figures read the comparison's document (time and frame alignment, window)
+    comp = data.comparison.to_document() if data.comparison else {}
     src = str(data.files.get("comparison", "comparison.json"))
     bodies = list(comp.get("bodies") or data.run.bodies)
     aligned = figures.align_measured(data.measured, bodies, comp, src)
@@ -241,8 +242,8 @@ def run_sections(data: RunData) -> list[Section]:
                         items=notes),
                 Section("models", "Models and hysteresis", tuple(extra),
                         text="" if extra else "The fit compared no other models.")]
-    comp = data.comparison or {}
-    src = str(data.files.get("comparison", "comparison.json"))
+    comp = data.comparison
+    assert comp is not None  # load_run reads it for every motion run
     views = []
     for body, fig in overlay_figures(data):
         views.append(figure_view(
@@ -256,27 +257,26 @@ def run_sections(data: RunData) -> list[Section]:
         sections.append(Section("warnings", "Warnings", items=tuple(warnings), css="warnings",
                                 text="The comparison stage reported:"))
     sections += [
-        Section("metrics", "Metrics", (tables.run_metrics_table(comp, src),)),
+        Section("metrics", "Metrics", (tables.run_metrics_table(comp),)),
         Section("trajectories", "Trajectories (cf. Figs. 5 and 6)", figures=tuple(views)),
-        Section("alignment", "Alignment applied", (tables.alignment_table(comp, src),),
+        Section("alignment", "Alignment applied", (tables.alignment_table(comp),),
                 text="Simulation time 0 is the detected (or given) release or onset; the "
                 "measured poses were mapped from the tracking frame into the model frame by "
                 "the one rigid transform below, shared by all bodies of the run."),
     ]
-    joints = tables.joint_table(comp, src)
+    joints = tables.joint_table(comp)
     sections.append(Section("joints", "Joint integrity", (joints,) if joints else (),
                             text="" if joints else "The comparison reported no joint check."))
-    decay = tables.free_decay_table(comp, src)
+    decay = tables.free_decay_table(comp)
     if decay is not None:
         sections.append(Section("decay", "Free decay", (decay,)))
-    sections.append(Section("channels", "Error per channel", (tables.channel_table(comp, src),)))
+    sections.append(Section("channels", "Error per channel", (tables.channel_table(comp),)))
     return sections
 
 
 def joint_broken(data: RunData) -> bool:
     """True when the comparison says a joint did not hold."""
-    ji = (data.comparison or {}).get("joint_integrity") or {}
-    return any(isinstance(j, Mapping) and j.get("ok") is False for j in ji.values())
+    return data.comparison is not None and not data.comparison.joints_ok
 
 
 def run_page(campaign: Campaign, data: RunData, prov: ProvenanceView,
@@ -318,10 +318,8 @@ def runs_table(cdata: CampaignData) -> Table:
         mse, joint = None, ""
         comp = cdata.comparisons.get(run.name)
         if comp is not None:
-            mse = tables._opt(comp.get("mse") or {}, "primary")
-            ji = comp.get("joint_integrity") or {}
-            oks = [bool(j.get("ok")) for j in ji.values() if isinstance(j, Mapping)]
-            joint = ("yes" if all(oks) else "NO") if oks else "–"
+            mse = comp.mse.primary
+            joint = ("yes" if comp.joints_ok else "NO") if comp.joint_integrity else "–"
         setup = run.vehicle or (_show_path(run.scenario, c.root) if run.scenario else "")
         rows.append((run.name, run.kind, ", ".join(f.name for f in run.files), setup, mse,
                      joint, run.notes))
@@ -336,10 +334,9 @@ def vehicles_table(cdata: CampaignData) -> Table:
     rows = []
     for v in cdata.campaign.vehicles.values():
         ps = cdata.vehicles[v.name]
-        thr = ", ".join(str(t.get("name", "?")) for t in ps.params.get("thrusters") or []
-                        if isinstance(t, Mapping))
+        thr = ", ".join(t.name for t in ps.params.thrusters)
         rows.append((v.name, v.description, _show_path(v.params, cdata.campaign.root),
-                     tables._opt(ps.params, "mass"), thr or "none"))
+                     ps.params.mass, thr or "none"))
     return Table("vehicles", "Vehicles (module types)", cols, tuple(rows))
 
 
@@ -349,7 +346,7 @@ def parameter_tables(cdata: CampaignData) -> list[Table]:
     if cdata.vehicles:
         out.append(tables.parameter_table(
             {n: s.params for n, s in cdata.vehicles.items()}, "params-vehicles",
-            "Module parameters per vehicle", {n: str(s.path) for n, s in cdata.vehicles.items()}))
+            "Module parameters per vehicle"))
     kinds = {r.name: r.kind for r in cdata.campaign.runs.values()}
     for i, (path, (runs, sets)) in enumerate(cdata.scenarios.items()):
         run_kinds = sorted({kinds[r] for r in runs})
@@ -364,15 +361,14 @@ def parameter_tables(cdata: CampaignData) -> list[Table]:
         if fitted:
             notes.append("Thruster K_L, K_Q as in the parameter files; the simulations used "
                          f"the fitted curves instead ({', '.join(fitted)}).")
-        out.append(tables.parameter_table(
-            cols, f"params-scenario-{i + 1}", title,
-            {f"{s.name} ({s.path.name})": str(s.path) for s in sets}, notes=tuple(notes)))
+        out.append(tables.parameter_table(cols, f"params-scenario-{i + 1}", title,
+                                          notes=tuple(notes)))
     return out
 
 
 def campaign_tables(cdata: CampaignData) -> dict[str, Table | None]:
     """Every table of the campaign page, by role."""
-    entries = tables.mse_entries(cdata.comparisons, cdata.where)
+    entries = tables.mse_entries(cdata.comparisons)
     has_mse = bool((cdata.summary.get("mse_table") or {}).get("runs"))
     mse = tables.mse_table(cdata.summary, entries, str(cdata.summary_path),
                            order=list(cdata.campaign.runs)) if has_mse else None

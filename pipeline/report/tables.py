@@ -1,201 +1,55 @@
-"""Report tables as data: the MSE table (paper Table II), thrust fits (Table IV), module
-parameters (Tables I and III) and the per-run metrics.
+"""Report tables as data: the MSE table (paper Table II) and the per-run metrics, built from
+the typed comparisons (:class:`~pipeline.compare.result.Comparison`).
 
-A :class:`Table` holds raw values (floats, ints, strings, None); formatting for HTML,
-CSV and LaTeX happens at the edges (:meth:`Table.cells`, :meth:`Table.to_csv`,
-:mod:`pipeline.report.latex`), so every rendering shows the same numbers. Builders are
-pure functions over the parsed JSON documents and parameter mappings.
+The table primitives are in :mod:`pipeline.report.table`, the thrust-fit tables (Table IV)
+in :mod:`pipeline.report.thrust_tables`, the module parameters (Tables I and III) in
+:mod:`pipeline.report.params`; they are re-exported here, where the renderers look for them.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import math
-import re
-from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
+from pipeline.compare.paper import PAPER_TABLE_II, PAPER_TABLE_IV
+from pipeline.compare.result import Comparison
 from pipeline.core.errors import ReportError
+from pipeline.report.params import PARAMETER_ROWS, latex_symbol, parameter_table, parameter_value
+from pipeline.report.table import (
+    FORMATS,
+    Cell,
+    Column,
+    Table,
+    format_number,
+    format_value,
+    pretty_unit,
+    spread,
+)
+from pipeline.report.thrust_tables import (
+    _num,
+    alternatives_table,
+    hysteresis_table,
+    plateau_table,
+    thrust_fit_table,
+)
 
-#: The paper's Table II: MSE between simulation and data for its five hydrostatic runs.
-PAPER_TABLE_II: tuple[float, ...] = (0.002, 0.0042, 0.0038, 0.0154, 0.0064)
-#: The paper's Table IV: least-squares fit of eq. (34), K_L in N/us, K_Q in N/us^2.
-PAPER_TABLE_IV: Mapping[str, float] = {"K_L": 3.123e-2, "K_Q": 2.52e-4, "R2": 0.992}
-
-FORMATS = ("sig", "fixed", "int", "text", "interval", "bool", "sci")
-
-
-@dataclass(frozen=True)
-class Column:
-    """One column of a table.
-
-    Attributes:
-        key: machine name (CSV header stem).
-        label: header text shown in HTML.
-        unit: physical unit shown in headers ("" for none).
-        fmt: ``sig`` (significant digits), ``fixed`` (decimals), ``sci`` (always
-            scientific), ``int``, ``text``, ``interval`` (a pair), ``bool`` (yes/no).
-        digits: significant digits (``sig``, ``sci``) or decimals (``fixed``).
-        latex: header for LaTeX (math allowed); defaults to the escaped label.
-    """
-
-    key: str
-    label: str
-    unit: str = ""
-    fmt: str = "sig"
-    digits: int = 4
-    latex: str | None = None
-
-    def __post_init__(self) -> None:
-        if self.fmt not in FORMATS:
-            raise ValueError(f"Column {self.key!r}: fmt must be one of {FORMATS}, not {self.fmt!r}")
-        if self.digits < 0:
-            raise ValueError(f"Column {self.key!r}: digits must be >= 0, got {self.digits}")
-
-    @property
-    def header(self) -> str:
-        """The header text with its unit, e.g. ``MSE (rad²)``."""
-        return f"{self.label} ({pretty_unit(self.unit)})" if self.unit else self.label
-
-    @property
-    def numeric(self) -> bool:
-        return self.fmt in ("sig", "fixed", "int", "sci")
+__all__ = [
+    "FORMATS", "PAPER_TABLE_II", "PAPER_TABLE_IV", "PARAMETER_ROWS", "Cell", "Column",
+    "MseEntry", "Table", "alignment_table", "alternatives_table", "channel_table",
+    "format_number", "format_value", "free_decay_table", "hysteresis_table", "joint_table",
+    "latex_symbol", "mse_entries", "mse_table", "mse_table_wide", "parameter_table",
+    "parameter_value", "plateau_table", "pretty_unit", "run_metrics_table", "spread",
+    "thrust_fit_table", "warnings_of",
+]
 
 
-@dataclass(frozen=True)
-class Table:
-    """A titled table of raw values.
-
-    Attributes:
-        id: a short identifier (HTML anchor, CSV and LaTeX file stem).
-        title: caption shown above the table.
-        columns: the columns.
-        rows: one tuple of raw values per row, as many as columns.
-        notes: remarks shown under the table (units, where numbers come from).
-        emphasis: indices of rows shown as summary rows (mean, spread, reference).
-    """
-
-    id: str
-    title: str
-    columns: tuple[Column, ...]
-    rows: tuple[tuple[Any, ...], ...]
-    notes: tuple[str, ...] = ()
-    emphasis: frozenset[int] = field(default_factory=frozenset)
-
-    def __post_init__(self) -> None:
-        for i, row in enumerate(self.rows):
-            if len(row) != len(self.columns):
-                raise ValueError(
-                    f"Table {self.id!r}: row {i} has {len(row)} values for "
-                    f"{len(self.columns)} columns"
-                )
-
-    def cells(self) -> list[list[Cell]]:
-        """The formatted cells, row by row."""
-        return [[Cell.of(c, v) for c, v in zip(self.columns, row, strict=True)]
-                for row in self.rows]
-
-    def column(self, key: str) -> list[Any]:
-        """The raw values of one column."""
-        idx = [c.key for c in self.columns].index(key)
-        return [row[idx] for row in self.rows]
-
-    def to_csv(self) -> str:
-        """CSV text: headers with units, numbers at full precision (``repr``)."""
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow([c.header for c in self.columns])
-        for row in self.rows:
-            w.writerow([_csv_value(v) for v in row])
-        return buf.getvalue()
-
-
-@dataclass(frozen=True)
-class Cell:
-    """A formatted cell: display text plus the raw value for machines (``data-value``)."""
-
-    text: str
-    raw: str
-    numeric: bool
-
-    @classmethod
-    def of(cls, column: Column, value: Any) -> Cell:
-        return cls(format_value(value, column), _csv_value(value), column.numeric)
-
-
-def _csv_value(v: Any) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return repr(v) if math.isfinite(v) else ""
-    if isinstance(v, (tuple, list)):
-        return " ".join(_csv_value(x) for x in v)
-    return str(v)
-
-
-def pretty_unit(unit: str) -> str:
-    """``rad^2`` -> ``rad²``, ``N/us^2`` -> ``N/µs²``: units as printed in reports."""
-    out = unit.replace("^2", "²").replace("^3", "³")
-    return re.sub(r"\bus\b", "µs", out)
-
-
-_SUPERSCRIPT = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
-
-
-def format_number(v: float, fmt: str = "sig", digits: int = 4) -> str:
-    """Human format of a number: ``0.0042``, ``3.123×10⁻²``; ``–`` for missing."""
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "–"
-    if fmt == "int":
-        return f"{round(v):d}"
-    if fmt == "fixed":
-        return f"{v:.{digits}f}"
-    text = f"{v:.{digits}e}" if fmt == "sci" else f"{v:.{digits}g}"
-    if "e" not in text:
-        return text
-    mant, exp = text.split("e")
-    if fmt == "sci":
-        mant = mant.rstrip("0").rstrip(".") if "." in mant else mant
-    return f"{mant}×10{str(int(exp)).translate(_SUPERSCRIPT)}"
-
-
-def format_value(v: Any, column: Column) -> str:
-    """Display text of a raw value in a column."""
-    if v is None:
-        return "–"
-    if column.fmt == "text":
-        return str(v)
-    if column.fmt == "bool":
-        return "yes" if v else "NO"
-    if column.fmt == "interval":
-        lo, hi = v
-        d = column.digits
-        return f"[{format_number(lo, 'sig', d)}, {format_number(hi, 'sig', d)}]"
-    if isinstance(v, str):
-        return v
-    return format_number(float(v), column.fmt, column.digits)
-
-
-# --- reading the JSON documents ---------------------------------------------------------
-
-
-def _num(doc: Mapping[str, Any], key: str, where: str, required: bool = True) -> float | None:
-    """A number from a JSON document; a ReportError naming the file and key otherwise."""
-    if key not in doc or doc[key] is None:
-        if required:
-            raise ReportError(where, f"missing number {key!r}; re-run the stage that writes it")
-        return None
-    v = doc[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ReportError(where, f"{key!r} must be a number, got {type(v).__name__}")
-    return float(v)
+# --- the MSE table (Table II) -----------------------------------------------------------
 
 
 def _map(doc: Mapping[str, Any], key: str, where: str, required: bool = False) -> Mapping[str, Any]:
+    """An object of summary.json; a ReportError naming the file and key otherwise."""
     v = doc.get(key)
     if v is None:
         if required:
@@ -206,20 +60,9 @@ def _map(doc: Mapping[str, Any], key: str, where: str, required: bool = False) -
     return v
 
 
-def _pair(doc: Mapping[str, Any], key: str) -> tuple[float, float] | None:
-    v = doc.get(key)
-    if isinstance(v, (list, tuple)) and len(v) == 2 and all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
-        return (float(v[0]), float(v[1]))
-    return None
-
-
-# --- the MSE table (Table II) -----------------------------------------------------------
-
-
 @dataclass(frozen=True)
 class MseEntry:
-    """One run's MSE figures (from its comparison.json).
+    """One run's MSE figures (from its comparison).
 
     Attributes:
         run: the run name (free text).
@@ -236,47 +79,10 @@ class MseEntry:
     angle_rad2: float | None
 
 
-def mse_entries(comparisons: Mapping[str, Mapping[str, Any]],
-                where: Mapping[str, str]) -> list[MseEntry]:
-    """Per-run MSE figures from comparison documents (run name -> document)."""
-    out = []
-    for name, doc in comparisons.items():
-        src = where.get(name, name)
-        mse = _map(doc, "mse", src, required=True)
-        out.append(MseEntry(
-            run=name, kind=str(doc.get("kind", "")),
-            primary=_num(mse, "primary", f"{src}: mse", required=False),
-            position_m2=_num(mse, "position_m2", f"{src}: mse", required=False),
-            angle_rad2=_num(mse, "angle_rad2", f"{src}: mse", required=False),
-        ))
-    return out
-
-
-def spread(values: Sequence[float]) -> tuple[float | None, float | None]:
-    """Mean and sample standard deviation (n - 1); None where undefined."""
-    xs = [v for v in values if v is not None and math.isfinite(v)]
-    if not xs:
-        return None, None
-    mean = math.fsum(xs) / len(xs)
-    if len(xs) < 2:
-        return mean, None
-    var = math.fsum((x - mean) ** 2 for x in xs) / (len(xs) - 1)
-    return mean, math.sqrt(var)
-
-
-def _paper_values(summary: Mapping[str, Any], table: Mapping[str, Any],
-                  source: str) -> list[float]:
-    """The paper's Table II values: from the MSE table, the summary, or the constant."""
-    paper = table.get("paper_table_ii")
-    if paper is None:
-        top = summary.get("paper_table_ii")
-        paper = top.get("values") if isinstance(top, Mapping) else top
-    if paper is None:
-        return list(PAPER_TABLE_II)
-    if not (isinstance(paper, list) and all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) for x in paper)):
-        raise ReportError(source, "paper_table_ii must be a list of numbers")
-    return [float(x) for x in paper]
+def mse_entries(comparisons: Mapping[str, Comparison]) -> list[MseEntry]:
+    """Per-run MSE figures (run name -> comparison)."""
+    return [MseEntry(name, c.kind, c.mse.primary, c.mse.position_m2, c.mse.angle_rad2)
+            for name, c in comparisons.items()]
 
 
 def mse_table(summary: Mapping[str, Any], entries: Sequence[MseEntry],
@@ -299,7 +105,7 @@ def mse_table(summary: Mapping[str, Any], entries: Sequence[MseEntry],
     runs = _map(table, "runs", f"{source}: {key}", required=True)
     unit = str(table.get("unit", ""))
     metric = str(table.get("metric", "primary"))
-    values_paper = _paper_values(summary, table, source) if paper else []
+    values_paper = list(PAPER_TABLE_II) if paper else []
     by_name = {e.run: e for e in entries}
     cols = [
         Column("run", "Run", fmt="text"),
@@ -368,335 +174,58 @@ def mse_table_wide(table: Table) -> Table:
     return Table("mse_wide", "MSE in the layout of Table II", tuple(cols), (ours, paper), notes)
 
 
-# --- thrust fits (Table IV) -------------------------------------------------------------
-
-
-def thrust_fit_table(fits: Mapping[str, Mapping[str, Any]],
-                     where: Mapping[str, str] | None = None, paper: bool = True) -> Table:
-    """Table IV per vehicle: K_L, K_Q with standard errors and 95 % intervals, R^2, RMSE.
-
-    Args:
-        fits: thrust run name -> thrust_fit.json document.
-        where: run name -> file name for error messages.
-        paper: add the paper's Table IV as a reference row.
-    """
-    where = where or {}
-    cols = (
-        Column("vehicle", "Vehicle", fmt="text"),
-        Column("run", "Run", fmt="text"),
-        Column("K_L", "K_L", "N/us", latex=r"$K_L$ (N/\si{\micro s})"),
-        Column("K_L_se", "SE(K_L)", "N/us", digits=2, latex=r"SE"),
-        Column("K_L_ci95", "K_L 95 % CI", "N/us", fmt="interval", digits=4,
-               latex=r"95\,\% CI"),
-        Column("K_Q", "K_Q", "N/us^2", latex=r"$K_Q$ (N/\si{\micro s}$^2$)"),
-        Column("K_Q_se", "SE(K_Q)", "N/us^2", digits=2, latex=r"SE"),
-        Column("K_Q_ci95", "K_Q 95 % CI", "N/us^2", fmt="interval", digits=4,
-               latex=r"95\,\% CI"),
-        Column("R2", "R²", fmt="fixed", digits=4, latex=r"$R^2$"),
-        Column("rmse", "RMSE", "N", digits=3),
-        Column("plateaus", "Plateaus", fmt="int", latex="$n$"),
-        Column("preferred", "Preferred model", fmt="text"),
-    )
-    rows: list[tuple[Any, ...]] = []
-    for run, doc in sorted(fits.items(), key=lambda kv: (str(kv[1].get("vehicle", "")), kv[0])):
-        src = where.get(run, run)
-        plateaus = doc.get("plateaus")
-        rows.append((
-            str(doc.get("vehicle", "")), run,
-            _num(doc, "K_L", src), _num(doc, "K_L_se", src, False), _pair(doc, "K_L_ci95"),
-            _num(doc, "K_Q", src), _num(doc, "K_Q_se", src, False), _pair(doc, "K_Q_ci95"),
-            _num(doc, "R2", src), _num(doc, "rmse", src, False),
-            len(plateaus) if isinstance(plateaus, list) else None,
-            doc.get("preferred"),
-        ))
-        rev = doc.get("reverse")
-        if isinstance(rev, Mapping):
-            rsrc = f"{src}: reverse"
-            rows.append((
-                str(doc.get("vehicle", "")), f"{run} (reverse, n < 0)",
-                _num(rev, "K_L", rsrc), _num(rev, "K_L_se", rsrc, False), _pair(rev, "K_L_ci95"),
-                _num(rev, "K_Q", rsrc), _num(rev, "K_Q_se", rsrc, False), _pair(rev, "K_Q_ci95"),
-                _num(rev, "R2", rsrc), _num(rev, "rmse", rsrc, False), None, None,
-            ))
-    emphasis = set()
-    if paper:
-        emphasis.add(len(rows))
-        rows.append(("paper (Table IV)", "", PAPER_TABLE_IV["K_L"], None, None,
-                     PAPER_TABLE_IV["K_Q"], None, None, PAPER_TABLE_IV["R2"], None, None,
-                     "K_L n + K_Q |n| n"))
-    notes = ("f = K_L n + K_Q |n| n with n = PWM − neutral (paper eq. 34); CI: 95 % interval.",)
-    return Table("thrust_fits", "Thrust fits per vehicle (cf. Table IV)", cols, tuple(rows),
-                 notes, frozenset(emphasis))
-
-
-def plateau_table(fit: Mapping[str, Any], source: str) -> Table:
-    """The PWM plateaus of a thrust fit: mean, spread, standard error, samples, residual."""
-    plateaus = fit.get("plateaus") or []
-    if not isinstance(plateaus, list):
-        raise ReportError(source, "'plateaus' must be a list of objects")
-    by_point, by_pwm = {}, {}
-    for r in fit.get("residuals") or []:
-        if isinstance(r, Mapping) and "residual" in r:
-            if isinstance(r.get("point"), int):
-                by_point[r["point"]] = r.get("residual")
-            if isinstance(r.get("pwm"), (int, float)):
-                by_pwm.setdefault(float(r["pwm"]), r.get("residual"))
-    cols = (
-        Column("pwm", "PWM", "us", fmt="fixed", digits=1),
-        Column("n", "n = PWM − neutral", "us", fmt="fixed", digits=1),
-        Column("mean", "Mean thrust", "N"),
-        Column("std", "Std", "N", digits=3),
-        Column("se", "SE", "N", digits=3),
-        Column("samples", "Samples", fmt="int"),
-        Column("direction", "Direction", fmt="text"),
-        Column("used", "Used", fmt="bool"),
-        Column("residual", "Residual", "N", digits=3),
-    )
-    neutral = _num(fit, "neutral_pwm", source, False)
-    neutral = 1500.0 if neutral is None else neutral
-    rows = []
-    for i, p in enumerate(plateaus):
-        if not isinstance(p, Mapping):
-            raise ReportError(source, f"plateaus[{i}] must be an object")
-        where = f"{source}: plateaus[{i}]"
-        pwm = _num(p, "pwm", where)
-        idx = p.get("index")
-        res = by_point.get(idx) if isinstance(idx, int) and idx in by_point else by_pwm.get(pwm)
-        rows.append((pwm, pwm - neutral, _num(p, "mean", where), _num(p, "std", where, False),
-                     _num(p, "se", where, False), _num(p, "samples", where, False),
-                     p.get("direction"), bool(p.get("used", True)), res))
-    return Table("plateaus", "PWM plateaus of the load-cell log", cols, tuple(rows),
-                 ("Mean of each plateau after the Butterworth and moving-mean filters; "
-                  "Used = NO: left out of the fit.",))
-
-
-def alternatives_table(fit: Mapping[str, Any]) -> Table | None:
-    """The thrust models compared (AIC, R^2, RMSE), or None when the fit has none."""
-    alts = fit.get("alternatives")
-    if not isinstance(alts, Mapping) or not alts:
-        return None
-    preferred = fit.get("preferred")
-    cols = (Column("model", "Model", fmt="text"), Column("aic", "AIC", fmt="fixed", digits=2),
-            Column("R2", "R²", fmt="fixed", digits=4), Column("rmse", "RMSE", "N", digits=3),
-            Column("preferred", "Preferred", fmt="text"))
-    rows = tuple((name, _opt(a, "aic"), _opt(a, "R2"), _opt(a, "rmse"),
-                  "preferred" if name == preferred else "")
-                 for name, a in alts.items() if isinstance(a, Mapping))
-    return Table("thrust_models", "Thrust models compared", cols, rows,
-                 ("Lower AIC is better; eq. 33 is K |n| n, eq. 34 is K_L n + K_Q |n| n.",))
-
-
-def hysteresis_table(fit: Mapping[str, Any]) -> Table | None:
-    """Up/down staircase differences per PWM, or None when the log went one way only."""
-    hyst = fit.get("hysteresis")
-    if not isinstance(hyst, list) or not hyst:
-        return None
-    cols = (Column("pwm", "PWM", "us", fmt="fixed", digits=1), Column("up", "Up", "N"),
-            Column("down", "Down", "N"), Column("difference", "Difference", "N", digits=3))
-    rows = tuple((_opt(h, "pwm"), _opt(h, "up"), _opt(h, "down"), _opt(h, "difference"))
-                 for h in hyst if isinstance(h, Mapping))
-    return Table("hysteresis", "Hysteresis between up and down steps", cols, rows)
-
-
-def _opt(doc: Mapping[str, Any], key: str) -> float | None:
-    v = doc.get(key)
-    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
-
-
-# --- module parameters (Tables I and III) -----------------------------------------------
-
-#: (row key, symbol as text, LaTeX symbol, unit, getter path)
-_DOF = ("u", "v", "w", "p", "q", "r")
-_AXIS = ("X", "Y", "Z", "K", "M", "N")
-
-
-def _param_rows() -> list[tuple[str, str, str, str]]:
-    rows = []
-    for a, d in zip(_AXIS, _DOF, strict=True):
-        unit = "N s²/m²" if a in "XYZ" else "N m s²/rad²"
-        rows.append((f"quadratic_damping.{a}_{d}{d}", f"{a}_|{d}|{d}", rf"${a}_{{|{d}|{d}}}$",
-                     unit))
-    for a, d in zip(_AXIS, _DOF, strict=True):
-        unit = "N s/m" if a in "XYZ" else "N m s/rad"
-        rows.append((f"linear_damping.{a}_{d}", f"{a}_{d}", rf"${a}_{{{d}}}$", unit))
-    for i, (a, d) in enumerate(zip(_AXIS, _DOF, strict=True)):
-        unit = "kg" if a in "XYZ" else "kg m²"
-        rows.append((f"added_mass.{i}", f"{a}_{d}̇", rf"${a}_{{\dot{{{d}}}}}$", unit))
-    for i, ax in enumerate("xyz"):
-        rows.append((f"inertia.{i}", f"I_{ax}{ax}", rf"$I_{{{ax}{ax}}}$", "kg m²"))
-    rows.append(("bg_z", "BG_z = z_b − z_g", r"$\overline{BG}_z$", "m"))
-    rows.append(("mass", "m", "$m$", "kg"))
-    rows.append(("weight", "W", "$W$", "N"))
-    rows.append(("buoyancy", "B", "$B$", "N"))
-    return rows
-
-
-PARAMETER_ROWS = tuple(_param_rows())
-GRAVITY = 9.80665
-
-
-def _diag(value: Any, n: int, i: int, where: str) -> float:
-    """Element i of a diagonal given as an n-vector or an n x n nested list."""
-    if isinstance(value, list) and len(value) == n:
-        item = value[i]
-        if isinstance(item, list):
-            if len(item) != n:
-                raise ReportError(where, f"expected a {n}x{n} matrix")
-            item = item[i]
-        if isinstance(item, (int, float)) and not isinstance(item, bool):
-            return float(item)
-    raise ReportError(where, f"expected {n} numbers or a {n}x{n} matrix")
-
-
-def parameter_value(params: Mapping[str, Any], key: str, where: str) -> float | None:
-    """One parameter of a module parameter mapping (docs/formats.md, module file)."""
-    if key.startswith(("quadratic_damping.", "linear_damping.")):
-        group, name = key.split(".")
-        return _opt(params.get(group) or {}, name)
-    if key.startswith("added_mass."):
-        return _diag(params["added_mass"], 6, int(key.split(".")[1]), f"{where}: added_mass") \
-            if "added_mass" in params else None
-    if key.startswith("inertia."):
-        return _diag(params["inertia"], 3, int(key.split(".")[1]), f"{where}: inertia") \
-            if "inertia" in params else None
-    if key == "bg_z":
-        rb, rg = params.get("r_b", [0.0, 0.0, 0.0]), params.get("r_g", [0.0, 0.0, 0.0])
-        try:
-            return float(rb[2]) - float(rg[2])
-        except (TypeError, IndexError, ValueError) as err:
-            raise ReportError(where, "r_b and r_g must be 3-vectors in m") from err
-    if key == "mass":
-        return _opt(params, "mass")
-    if key == "weight":
-        w = _opt(params, "weight")
-        m = _opt(params, "mass")
-        return w if w is not None else (m * GRAVITY if m is not None else None)
-    if key == "buoyancy":
-        b = _opt(params, "buoyancy")
-        return b if b is not None else parameter_value(params, "weight", where)
-    raise KeyError(key)
-
-
-def parameter_table(sets: Mapping[str, Mapping[str, Any]], table_id: str, title: str,
-                    where: Mapping[str, str] | None = None,
-                    notes: Iterable[str] = ()) -> Table:
-    """Module parameters as in Tables I and III: one row per parameter, one column per set.
-
-    Args:
-        sets: column name (vehicle or module) -> parsed module parameter mapping.
-        table_id: the table's id.
-        title: its caption.
-        where: column name -> parameter file for error messages.
-    """
-    where = where or {}
-    names = list(sets)
-    cols = (Column("symbol", "Parameter", fmt="text"), Column("unit", "Unit", fmt="text"),
-            *[Column(f"set{i}", n) for i, n in enumerate(names)])
-    rows = []
-    for key, symbol, _latex, unit in PARAMETER_ROWS:
-        values = [parameter_value(sets[n], key, where.get(n, n)) for n in names]
-        if all(v is None for v in values):
-            continue
-        rows.append((symbol, unit, *values))
-    thrusters: dict[str, dict[str, Mapping[str, Any]]] = {}
-    for n in names:
-        for t in sets[n].get("thrusters") or []:
-            if isinstance(t, Mapping):
-                thrusters.setdefault(str(t.get("name", "?")), {})[n] = t
-    for tname, by_set in thrusters.items():
-        for label, key, unit in (("K_L", "K_L", "N/µs"), ("K_Q", "K_Q", "N/µs²")):
-            vals = [_opt(by_set[m], key) if m in by_set else None for m in names]
-            if any(v is not None for v in vals):
-                rows.append((f"{tname}: {label}", unit, *vals))
-    return Table(table_id, title, cols, tuple(rows), tuple(notes))
-
-
-def latex_symbol(row_symbol: str) -> str | None:
-    """The LaTeX symbol of a parameter row given its text symbol (for booktabs exports)."""
-    for _key, symbol, latex, _unit in PARAMETER_ROWS:
-        if symbol == row_symbol:
-            return latex
-    return None
-
-
 # --- per-run metrics ---------------------------------------------------------------------
 
+_AXIS_RANK = {c: i for i, c in enumerate(("x", "y", "z", "roll", "pitch", "yaw"))}
 
-def channel_table(comparison: Mapping[str, Any], source: str) -> Table:
+
+def _channel_order(name: str) -> tuple[str, int, str]:
+    body, _, ch = name.rpartition(".")
+    return (body, _AXIS_RANK.get(ch, len(_AXIS_RANK)), ch)
+
+
+def channel_table(comparison: Comparison) -> Table:
     """MSE and RMSE per channel (body.x ... body.yaw), with the angle RMSE in degrees too."""
-    channels = _map(comparison, "channels", source, required=True)
     cols = (Column("channel", "Channel", fmt="text"), Column("unit", "Unit", fmt="text"),
             Column("mse", "MSE"), Column("rmse", "RMSE"),
             Column("rmse_deg", "RMSE", "deg", digits=3))
-    rank = {c: i for i, c in enumerate(("x", "y", "z", "roll", "pitch", "yaw"))}
-
-    def order(name: str) -> tuple[str, int, str]:
-        body, _, ch = name.rpartition(".")
-        return (body, rank.get(ch, len(rank)), ch)
-
     rows = []
-    for name, ch in sorted(channels.items(), key=lambda kv: order(kv[0])):
-        if not isinstance(ch, Mapping):
-            raise ReportError(source, f"channels.{name} must be an object")
-        unit = str(ch.get("unit", ""))
-        rmse = _num(ch, "rmse", f"{source}: channels.{name}", False)
-        mse = _num(ch, "mse", f"{source}: channels.{name}")
-        deg = math.degrees(rmse) if (rmse is not None and unit == "rad") else None
-        rows.append((name, f"{unit}²" if unit else "", mse, rmse, deg))
+    for name in sorted(comparison.channels, key=_channel_order):
+        ch = comparison.channels[name]
+        deg = math.degrees(ch.rmse) if ch.unit == "rad" else None
+        rows.append((name, f"{ch.unit}²" if ch.unit else "", ch.mse, ch.rmse, deg))
     return Table("channels", "Error per channel over the compared window", cols, tuple(rows),
                  ("MSE is in the channel's unit squared; RMSE in its unit.",))
 
 
-def _channels_text(v: Any) -> str:
-    if isinstance(v, (list, tuple)):
-        return ", ".join(str(x) for x in v)
-    return str(v) if v is not None else ""
-
-
-def run_metrics_table(comparison: Mapping[str, Any], source: str) -> Table:
+def run_metrics_table(comparison: Comparison) -> Table:
     """The run's headline numbers: primary MSE (and what it is), position and angle MSE,
     the compared window."""
-    mse = _map(comparison, "mse", source, required=True)
-    window = _map(comparison, "window", source)
+    mse, window = comparison.mse, comparison.window
     cols = (Column("metric", "Metric", fmt="text"), Column("value", "Value"),
             Column("unit", "Unit", fmt="text"), Column("what", "Definition", fmt="text"))
-    unit = pretty_unit(str(mse.get("primary_unit", "")))
+    channels = ", ".join(mse.primary_channels)
     rows: list[tuple[Any, ...]] = [
-        ("primary MSE", _num(mse, "primary", f"{source}: mse", False), unit,
-         str(mse.get("primary_definition") or _channels_text(mse.get("primary_channels")))),
-        ("position MSE", _num(mse, "position_m2", f"{source}: mse", False), "m²",
-         "mean of the position-channel MSEs"),
-        ("angle MSE", _num(mse, "angle_rad2", f"{source}: mse", False), "rad²",
-         "mean of the Euler-angle-channel MSEs"),
+        ("primary MSE", mse.primary, pretty_unit(mse.primary_unit),
+         mse.primary_definition or channels),
+        ("position MSE", mse.position_m2, "m²", "mean of the position-channel MSEs"),
+        ("angle MSE", mse.angle_rad2, "rad²", "mean of the Euler-angle-channel MSEs"),
     ]
-    if mse.get("primary_channels"):
-        rows.append(("primary channels", None, "", _channels_text(mse.get("primary_channels"))))
-    if window:
-        wunit = str(window.get("unit", "s"))
-        ref = str(window.get("reference", ""))
-        rows.append(("window start", _opt(window, "start"), wunit, f"after the {ref}"))
-        rows.append(("window end", _opt(window, "end"), wunit, f"after the {ref}"))
-        if _opt(window, "samples") is not None:
-            rows.append(("samples compared", _opt(window, "samples"), "",
-                         str(window.get("time_base", ""))))
+    if channels:
+        rows.append(("primary channels", None, "", channels))
+    rows += [("window start", window.start_s, "s", f"after the {window.reference}"),
+             ("window end", window.end_s, "s", f"after the {window.reference}"),
+             ("samples compared", window.samples, "", window.time_base)]
     return Table("metrics", "Run metrics", cols, tuple(rows))
 
 
-def warnings_of(comparison: Mapping[str, Any]) -> list[str]:
+def warnings_of(comparison: Comparison) -> list[str]:
     """The comparison's warnings (and its time alignment's), de-duplicated, in order."""
-    out: list[str] = []
-    for block in (comparison, comparison.get("time_alignment") or {}):
-        ws = block.get("warnings") if isinstance(block, Mapping) else None
-        if isinstance(ws, list):
-            out.extend(str(w) for w in ws)
-    return list(dict.fromkeys(out))
+    return list(dict.fromkeys([*comparison.warnings, *comparison.time_alignment.warnings]))
 
 
-def _vec(v: Any, digits: int = 4) -> str | None:
-    if isinstance(v, (list, tuple)) and v and all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
-        return ", ".join(format_number(float(x), "sig", digits) for x in v)
-    return None
+def _vec(v: Sequence[float], digits: int = 4) -> str:
+    return ", ".join(format_number(float(x), "sig", digits) for x in v)
 
 
 def _scalar(v: Any) -> str | None:
@@ -709,64 +238,60 @@ def _scalar(v: Any) -> str | None:
     return None
 
 
-def alignment_table(comparison: Mapping[str, Any], source: str) -> Table:
+def alignment_table(comparison: Comparison) -> Table:
     """The release/onset (time) and tracking-to-model (frame) alignment that were applied."""
-    ta = _map(comparison, "time_alignment", source)
-    fa = _map(comparison, "frame_alignment", source)
+    ta, fa = comparison.time_alignment, comparison.frame_alignment
+    ap, tr = fa.applied, fa.applied.transform
     cols = (Column("item", "Alignment", fmt="text"), Column("value", "Value", fmt="text"),
             Column("unit", "Unit", fmt="text"))
     rows: list[tuple[str, str | None, str]] = [
-        ("event", _scalar(ta.get("event")), ""),
-        ("t_event used (from the run's start)", _scalar(ta.get("t_event")), "s"),
-        ("how it was found", _scalar(ta.get("method")), ""),
-        ("given in the manifest", _scalar(bool(ta.get("from_manifest"))), ""),
+        ("event", ta.event, ""),
+        ("t_event used (from the run's start)", _scalar(ta.t_event), "s"),
+        ("how it was found", ta.method, ""),
+        ("given in the manifest", _scalar(ta.from_manifest), ""),
     ]
-    for key, label, unit in (("detected", "detected t_event", "s"),
-                             ("manifest", "manifest t_event", "s"),
-                             ("signal", "detection signal", ""),
-                             ("threshold", "detection threshold", "")):
-        if ta.get(key) is not None:
-            rows.append((label, _scalar(ta.get(key)), unit))
+    for value, label, unit in ((ta.detected, "detected t_event", "s"),
+                               (ta.manifest, "manifest t_event", "s"),
+                               (ta.signal or None, "detection signal", ""),
+                               (ta.threshold, "detection threshold", "")):
+        if value is not None:
+            rows.append((label, _scalar(value), unit))
     rows += [
-        ("frame method", _scalar(fa.get("method")), ""),
-        ("frame transform", _scalar(fa.get("description")), ""),
-        ("rotation roll, pitch, yaw", _vec(fa.get("rpy_deg")), "deg"),
-        ("rotation angle", _scalar(fa.get("angle_deg")), "deg"),
-        ("rotation quaternion w, x, y, z", _vec(fa.get("quaternion"), 6), ""),
-        ("translation x, y, z", _vec(fa.get("translation_m")), "m"),
-        ("RMS residual after alignment", _scalar(fa.get("rms_residual_m")), "m"),
-        ("alignment window", _vec(fa.get("window")), "s"),
+        ("frame method", ap.method, ""),
+        ("frame transform", ap.description, ""),
+        ("rotation roll, pitch, yaw", _vec(tr.rpy_deg), "deg"),
+        ("rotation angle", _scalar(tr.angle_deg), "deg"),
+        ("rotation quaternion w, x, y, z", _vec(tr.quaternion, 6), ""),
+        ("translation x, y, z", _vec(tr.translation_m), "m"),
+        ("RMS residual after alignment", _scalar(ap.rms_residual_m), "m"),
+        ("alignment window", _vec(ap.window), "s"),
     ]
-    if fa.get("samples") is not None:
-        rows.append(("alignment point pairs", _scalar(fa.get("samples")), ""))
-    tilt = fa.get("tilt_used_by_simulation")
-    if isinstance(tilt, Mapping):
-        rows.append(("tilt assumed by the simulation", _scalar(tilt.get("method")), ""))
-        rows.append(("tilt roll, pitch, yaw", _vec(tilt.get("rpy_deg")), "deg"))
-    um = fa.get("umeyama")
-    if isinstance(um, Mapping):
-        rows.append(("trajectory fit (Umeyama), for comparison", _scalar(um.get("method")), ""))
-        rows.append(("  its roll, pitch, yaw", _vec(um.get("rpy_deg")), "deg"))
-        rows.append(("  its translation x, y, z", _vec(um.get("translation_m")), "m"))
-        rows.append(("  its RMS residual", _scalar(um.get("rms_residual_m")), "m"))
-        rows.append(("  differs from the applied one by", _scalar(um.get("difference_deg")),
+    if ap.samples is not None:
+        rows.append(("alignment point pairs", _scalar(ap.samples), ""))
+    rows.append(("tilt assumed by the simulation", fa.tilt_method, ""))
+    rows.append(("tilt roll, pitch, yaw", _vec(fa.tilt.rpy_deg), "deg"))
+    if fa.umeyama is not None and fa.umeyama_difference is not None:
+        um = fa.umeyama
+        rows.append(("trajectory fit (Umeyama), for comparison", um.method, ""))
+        rows.append(("  its roll, pitch, yaw", _vec(um.transform.rpy_deg), "deg"))
+        rows.append(("  its translation x, y, z", _vec(um.transform.translation_m), "m"))
+        rows.append(("  its RMS residual", _scalar(um.rms_residual_m), "m"))
+        rows.append(("  differs from the applied one by", _scalar(fa.umeyama_difference.deg),
                      "deg"))
-        rows.append(("  and by", _scalar(um.get("difference_m")), "m"))
-    ia = fa.get("initial_state_alignment")
-    if isinstance(ia, Mapping):
-        rows.append(("initial-state alignment differs by", _scalar(ia.get("difference_deg")),
+        rows.append(("  and by", _scalar(fa.umeyama_difference.m), "m"))
+    if fa.initial_difference is not None:
+        rows.append(("initial-state alignment differs by", _scalar(fa.initial_difference.deg),
                      "deg"))
-        rows.append(("initial-state alignment offset", _scalar(ia.get("difference_m")), "m"))
+        rows.append(("initial-state alignment offset", _scalar(fa.initial_difference.m), "m"))
     return Table("alignment", "Time and frame alignment applied", cols,
                  tuple((a, b if b is not None else "–", c) for a, b, c in rows),
                  ("The frame transform maps the model frame into the tracking frame "
                   "(tracking = R model + t); the measurement is shown after its inverse.",))
 
 
-def joint_table(comparison: Mapping[str, Any], source: str) -> Table | None:
+def joint_table(comparison: Comparison) -> Table | None:
     """The joint-integrity check (distance and relative attitude between bodies)."""
-    ji = _map(comparison, "joint_integrity", source)
-    if not ji:
+    if not comparison.joint_integrity:
         return None
     cols = (Column("joint", "Joint", fmt="text"),
             Column("nominal", "Nominal distance", "m"),
@@ -782,31 +307,17 @@ def joint_table(comparison: Mapping[str, Any], source: str) -> Table | None:
             Column("limits", "Limits", fmt="text"),
             Column("ok", "Held", fmt="bool"))
     rows = []
-    for name, j in ji.items():
-        if not isinstance(j, Mapping):
-            raise ReportError(source, f"joint_integrity.{name} must be an object")
-        d = _map(j, "distance_m", source)
-        a = _map(j, "relative_angle_deg", source)
-        th = j.get("thresholds") if isinstance(j.get("thresholds"), Mapping) else {}
-        limits = ""
-        if th:
-            dm, ad = _opt(th, "distance_m"), _opt(th, "angle_deg")
-            limits = (f"{format_number(dm * 1000) if dm is not None else '–'} mm, "
-                      f"{format_number(ad) if ad is not None else '–'} deg")
-        label = f"{j['joint']} ({name})" if isinstance(j.get("joint"), str) else name
-        rows.append((label, _opt(d, "nominal"), _opt(d, "mean"), _opt(d, "std"),
-                     _opt(d, "max_dev"), _opt(d, "max_dev_raw"), _opt(d, "drift"),
-                     _opt(a, "max_dev"), _opt(a, "max_dev_raw"), _opt(a, "from_nominal"),
-                     _opt(a, "drift"), limits, bool(j.get("ok", False))))
+    for name, j in comparison.joint_integrity.items():
+        d, a, th = j.distance, j.relative_angle, j.thresholds
+        limits = f"{format_number(th.distance_m * 1000)} mm, {format_number(th.angle_deg)} deg"
+        rows.append((f"{j.joint} ({name})" if j.joint else name, d.nominal, d.mean, d.std,
+                     d.max_dev, d.max_dev_raw, d.drift, a.max_dev, a.max_dev_raw,
+                     a.from_nominal, a.drift, limits, j.ok))
     return Table("joints", "Joint integrity (measured)", cols, tuple(rows),
                  ("Distance between the module CGs and their relative attitude over the "
                   "compared window; max dev on a 0.25 s moving mean (raw: sample by sample); a "
                   "joint that slipped or broke shows large deviations or a drift, and "
                   "Held = NO.",))
-
-
-_DECAY_ORDER = ("period_s", "period_zero_crossings_s", "log_decrement", "log_decrement_peaks",
-                "equilibrium_rad", "fit_rms_rad")
 
 
 def _unit_of(quantity: str) -> str:
@@ -816,33 +327,26 @@ def _unit_of(quantity: str) -> str:
     return ""
 
 
-def free_decay_table(comparison: Mapping[str, Any], source: str) -> Table | None:
+def _deg(v: float | None) -> float | None:
+    return None if v is None else math.degrees(v)
+
+
+def free_decay_table(comparison: Comparison) -> Table | None:
     """Period, logarithmic decrement and equilibrium, measured beside simulated."""
-    fd = _map(comparison, "free_decay", source)
-    if not fd:
+    if not comparison.free_decay:
         return None
     cols = (Column("channel", "Channel", fmt="text"), Column("quantity", "Quantity", fmt="text"),
             Column("unit", "Unit", fmt="text"), Column("measured", "Measured"),
             Column("simulated", "Simulated"), Column("difference", "Sim − meas"))
-    rank = {q: i for i, q in enumerate(_DECAY_ORDER)}
     rows = []
     methods = []
-    for ch, q in fd.items():
-        if not isinstance(q, Mapping):
-            continue
-        if isinstance(q.get("method"), str):
-            methods.append(q["method"])
-        for qname, vals in sorted(q.items(), key=lambda kv: (rank.get(kv[0], 99), kv[0])):
-            if not isinstance(vals, Mapping):
-                continue
-            m, s = _opt(vals, "measured"), _opt(vals, "simulated")
-            unit = _unit_of(qname)
-            rows.append((ch, qname, unit, m, s,
-                         (s - m) if (m is not None and s is not None) else None))
-            if unit == "rad" and qname.startswith("equilibrium"):
-                rows.append((ch, qname.replace("_rad", "_deg"), "deg",
-                             math.degrees(m) if m is not None else None,
-                             math.degrees(s) if s is not None else None,
-                             math.degrees(s - m) if (m is not None and s is not None) else None))
+    for ch, decay in comparison.free_decay.items():
+        methods.append(decay.method)
+        for qname, p in decay.quantities():
+            rows.append((ch, qname, _unit_of(qname), p.measured, p.simulated, p.difference))
+            if qname == "equilibrium_rad":
+                rows.append((ch, "equilibrium_deg", "deg", _deg(p.measured),
+                             _deg(p.simulated), _deg(p.difference)))
     notes = tuple(f"Method: {m}" for m in dict.fromkeys(methods))
     return Table("free_decay", "Free decay: measured and simulated", cols, tuple(rows), notes)
+

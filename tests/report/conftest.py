@@ -128,6 +128,9 @@ b = "B"
 r_a = [0.0, 0.596, 0.0]
 r_b = [0.0, 0.0, 0.0]
 rpy_rel_deg = [90.0, 0.0, 0.0]
+[initial.A]
+position = [0.0, 0.0, 1.0]
+rpy_deg = [0.0, 0.0, 0.0]
 """
 
 HYDRODYNAMIC = """
@@ -136,8 +139,13 @@ rate = 50.0
 [modules.A]
 params = "../vehicles/standard.toml"
 mass = 14.3
-[modules.A.quadratic_damping]
+[modules.A.quadratic_damping]  # an inline table replaces the file's (model.load_scenario)
+X_uu = 3.8
 Y_vv = 18.9
+Z_ww = 3.8
+K_pp = 0.0082
+M_qq = 0.0082
+N_rr = 0.0082
 [modules.B]
 params = "../vehicles/standard.toml"
 [[joints]]
@@ -147,6 +155,9 @@ b = "B"
 r_a = [0.0, 0.596, 0.0]
 r_b = [0.0, 0.0, 0.0]
 rpy_rel_deg = [0.0, 0.0, 0.0]
+[initial.A]
+position = [0.0, 0.0, 1.0]
+rpy_deg = [0.0, 0.0, 0.0]
 """
 
 #: The injected tracking-frame offset: p^t = R p^n + T (yaw 30 deg about z).
@@ -218,30 +229,46 @@ def _decay(t: np.ndarray, amp: float, period: float, eq: float) -> np.ndarray:
 
 
 def _comparison(name: str, kind: str, seed: int, t_event: float) -> dict:
+    """A complete comparison document (pipeline.compare.result, schema_version 1)."""
     rng = np.random.default_rng(seed)
     channels = {}
     for b in ("A", "B"):
         for c in ("x", "y", "z"):
             mse = float(rng.uniform(1e-6, 5e-5))
-            channels[f"{b}.{c}"] = {"mse": mse, "rmse": math.sqrt(mse), "unit": "m"}
+            channels[f"{b}.{c}"] = {"mse": mse, "rmse": math.sqrt(mse), "unit": "m",
+                                    "mse_unit": "m^2", "bias": 0.0}
         for c in ("roll", "pitch", "yaw"):
             mse = float(rng.uniform(5e-4, 8e-3))
-            channels[f"{b}.{c}"] = {"mse": mse, "rmse": math.sqrt(mse), "unit": "rad"}
+            channels[f"{b}.{c}"] = {"mse": mse, "rmse": math.sqrt(mse), "unit": "rad",
+                                    "mse_unit": "rad^2", "bias": 0.0}
     pos = float(np.mean([v["mse"] for v in channels.values() if v["unit"] == "m"]))
     ang = float(np.mean([v["mse"] for v in channels.values() if v["unit"] == "rad"]))
     psi = math.radians(OFFSET_YAW_DEG)
     broken = name == XSS
+    event = "release" if kind == "hydrostatic" else "onset"
+
+    def pair(m, s):
+        return {"measured": m, "simulated": s}
+
     return {
+        "schema_version": 1,
         "run": name, "kind": kind, "bodies": ["A", "B"],
-        "window": {"start": 0.0, "end": 30.0, "unit": "s", "reference": "release"},
-        "time_alignment": {"event": "release" if kind == "hydrostatic" else "onset",
-                           "t_event": t_event, "method": "angular-rate threshold <0.5 rad/s>",
-                           "from_manifest": False},
-        "frame_alignment": {"method": "umeyama-rigid",
+        "window": {"start": 0.0, "end": 30.0, "unit": "s", "reference": event,
+                   "samples": 7500, "record_samples_without_pose": 0,
+                   "time_base": "measured samples"},
+        "time_alignment": {"event": event, "t_event": t_event,
+                           "method": "angular-rate threshold <0.5 rad/s>",
+                           "from_manifest": False, "detected": None, "manifest": None,
+                           "signal": "", "threshold": None, "warnings": []},
+        "frame_alignment": {"method": "umeyama-rigid", "description": "least squares",
                             "quaternion": [math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)],
-                            "rpy_deg": [0.0, 0.0, OFFSET_YAW_DEG],
+                            "rpy_deg": [0.0, 0.0, OFFSET_YAW_DEG], "angle_deg": OFFSET_YAW_DEG,
                             "translation_m": list(OFFSET_T), "rms_residual_m": 0.0012,
-                            "window": [0.0, 30.0]},
+                            "window": [0.0, 30.0], "samples": 15000,
+                            "tilt_used_by_simulation": {
+                                "method": "static: level", "quaternion": [1.0, 0.0, 0.0, 0.0],
+                                "rpy_deg": [0.0, 0.0, 0.0], "translation_m": [0.0, 0.0, 0.0],
+                                "angle_deg": 0.0}},
         "channels": channels,
         "mse": ({"position_m2": pos, "angle_rad2": ang, "primary": ang, "primary_unit": "rad^2",
                  "primary_channels": ["A.roll", "B.roll"],
@@ -251,17 +278,24 @@ def _comparison(name: str, kind: str, seed: int, t_event: float) -> dict:
                  "primary_channels": [f"{b}.{c}" for b in "AB" for c in "xyz"],
                  "primary_definition": "mean MSE of the position channels, m^2"}),
         "warnings": ["joint rod (A-B) did not hold: <b>broken</b>"] if broken else [],
-        "free_decay": {"A.roll": {"period_s": {"measured": 4.1, "simulated": 4.0},
-                                  "log_decrement": {"measured": 0.31, "simulated": 0.27},
-                                  "equilibrium_rad": {"measured": 0.78, "simulated": 0.785},
+        "free_decay": {"A.roll": {"period_s": pair(4.1, 4.0),
+                                  "period_zero_crossings_s": pair(None, None),
+                                  "log_decrement": pair(0.31, 0.27),
+                                  "log_decrement_peaks": pair(None, None),
+                                  "equilibrium_rad": pair(0.78, 0.785),
+                                  "fit_rms_rad": pair(None, None),
                                   "method": "damped-sinusoid fit"}},
         "joint_integrity": {"A-B": {
             "joint": "rod", "bodies": ["A", "B"],
             "distance_m": {"mean": 0.5962, "std": 0.0005, "max_dev": 0.0821 if broken else 0.0021,
+                           "max_dev_raw": 0.09 if broken else 0.003,
                            "nominal": 0.596, "offset_from_nominal": 0.0002, "drift": 0.0001},
             "relative_angle_deg": {"mean_dev": 0.1, "std": 0.05, "max_dev": 0.31,
-                                   "from_nominal": 0.2, "drift": 0.01},
-            "thresholds": {"distance_m": 0.01, "angle_deg": 2.0}, "ok": not broken}},
+                                   "max_dev_raw": 0.5, "from_nominal": 0.2, "drift": 0.01},
+            "thresholds": {"distance_m": 0.01, "angle_deg": 2.0, "smooth_s": 0.25},
+            "ok": not broken}},
+        "units": {"position": "m", "angle": "rad", "mse_position": "m^2", "mse_angle": "rad^2",
+                  "time": "s"},
     }
 
 

@@ -93,7 +93,16 @@ def test_malformed_comparison_is_one_line_and_exit_2(labweek, tmp_path, capsys):
     p.write_text(json.dumps(doc))
     assert main(["report-run", str(manifest), "hydrostatic_2", "--processed", str(processed),
                  "--out", str(tmp_path / "h.html")]) == 2
-    assert "'channels' must be a JSON object" in _one_error_line(capsys)
+    line = _one_error_line(capsys)
+    assert "hydrostatic_2/comparison.json: channels: expected a JSON object, got list" in line
+    del doc["schema_version"]
+    doc["channels"] = {}
+    p.write_text(json.dumps(doc))
+    assert main(["report-run", str(manifest), "hydrostatic_2", "--processed", str(processed),
+                 "--out", str(tmp_path / "h.html")]) == 2
+    assert "comparison.json: a comparison document of schema_version none" in \
+        _one_error_line(capsys)
+    assert not (tmp_path / "h.html").exists()
     p.write_text("{not json")
     assert main(["report-campaign", str(manifest), "--processed", str(processed),
                  "--out", str(tmp_path / "index.html")]) == 2

@@ -26,7 +26,7 @@ def run1(labweek):
 
 def test_alignment_undoes_the_injected_tracking_offset(run1):
     """The fixture's measured poses are p^t = R p^n + T (yaw 30 deg) of exact positions."""
-    al = figures.align_measured(run1.measured, ["A", "B"], run1.comparison)
+    al = figures.align_measured(run1.measured, ["A", "B"], run1.comparison.to_document())
     t = al["t"].to_numpy()
     assert t[0] == pytest.approx(-3.0, abs=1e-12)                  # t_event = 3 s
     after = np.clip(t, 0, None)
@@ -70,7 +70,7 @@ def test_alignment_with_a_bad_quaternion_names_the_file(run1):
 
 def test_alignment_of_a_missing_body_names_the_column(run1):
     with pytest.raises(ReportError, match=r"no column 'C\.x'"):
-        figures.align_measured(run1.measured, ["C"], run1.comparison, "c.json")
+        figures.align_measured(run1.measured, ["C"], run1.comparison.to_document(), "c.json")
 
 
 @given(st.integers(1, 100_000), st.integers(10, 5000))
@@ -81,7 +81,7 @@ def test_decimate_bounds_the_points(n, cap):
 
 
 def test_overlay_svg_is_deterministic_and_salted(run1):
-    al = figures.align_measured(run1.measured, ["A"], run1.comparison)
+    al = figures.align_measured(run1.measured, ["A"], run1.comparison.to_document())
     a = figures.svg_bytes(figures.overlay_figure(al, run1.sim, "A", (0.0, 30.0)), "s1")
     b = figures.svg_bytes(figures.overlay_figure(al, run1.sim, "A", (0.0, 30.0)), "s1")
     c = figures.svg_bytes(figures.overlay_figure(al, run1.sim, "A", (0.0, 30.0)), "s2")
@@ -96,7 +96,7 @@ def test_overlay_svg_is_deterministic_and_salted(run1):
 
 
 def test_overlay_outside_the_window_is_an_error(run1):
-    al = figures.align_measured(run1.measured, ["A"], run1.comparison)
+    al = figures.align_measured(run1.measured, ["A"], run1.comparison.to_document())
     with pytest.raises(ReportError, match=r"no samples of 'A' in the compared window"):
         figures.overlay_figure(al, run1.sim, "A", (100.0, 200.0))
 
@@ -158,16 +158,16 @@ def test_overlay_alignment_reproduces_the_compare_stage(run1):
     from pipeline.runsim.events import EventReport
 
     event = EventReport("release", 3.0, "given", True, None, 3.0, "rate", None)
-    doc = compare(run1.sim, run1.measured, ["A", "B"], "hydrostatic", event,
-                  options=CompareOptions(alignment="umeyama", rotation="rigid"))
-    assert doc["frame_alignment"]["rpy_deg"][2] == pytest.approx(30.0, abs=0.1)
-    al = figures.align_measured(run1.measured, ["A", "B"], doc)
+    result = compare(run1.sim, run1.measured, ["A", "B"], "hydrostatic", event,
+                     options=CompareOptions(alignment="umeyama", rotation="rigid"))
+    assert result.frame_alignment.applied.transform.rpy_deg[2] == pytest.approx(30.0, abs=0.1)
+    al = figures.align_measured(run1.measured, ["A", "B"], result.to_document())
     ts = run1.sim["t"].to_numpy()
     tm = al["t"].to_numpy()
-    k = (tm >= doc["window"]["start"]) & (tm <= doc["window"]["end"])
+    k = (tm >= result.window.start_s) & (tm <= result.window.end_s)
     for ch in ("A.x", "B.y", "A.roll", "B.roll"):
         e = al[ch].to_numpy()[k] - np.interp(tm[k], ts, run1.sim[ch].to_numpy())
         if ch.endswith("roll"):
             e = (e + math.pi) % (2 * math.pi) - math.pi
-        assert float(np.mean(e * e)) == pytest.approx(doc["channels"][ch]["mse"], rel=1e-3,
+        assert float(np.mean(e * e)) == pytest.approx(result.channels[ch].mse, rel=1e-3,
                                                       abs=1e-10)

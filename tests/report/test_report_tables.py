@@ -2,17 +2,20 @@
 
 from __future__ import annotations
 
+import copy
 import csv
 import io
 import math
 import re
 import statistics
+from dataclasses import replace
 
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from pipeline.core.errors import ReportError
+from pipeline.compare.result import Comparison
+from pipeline.core.errors import CompareError, ReportError
 from pipeline.core.manifest import load_campaign
 from pipeline.report import latex, tables
 from pipeline.report.inputs import load_campaign_data
@@ -161,46 +164,78 @@ def test_parameter_tables_match_the_files(labweek):
     assert hd["m"] == (14.3, 14.0)
 
 
-def test_parameter_table_rejects_a_bad_matrix():
-    with pytest.raises(ReportError, match=r"v\.toml: inertia: expected 3 numbers"):
-        tables.parameter_table({"v": {"inertia": [1.0, 2.0]}}, "p", "P", {"v": "v.toml"})
+def test_parameter_tables_show_what_the_model_loads(labweek):
+    import model
+
+    c = load_campaign(labweek.manifest)
+    cdata = load_campaign_data(c, labweek.processed)
+    _, _, hydrodynamic = parameter_tables(cdata)
+    scenario = model.load_scenario(c.runs["hydrodynamic_identical"].scenario)
+    hd = {r[0]: r[2:] for r in hydrodynamic.rows}
+    assert hd["Y_|v|v"] == tuple(float(m.quadratic_damping[1])
+                                 for m in scenario.modules.values())
+    assert hd["W"] == tuple(m.weight for m in scenario.modules.values())
+
+
+def _comparison(labweek, name: str) -> Comparison:
+    return Comparison.from_document(labweek.comparisons[name])
 
 
 def test_channel_table_in_body_then_axis_order(labweek):
-    comp = labweek.comparisons["hydrostatic_1"]
-    t = tables.channel_table(comp, "c.json")
+    doc = labweek.comparisons["hydrostatic_1"]
+    t = tables.channel_table(_comparison(labweek, "hydrostatic_1"))
     assert t.column("channel")[:6] == ["A.x", "A.y", "A.z", "A.roll", "A.pitch", "A.yaw"]
-    assert t.column("mse")[3] == comp["channels"]["A.roll"]["mse"]
+    assert t.column("mse")[3] == doc["channels"]["A.roll"]["mse"]
     assert t.column("rmse_deg")[3] == pytest.approx(
-        math.degrees(comp["channels"]["A.roll"]["rmse"]), rel=1e-12)
+        math.degrees(doc["channels"]["A.roll"]["rmse"]), rel=1e-12)
 
 
-def test_comparison_without_channels_names_the_file():
-    with pytest.raises(ReportError, match=r"c\.json: missing table 'channels'"):
-        tables.channel_table({"mse": {}}, "c.json")
-    with pytest.raises(ReportError, match=r"c\.json: 'channels' must be a JSON object"):
-        tables.channel_table({"channels": [1, 2]}, "c.json")
+@pytest.mark.parametrize(("path", "value", "message"), [
+    (("channels",), [1, 2], "c.json: channels: expected a JSON object, got list"),
+    (("mse", "primary"), "big", "c.json: mse.primary: expected a number, got str"),
+    (("frame_alignment", "quaternion"), [1.0], "frame_alignment.quaternion: expected a list "
+                                                "of 4 numbers"),
+    (("joint_integrity", "A-B", "ok"), None, "joint_integrity.A-B.ok: missing"),
+    (("schema_version",), 0, "c.json: a comparison document of schema_version 0"),
+])
+def test_a_malformed_comparison_names_the_file_and_the_field(labweek, path, value, message):
+    doc = copy.deepcopy(labweek.comparisons["hydrostatic_1"])
+    block = doc
+    for key in path[:-1]:
+        block = block[key]
+    if value is None:
+        del block[path[-1]]
+    else:
+        block[path[-1]] = value
+    with pytest.raises(CompareError) as info:
+        Comparison.from_document(doc, "c.json")
+    assert message in str(info.value)
+    assert "\n" not in str(info.value)
 
 
 def test_joint_table_flags_a_broken_joint():
-    comp = {"joint_integrity": {"rod": {"distance_m": {"mean": 0.6, "std": 0.01,
-                                                       "max_dev": 0.05},
-                                        "relative_angle_deg": {"max_dev": 12.0}, "ok": False}}}
-    t = tables.joint_table(comp, "c.json")
-    assert t.rows == (("rod", None, 0.6, 0.01, 0.05, None, None, 12.0, None, None, None, "",
-                       False),)
+    from pipeline.compare.joints import AngleStats, DistanceStats, JointCheck, JointThresholds
+    from tests.compare.conftest import sample_comparison
+
+    broken = JointCheck("rod", ("A", "B"), DistanceStats(0.6, 0.01, 0.05, 0.06, 0.596,
+                                                         0.004, 0.0),
+                        AngleStats(1.0, 2.0, 12.0, 13.0, 0.5, 0.1), JointThresholds(), False)
+    comp = replace(sample_comparison(), joint_integrity={"A-B": broken})
+    t = tables.joint_table(comp)
+    assert t.rows == (("rod (A-B)", 0.596, 0.6, 0.01, 0.05, 0.06, 0.0, 12.0, 13.0, 0.5, 0.1,
+                       "5 mm, 1 deg", False),)
     assert t.cells()[0][-1].text == "NO"
 
 
 def test_joint_table_of_the_compare_stage(labweek):
-    t = tables.joint_table(labweek.comparisons[XSS], "c.json")
+    t = tables.joint_table(_comparison(labweek, XSS))
     row = dict(zip([c.key for c in t.columns], t.rows[0], strict=True))
     assert row["joint"] == "rod (A-B)" and row["nominal"] == 0.596 and row["ok"] is False
     assert row["dist_max"] == 0.0821 and row["limits"] == "10 mm, 2 deg"
 
 
 def test_alignment_table_states_the_transform(labweek):
-    t = tables.alignment_table(labweek.comparisons["hydrostatic_1"], "c.json")
+    t = tables.alignment_table(_comparison(labweek, "hydrostatic_1"))
     rows = {r[0]: r[1] for r in t.rows}
     assert rows["t_event used (from the run's start)"] == "3"
     assert rows["rotation roll, pitch, yaw"] == "0, 0, 30"
@@ -209,11 +244,19 @@ def test_alignment_table_states_the_transform(labweek):
 
 
 def test_free_decay_table_also_in_degrees(labweek):
-    t = tables.free_decay_table(labweek.comparisons["hydrostatic_1"], "c.json")
-    assert t.column("quantity") == ["period_s", "log_decrement", "equilibrium_rad",
-                                    "equilibrium_deg"]
-    assert t.rows[3][3] == pytest.approx(math.degrees(0.78), rel=1e-12)
+    t = tables.free_decay_table(_comparison(labweek, "hydrostatic_1"))
+    assert t.column("quantity") == ["period_s", "period_zero_crossings_s", "log_decrement",
+                                    "log_decrement_peaks", "equilibrium_rad",
+                                    "equilibrium_deg", "fit_rms_rad"]
+    assert t.rows[5][3] == pytest.approx(math.degrees(0.78), rel=1e-12)
     assert t.rows[0][5] == pytest.approx(4.0 - 4.1, rel=1e-12)
+
+
+def test_paper_constants_are_defined_once():
+    from pipeline.compare import paper
+
+    assert tables.PAPER_TABLE_II is paper.PAPER_TABLE_II
+    assert tables.PAPER_TABLE_IV is paper.PAPER_TABLE_IV
 
 
 def test_latex_escapes_free_text_and_sets_numbers_in_math():

@@ -1,0 +1,163 @@
+"""Thrust-fit tables (paper Table IV, plateaus, models compared, hysteresis) from thrust-fit
+JSON documents (pipeline.thrust.document), read key by key with errors naming the file."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from pipeline.compare.paper import PAPER_TABLE_IV
+from pipeline.core.errors import ReportError
+from pipeline.report.table import Column, Table
+
+
+def _num(doc: Mapping[str, Any], key: str, where: str, required: bool = True) -> float | None:
+    """A number from a JSON document; a ReportError naming the file and key otherwise."""
+    if key not in doc or doc[key] is None:
+        if required:
+            raise ReportError(where, f"missing number {key!r}; re-run the stage that writes it")
+        return None
+    v = doc[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ReportError(where, f"{key!r} must be a number, got {type(v).__name__}")
+    return float(v)
+
+
+def _pair(doc: Mapping[str, Any], key: str) -> tuple[float, float] | None:
+    v = doc.get(key)
+    if isinstance(v, (list, tuple)) and len(v) == 2 and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+        return (float(v[0]), float(v[1]))
+    return None
+
+
+def _opt(doc: Mapping[str, Any], key: str) -> float | None:
+    v = doc.get(key)
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+
+def thrust_fit_table(fits: Mapping[str, Mapping[str, Any]],
+                     where: Mapping[str, str] | None = None, paper: bool = True) -> Table:
+    """Table IV per vehicle: K_L, K_Q with standard errors and 95 % intervals, R^2, RMSE.
+
+    Args:
+        fits: thrust run name -> thrust_fit.json document.
+        where: run name -> file name for error messages.
+        paper: add the paper's Table IV as a reference row.
+    """
+    where = where or {}
+    cols = (
+        Column("vehicle", "Vehicle", fmt="text"),
+        Column("run", "Run", fmt="text"),
+        Column("K_L", "K_L", "N/us", latex=r"$K_L$ (N/\si{\micro s})"),
+        Column("K_L_se", "SE(K_L)", "N/us", digits=2, latex=r"SE"),
+        Column("K_L_ci95", "K_L 95 % CI", "N/us", fmt="interval", digits=4,
+               latex=r"95\,\% CI"),
+        Column("K_Q", "K_Q", "N/us^2", latex=r"$K_Q$ (N/\si{\micro s}$^2$)"),
+        Column("K_Q_se", "SE(K_Q)", "N/us^2", digits=2, latex=r"SE"),
+        Column("K_Q_ci95", "K_Q 95 % CI", "N/us^2", fmt="interval", digits=4,
+               latex=r"95\,\% CI"),
+        Column("R2", "R²", fmt="fixed", digits=4, latex=r"$R^2$"),
+        Column("rmse", "RMSE", "N", digits=3),
+        Column("plateaus", "Plateaus", fmt="int", latex="$n$"),
+        Column("preferred", "Preferred model", fmt="text"),
+    )
+    rows: list[tuple[Any, ...]] = []
+    for run, doc in sorted(fits.items(), key=lambda kv: (str(kv[1].get("vehicle", "")), kv[0])):
+        src = where.get(run, run)
+        plateaus = doc.get("plateaus")
+        rows.append((
+            str(doc.get("vehicle", "")), run,
+            _num(doc, "K_L", src), _num(doc, "K_L_se", src, False), _pair(doc, "K_L_ci95"),
+            _num(doc, "K_Q", src), _num(doc, "K_Q_se", src, False), _pair(doc, "K_Q_ci95"),
+            _num(doc, "R2", src), _num(doc, "rmse", src, False),
+            len(plateaus) if isinstance(plateaus, list) else None,
+            doc.get("preferred"),
+        ))
+        rev = doc.get("reverse")
+        if isinstance(rev, Mapping):
+            rsrc = f"{src}: reverse"
+            rows.append((
+                str(doc.get("vehicle", "")), f"{run} (reverse, n < 0)",
+                _num(rev, "K_L", rsrc), _num(rev, "K_L_se", rsrc, False), _pair(rev, "K_L_ci95"),
+                _num(rev, "K_Q", rsrc), _num(rev, "K_Q_se", rsrc, False), _pair(rev, "K_Q_ci95"),
+                _num(rev, "R2", rsrc), _num(rev, "rmse", rsrc, False), None, None,
+            ))
+    emphasis = set()
+    if paper:
+        emphasis.add(len(rows))
+        rows.append(("paper (Table IV)", "", PAPER_TABLE_IV["K_L"], None, None,
+                     PAPER_TABLE_IV["K_Q"], None, None, PAPER_TABLE_IV["R2"], None, None,
+                     "K_L n + K_Q |n| n"))
+    notes = ("f = K_L n + K_Q |n| n with n = PWM − neutral (paper eq. 34); CI: 95 % interval.",)
+    return Table("thrust_fits", "Thrust fits per vehicle (cf. Table IV)", cols, tuple(rows),
+                 notes, frozenset(emphasis))
+
+
+def plateau_table(fit: Mapping[str, Any], source: str) -> Table:
+    """The PWM plateaus of a thrust fit: mean, spread, standard error, samples, residual."""
+    plateaus = fit.get("plateaus") or []
+    if not isinstance(plateaus, list):
+        raise ReportError(source, "'plateaus' must be a list of objects")
+    by_point, by_pwm = {}, {}
+    for r in fit.get("residuals") or []:
+        if isinstance(r, Mapping) and "residual" in r:
+            if isinstance(r.get("point"), int):
+                by_point[r["point"]] = r.get("residual")
+            if isinstance(r.get("pwm"), (int, float)):
+                by_pwm.setdefault(float(r["pwm"]), r.get("residual"))
+    cols = (
+        Column("pwm", "PWM", "us", fmt="fixed", digits=1),
+        Column("n", "n = PWM − neutral", "us", fmt="fixed", digits=1),
+        Column("mean", "Mean thrust", "N"),
+        Column("std", "Std", "N", digits=3),
+        Column("se", "SE", "N", digits=3),
+        Column("samples", "Samples", fmt="int"),
+        Column("direction", "Direction", fmt="text"),
+        Column("used", "Used", fmt="bool"),
+        Column("residual", "Residual", "N", digits=3),
+    )
+    neutral = _num(fit, "neutral_pwm", source, False)
+    neutral = 1500.0 if neutral is None else neutral
+    rows = []
+    for i, p in enumerate(plateaus):
+        if not isinstance(p, Mapping):
+            raise ReportError(source, f"plateaus[{i}] must be an object")
+        where = f"{source}: plateaus[{i}]"
+        pwm = _num(p, "pwm", where)
+        idx = p.get("index")
+        res = by_point.get(idx) if isinstance(idx, int) and idx in by_point else by_pwm.get(pwm)
+        rows.append((pwm, pwm - neutral, _num(p, "mean", where), _num(p, "std", where, False),
+                     _num(p, "se", where, False), _num(p, "samples", where, False),
+                     p.get("direction"), bool(p.get("used", True)), res))
+    return Table("plateaus", "PWM plateaus of the load-cell log", cols, tuple(rows),
+                 ("Mean of each plateau after the Butterworth and moving-mean filters; "
+                  "Used = NO: left out of the fit.",))
+
+
+def alternatives_table(fit: Mapping[str, Any]) -> Table | None:
+    """The thrust models compared (AIC, R^2, RMSE), or None when the fit has none."""
+    alts = fit.get("alternatives")
+    if not isinstance(alts, Mapping) or not alts:
+        return None
+    preferred = fit.get("preferred")
+    cols = (Column("model", "Model", fmt="text"), Column("aic", "AIC", fmt="fixed", digits=2),
+            Column("R2", "R²", fmt="fixed", digits=4), Column("rmse", "RMSE", "N", digits=3),
+            Column("preferred", "Preferred", fmt="text"))
+    rows = tuple((name, _opt(a, "aic"), _opt(a, "R2"), _opt(a, "rmse"),
+                  "preferred" if name == preferred else "")
+                 for name, a in alts.items() if isinstance(a, Mapping))
+    return Table("thrust_models", "Thrust models compared", cols, rows,
+                 ("Lower AIC is better; eq. 33 is K |n| n, eq. 34 is K_L n + K_Q |n| n.",))
+
+
+def hysteresis_table(fit: Mapping[str, Any]) -> Table | None:
+    """Up/down staircase differences per PWM, or None when the log went one way only."""
+    hyst = fit.get("hysteresis")
+    if not isinstance(hyst, list) or not hyst:
+        return None
+    cols = (Column("pwm", "PWM", "us", fmt="fixed", digits=1), Column("up", "Up", "N"),
+            Column("down", "Down", "N"), Column("difference", "Difference", "N", digits=3))
+    rows = tuple((_opt(h, "pwm"), _opt(h, "up"), _opt(h, "down"), _opt(h, "difference"))
+                 for h in hyst if isinstance(h, Mapping))
+    return Table("hysteresis", "Hysteresis between up and down steps", cols, rows)
