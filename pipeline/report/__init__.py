@@ -1,7 +1,10 @@
 """Validation reports: HTML pages per run and per campaign, and paper exports.
 
 - :mod:`~pipeline.report.inputs` reads the processed outputs and parameter files;
-- :mod:`~pipeline.report.tables` builds the tables as data (Tables I-IV, run metrics);
+- :mod:`~pipeline.report.tables` builds the tables as data (Table II, run metrics) from the
+  typed comparisons, with :mod:`~pipeline.report.thrust_tables` (Table IV) and
+  :mod:`~pipeline.report.params` (Tables I, III); :mod:`~pipeline.report.table` holds the
+  primitives;
 - :mod:`~pipeline.report.figures` draws the overlays (Figs. 5, 6) and thrust curves (Fig. 7);
 - :mod:`~pipeline.report.latex` writes booktabs tables;
 - :mod:`~pipeline.report.render` fills the jinja2 templates (autoescaped) and the exports.
@@ -9,6 +12,7 @@
 
 from __future__ import annotations
 
-from pipeline.report.tables import PAPER_TABLE_II, PAPER_TABLE_IV, Column, Table
+from pipeline.compare.paper import PAPER_TABLE_II, PAPER_TABLE_IV
+from pipeline.report.table import Column, Table
 
 __all__ = ["PAPER_TABLE_II", "PAPER_TABLE_IV", "Column", "Table"]

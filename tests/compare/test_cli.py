@@ -6,6 +6,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pipeline.cli import main
@@ -30,6 +31,13 @@ files = ["run.bag"]
 scenario = "scenarios/hydrostatic.toml"
 bodies = { A = "/A/pose", B = "/B/pose" }
 release_time = 6.0
+
+[runs.far]
+kind = "hydrostatic"
+files = ["run.bag"]
+scenario = "scenarios/hydrostatic.toml"
+bodies = { A = "/A/pose", B = "/B/pose" }
+release_time = 99.0
 
 [runs.mismatch]
 kind = "hydrostatic"
@@ -186,3 +194,82 @@ def test_compare_needs_a_kind_without_metadata(campaign, tmp_path, capsys):
     out = tmp_path / "c.json"
     _bad(["compare", campaign / "data" / "measured.parquet",
           campaign / "data" / "measured.parquet", "--out", out], capsys, "give --kind", out)
+
+
+def _pose_table(path: Path, t, positions_of) -> Path:
+    from pipeline.core.posetable import pose_frame
+
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (len(t), 1))
+    write_table(path, pose_frame(t, {b: (positions_of(b), q) for b in ("A", "B")}),
+                Provenance("test"))
+    return path
+
+
+def test_a_degenerate_simulation_is_blamed_on_the_sim_file(campaign, tmp_path, capsys):
+    t = np.arange(0.0, 10.0, 0.02)
+    sim = _pose_table(tmp_path / "still_sim.parquet", t,
+                      lambda b: np.tile([0.0, 0.0, 1.6 if b == "B" else 1.0], (len(t), 1)))
+    out = tmp_path / "c.json"
+    meas = campaign / "data" / "measured.parquet"
+    _bad(["compare", sim, meas, "--kind", "hydrostatic", "--bodies", "A,B", "--t-event", "2",
+          "--out", out], capsys, f"{sim}: no horizontal spread", out)
+    _bad(["compare", sim, meas, "--kind", "hydrostatic", "--bodies", "A,B", "--t-event", "2",
+          "--rotation", "rigid", "--out", out], capsys, f"{sim}: the points lie on a line", out)
+
+
+def test_a_degenerate_measurement_is_blamed_on_the_measured_file(processed, campaign, tmp_path,
+                                                                 capsys):
+    t = np.arange(0.0, 12.0, 0.01)
+    meas = _pose_table(tmp_path / "still_meas.parquet", t,
+                       lambda b: np.tile([0.0, 0.0, 1.6 if b == "B" else 1.0], (len(t), 1)))
+    sim = processed / campaign.name / "decay" / "sim.parquet"
+    out = tmp_path / "c.json"
+    _bad(["compare", sim, meas, "--out", out], capsys, f"{meas}: no horizontal spread", out)
+
+
+def test_a_body_missing_from_the_simulation_names_the_sim_file(campaign, tmp_path, capsys):
+    from pipeline.core.posetable import pose_frame
+
+    t = np.arange(0.0, 10.0, 0.02)
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (len(t), 1))
+    sim = tmp_path / "only_a.parquet"
+    write_table(sim, pose_frame(t, {"A": (np.zeros((len(t), 3)), q)}), Provenance("test"))
+    out = tmp_path / "c.json"
+    _bad(["compare", sim, campaign / "data" / "measured.parquet", "--kind", "hydrostatic",
+          "--bodies", "A,B", "--t-event", "2", "--out", out], capsys,
+         f"{sim}: body 'B' is missing", out)
+
+
+def test_a_manifest_setting_at_fault_is_named_with_its_key_and_value(campaign, tmp_path,
+                                                                     capsys):
+    out = tmp_path / "sim.parquet"
+    _bad(["simulate-run", campaign / "campaign.toml", "far", "--measured",
+          campaign / "data" / "measured.parquet", "--out", out], capsys,
+         f"{campaign / 'campaign.toml'}: runs.far.release_time = 99.0: the manifest's "
+         "release_time = 99 s lies outside the record", out)
+    out = tmp_path / "c.json"
+    _bad(["compare-run", campaign / "campaign.toml", "far", "--sim",
+          campaign / "data" / "measured.parquet", "--measured",
+          campaign / "data" / "measured.parquet", "--out", out], capsys,
+         "runs.far.release_time = 99.0: the manifest's release_time", out)
+
+
+def test_a_malformed_sim_record_names_the_sim_file(processed, campaign, tmp_path, capsys):
+    sim = read_table(processed / campaign.name / "decay" / "sim.parquet")
+    meta = dict(sim.attrs["metadata"])
+    meta["run_simulation"] = {**meta["run_simulation"], "schema_version": 0}
+    bad = tmp_path / "old_sim.parquet"
+    write_table(bad, sim, Provenance("test"), metadata=meta)
+    out = tmp_path / "c.json"
+    _bad(["compare", bad, campaign / "data" / "measured.parquet", "--out", out], capsys,
+         f"{bad}: a run_simulation record of schema_version 0", out)
+
+
+def test_the_compare_command_does_not_import_the_runsim_command():
+    import ast
+
+    import pipeline.commands.compare as cmd
+
+    tree = ast.parse(Path(cmd.__file__).read_text())
+    names = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    assert "pipeline.commands.runsim" not in names
