@@ -199,16 +199,38 @@ class TiltFit:
     Attributes:
         p: [a, b (rad), dt (s)] of the best evaluation.
         converged: the last step was below the tolerances.
-        iterations: every evaluation of the residual (Jacobian columns excluded).
+        iterations: every trial step (the start and the Jacobian columns excluded).
         simulation: the simulation at ``p`` (table, scenario, placement).
-        evaluations: residual evaluations, Jacobian columns included.
+        simulations: re-simulations run (Jacobian columns included).
     """
 
     p: np.ndarray
     converged: bool
     iterations: tuple[TiltIteration, ...]
     simulation: tuple
-    evaluations: int
+    simulations: int
+
+
+@dataclass
+class _Trace:
+    """The best point so far and the trial steps from it."""
+
+    best: np.ndarray
+    cost: float = np.inf
+    started: bool = False
+    iterations: list[TiltIteration] = field(default_factory=list)
+
+    def record(self, p: np.ndarray, r: np.ndarray) -> None:
+        if self.started:
+            rpy = RigidTransform(tilt_of(p[:2]), np.zeros(3)).rpy_deg
+            self.iterations.append(TiltIteration(
+                (float(rpy[0]), float(rpy[1]), float(rpy[2])), float(p[2]),
+                float(np.sqrt(np.mean(r**2) * 3)),
+                float(np.degrees(np.linalg.norm(p[:2] - self.best[:2])))))
+        self.started = True
+        cost = float(r @ r)
+        if cost <= self.cost:
+            self.best, self.cost = p, cost
 
 
 def refine_tilt(problem: TiltProblem, tilt0: np.ndarray, tolerance_deg: float,
@@ -216,40 +238,27 @@ def refine_tilt(problem: TiltProblem, tilt0: np.ndarray, tolerance_deg: float,
     """Least squares (:func:`scipy.optimize.least_squares`, trust-region reflective,
     unbounded) of :meth:`TiltProblem.residuals` from the tilt ``tilt0``, until a step is below
     ``tolerance_deg`` in tilt and 0.1 ms in time (or ``2 max_iterations + 1`` evaluations)."""
-    scale = np.array([np.radians(tolerance_deg)] * 2 + [TIME_TOLERANCE_S])
     n = 3 if problem.with_time else 2
-    p0 = np.array([*vec_of(tilt0), 0.0])
-    iterations: list[TiltIteration] = []
-    best = {"cost": np.inf, "p": p0}
-    calls = [0]
+    scale = np.array([np.radians(tolerance_deg)] * 2 + [TIME_TOLERANCE_S])[:n]
+    trace = _Trace(np.array([*vec_of(tilt0), 0.0]))
 
     def to_p(u: np.ndarray) -> np.ndarray:
         p = np.zeros(3)
-        p[:n] = (u - OFFSET) * scale[:n]
+        p[:n] = (u - OFFSET) * scale
         return p
 
     def fun(u: np.ndarray) -> np.ndarray:
         p = to_p(u)
         r = problem.residuals(p)
-        cost = float(r @ r)
-        if calls[0]:  # a trial step from the best point so far (the start is not one)
-            change = float(np.degrees(np.linalg.norm(p[:2] - best["p"][:2])))  # type: ignore[index]
-            rpy = RigidTransform(tilt_of(p[:2]), np.zeros(3)).rpy_deg
-            iterations.append(TiltIteration(tuple(rpy.tolist()), float(p[2]),  # type: ignore[arg-type]
-                                            float(np.sqrt(np.mean(r**2) * 3)), change))
-        calls[0] += 1
-        if cost <= best["cost"]:  # type: ignore[operator]
-            best.update(cost=cost, p=p)
+        trace.record(p, r)
         return r
 
     def jac(u: np.ndarray) -> np.ndarray:
-        calls[0] += n
-        return problem.jacobian(to_p(u))[:, :n] * scale[:n]
+        return problem.jacobian(to_p(u))[:, :n] * scale
 
-    u0 = np.full(n, OFFSET)
+    u0 = np.full(n, OFFSET) + np.asarray(trace.best[:n]) / scale
     res = least_squares(fun, u0, jac=jac, method="trf", x_scale=1.0,
                         xtol=(1.0 - 1e-3) / OFFSET, ftol=None, gtol=1e-12,
                         max_nfev=2 * max_iterations + 1)
-    p = np.asarray(best["p"])
-    return TiltFit(p, bool(res.status > 0), tuple(iterations),
-                   problem.simulation(p), calls[0])
+    return TiltFit(trace.best, bool(res.status > 0), tuple(trace.iterations),
+                   problem.simulation(trace.best), len(problem._cache))

@@ -110,8 +110,12 @@ def _trajectory(n: int = 400) -> pd.DataFrame:
     return pose_frame(t, {"A": (a, q), "B": (b, q)})
 
 
-@pytest.mark.parametrize(("tilt_rad", "shift_s"), [((0.02, -0.015), 0.0), ((-0.01, 0.03), 0.012)])
-def test_least_squares_recovers_a_known_tilt_and_time_shift(tilt_rad, shift_s):
+@pytest.mark.parametrize(("tilt_rad", "shift_s", "start_rad"), [
+    ((0.02, -0.015), 0.0, (0.0, 0.0)),
+    ((-0.01, 0.03), 0.012, (0.0, 0.0)),
+    ((0.03, 0.01), 0.0, (0.028, 0.012)),  # from a static estimate near the truth
+])
+def test_least_squares_recovers_a_known_tilt_and_time_shift(tilt_rad, shift_s, start_rad):
     """Measured = R_tilt Rz(psi) sim + c, sampled 2 s + shift after the start: the residual
     is zero at the true tilt and shift, and least_squares finds them to the tolerance."""
     sim = _trajectory()
@@ -135,7 +139,9 @@ def test_least_squares_recovers_a_known_tilt_and_time_shift(tilt_rad, shift_s):
 
     idx = np.flatnonzero((tm - 2.0 >= 0.1) & (tm - 2.0 <= 6.0))
     problem = TiltProblem(measured, ["A", "B"], 2.0, idx, simulate, with_time=shift_s != 0.0)
-    fit = refine_tilt(problem, np.eye(3), tolerance_deg=0.005, max_iterations=6)
+    fit = refine_tilt(problem, tilt_of(np.array(start_rad)), tolerance_deg=0.005,
+                      max_iterations=6)
+    assert calls[0][:2, 2].tolist() == pytest.approx(tilt_of(np.array(start_rad))[:2, 2])
     assert fit.converged
     err = RigidTransform(true_tilt.T @ tilt_of(fit.p[:2]), np.zeros(3)).angle_deg
     assert err < 0.005
