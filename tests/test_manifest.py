@@ -38,9 +38,9 @@ vehicle = "standard"
 files = ["thrust.csv"]
 [runs.thrust_std.pwm_schedule]
 start_s = 20.0
-start_pwm = 1500.0
-stop_pwm = 1540.0
-step_us = 20.0
+start_pwm_us = 1500.0
+stop_pwm_us = 1540.0
+step_pwm_us = 20.0
 return = true
 dwell_s = 30.0
 [runs.thrust_std.filter]
@@ -67,7 +67,7 @@ def test_good_manifest_parses(tmp_path):
     assert hs.bodies == {"A": "/A/pose", "B": "/B/pose"}
     assert hs.filter.mocap_cutoff_hz == 4.0 and hs.filter.order == 6
     th = c.run("thrust_std")
-    assert th.pwm_schedule.levels_us == (1500.0, 1520.0, 1540.0, 1520.0, 1500.0)
+    assert th.pwm_schedule.levels_pwm_us == (1500.0, 1520.0, 1540.0, 1520.0, 1500.0)
     assert th.filter.loadcell_cutoff_hz == 1.0 and th.filter.mocap_cutoff_hz == 4.0
     assert th.loadcell.scale == (0.01, 0.01, 0.01)
     assert c.vehicles["standard"].params == (tmp_path / "c1/vehicles/standard.toml").resolve()
@@ -80,8 +80,14 @@ def test_good_manifest_parses(tmp_path):
         ('kind = "hydrostatic"', 'kind = "static"', r"runs\.hs1\.kind: must be one of"),
         ('release_time = 3.0', 'release_time = "soon"', r"runs\.hs1\.release_time: expected float"),
         ('files = ["hs1.bag"]', 'files = ["nope.bag"]', r"nope\.bag: file not found \(named by runs\.hs1\.files"),
-        ('mocap_cutoff_hz = 4.0', 'mocap_cutoff_hz = -1', r"filter\.mocap_cutoff_hz: must be positive"),
-        ('scale = [0.01, 0.01, 0.01]', 'scale = [0.01]', r"loadcell\.scale: needs one value per cell"),
+        ('mocap_cutoff_hz = 4.0', 'mocap_cutoff_hz = -1', r": filter\.mocap_cutoff_hz = -1: must be positive"),
+        ('mocap_cutoff_hz = 4.0', 'max_gap_s = 0', r": filter\.max_gap_s = 0: must be positive"),
+        ('loadcell_cutoff_hz = 1.0', 'max_gap_s = 0.0', r": runs\.thrust_std\.filter\.max_gap_s = 0\.0: must be positive"),
+        ('start_pwm_us = 1500.0', 'start_pwm = 1500.0', r"runs\.thrust_std\.pwm_schedule\.start_pwm: renamed to start_pwm_us"),
+        ('step_pwm_us = 20.0', 'step_us = 20.0', r"pwm_schedule\.step_us: renamed to step_pwm_us"),
+        ('units = "counts"', 'units = "counts"\nneutral_pwm = 1500', r": loadcell\.neutral_pwm: renamed to neutral_pwm_us"),
+        ('scale = [0.01, 0.01, 0.01]', 'scale = [0.01]', r"loadcell\.scale = \[0\.01\]: needs one value per cell"),
+        ('scale = [0.01, 0.01, 0.01]', '', r"loadcell\.scale: raw counts need a scale"),
         ('vehicle = "standard"', 'vehicle = "big"', r"no vehicle 'big'"),
         ('dwell_s = 30.0', '', r"missing key runs\.thrust_std\.pwm_schedule\.dwell_s"),
         ('[runs.hs1]', '[runs.hs1]\n', None),
@@ -134,8 +140,8 @@ def test_slugs_are_safe_and_keep_distinct_names_distinct(names):
 FIT = (GOOD + """
 [runs.thrust_std.fit]
 reverse = "joint"
-deadband = "auto"
-pwm_range = [1500, 1540]
+deadband_us = "auto"
+pwm_range_us = [1500, 1540]
 trim_s = [2.0, 1.0]
 
 [runs.thrust_two]
@@ -148,24 +154,25 @@ files = ["thrust.csv"]
 def test_fit_settings_merge_campaign_and_run(tmp_path):
     c = load_campaign(make_campaign(tmp_path / "c", FIT))
     one, two = c.run("thrust_std").fit, c.run("thrust_two").fit
-    assert (one.reverse, one.deadband, one.pwm_range, one.trim_s) == (
+    assert (one.reverse, one.deadband_us, one.pwm_range_us, one.trim_s) == (
         "joint", "auto", (1500.0, 1540.0), (2.0, 1.0))
     assert (one.weighted, one.min_dwell_s) == (False, 8.0)  # from the campaign's [fit]
-    assert (two.reverse, two.deadband, two.weighted, two.min_dwell_s) == ("auto", 0.0, False, 8.0)
+    assert (two.reverse, two.deadband_us, two.weighted, two.min_dwell_s) == ("auto", 0.0, False, 8.0)
     assert c.run("hs1").fit == two  # the campaign's settings (a hydrostatic run fits nothing)
 
 
 @pytest.mark.parametrize(
     ("old", "new", "match"),
     [
-        ('reverse = "joint"', 'reverse = "both"', r"runs\.thrust_std\.fit\.reverse: must be one of auto, joint, separate"),
-        ('deadband = "auto"', 'deadband = "wide"', r"fit\.deadband: expected 'auto' or a half-width in us"),
-        ('deadband = "auto"', 'deadband = -4', r"fit\.deadband: must be >= 0 us"),
-        ('pwm_range = [1500, 1540]', 'pwm_range = [1540, 1500]', r"fit\.pwm_range: needs lo < hi"),
-        ('pwm_range = [1500, 1540]', 'pwm_range = [1500]', r"fit\.pwm_range: expected 2 numbers, got 1"),
-        ('trim_s = [2.0, 1.0]', 'trim_s = [-1.0]', r"fit\.trim_s: must be >= 0 s"),
+        ('reverse = "joint"', 'reverse = "both"', r"runs\.thrust_std\.fit\.reverse = \"both\": must be one of auto, joint, separate"),
+        ('deadband_us = "auto"', 'deadband_us = "wide"', r"fit\.deadband_us = \"wide\": expected 'auto' or a half-width in us"),
+        ('deadband_us = "auto"', 'deadband_us = -4', r"fit\.deadband_us = -4: must be >= 0 us"),
+        ('deadband_us = "auto"', 'deadband = "auto"', r"runs\.thrust_std\.fit\.deadband: renamed to deadband_us"),
+        ('pwm_range_us = [1500, 1540]', 'pwm_range_us = [1540, 1500]', r"fit\.pwm_range_us = \[1540, 1500\]: needs lo < hi"),
+        ('pwm_range_us = [1500, 1540]', 'pwm_range_us = [1500]', r"fit\.pwm_range_us: expected 2 numbers, got 1"),
+        ('trim_s = [2.0, 1.0]', 'trim_s = [-1.0]', r"fit\.trim_s = \[-1\.0\]: must be >= 0 s"),
         ('trim_s = [2.0, 1.0]', 'trim = [2.0]', r"unknown key runs\.thrust_std\.fit\.trim;"),
-        ('min_dwell_s = 8', 'min_dwell_s = 0', r"^.*: fit\.min_dwell_s: must be positive"),
+        ('min_dwell_s = 8', 'min_dwell_s = 0', r"^.*: fit\.min_dwell_s = 0: must be positive"),
         ('weighted = false', 'weighted = "no"', r"fit\.weighted: expected bool"),
         ('[runs.thrust_std.fit]', '[runs.hs1.fit]\nreverse = "joint"\n[runs.thrust_std.fit]',
          r"runs\.hs1\.fit: only thrust runs fit a thrust curve; this is a hydrostatic run"),
@@ -176,3 +183,29 @@ def test_bad_fit_settings_name_the_key(tmp_path, old, new, match):
     assert text != FIT
     with pytest.raises(ManifestError, match=match):
         load_campaign(make_campaign(tmp_path / "c", text))
+
+
+def test_origins_name_the_table_that_set_each_setting(tmp_path):
+    path = make_campaign(tmp_path / "c")
+    c = load_campaign(path)
+    hs, th = c.origins("hs1", "filter"), c.origins("thrust_std", "filter")
+    assert hs["mocap_cutoff_hz"].key == "filter.mocap_cutoff_hz"  # the campaign default
+    assert hs["mocap_cutoff_hz"].value == 4.0 and hs["mocap_cutoff_hz"].manifest == path
+    assert "order" not in hs  # built-in default: set nowhere
+    assert th["loadcell_cutoff_hz"].describe() == "runs.thrust_std.filter.loadcell_cutoff_hz = 1.0"
+    assert th["mocap_cutoff_hz"].key == "filter.mocap_cutoff_hz"
+    assert c.origins("thrust_std", "pwm_schedule")["dwell_s"].key == \
+        "runs.thrust_std.pwm_schedule.dwell_s"
+    assert c.origins("thrust_std", "loadcell")["scale"].key == "loadcell.scale"
+    assert c.origins("hs1", "run")["release_time"].describe() == "runs.hs1.release_time = 3.0"
+    with pytest.raises(ValueError, match="stage must be one of"):
+        c.origins("hs1", "filtering")
+
+
+def test_errors_name_the_manifest_as_the_caller_named_it(tmp_path, monkeypatch):
+    make_campaign(tmp_path / "c", GOOD.replace("mocap_cutoff_hz = 4.0", "mocap_cutoff_hz = 0"))
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ManifestError) as info:
+        load_campaign("c")
+    assert info.value.path == "c/campaign.toml"
+    assert info.value.message == "filter.mocap_cutoff_hz = 0: must be positive, got 0 Hz"

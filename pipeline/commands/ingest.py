@@ -120,36 +120,34 @@ def run_mocap(args: argparse.Namespace) -> int:
 def _loadcell_calibration(args: argparse.Namespace):
     from dataclasses import replace
 
+    from pipeline.core.errors import ManifestError
     from pipeline.core.manifest import LoadCellCalibration
 
     base = LoadCellCalibration()
     time_column = args.time_column if args.time_column else (
         None if args.sample_rate is not None else base.time_column)
-    cal = replace(
-        base,
-        cells=tuple(args.cells) if args.cells else base.cells,
-        units=args.units or base.units,
-        scale=tuple(args.scale) if args.scale else base.scale,
-        offset=tuple(args.offset) if args.offset else base.offset,
-        sample_rate_hz=args.sample_rate if args.sample_rate is not None else base.sample_rate_hz,
-        time_column=time_column,
-        pwm_column=args.pwm_column or base.pwm_column,
-        neutral_pwm=args.neutral_pwm if args.neutral_pwm is not None else base.neutral_pwm,
-        tare_s=args.tare_s,
-        rating_kg=args.rating_kg,
-        resolution_n=args.resolution_n,
-    )
-    k = len(cal.cells)
-    for name in ("scale", "offset"):
-        values = getattr(cal, name)
-        if values and len(values) != k:
-            raise IngestError(args.file, f"--{name} needs one value per cell ({k}), "
-                                         f"got {len(values)}")
-    if cal.units == "counts" and not cal.scale:
-        raise IngestError(args.file, "--units counts needs --scale (N per count) per cell")
-    if cal.sample_rate_hz <= 0:
-        raise IngestError(args.file, f"--sample-rate must be positive, got {cal.sample_rate_hz:g}")
-    return cal
+    option = {"cells": "--cells", "units": "--units", "scale": "--scale",
+              "offset": "--offset", "sample_rate_hz": "--sample-rate", "tare_s": "--tare-s"}
+    try:  # LoadCellCalibration checks its values (the manifest's rules)
+        return replace(
+            base,
+            cells=tuple(args.cells) if args.cells else base.cells,
+            units=args.units or base.units,
+            scale=tuple(args.scale) if args.scale else base.scale,
+            offset=tuple(args.offset) if args.offset else base.offset,
+            sample_rate_hz=(args.sample_rate if args.sample_rate is not None
+                            else base.sample_rate_hz),
+            time_column=time_column,
+            pwm_column=args.pwm_column or base.pwm_column,
+            neutral_pwm_us=(args.neutral_pwm if args.neutral_pwm is not None
+                            else base.neutral_pwm_us),
+            tare_s=args.tare_s,
+            rating_kg=args.rating_kg,
+            resolution_n=args.resolution_n,
+        )
+    except ManifestError as err:
+        flag = option.get(err.key or "", "the calibration options")
+        raise IngestError(args.file, f"{flag}: {err.message}") from err
 
 
 def run_loadcell(args: argparse.Namespace) -> int:

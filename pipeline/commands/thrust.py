@@ -14,9 +14,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from pipeline.core.errors import ThrustFitError
+from pipeline.core.errors import PipelineError, ThrustFitError
 from pipeline.core.manifest import (
-    FIT_DEADBAND_FORMS,
+    DEADBAND_FORMS,
     FIT_OFFSET,
     FIT_REVERSE,
     ThrustFitSettings,
@@ -91,7 +91,7 @@ def _add_fit_options(p: argparse.ArgumentParser, neutral_default: str, defaults:
     g.add_argument("--deadband", default=None, metavar="auto|US",
                    help="deadband half-width around neutral, us, or 'auto' to estimate it "
                         "from the zero-force range (default: 0)")
-    g.add_argument("--deadband-form", choices=FIT_DEADBAND_FORMS, default=None,
+    g.add_argument("--deadband-form", choices=DEADBAND_FORMS, default=None,
                    help="shifted: n measured from the deadband edge (fits the T200); zeroed: "
                         "the curve at n, zero inside (default: shifted)")
     g.add_argument("--offset", choices=FIT_OFFSET, default=None,
@@ -122,17 +122,17 @@ def _fit(args: argparse.Namespace, base: ThrustFitSettings) -> ThrustFitSettings
         "pwm_tolerance_us": args.pwm_tolerance,
     }
     if args.deadband is not None:
-        given["deadband"] = _deadband(args.deadband)
+        given["deadband_us"] = _deadband(args.deadband)
     if args.pwm_range is not None:
-        given["pwm_range"] = _range(args.pwm_range)
+        given["pwm_range_us"] = _range(args.pwm_range)
     if args.trim is not None:
         given["trim_s"] = _trim(args.trim)
-    fit = replace(base, **{k: v for k, v in given.items() if v is not None})
     option = {"min_dwell_s": "--min-dwell", "pwm_tolerance_us": "--pwm-tolerance"}
-    if problems := fit.problems():
-        k, message = next(iter(problems.items()))
-        raise ThrustFitError(option.get(k, "fit"), f"{k} {message}")
-    return fit
+    try:  # ThrustFitSettings checks its values (the manifest's rules)
+        return replace(base, **{k: v for k, v in given.items() if v is not None})
+    except PipelineError as err:
+        raise ThrustFitError(option.get(err.key or "", "fit"), f"{err.key} {err.message}"
+                             ) from err
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -181,7 +181,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--in", dest="input", type=Path, required=True,
                    help="the run's loadcell_filtered.parquet")
     q.add_argument("--out", type=Path, required=True, help="the thrust_fit.json to write")
-    _add_fit_options(q, "the run's [loadcell] neutral_pwm",
+    _add_fit_options(q, "the run's [loadcell] neutral_pwm_us",
                      "the run's [fit] in the manifest (else the built-in defaults)")
     q.set_defaults(func=run_thrust_run)
 
@@ -210,8 +210,8 @@ def _options(fit: ThrustFitSettings, neutral: float, is_log: bool) -> Any:
     from pipeline.thrust.fit import FitOptions
 
     offset = {"auto": is_log, "fit": True, "none": False}[fit.offset]
-    return FitOptions(neutral_pwm=neutral, pwm_range=fit.pwm_range, reverse=fit.reverse,
-                      deadband=fit.deadband, deadband_form=fit.deadband_form,
+    return FitOptions(neutral_pwm=neutral, pwm_range=fit.pwm_range_us, reverse=fit.reverse,
+                      deadband=fit.deadband_us, deadband_form=fit.deadband_form,
                       weighted=fit.weighted, offset=offset)
 
 
@@ -323,7 +323,7 @@ def run_thrust(args: argparse.Namespace) -> int:
     elif kind == "loadcell":
         cells = [c for c in df.columns if str(c).startswith("cell_")]
         cal_ = LoadCellCalibration(cells=tuple(cells), units="N", time_column="t",
-                                   pwm_column=args.pwm_column or "pwm", neutral_pwm=neutral)
+                                   pwm_column=args.pwm_column or "pwm", neutral_pwm_us=neutral)
         series = series_from_log(df, source=source, calibration=cal_, filter_params=filt,
                                  pwm_tolerance_us=fit.pwm_tolerance_us)
     else:
@@ -341,7 +341,7 @@ def run_thrust(args: argparse.Namespace) -> int:
             raise ThrustFitError("--cell-offset", "applies to raw counts; give --cell-scale too")
         cal_ = LoadCellCalibration(cells=tuple(cells), units="counts" if scale else "N",
                                    scale=scale, offset=offset, time_column=args.time_column,
-                                   pwm_column=args.pwm_column or "pwm", neutral_pwm=neutral)
+                                   pwm_column=args.pwm_column or "pwm", neutral_pwm_us=neutral)
         series = series_from_log(df, source=source, calibration=cal_, filter_params=filt,
                                  pwm_tolerance_us=fit.pwm_tolerance_us)
     cal, plateaus, params = _fit_series(series, fit, neutral, source)
@@ -367,7 +367,7 @@ def run_thrust_run(args: argparse.Namespace) -> int:
                                                 f"thrust run")
     source = str(args.input)
     df = read_table(args.input)
-    neutral = args.neutral if args.neutral is not None else run.loadcell.neutral_pwm
+    neutral = args.neutral if args.neutral is not None else run.loadcell.neutral_pwm_us
     series = series_from_table(df, source=source, neutral=neutral, schedule=run.pwm_schedule)
     if series.settle_s == 0.0:  # no filter report in the table: the run's filter settings
         f = run.filter

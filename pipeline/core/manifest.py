@@ -13,9 +13,20 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from pipeline.core.errors import ManifestError
+from pipeline.core.errors import ManifestError, Origin, PipelineError
 
 RUN_KINDS = ("hydrostatic", "hydrodynamic", "thrust")
+ORIGIN_STAGES = ("run", "filter", "loadcell", "fit", "pwm_schedule")
+# (table, old key) -> new key, for the keys renamed before 1.0 (units in every name)
+RENAMED_KEYS = {
+    ("loadcell", "neutral_pwm"): "neutral_pwm_us",
+    ("pwm_schedule", "start_pwm"): "start_pwm_us",
+    ("pwm_schedule", "stop_pwm"): "stop_pwm_us",
+    ("pwm_schedule", "step_us"): "step_pwm_us",
+    ("pwm_schedule", "levels_us"): "levels_pwm_us",
+    ("fit", "deadband"): "deadband_us",
+    ("fit", "pwm_range"): "pwm_range_us",
+}
 MANIFEST_NAME = "campaign.toml"
 
 
@@ -41,6 +52,37 @@ class FilterSettings:
     max_gap_s: float = 0.2
     resample_hz: float | None = None
 
+    def __post_init__(self) -> None:
+        check_filter_values(vars(self), ManifestError)
+
+
+def filter_value_problems(values: Mapping[str, Any]) -> dict[str, str]:
+    """Setting name -> what is wrong with its value, for the filter settings of the
+    manifest (:class:`FilterSettings`) and of the stage
+    (:class:`pipeline.filter.filtering.FilterParams`): one set of rules, by name
+    (``order``, ``*cutoff_hz``, ``*mean_window``, ``max_gap_s``, ``resample_hz``); other
+    names are not checked here."""
+    out = {}
+    for name, v in values.items():
+        if name == "order" and not 1 <= v <= 12:
+            out[name] = f"must be between 1 and 12, got {v}"
+        elif name.endswith("cutoff_hz") and not v > 0:
+            out[name] = f"must be positive, got {v:g} Hz"
+        elif name.endswith("mean_window") and not v >= 1:
+            out[name] = f"must be at least 1 sample, got {v}"
+        elif name == "max_gap_s" and not v > 0:
+            out[name] = f"must be positive (the longest gap interpolated), got {v:g} s"
+        elif name == "resample_hz" and v is not None and not v > 0:
+            out[name] = f"must be positive, got {v:g} Hz"
+    return out
+
+
+def check_filter_values(values: Mapping[str, Any], error: type[PipelineError]) -> None:
+    """Raise ``error(None, message, key=name)`` for the first bad value (see
+    :func:`filter_value_problems`)."""
+    for name, message in filter_value_problems(values).items():
+        raise error(None, message, key=name)
+
 
 @dataclass(frozen=True)
 class LoadCellCalibration:
@@ -56,7 +98,7 @@ class LoadCellCalibration:
         pwm_column: name of the PWM command column (us), or None (then a schedule is needed).
         rating_kg: each cell's rated capacity, kg.
         resolution_n: each cell's resolution after scaling, N.
-        neutral_pwm: PWM of zero thrust, us.
+        neutral_pwm_us: PWM of zero thrust, us.
         tare_s: length of the no-thrust segment at the start used to tare, s.
     """
 
@@ -69,8 +111,26 @@ class LoadCellCalibration:
     pwm_column: str | None = "pwm"
     rating_kg: float | None = None
     resolution_n: float | None = None
-    neutral_pwm: float = 1500.0
+    neutral_pwm_us: float = 1500.0
     tare_s: float | None = None
+
+    def __post_init__(self) -> None:
+        def bad(key: str, message: str) -> ManifestError:
+            return ManifestError(None, message, key=key)
+
+        if self.units not in ("counts", "N"):
+            raise bad("units", f"must be 'counts' or 'N', got {self.units!r}")
+        k = len(self.cells)
+        for name in ("scale", "offset"):
+            values = getattr(self, name)
+            if values and len(values) != k:
+                raise bad(name, f"needs one value per cell ({k}), got {len(values)}")
+        if self.units == "counts" and not self.scale:
+            raise bad("scale", "raw counts need a scale (N per count) per cell")
+        if not self.sample_rate_hz > 0:
+            raise bad("sample_rate_hz", f"must be positive, got {self.sample_rate_hz:g} Hz")
+        if self.tare_s is not None and not self.tare_s > 0:
+            raise bad("tare_s", f"must be positive, got {self.tare_s:g} s")
 
 
 @dataclass(frozen=True)
@@ -79,18 +139,24 @@ class PwmSchedule:
 
     Attributes:
         start_s: time of the first step, s from the log's start.
-        levels_us: PWM level of each step, us, in order.
+        levels_pwm_us: PWM level of each step, us, in order.
         dwell_s: how long each level is held, s.
     """
 
     start_s: float
-    levels_us: tuple[float, ...]
+    levels_pwm_us: tuple[float, ...]
     dwell_s: float
+
+    def __post_init__(self) -> None:
+        if not self.dwell_s > 0:
+            raise ManifestError(None, f"must be positive, got {self.dwell_s:g} s", key="dwell_s")
+        if not self.levels_pwm_us:
+            raise ManifestError(None, "needs at least one level", key="levels_pwm_us")
 
 
 FIT_REVERSE = ("auto", "joint", "separate")
 FIT_OFFSET = ("auto", "fit", "none")
-FIT_DEADBAND_FORMS = ("shifted", "zeroed")
+DEADBAND_FORMS = ("shifted", "zeroed")
 
 
 @dataclass(frozen=True)
@@ -101,13 +167,13 @@ class ThrustFitSettings:
     Attributes:
         reverse: ``"auto"`` (two curves when the data has both directions and an F-test
             rejects one common curve), ``"joint"`` (one curve) or ``"separate"`` (two).
-        deadband: half-width of the deadband around neutral, us, or ``"auto"`` (estimated
-            from the zero-force range).
+        deadband_us: half-width of the deadband around neutral, us, or ``"auto"``
+            (estimated from the zero-force range).
         deadband_form: ``"shifted"`` (n measured from the deadband edge) or ``"zeroed"``.
         offset: a nuisance force offset: ``"auto"`` (for load-cell records, not for tables
             of points), ``"fit"`` or ``"none"``.
         weighted: weight the points by their standard errors (False: ordinary least squares).
-        pwm_range: (lo, hi): fit only the points with lo <= PWM <= hi, us (None: all).
+        pwm_range_us: (lo, hi): fit only the points with lo <= PWM <= hi, us (None: all).
         trim_s: (start, end) cut after each PWM step and before the next, s (None: from the
             settling of the filtered force).
         min_dwell_s: shortest PWM plateau, s.
@@ -115,30 +181,35 @@ class ThrustFitSettings:
     """
 
     reverse: str = "auto"
-    deadband: float | str = 0.0
+    deadband_us: float | str = 0.0
     deadband_form: str = "shifted"
     offset: str = "auto"
     weighted: bool = True
-    pwm_range: tuple[float, float] | None = None
+    pwm_range_us: tuple[float, float] | None = None
     trim_s: tuple[float, float] | None = None
     min_dwell_s: float = 5.0
     pwm_tolerance_us: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name, message in self.problems().items():
+            raise ManifestError(None, message, key=name)
 
     def problems(self) -> dict[str, str]:
         """Field -> what is wrong with its value (empty when every value is usable)."""
         out = {}
         for name, allowed in (("reverse", FIT_REVERSE), ("offset", FIT_OFFSET),
-                              ("deadband_form", FIT_DEADBAND_FORMS)):
+                              ("deadband_form", DEADBAND_FORMS)):
             if getattr(self, name) not in allowed:
                 out[name] = (f"must be one of {', '.join(allowed)}, "
                              f"got {getattr(self, name)!r}")
-        if isinstance(self.deadband, str):
-            if self.deadband != "auto":
-                out["deadband"] = f"expected 'auto' or a half-width in us, got {self.deadband!r}"
-        elif not self.deadband >= 0:
-            out["deadband"] = f"must be >= 0 us, got {self.deadband}"
-        if self.pwm_range is not None and not self.pwm_range[0] < self.pwm_range[1]:
-            out["pwm_range"] = f"needs lo < hi, got {list(self.pwm_range)}"
+        if isinstance(self.deadband_us, str):
+            if self.deadband_us != "auto":
+                out["deadband_us"] = (f"expected 'auto' or a half-width in us, "
+                                      f"got {self.deadband_us!r}")
+        elif not self.deadband_us >= 0:
+            out["deadband_us"] = f"must be >= 0 us, got {self.deadband_us:g}"
+        if self.pwm_range_us is not None and not self.pwm_range_us[0] < self.pwm_range_us[1]:
+            out["pwm_range_us"] = f"needs lo < hi, got {list(self.pwm_range_us)}"
         if self.trim_s is not None and min(self.trim_s) < 0:
             out["trim_s"] = f"must be >= 0 s, got {list(self.trim_s)}"
         for name in ("min_dwell_s", "pwm_tolerance_us"):
@@ -186,6 +257,7 @@ class Run:
             run's overrides).
         csv: column mapping and units for plain-CSV motion capture (see docs/formats.md).
         notes: free text for the report.
+        origins: stage -> setting name -> :class:`Origin` (see :meth:`Campaign.origins`).
     """
 
     name: str
@@ -206,6 +278,8 @@ class Run:
     fit: ThrustFitSettings = field(default_factory=ThrustFitSettings)
     csv: Mapping[str, Any] = field(default_factory=dict)
     notes: str = ""
+    origins: Mapping[str, Mapping[str, Origin]] = field(default_factory=dict, repr=False,
+                                                         compare=False)
 
     @property
     def slug(self) -> str:
@@ -250,6 +324,26 @@ class Campaign:
         """The runs of the given kinds, in manifest order."""
         return [r for r in self.runs.values() if r.kind in kinds]
 
+    def origins(self, run_name: str, stage: str) -> dict[str, Origin]:
+        """Where the run's settings of one stage came from, for
+        :func:`pipeline.core.errors.located`.
+
+        Args:
+            run_name: the run's name (its key under ``[runs]``).
+            stage: ``"filter"``, ``"loadcell"``, ``"fit"``, ``"pwm_schedule"`` (the settings
+                tables) or ``"run"`` (the run's own top-level keys: ``release_time``, ...).
+
+        Returns:
+            setting name (the dataclass field, e.g. ``"mocap_cutoff_hz"``) -> :class:`Origin`
+            (the manifest as named by the caller, the full dotted key, the TOML value): the
+            run's own table (``runs.X.filter.mocap_cutoff_hz``) where it sets the value, else
+            the campaign-wide default table (``filter.mocap_cutoff_hz``). Settings left at
+            their built-in default have no origin.
+        """
+        if stage not in ORIGIN_STAGES:
+            raise ValueError(f"stage must be one of {', '.join(ORIGIN_STAGES)}, got {stage!r}")
+        return dict(self.run(run_name).origins.get(stage, {}))
+
     def run(self, name: str) -> Run:
         """The run called ``name``; a ManifestError listing the runs otherwise."""
         try:
@@ -272,6 +366,7 @@ class _Table:
         self.where = where
         self.manifest = manifest
         self.used: set[str] = set()
+        self.origins: dict[str, Origin] = {}
 
     def key(self, k: str) -> str:
         return f"{self.where}.{k}" if self.where else k
@@ -283,10 +378,12 @@ class _Table:
             required: bool = False) -> Any:
         self.used.add(k)
         if k not in self.data:
+            self.check_renamed()
             if required or default is ...:
                 raise ManifestError(self.manifest, f"missing key {self.key(k)}")
             return default
         value = self.data[k]
+        self.origins[k] = Origin(self.manifest, self.key(k), value)
         tt = types if isinstance(types, tuple) else (types,)
         if float in tt and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
@@ -302,8 +399,17 @@ class _Table:
             return None
         return _Table(self.data[k], self.key(k), self.manifest)
 
+    def check_renamed(self) -> None:
+        """A key renamed before 1.0 (:data:`RENAMED_KEYS`) is an error naming the new key."""
+        table = self.where.rsplit(".", 1)[-1]
+        for k in sorted(self.data):
+            if (table, k) in RENAMED_KEYS:
+                raise self.fail(k, f"renamed to {RENAMED_KEYS[table, k]} (units in the name; "
+                                   "see docs/formats.md)")
+
     def finish(self) -> None:
         unknown = sorted(set(self.data) - self.used)
+        self.check_renamed()
         if unknown:
             raise ManifestError(
                 self.manifest,
@@ -354,63 +460,63 @@ def _file(t: _Table, k: str, root: Path, value: str) -> Path:
     return path
 
 
-def _filter_settings(t: _Table | None, base: FilterSettings) -> FilterSettings:
-    if t is None:
-        return base
-    s = replace(
-        base,
-        order=t.get("order", int, base.order),
-        mocap_cutoff_hz=t.get("mocap_cutoff_hz", float, base.mocap_cutoff_hz),
-        loadcell_cutoff_hz=t.get("loadcell_cutoff_hz", float, base.loadcell_cutoff_hz),
-        mean_window=t.get("mean_window", int, base.mean_window),
-        mocap_mean_window=t.get("mocap_mean_window", int, base.mocap_mean_window),
-        max_gap_s=t.get("max_gap_s", float, base.max_gap_s),
-        resample_hz=t.get("resample_hz", float, base.resample_hz),
-    )
-    t.finish()
-    if not 1 <= s.order <= 12:
-        raise t.fail("order", f"must be between 1 and 12, got {s.order}")
-    for k in ("mocap_cutoff_hz", "loadcell_cutoff_hz", "max_gap_s"):
-        if getattr(s, k) <= 0:
-            raise t.fail(k, f"must be positive, got {getattr(s, k)}")
-    for k in ("mean_window", "mocap_mean_window"):
-        if getattr(s, k) < 1:
-            raise t.fail(k, f"must be at least 1 sample, got {getattr(s, k)}")
-    return s
+def _settings(t: _Table, build: Any, origins: Mapping[str, Origin]) -> Any:
+    """``build()`` (a settings dataclass, checked by its ``__post_init__``); a setting it
+    refuses becomes a ManifestError on the key and value that set it."""
+    try:
+        return build()
+    except PipelineError as err:
+        origin = origins.get(err.key) if err.key else None
+        if origin is not None:
+            raise ManifestError(t.manifest, f"{origin.describe()}: {err.message}") from err
+        if err.key:
+            raise t.fail(err.key, err.message) from err
+        raise ManifestError(t.manifest, f"{t.where}: {err.message}") from err
 
 
-def _loadcell(t: _Table | None, base: LoadCellCalibration) -> LoadCellCalibration:
+Parsed = tuple[Any, dict[str, Origin]]
+
+
+def _filter_settings(t: _Table | None, base: Parsed) -> Parsed:
+    settings, origins = base
     if t is None:
         return base
-    time_column = t.get("time_column", (str, bool), base.time_column)
-    pwm_column = t.get("pwm_column", (str, bool), base.pwm_column)
-    cal = replace(
-        base,
-        cells=_str_list(t, "cells") or base.cells,
-        units=t.get("units", str, base.units),
-        scale=_float_list(t, "scale", base.scale),
-        offset=_float_list(t, "offset", base.offset),
-        sample_rate_hz=t.get("sample_rate_hz", float, base.sample_rate_hz),
-        time_column=None if time_column is False else time_column,
-        pwm_column=None if pwm_column is False else pwm_column,
-        rating_kg=t.get("rating_kg", float, base.rating_kg),
-        resolution_n=t.get("resolution_n", float, base.resolution_n),
-        neutral_pwm=t.get("neutral_pwm", float, base.neutral_pwm),
-        tare_s=t.get("tare_s", float, base.tare_s),
-    )
+    values = {
+        "order": t.get("order", int, settings.order),
+        "mocap_cutoff_hz": t.get("mocap_cutoff_hz", float, settings.mocap_cutoff_hz),
+        "loadcell_cutoff_hz": t.get("loadcell_cutoff_hz", float, settings.loadcell_cutoff_hz),
+        "mean_window": t.get("mean_window", int, settings.mean_window),
+        "mocap_mean_window": t.get("mocap_mean_window", int, settings.mocap_mean_window),
+        "max_gap_s": t.get("max_gap_s", float, settings.max_gap_s),
+        "resample_hz": t.get("resample_hz", float, settings.resample_hz),
+    }
     t.finish()
-    if cal.units not in ("counts", "N"):
-        raise t.fail("units", f"must be 'counts' or 'N', got {cal.units!r}")
-    k = len(cal.cells)
-    for name in ("scale", "offset"):
-        values = getattr(cal, name)
-        if values and len(values) != k:
-            raise t.fail(name, f"needs one value per cell ({k}), got {len(values)}")
-    if cal.units == "counts" and not cal.scale:
-        raise t.fail("scale", "raw counts need a scale (N per count) per cell")
-    if cal.sample_rate_hz <= 0:
-        raise t.fail("sample_rate_hz", f"must be positive, got {cal.sample_rate_hz}")
-    return cal
+    origins = {**origins, **t.origins}
+    return _settings(t, lambda: replace(settings, **values), origins), origins
+
+
+def _loadcell(t: _Table | None, base: Parsed) -> Parsed:
+    cal, origins = base
+    if t is None:
+        return base
+    time_column = t.get("time_column", (str, bool), cal.time_column)
+    pwm_column = t.get("pwm_column", (str, bool), cal.pwm_column)
+    values = {
+        "cells": _str_list(t, "cells") or cal.cells,
+        "units": t.get("units", str, cal.units),
+        "scale": _float_list(t, "scale", cal.scale),
+        "offset": _float_list(t, "offset", cal.offset),
+        "sample_rate_hz": t.get("sample_rate_hz", float, cal.sample_rate_hz),
+        "time_column": None if time_column is False else time_column,
+        "pwm_column": None if pwm_column is False else pwm_column,
+        "rating_kg": t.get("rating_kg", float, cal.rating_kg),
+        "resolution_n": t.get("resolution_n", float, cal.resolution_n),
+        "neutral_pwm_us": t.get("neutral_pwm_us", float, cal.neutral_pwm_us),
+        "tare_s": t.get("tare_s", float, cal.tare_s),
+    }
+    t.finish()
+    origins = {**origins, **t.origins}
+    return _settings(t, lambda: replace(cal, **values), origins), origins
 
 
 def _pair(t: _Table, k: str, default: tuple[float, float] | None, sizes: tuple[int, ...]
@@ -423,56 +529,54 @@ def _pair(t: _Table, k: str, default: tuple[float, float] | None, sizes: tuple[i
     return values[0], values[-1]
 
 
-def _fit_settings(t: _Table | None, base: ThrustFitSettings) -> ThrustFitSettings:
+def _fit_settings(t: _Table | None, base: Parsed) -> Parsed:
+    fit, origins = base
     if t is None:
         return base
-    deadband = t.get("deadband", (float, str), base.deadband)
-    s = replace(
-        base,
-        reverse=t.get("reverse", str, base.reverse),
-        deadband=deadband,
-        deadband_form=t.get("deadband_form", str, base.deadband_form),
-        offset=t.get("offset", str, base.offset),
-        weighted=t.get("weighted", bool, base.weighted),
-        pwm_range=_pair(t, "pwm_range", base.pwm_range, (2,)),
-        trim_s=_pair(t, "trim_s", base.trim_s, (1, 2)),
-        min_dwell_s=t.get("min_dwell_s", float, base.min_dwell_s),
-        pwm_tolerance_us=t.get("pwm_tolerance_us", float, base.pwm_tolerance_us),
-    )
+    values = {
+        "reverse": t.get("reverse", str, fit.reverse),
+        "deadband_us": t.get("deadband_us", (float, str), fit.deadband_us),
+        "deadband_form": t.get("deadband_form", str, fit.deadband_form),
+        "offset": t.get("offset", str, fit.offset),
+        "weighted": t.get("weighted", bool, fit.weighted),
+        "pwm_range_us": _pair(t, "pwm_range_us", fit.pwm_range_us, (2,)),
+        "trim_s": _pair(t, "trim_s", fit.trim_s, (1, 2)),
+        "min_dwell_s": t.get("min_dwell_s", float, fit.min_dwell_s),
+        "pwm_tolerance_us": t.get("pwm_tolerance_us", float, fit.pwm_tolerance_us),
+    }
     t.finish()
-    if problems := s.problems():
-        k, message = next(iter(problems.items()))
-        raise t.fail(k, message)
-    return s
+    origins = {**origins, **t.origins}
+    return _settings(t, lambda: replace(fit, **values), origins), origins
 
 
-def _schedule(t: _Table | None) -> PwmSchedule | None:
+def _schedule(t: _Table | None) -> Parsed:
     if t is None:
-        return None
-    levels = _float_list(t, "levels_us")
+        return None, {}
+    levels = _float_list(t, "levels_pwm_us")
     if not levels:
-        start = t.get("start_pwm", float, required=True)
-        stop = t.get("stop_pwm", float, required=True)
-        step = t.get("step_us", float, required=True)
+        start = t.get("start_pwm_us", float, required=True)
+        stop = t.get("stop_pwm_us", float, required=True)
+        step = t.get("step_pwm_us", float, required=True)
         if step == 0 or (stop - start) / step < 0:
-            raise t.fail("step_us", f"cannot step from {start} to {stop} by {step}")
+            raise t.fail("step_pwm_us", f"cannot step from {start:g} to {stop:g} us by {step:g}")
         n = round((stop - start) / step)
         up = [start + i * step for i in range(n + 1)]
         down = t.get("return", bool, False)
         levels = tuple(up + (up[-2::-1] if down else []))
-    sched = PwmSchedule(
-        start_s=t.get("start_s", float, 0.0),
-        levels_us=levels,
-        dwell_s=t.get("dwell_s", float, required=True),
-    )
+    start_s = t.get("start_s", float, 0.0)
+    dwell_s = t.get("dwell_s", float, required=True)
     t.finish()
-    if sched.dwell_s <= 0:
-        raise t.fail("dwell_s", f"must be positive, got {sched.dwell_s}")
-    return sched
+    origins = dict(t.origins)
+    sched = _settings(t, lambda: PwmSchedule(start_s=start_s, levels_pwm_us=levels,
+                                             dwell_s=dwell_s), origins)
+    return sched, origins
 
 
-def _run(name: str, t: _Table, root: Path, fdefault: FilterSettings,
-         ldefault: LoadCellCalibration, fitdefault: ThrustFitSettings,
+RUN_ORIGIN_KEYS = ("kind", "files", "scenario", "time_source", "release_time", "onset_time",
+                   "pwm_topic", "pwm_channels", "vehicle", "bodies", "thrust_fits", "csv")
+
+
+def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
          vehicles: Mapping[str, Vehicle]) -> Run:
     kind = t.get("kind", str, required=True)
     if kind not in RUN_KINDS:
@@ -492,25 +596,39 @@ def _run(name: str, t: _Table, root: Path, fdefault: FilterSettings,
     if vehicle is not None and vehicle not in vehicles:
         known = ", ".join(vehicles) or "none"
         raise t.fail("vehicle", f"no vehicle {vehicle!r} under [vehicles] (known: {known})")
+    schedule, schedule_origins = _schedule(t.sub("pwm_schedule"))
+    loadcell, loadcell_origins = _loadcell(t.sub("loadcell"), defaults["loadcell"])
+    filt, filter_origins = _filter_settings(t.sub("filter"), defaults["filter"])
+    fit, fit_origins = _fit_settings(fit_table, defaults["fit"])
+    bodies = _str_map(t, "bodies")
+    thrust_fits = _str_map(t, "thrust_fits")
     run = Run(
         name=name,
         kind=kind,
         files=files,
         scenario=_file(t, "scenario", root, scenario) if scenario else None,
-        bodies=_str_map(t, "bodies"),
+        bodies=bodies,
         time_source=time_source,
         release_time=t.get("release_time", float, None),
         onset_time=t.get("onset_time", float, None),
         pwm_topic=t.get("pwm_topic", str, None),
         pwm_channels=_str_list(t, "pwm_channels"),
-        thrust_fits=_str_map(t, "thrust_fits"),
+        thrust_fits=thrust_fits,
         vehicle=vehicle,
-        pwm_schedule=_schedule(t.sub("pwm_schedule")),
-        loadcell=_loadcell(t.sub("loadcell"), ldefault),
-        filter=_filter_settings(t.sub("filter"), fdefault),
-        fit=_fit_settings(fit_table, fitdefault),
+        pwm_schedule=schedule,
+        loadcell=loadcell,
+        filter=filt,
+        fit=fit,
         csv=dict(t.get("csv", dict, {})),
         notes=t.get("notes", str, ""),
+        origins={
+            "run": {k: Origin(t.manifest, t.key(k), t.data[k])
+                    for k in RUN_ORIGIN_KEYS if k in t.data},
+            "filter": filter_origins,
+            "loadcell": loadcell_origins,
+            "fit": fit_origins,
+            "pwm_schedule": schedule_origins,
+        },
     )
     t.finish()
     if kind in ("hydrostatic", "hydrodynamic"):
@@ -532,20 +650,20 @@ def load_campaign(path: str | Path) -> Campaign:
     Raises:
         ManifestError: on unknown keys, wrong types, missing files or bad references.
     """
-    p = Path(path)
-    if p.is_dir():
-        p = p / MANIFEST_NAME
-    p = p.resolve()
+    shown = Path(path)  # as the caller named it: errors and origins name this path
+    if shown.is_dir():
+        shown = shown / MANIFEST_NAME
+    p = shown.resolve()
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ManifestError(
-            p, "manifest not found; each campaign folder needs a campaign.toml"
+            shown, "manifest not found; each campaign folder needs a campaign.toml"
         ) from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise ManifestError(p, f"not valid TOML ({err})") from err
+        raise ManifestError(shown, f"not valid TOML ({err})") from err
     root = p.parent
-    top = _Table(data, "", p)
+    top = _Table(data, "", shown)
     head = top.sub("campaign")
     name, description, synthetic = root.name, "", False
     if head is not None:
@@ -553,9 +671,11 @@ def load_campaign(path: str | Path) -> Campaign:
         description = head.get("description", str, "")
         synthetic = head.get("synthetic", bool, False)
         head.finish()
-    fdefault = _filter_settings(top.sub("filter"), FilterSettings())
-    ldefault = _loadcell(top.sub("loadcell"), LoadCellCalibration())
-    fitdefault = _fit_settings(top.sub("fit"), ThrustFitSettings())
+    defaults = {
+        "filter": _filter_settings(top.sub("filter"), (FilterSettings(), {})),
+        "loadcell": _loadcell(top.sub("loadcell"), (LoadCellCalibration(), {})),
+        "fit": _fit_settings(top.sub("fit"), (ThrustFitSettings(), {})),
+    }
     vehicles: dict[str, Vehicle] = {}
     vt = top.sub("vehicles")
     if vt is not None:
@@ -572,21 +692,21 @@ def load_campaign(path: str | Path) -> Campaign:
     runs: dict[str, Run] = {}
     rt = top.sub("runs")
     if rt is None or not rt.data:
-        raise ManifestError(p, "no [runs.NAME] tables; a campaign needs at least one run")
+        raise ManifestError(shown, "no [runs.NAME] tables; a campaign needs at least one run")
     for rname in rt.data:
         if not rname.strip() or any(ord(c) < 32 for c in rname) or rname.startswith("-"):
-            raise ManifestError(p, f"runs.{rname!r}: a run name must be non-empty printable "
+            raise ManifestError(shown, f"runs.{rname!r}: a run name must be non-empty printable "
                                    "text not starting with '-'")
         sub = rt.sub(rname)
         assert sub is not None
-        runs[rname] = _run(rname, sub, root, fdefault, ldefault, fitdefault, vehicles)
+        runs[rname] = _run(rname, sub, root, defaults, vehicles)
     rt.finish()
     top.finish()
     for run in runs.values():
         for thruster, fit_run in run.thrust_fits.items():
             if fit_run not in runs or runs[fit_run].kind != "thrust":
                 raise ManifestError(
-                    p, f"runs.{run.name}.thrust_fits.{thruster}: {fit_run!r} is not a thrust run"
+                    shown, f"runs.{run.name}.thrust_fits.{thruster}: {fit_run!r} is not a thrust run"
                 )
     return Campaign(
         name=name, root=root, manifest=p, description=description, synthetic=synthetic,

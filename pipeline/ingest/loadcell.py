@@ -42,7 +42,7 @@ def pwm_from_schedule(t: np.ndarray, schedule: PwmSchedule, neutral_pwm: float) 
     Level i holds for ``start_s + i dwell_s <= t < start_s + (i + 1) dwell_s``; before the
     first step and after the last level the command is ``neutral_pwm``.
     """
-    levels = np.asarray(schedule.levels_us, dtype=float)
+    levels = np.asarray(schedule.levels_pwm_us, dtype=float)
     k = np.floor((np.asarray(t, dtype=float) - schedule.start_s) / schedule.dwell_s)
     inside = (k >= 0) & (k < len(levels))
     out = np.full(np.shape(t), float(neutral_pwm))
@@ -158,7 +158,7 @@ def loadcell_table(t: np.ndarray, pwm: np.ndarray, raw: np.ndarray,
     if dead:
         raise IngestError(path, f"cell column(s) {', '.join(dead)} hold no numbers (all "
                                 "blank or NaN); check the [loadcell] cells")
-    mask, source = tare_segment(t, pwm, cal.neutral_pwm, cal.tare_s, path)
+    mask, source = tare_segment(t, pwm, cal.neutral_pwm_us, cal.tare_s, path)
     with np.errstate(invalid="ignore"):
         tare = np.nanmean(np.where(mask[None, :], forces, np.nan), axis=1)
     if not np.all(np.isfinite(tare)):
@@ -190,7 +190,7 @@ def loadcell_table(t: np.ndarray, pwm: np.ndarray, raw: np.ndarray,
         "resolution_n": cal.resolution_n,
         "count_resolution_n": list(cal.scale) if cal.units == "counts" else None,
         "over_rating_samples": over,
-        "neutral_pwm": cal.neutral_pwm,
+        "neutral_pwm": cal.neutral_pwm_us,
         "tare": {"source": source, "tare_s": cal.tare_s, "t_start": float(t[idx[0]]),
                  "t_end": float(t[idx[-1]]), "samples": len(idx),
                  "values_n": tare.tolist()},
@@ -229,9 +229,9 @@ def read_loadcell(path: str | Path, cal: LoadCellCalibration,
         pwm = numeric_column(df, cal.pwm_column, p, allow_blank=False)
         meta["pwm"] = {"source": "column", "column": cal.pwm_column}
     elif schedule is not None:
-        pwm = pwm_from_schedule(t, schedule, cal.neutral_pwm)
+        pwm = pwm_from_schedule(t, schedule, cal.neutral_pwm_us)
         meta["pwm"] = {"source": "schedule", "start_s": schedule.start_s,
-                       "levels_us": list(schedule.levels_us), "dwell_s": schedule.dwell_s}
+                       "levels_us": list(schedule.levels_pwm_us), "dwell_s": schedule.dwell_s}
     else:
         raise IngestError(p, "no PWM: the [loadcell] table sets no pwm_column and the run "
                              "has no [runs.X.pwm_schedule]; give one of them")

@@ -559,7 +559,7 @@ def _manifest(name: str, seed: int, config: SynthConfig, lab: Lab, rig: dict[str
         'pwm_column = "pwm"',
         f"rating_kg = {_tv(float(config.loadcell_rating_kg))}",
         f"resolution_n = {_tv(scale)}",
-        "neutral_pwm = 1500.0",
+        "neutral_pwm_us = 1500.0",
         f"tare_s = {_tv(float(config.thrust_tare_s))}",
         "",
     ]

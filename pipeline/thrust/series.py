@@ -130,7 +130,7 @@ def _pwm(df: pd.DataFrame, t: np.ndarray, pwm_column: str | None,
     pwm = schedule_pwm(t - t[0], schedule, neutral)
     check_pwm_plausible(pwm, source)
     return pwm, (f"PWM from the manifest schedule (start {schedule.start_s:g} s, "
-                 f"{len(schedule.levels_us)} levels, dwell {schedule.dwell_s:g} s)")
+                 f"{len(schedule.levels_pwm_us)} levels, dwell {schedule.dwell_s:g} s)")
 
 
 def cell_columns(columns: Sequence[str]) -> list[str]:
@@ -204,7 +204,7 @@ def series_from_log(df: pd.DataFrame, *, source: str, calibration: LoadCellCalib
         raise ThrustFitError(source, f"no cell column(s) {', '.join(missing)} (columns: "
                                      f"{', '.join(map(str, df.columns))}); name them with --cells")
     _check_force(df, list(cal.cells), source)
-    pwm, note = _pwm(df, t, cal.pwm_column, schedule, cal.neutral_pwm, source)
+    pwm, note = _pwm(df, t, cal.pwm_column, schedule, cal.neutral_pwm_us, source)
     check_pwm_steps(pwm, pwm_tolerance_us, source)
     raw = np.vstack([_numeric(df, c, source) for c in cal.cells])
     try:

@@ -16,7 +16,7 @@ from pipeline.ingest.loadcell import pwm_from_schedule, read_loadcell
 CAL = LoadCellCalibration(
     cells=("c1", "c2", "c3"), units="counts", scale=(0.005, 0.004, 0.006),
     offset=(100.0, -50.0, 0.0), sample_rate_hz=200.0, time_column="time",
-    pwm_column="pwm", rating_kg=18.0, resolution_n=0.0054, neutral_pwm=1500.0,
+    pwm_column="pwm", rating_kg=18.0, resolution_n=0.0054, neutral_pwm_us=1500.0,
 )
 
 
@@ -79,7 +79,7 @@ def test_sample_rate_and_schedule(tmp_path):
     pd.DataFrame({"a": np.r_[np.zeros(400), np.ones(800)]}).to_csv(log, index=False)
     cal = LoadCellCalibration(cells=("a",), units="N", time_column=None, pwm_column=None,
                               sample_rate_hz=100.0)
-    sched = PwmSchedule(start_s=4.0, levels_us=(1520.0, 1540.0), dwell_s=3.0)
+    sched = PwmSchedule(start_s=4.0, levels_pwm_us=(1520.0, 1540.0), dwell_s=3.0)
     table = read_loadcell(log, cal, sched)
     np.testing.assert_allclose(table["t"], np.arange(n) / 100.0)
     expect = pwm_from_schedule(table["t"].to_numpy(), sched, 1500.0)

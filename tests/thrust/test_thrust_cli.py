@@ -138,7 +138,7 @@ def _campaign(tmp: Path, schedule: bool, fit: str = "") -> tuple[Path, Path]:
     sched = ""
     if schedule:
         levels = ", ".join(f"{v:g}" for v in RIG.levels)
-        sched = (f"[runs.thrust_standard.pwm_schedule]\nstart_s = 0.0\nlevels_us = [{levels}]\n"
+        sched = (f"[runs.thrust_standard.pwm_schedule]\nstart_s = 0.0\nlevels_pwm_us = [{levels}]\n"
                  f"dwell_s = {RIG.dwell_s}\n")
     (tmp / "campaign.toml").write_text(
         "[vehicles.standard]\nparams = 'standard.toml'\n\n"
@@ -187,7 +187,7 @@ def test_thrust_run_from_the_manifest(cli, tmp_path: Path, schedule: bool) -> No
 def test_thrust_run_takes_the_fit_settings_of_the_manifest(cli, tmp_path: Path) -> None:
     """[runs.X.fit] steers thrust-run (which make calls without options); an option given on
     the command line wins over it."""
-    fit = "deadband = 12.0\nweighted = false\npwm_range = [1500, 1660]\nmin_dwell_s = 8.0"
+    fit = "deadband_us = 12.0\nweighted = false\npwm_range_us = [1500, 1660]\nmin_dwell_s = 8.0"
     manifest, filtered = _campaign(tmp_path, False, fit)
     out = tmp_path / "fit.json"
     assert cli("thrust-run", manifest, "thrust_standard", "--in", filtered, "--out", out) == (0, "")

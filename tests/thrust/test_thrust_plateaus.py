@@ -132,7 +132,7 @@ def test_pwm_from_the_manifest_schedule_matches_the_pwm_column() -> None:
     t, pwm, f = _staircase(levels, 12.0, lambda p: 0.03 * (p - 1500))
     table = pd.DataFrame({"t": t, "pwm": pwm, "thrust": _filtered(f)})
     with_column = series_from_table(table, source="x")
-    sched = PwmSchedule(start_s=0.0, levels_us=tuple(levels), dwell_s=12.0)
+    sched = PwmSchedule(start_s=0.0, levels_pwm_us=tuple(levels), dwell_s=12.0)
     without = series_from_table(table.drop(columns="pwm"), source="x", schedule=sched)
     np.testing.assert_array_equal(with_column.pwm, without.pwm)
     a = detect_plateaus(with_column.t, with_column.pwm, with_column.force)
