@@ -391,31 +391,54 @@ def test_loadcell_filtering_holds_pwm_and_sums_cells():
 
 def test_cutoff_above_nyquist_names_the_numbers():
     t, pos, q = ramp_table(500)
-    with pytest.raises(FilterError, match=r"fs=250 -> fs/2=125\), got 200 Hz"):
-        filter_pose_table(pose_frame(t, {"A": (pos, q)}), FilterParams("mocap", 200.0),
-                          where="in.parquet")
+    with pytest.raises(FilterError) as info:
+        filter_pose_table(pose_frame(t, {"A": (pos, q)}), FilterParams("mocap", 200.0))
+    assert (info.value.path, info.value.key) == (None, "cutoff_hz")
+    assert info.value.message == ("above the Nyquist frequency (125 Hz) of the 250 Hz stream; "
+                                  "choose less than 125")
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"stream": "imu"}, "stream must be one of mocap, loadcell"),
-    ({"order": 0}, "order must be between 1 and 12"),
-    ({"cutoff_hz": -1.0}, "cutoff must be positive"),
-    ({"mean_window": 0}, "mean window must be at least 1"),
-    ({"edge": "hide"}, "edge must be one of report, trim"),
-    ({"resample_hz": 0.0}, "resample rate must be positive"),
+    ({"stream": "imu"}, "must be one of mocap, loadcell"),
+    ({"order": 0}, "must be between 1 and 12"),
+    ({"cutoff_hz": -1.0}, "must be positive"),
+    ({"mean_window": 0}, "must be at least 1"),
+    ({"edge": "hide"}, "must be one of report, trim"),
+    ({"resample_hz": 0.0}, "must be positive"),
+    ({"max_gap_s": 0.0}, "must be positive"),
+    ({"frozen_min_repeats": -1}, "must be >= 0"),
 ])
 def test_bad_parameters(kwargs, message):
     base = {"stream": "mocap", "cutoff_hz": 5.0, **kwargs}
-    with pytest.raises(FilterError, match=message):
+    with pytest.raises(FilterError, match=message) as info:
         FilterParams(**base)
+    assert info.value.path is None and info.value.key == next(iter(kwargs))
+
+
+@pytest.mark.parametrize("name, value", [
+    ("mocap_cutoff_hz", 0.0), ("loadcell_cutoff_hz", -2.0), ("order", 13), ("mean_window", 0),
+    ("mocap_mean_window", 0), ("max_gap_s", 0.0), ("resample_hz", -1.0)])
+def test_manifest_and_stage_refuse_the_same_values(name, value):
+    """One set of rules: a value FilterSettings refuses, FilterParams refuses (same words)."""
+    from pipeline.core.errors import ManifestError
+    from pipeline.core.manifest import FilterSettings
+    from pipeline.filter.filtering import setting_names
+
+    with pytest.raises(ManifestError) as manifest:
+        FilterSettings(**{name: value})
+    stream = "loadcell" if name in ("loadcell_cutoff_hz", "mean_window") else "mocap"
+    field = next(k for k, v in setting_names(stream).items() if v == name)
+    with pytest.raises(FilterError) as stage:
+        FilterParams.from_settings(FilterSettings(), stream, **{field: value})
+    assert (manifest.value.key, stage.value.key) == (name, field)
+    assert manifest.value.message == stage.value.message
 
 
 def test_all_nan_body_is_an_error():
     t, pos, q = ramp_table(500)
     pos[:] = np.nan
-    with pytest.raises(FilterError, match=r"in\.parquet: body A has no valid samples"):
-        filter_pose_table(pose_frame(t, {"A": (pos, q)}), FilterParams("mocap", 5.0),
-                          where="in.parquet")
+    with pytest.raises(FilterError, match=r"<input>: body A has no valid samples"):
+        filter_pose_table(pose_frame(t, {"A": (pos, q)}), FilterParams("mocap", 5.0))
 
 
 def test_all_nan_cell_is_an_error():
@@ -478,7 +501,9 @@ def test_downsampling_filters_first_so_nothing_aliases():
     to, xo = out["t"].to_numpy()[mid], out["A.x"].to_numpy()[mid]
     assert amplitude(xo - 1.0, to, 2.0) < 1e-3
     assert amplitude(xo - 1.0, to, 0.5) == pytest.approx(0.2, rel=1e-3)
-    with pytest.raises(FilterError, match=r"fs=8 -> fs/2=4\), got 5 Hz"):
+    with pytest.raises(FilterError, match=r"the 8 Hz output rate has a Nyquist frequency "
+                                          r"\(4 Hz\) below the cutoff \(5 Hz\); choose more "
+                                          r"than 10"):
         filter_pose_table(pose_frame(t, {"A": (pos, roll_quat(0 * t))}),
                           FilterParams("mocap", 5.0, resample_hz=8.0))
 

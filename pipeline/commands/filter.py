@@ -41,24 +41,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.set_defaults(func=run_filter_run)
 
 
-def _filter(table, params, where: Path):
-    from pipeline.filter.filtering import filter_table
-
-    try:
-        return filter_table(table, params, where=str(where))
-    except FilterError as err:
-        if err.path == "filter":
-            raise FilterError(where, err.message) from err
-        raise
+OPTIONS = {"cutoff_hz": "--cutoff", "order": "--order", "mean_window": "--mean-window",
+           "max_gap_s": "--max-gap", "resample_hz": "--resample", "edge": "--edge"}
 
 
-def _params(settings, stream: str, where: Path, **overrides):
-    from pipeline.filter.filtering import FilterParams
+def _option_origins(args: argparse.Namespace) -> dict:
+    """The filter settings given as options, as Origins on the input file (``--cutoff =
+    200``), so that an error names the option."""
+    from pipeline.core.errors import Origin
 
-    try:
-        return FilterParams.from_settings(settings, stream, **overrides)
-    except FilterError as err:
-        raise FilterError(where, err.message) from err
+    given = {"cutoff_hz": args.cutoff, "order": args.order, "mean_window": args.mean_window,
+             "max_gap_s": args.max_gap, "resample_hz": args.resample, "edge": args.edge}
+    return {k: Origin(args.input, OPTIONS[k], v) for k, v in given.items() if v is not None}
 
 
 def _write(out: Path, table, inputs: tuple[str, ...], params, extra: dict) -> None:
@@ -69,24 +63,29 @@ def _write(out: Path, table, inputs: tuple[str, ...], params, extra: dict) -> No
 
 
 def run_filter(args: argparse.Namespace) -> int:
+    from pipeline.core.errors import located
     from pipeline.core.io import check_out, read_table
     from pipeline.core.manifest import FilterSettings
-    from pipeline.filter.filtering import guess_stream
+    from pipeline.filter.filtering import FilterParams, filter_table, guess_stream
 
     check_out(args.out, [args.input])
     table = read_table(args.input)
     stream = args.stream or guess_stream(table)
-    params = _params(FilterSettings(), stream, args.input, cutoff_hz=args.cutoff,
-                     order=args.order, mean_window=args.mean_window, max_gap_s=args.max_gap,
-                     resample_hz=args.resample, edge=args.edge)
-    out = _filter(table, params, args.input)
+    with located(args.input, _option_origins(args)):
+        params = FilterParams.from_settings(
+            FilterSettings(), stream, cutoff_hz=args.cutoff, order=args.order,
+            mean_window=args.mean_window, max_gap_s=args.max_gap, resample_hz=args.resample,
+            edge=args.edge)
+        out = filter_table(table, params)
     _write(args.out, out, (str(args.input),), params, {})
     return 0
 
 
 def run_filter_run(args: argparse.Namespace) -> int:
+    from pipeline.core.errors import located
     from pipeline.core.io import check_out, read_table
     from pipeline.core.manifest import load_campaign
+    from pipeline.filter.filtering import FilterParams, filter_table, param_origins
 
     campaign = load_campaign(args.manifest)
     run = campaign.run(args.run)
@@ -96,8 +95,9 @@ def run_filter_run(args: argparse.Namespace) -> int:
         raise FilterError(campaign.manifest, f"runs.{run.name}: a {run.kind} run has a "
                                              f"{want} stream, not {args.stream}")
     table = read_table(args.input)
-    params = _params(run.filter, args.stream, campaign.manifest)
-    out = _filter(table, params, args.input)
+    with located(args.input, param_origins(campaign.origins(run.name, "filter"), args.stream)):
+        params = FilterParams.from_settings(run.filter, args.stream)
+        out = filter_table(table, params)
     _write(args.out, out, (str(args.input), str(campaign.manifest)), params,
            {"run": run.name})
     return 0

@@ -55,11 +55,13 @@ import numpy as np
 import pandas as pd
 from scipy import signal
 
-from pipeline.core.errors import FilterError
+from pipeline.core.errors import FilterError, Origin
+from pipeline.core.manifest import check_filter_values
 from pipeline.core.threads import ordered_map
 
 STREAMS = ("mocap", "loadcell")
 EDGE_MODES = ("report", "trim")
+CHECKED = ("cutoff_hz", "order", "mean_window", "max_gap_s", "resample_hz")  # manifest rules
 SETTLE_FRACTION = 0.99
 PAD_SETTLE_FACTOR = 3  # odd-extension length at each segment end, in settling lengths
 MAX_LISTED = 100  # gap and segment lists are cut at this length (counts stay exact)
@@ -80,10 +82,8 @@ def butter_lowpass(x: np.ndarray, fs: float, cutoff_hz: float, order: int = 6,
         padlen: samples of odd extension at each end (cut to n - 1); default scipy's
             ``3 (2 n_sections + 1)``.
     """
-    nyq = fs / 2.0
-    if not 0.0 < cutoff_hz < nyq:
-        raise FilterError("filter", f"cutoff must satisfy 0 < cutoff < fs/2 "
-                                    f"(fs={fs:g} -> fs/2={nyq:g}), got {cutoff_hz:g} Hz")
+    if not 0.0 < cutoff_hz < fs / 2.0:
+        raise FilterError(None, nyquist_message(cutoff_hz, fs), key="cutoff_hz")
     sos = signal.butter(order, cutoff_hz, btype="low", fs=fs, output="sos")
     n = np.asarray(x).shape[axis]
     pad = 3 * (2 * len(sos) + 1) if padlen is None else padlen
@@ -99,7 +99,7 @@ def moving_mean(x: np.ndarray, window: int, axis: int = 0) -> np.ndarray:
         axis: time axis.
     """
     if window < 1:
-        raise FilterError("filter", f"mean window must be at least 1 sample, got {window}")
+        raise FilterError(None, f"must be at least 1 sample, got {window}", key="mean_window")
     a = np.moveaxis(np.asarray(x, dtype=float), axis, -1)
     if window == 1:
         return np.moveaxis(a.copy(), -1, axis)
@@ -150,50 +150,57 @@ class FilterParams:
 
     def __post_init__(self) -> None:
         if self.stream not in STREAMS:
-            raise FilterError("filter", f"stream must be one of {', '.join(STREAMS)}, "
-                                        f"got {self.stream!r}")
-        if not 1 <= self.order <= 12:
-            raise FilterError("filter", f"order must be between 1 and 12, got {self.order}")
-        if not self.cutoff_hz > 0:
-            raise FilterError("filter", f"cutoff must be positive, got {self.cutoff_hz:g} Hz")
-        if self.mean_window < 1:
-            raise FilterError("filter", f"mean window must be at least 1 sample, "
-                                        f"got {self.mean_window}")
-        if not self.max_gap_s >= 0:
-            raise FilterError("filter", f"max gap must be >= 0 s, got {self.max_gap_s:g}")
-        if self.resample_hz is not None and not self.resample_hz > 0:
-            raise FilterError("filter", f"resample rate must be positive, "
-                                        f"got {self.resample_hz:g} Hz")
+            raise FilterError(None, f"must be one of {', '.join(STREAMS)}, got {self.stream!r}",
+                              key="stream")
+        check_filter_values({k: getattr(self, k) for k in CHECKED}, FilterError)
         if self.edge not in EDGE_MODES:
-            raise FilterError("filter", f"edge must be one of {', '.join(EDGE_MODES)}, "
-                                        f"got {self.edge!r}")
+            raise FilterError(None, f"must be one of {', '.join(EDGE_MODES)}, got {self.edge!r}",
+                              key="edge")
         if self.frozen_min_repeats < 0:
-            raise FilterError("filter", f"frozen_min_repeats must be >= 0 (0 = off), "
-                                        f"got {self.frozen_min_repeats}")
+            raise FilterError(None, f"must be >= 0 (0 = off), got {self.frozen_min_repeats}",
+                              key="frozen_min_repeats")
 
     @classmethod
     def from_settings(cls, settings: Any, stream: str, **overrides: Any) -> FilterParams:
         """The parameters of ``stream`` from manifest settings
         (:class:`pipeline.core.manifest.FilterSettings`), with keyword overrides (None = keep)."""
-        if stream not in STREAMS:
-            raise FilterError("filter", f"stream must be one of {', '.join(STREAMS)}, "
-                                        f"got {stream!r}")
-        base: dict[str, Any] = {
-            "stream": stream,
-            "cutoff_hz": settings.mocap_cutoff_hz if stream == "mocap"
-            else settings.loadcell_cutoff_hz,
-            "order": settings.order,
-            "mean_window": settings.mocap_mean_window if stream == "mocap"
-            else settings.mean_window,
-            "max_gap_s": settings.max_gap_s,
-            "resample_hz": settings.resample_hz,
-        }
+        base: dict[str, Any] = {"stream": stream}
+        base.update({k: getattr(settings, name) for k, name in setting_names(stream).items()})
         base.update({k: v for k, v in overrides.items() if v is not None})
         return cls(**base)
 
     def as_dict(self) -> dict[str, Any]:
         """The parameters as a JSON-ready mapping (for provenance)."""
         return asdict(self)
+
+
+def setting_names(stream: str) -> dict[str, str]:
+    """:class:`FilterParams` field -> the manifest setting
+    (:class:`pipeline.core.manifest.FilterSettings` field) it is taken from, for ``stream``."""
+    if stream not in STREAMS:
+        raise FilterError(None, f"must be one of {', '.join(STREAMS)}, got {stream!r}",
+                          key="stream")
+    mocap = stream == "mocap"
+    return {"cutoff_hz": "mocap_cutoff_hz" if mocap else "loadcell_cutoff_hz",
+            "order": "order",
+            "mean_window": "mocap_mean_window" if mocap else "mean_window",
+            "max_gap_s": "max_gap_s",
+            "resample_hz": "resample_hz"}
+
+
+def param_origins(origins: Mapping[str, Origin], stream: str) -> dict[str, Origin]:
+    """The manifest origins of a run's filter settings
+    (:meth:`pipeline.core.manifest.Campaign.origins`) by :class:`FilterParams` field, for
+    :func:`pipeline.core.errors.located`."""
+    return {k: origins[name] for k, name in setting_names(stream).items() if name in origins}
+
+
+def nyquist_message(cutoff_hz: float, fs: float) -> str:
+    """What is wrong with a cutoff at or above half the rate ``fs``, Hz (or not positive)."""
+    if not cutoff_hz > 0:
+        return f"must be positive, got {cutoff_hz:g} Hz"
+    return (f"above the Nyquist frequency ({fs / 2:g} Hz) of the {fs:g} Hz stream; "
+            f"choose less than {fs / 2:g}")
 
 
 # --- building blocks -------------------------------------------------------------------
@@ -234,8 +241,8 @@ def nominal_rate(t: np.ndarray) -> float:
     dt = np.diff(t)
     dt = dt[dt > 0]
     if not len(dt):
-        raise FilterError("filter", "cannot find the sample rate: fewer than two distinct "
-                                    "time stamps; give resample_hz")
+        raise FilterError(None, "cannot find the sample rate: fewer than two distinct "
+                                "time stamps")
     fs = 1.0 / float(np.median(dt))
     return float(round(fs)) if round(fs) > 0 and abs(fs - round(fs)) <= 1e-3 * fs else fs
 
@@ -411,14 +418,14 @@ def _filter_group(t: np.ndarray, x: np.ndarray, valid: np.ndarray, tb: TimeBase,
     return out, report
 
 
-def _clean_stamps(table: pd.DataFrame, where: str) -> tuple[np.ndarray, TimeCleaning]:
+def _clean_stamps(table: pd.DataFrame) -> tuple[np.ndarray, TimeCleaning]:
     if "t" not in table.columns:
-        raise FilterError(where, "the table has no 't' column; filter a pose or load-cell table")
+        raise FilterError(None, "the table has no 't' column; filter a pose or load-cell table")
     t_raw = pd.to_numeric(table["t"], errors="coerce").to_numpy(dtype=float)
     tc = clean_time(t_raw)
     t = t_raw[tc.keep]
     if len(t) < 2:
-        raise FilterError(where, f"only {len(t)} usable time stamp(s); nothing to filter")
+        raise FilterError(None, f"only {len(t)} usable time stamp(s); nothing to filter")
     return t, tc
 
 
@@ -448,31 +455,33 @@ class TimeBase:
         return self.fs_out == self.fs_work
 
 
-def _time_base(params: FilterParams, t: np.ndarray, stamp_sets: Sequence[np.ndarray],
-               where: str) -> TimeBase:
+def _time_base(params: FilterParams, t: np.ndarray, stamp_sets: Sequence[np.ndarray]
+               ) -> TimeBase:
     group_rates = tuple(nominal_rate(ts) if len(ts) > 1 and np.any(np.diff(ts) > 0) else None
                         for ts in stamp_sets)
     rates = [r for r in group_rates if r is not None]
     if not rates:
-        raise FilterError(where, "cannot find the sample rate: fewer than two valid samples")
+        raise FilterError(None, "cannot find the sample rate: fewer than two valid samples")
     fs = max(rates)
     fs_out = float(params.resample_hz) if params.resample_hz else fs
-    for rate in sorted({fs, fs_out}):
-        if not params.cutoff_hz < rate / 2.0:
-            raise FilterError(where, f"cutoff must satisfy 0 < cutoff < fs/2 (fs={rate:g} -> "
-                                     f"fs/2={rate / 2:g}), got {params.cutoff_hz:g} Hz")
+    if not params.cutoff_hz < fs / 2.0:
+        raise FilterError(None, nyquist_message(params.cutoff_hz, fs), key="cutoff_hz")
+    if not params.cutoff_hz < fs_out / 2.0:
+        raise FilterError(None, f"the {fs_out:g} Hz output rate has a Nyquist frequency "
+                                f"({fs_out / 2:g} Hz) below the cutoff "
+                                f"({params.cutoff_hz:g} Hz); choose more than "
+                                f"{2 * params.cutoff_hz:g}", key="resample_hz")
     t0, t1 = float(t[0]), float(t[-1])
     grid = uniform_grid(t0, t1, fs)
     return TimeBase(fs, grid, fs_out, grid if fs_out == fs else uniform_grid(t0, t1, fs_out),
                     settle_samples(params, fs), group_rates)
 
 
-def _numeric(table: pd.DataFrame, columns: Sequence[str], keep: np.ndarray,
-             where: str) -> np.ndarray:
+def _numeric(table: pd.DataFrame, columns: Sequence[str], keep: np.ndarray) -> np.ndarray:
     """The kept rows of ``columns`` as a (len(columns), n) float array, channels first."""
     missing = [c for c in columns if c not in table.columns]
     if missing:
-        raise FilterError(where, f"missing column(s) {', '.join(missing)}")
+        raise FilterError(None, f"missing column(s) {', '.join(missing)}")
     every = bool(keep.all())
     x = np.empty((len(columns), len(keep) if every else int(keep.sum())))
     for i, c in enumerate(columns):
@@ -480,7 +489,7 @@ def _numeric(table: pd.DataFrame, columns: Sequence[str], keep: np.ndarray,
             v = table[c].to_numpy(dtype=float)
             x[i] = v if every else v[keep]
         except (TypeError, ValueError) as err:
-            raise FilterError(where, f"non-numeric values in column {c} ({err})") from err
+            raise FilterError(None, f"non-numeric values in column {c} ({err})") from err
     return x
 
 
@@ -584,15 +593,13 @@ def invalid_pose_samples(x: np.ndarray, frozen_min_repeats: int) -> dict[str, np
 
 
 def filter_pose_table(table: pd.DataFrame, params: FilterParams,
-                      bodies: Sequence[str] | None = None, where: str = "table"
-                      ) -> pd.DataFrame:
+                      bodies: Sequence[str] | None = None) -> pd.DataFrame:
     """Filter a pose table (DESIGN.md) onto a uniform time base.
 
     Args:
         table: ``t`` and per body ``NAME.x .. NAME.qz`` (roll, pitch, yaw are recomputed).
         params: the stage's settings (``stream = "mocap"``).
         bodies: the bodies to filter; default every ``NAME.qw`` column's body.
-        where: the table's file name, for error messages.
 
     Returns:
         The filtered pose table; ``attrs["metadata"]`` holds the input's metadata plus the
@@ -603,21 +610,21 @@ def filter_pose_table(table: pd.DataFrame, params: FilterParams,
     meta_in, table = _without_attrs(table)
     names = list(bodies) if bodies is not None else pose_bodies(table)
     if not names:
-        raise FilterError(where, "no bodies (no NAME.qw columns); is this a pose table?")
-    t, tc = _clean_stamps(table, where)
+        raise FilterError(None, "no bodies (no NAME.qw columns); is this a pose table?")
+    t, tc = _clean_stamps(table)
 
     def samples(name: str) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        x = _numeric(table, [f"{name}.{c}" for c in POSE_CHANNELS], tc.keep, where)
+        x = _numeric(table, [f"{name}.{c}" for c in POSE_CHANNELS], tc.keep)
         causes = invalid_pose_samples(x, params.frozen_min_repeats)
         valid = ~(causes["nan"] | causes["zeros"] | causes["frozen"])
         if not valid.any():
-            raise FilterError(where, f"body {name} has no valid samples (all NaN, zeros or "
+            raise FilterError(None, f"body {name} has no valid samples (all NaN, zeros or "
                                      "frozen repeats); check the body's topic or column mapping")
         return x, valid, causes
 
     # the bodies side by side (scipy's filters and numpy's loops release the GIL)
     data = dict(zip(names, ordered_map(samples, names), strict=True))
-    tb = _time_base(params, t, [t[v] for _, v, _ in data.values()], where)
+    tb = _time_base(params, t, [t[v] for _, v, _ in data.values()])
 
     def filtered(k: int) -> tuple[np.ndarray, dict[str, Any], np.ndarray]:
         x, valid, causes = data[names[k]]
@@ -657,8 +664,7 @@ def _hold(t: np.ndarray, v: np.ndarray, grid: np.ndarray) -> np.ndarray:
     return v[np.clip(i, 0, len(v) - 1)]
 
 
-def filter_loadcell_table(table: pd.DataFrame, params: FilterParams,
-                          where: str = "table") -> pd.DataFrame:
+def filter_loadcell_table(table: pd.DataFrame, params: FilterParams) -> pd.DataFrame:
     """Filter a load-cell table (``t, pwm, cell_1..cell_k, thrust``) onto a uniform time base.
 
     The cells are filtered; ``pwm`` is resampled as a zero-order hold (not filtered);
@@ -667,19 +673,19 @@ def filter_loadcell_table(table: pd.DataFrame, params: FilterParams,
     meta_in, table = _without_attrs(table)
     cells = loadcell_cells(table)
     if not cells:
-        raise FilterError(where, "no cell_1 .. cell_k columns; is this a load-cell table?")
-    t, tc = _clean_stamps(table, where)
-    x = _numeric(table, cells, tc.keep, where)
+        raise FilterError(None, "no cell_1 .. cell_k columns; is this a load-cell table?")
+    t, tc = _clean_stamps(table)
+    x = _numeric(table, cells, tc.keep)
     dead = [c for i, c in enumerate(cells) if not np.isfinite(x[i]).any()]
     if dead:
-        raise FilterError(where, f"channel(s) {', '.join(dead)} have no finite samples")
+        raise FilterError(None, f"channel(s) {', '.join(dead)} have no finite samples")
     valid = np.isfinite(x).all(axis=0)
-    tb = _time_base(params, t, [t[valid]], where)
+    tb = _time_base(params, t, [t[valid]])
     grid = tb.grid_out
     y, rep = _filter_group(t, x, valid, tb, params, group_rate=tb.group_rates[0])
     columns: dict[str, np.ndarray] = {"t": grid}
     if "pwm" in table.columns:
-        columns["pwm"] = _hold(t, _numeric(table, ["pwm"], tc.keep, where)[0], grid)
+        columns["pwm"] = _hold(t, _numeric(table, ["pwm"], tc.keep)[0], grid)
     for i, c in enumerate(cells):
         columns[c] = y[i]
     columns["thrust"] = y.sum(axis=0)
@@ -690,12 +696,15 @@ def filter_loadcell_table(table: pd.DataFrame, params: FilterParams,
     return out
 
 
-def filter_table(table: pd.DataFrame, params: FilterParams, where: str = "table"
-                 ) -> pd.DataFrame:
-    """Filter a pose or load-cell table according to ``params.stream``."""
+def filter_table(table: pd.DataFrame, params: FilterParams) -> pd.DataFrame:
+    """Filter a pose or load-cell table according to ``params.stream``.
+
+    Errors are :class:`FilterError` with ``path=None`` (the caller names the file with
+    :func:`pipeline.core.errors.located`) and, for a setting at fault, ``key=`` its
+    :class:`FilterParams` field."""
     if params.stream == "mocap":
-        return filter_pose_table(table, params, where=where)
-    return filter_loadcell_table(table, params, where=where)
+        return filter_pose_table(table, params)
+    return filter_loadcell_table(table, params)
 
 
 def guess_stream(table: pd.DataFrame | Mapping[str, Any]) -> str:

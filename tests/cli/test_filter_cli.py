@@ -95,15 +95,16 @@ def test_filter_run_uses_the_run_settings(ingested, tmp_path):
 def test_cutoff_above_nyquist(capsys, ingested, tmp_path):
     out = tmp_path / "o.parquet"
     fails(capsys, ["filter", str(ingested["hydro"]), "--out", str(out), "--cutoff", "80"],
-          out, f"{ingested['hydro']}: cutoff must satisfy 0 < cutoff < fs/2 (fs=100 -> fs/2=50)")
+          out, f"error: {ingested['hydro']}: --cutoff = 80.0: above the Nyquist frequency "
+               "(50 Hz) of the 100 Hz stream; choose less than 50")
 
 
 def test_bad_option_values(capsys, ingested, tmp_path):
     out = tmp_path / "o.parquet"
     fails(capsys, ["filter", str(ingested["hydro"]), "--out", str(out), "--order", "20"], out,
-          "order must be between 1 and 12")
+          "--order = 20: must be between 1 and 12")
     fails(capsys, ["filter", str(ingested["hydro"]), "--out", str(out), "--mean-window", "0"],
-          out, "mean window must be at least 1 sample")
+          out, "--mean-window = 0: must be at least 1 sample")
 
 
 def test_all_nan_body_and_non_numeric_csv(capsys, tmp_path):
