@@ -705,9 +705,8 @@ def load_campaign(path: str | Path) -> Campaign:
     for run in runs.values():
         for thruster, fit_run in run.thrust_fits.items():
             if fit_run not in runs or runs[fit_run].kind != "thrust":
-                raise ManifestError(
-                    shown, f"runs.{run.name}.thrust_fits.{thruster}: {fit_run!r} is not a thrust run"
-                )
+                raise ManifestError(shown, f"runs.{run.name}.thrust_fits.{thruster}: "
+                                           f"{fit_run!r} is not a thrust run")
     return Campaign(
         name=name, root=root, manifest=p, description=description, synthetic=synthetic,
         vehicles=vehicles, runs=runs,
