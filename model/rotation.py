@@ -94,58 +94,158 @@ def quat_rate(u: ArrayLike, omega_b: ArrayLike, gain: float = 0.0) -> Array:
     return rate
 
 
-def quat_from_rpy(roll: float, pitch: float, yaw: float) -> Array:
-    """Quaternion of the ZYX Euler angles (rad): R = Rz(yaw) Ry(pitch) Rx(roll)."""
+def quat_from_rpy(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> Array:
+    """Quaternion of the ZYX Euler angles (rad): R = Rz(yaw) Ry(pitch) Rx(roll) (Fossen
+    eq. 2.18 composed in closed form); scalars give (4,), arrays (..., 4)."""
+    roll, pitch, yaw = (np.asarray(a, dtype=float) for a in (roll, pitch, yaw))
     cr, sr = np.cos(roll / 2), np.sin(roll / 2)
     cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
     cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
-    return np.array(
+    return np.stack(
         [
             cr * cp * cy + sr * sp * sy,
             sr * cp * cy - cr * sp * sy,
             cr * sp * cy + sr * cp * sy,
             cr * cp * sy - sr * sp * cy,
-        ]
+        ],
+        axis=-1,
     )
 
 
-def rpy_from_quat(u: ArrayLike) -> Array:
-    """ZYX Euler angles [roll, pitch, yaw] (rad) of quaternion(s), (..., 3)."""
-    u = np.asarray(u, dtype=float)
-    u = u / np.linalg.norm(u, axis=-1, keepdims=True)
+def rpy_from_quat(u: ArrayLike, *, unit: bool = False) -> Array:
+    """ZYX Euler angles [roll, pitch, yaw] (rad) of quaternion(s), (..., 3).
+
+    roll = atan2(2(w x + y z), 1 - 2(x² + y²)), pitch = asin(2(w y - z x)) (clipped to
+    [-1, 1]), yaw = atan2(2(w z + x y), 1 - 2(y² + z²)) (eq. 2.18 inverted), computed by
+    :func:`rpy_into`. NaN rows stay NaN.
+
+    Args:
+        u: quaternion(s) [w, x, y, z], (..., 4).
+        unit: the quaternions are unit already: skip the normalisation (values the caller
+            normalised pass bit-exact).
+    """
+    u = np.asarray(u, dtype=np.float64)
+    if not unit:
+        u = u / np.linalg.norm(u, axis=-1, keepdims=True)
+    out = np.empty((*u.shape[:-1], 3))
+    if u.ndim == 2 and u.shape[0]:
+        cols = np.empty((7, u.shape[0]))
+        cols[:4] = u.T  # contiguous components: the ufuncs below stream through them
+        angles = np.empty((3, u.shape[0]))
+        rpy_into(cols[0], cols[1], cols[2], cols[3], angles, cols[4:])
+        out[:] = angles.T
+        return out
     w, x, y, z = u[..., 0], u[..., 1], u[..., 2], u[..., 3]
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.stack([roll, pitch, yaw], axis=-1)
+    rpy_into(w, x, y, z, np.moveaxis(out, -1, 0), np.empty((3, *w.shape)))
+    return out
+
+
+def rpy_into(w: Array, x: Array, y: Array, z: Array, out: Array, tmp: Array) -> None:
+    """The formula of :func:`rpy_from_quat` in place, for unit quaternions given by their
+    components: roll, pitch, yaw into ``out`` (3, ...), with the scratch space ``tmp``
+    (3, ...). Every operation is in the formula's order, so the results are bit-identical
+    to it written with numpy temporaries."""
+    a, b, c = tmp[0, ...], tmp[1, ...], tmp[2, ...]  # views, also when 0-d
+    # roll = atan2(2 (w x + y z), 1 - 2 (x x + y y))
+    np.multiply(w, x, out=a)
+    np.multiply(y, z, out=c)
+    a += c
+    a *= 2.0
+    np.multiply(x, x, out=b)
+    np.multiply(y, y, out=c)
+    b += c
+    b *= 2.0
+    np.subtract(1.0, b, out=b)
+    np.arctan2(a, b, out=out[0, ...])
+    # pitch = asin(clip(2 (w y - z x), -1, 1))
+    np.multiply(w, y, out=a)
+    np.multiply(z, x, out=c)
+    a -= c
+    a *= 2.0
+    np.clip(a, -1.0, 1.0, out=a)
+    np.arcsin(a, out=out[1, ...])
+    # yaw = atan2(2 (w z + x y), 1 - 2 (y y + z z))
+    np.multiply(w, z, out=a)
+    np.multiply(x, y, out=c)
+    a += c
+    a *= 2.0
+    np.multiply(y, y, out=b)
+    np.multiply(z, z, out=c)
+    b += c
+    b *= 2.0
+    np.subtract(1.0, b, out=b)
+    np.arctan2(a, b, out=out[2, ...])
 
 
 def quat_from_matrix(r: ArrayLike) -> Array:
-    """Unit quaternion (w >= 0) of a rotation matrix (Shepperd's method)."""
+    """Unit quaternion(s), w >= 0, of rotation matrices (3, 3) or (..., 3, 3).
+
+    Shepperd's method: the component of largest magnitude is computed from the diagonal
+    (w when the trace is positive, else x, y or z by the largest diagonal element), the
+    others from the off-diagonal pairs. Non-finite matrices give NaN.
+    """
     m = np.asarray(r, dtype=float)
-    tr = np.trace(m)
-    if tr > 0:
-        s = 2.0 * np.sqrt(1.0 + tr)
-        q = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
-    else:
-        s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
-    q = np.asarray(q)
-    q = q / np.linalg.norm(q)
-    return q if q[0] >= 0 else -q
+    a = m.reshape(-1, 3, 3)
+    d0, d1, d2 = a[:, 0, 0], a[:, 1, 1], a[:, 2, 2]
+    tr = d0 + d1 + d2
+    pick = np.where(tr > 0, 0, np.where((d0 > d1) & (d0 > d2), 1, np.where(d1 > d2, 2, 3)))
+    ok = np.isfinite(a).all(axis=(1, 2))
+    anti = (a[:, 2, 1] - a[:, 1, 2], a[:, 0, 2] - a[:, 2, 0], a[:, 1, 0] - a[:, 0, 1])
+    sym = {(1, 2): a[:, 0, 1] + a[:, 1, 0], (1, 3): a[:, 0, 2] + a[:, 2, 0],
+           (2, 3): a[:, 1, 2] + a[:, 2, 1]}
+    lead = (1.0 + tr, 1.0 + d0 - d1 - d2, 1.0 + d1 - d0 - d2, 1.0 + d2 - d0 - d1)
+    q = np.full((a.shape[0], 4), np.nan)
+    for k in range(4):
+        sel = ok & (pick == k)
+        if not sel.any():
+            continue
+        s = 2.0 * np.sqrt(lead[k][sel])
+        comp = []
+        for j in range(4):
+            if j == k:
+                comp.append(0.25 * s)
+            elif 0 in (j, k):  # w and a vector part: the antisymmetric pair
+                comp.append(anti[max(j, k) - 1][sel] / s)
+            else:  # two vector parts: the symmetric pair
+                comp.append(sym[min(j, k), max(j, k)][sel] / s)
+        q[sel] = np.stack(comp, axis=1)
+    if m.ndim == 2:
+        one = q[0] / np.linalg.norm(q[0])
+        return one if one[0] >= 0 else -one
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q[q[:, 0] < 0] *= -1.0
+    return q.reshape(*m.shape[:-2], 4)
 
 
-def continuous_sign(q: ArrayLike) -> Array:
-    """Flip quaternion samples (n, 4) so that consecutive samples have a positive dot product."""
-    q = np.array(q, dtype=float)
-    if len(q) < 2:
+def continuous_sign(q: ArrayLike, *, inplace: bool = False,
+                    finite: NDArray[np.bool_] | None = None) -> Array:
+    """Quaternion samples (n, 4) with signs flipped so that consecutive finite samples lie
+    in the same hemisphere (q and -q are the same rotation).
+
+    A sample is negated when its dot product with the previous finite sample (after that
+    one's own flip) is negative; non-finite rows are skipped and left unchanged.
+
+    Args:
+        q: (n, 4) quaternions; any layout (a transposed view of channels-first data works).
+        inplace: flip ``q`` itself (a float64 array) instead of a copy.
+        finite: (n,) its finite rows, when the caller knows them.
+    """
+    q = np.asarray(q, dtype=np.float64) if inplace else np.array(q, dtype=np.float64)
+    if finite is None:
+        finite = np.isfinite(q[:, 0])
+        for j in range(1, q.shape[1]):
+            finite &= np.isfinite(q[:, j])
+    every = bool(finite.all())
+    idx = None if every else np.flatnonzero(finite)
+    qf = q if every else q[idx]
+    if qf.shape[0] < 2:
         return q
-    dots = np.einsum("ij,ij->i", q[1:], q[:-1])
-    flips = np.concatenate([[1.0], np.cumprod(np.where(dots < 0, -1.0, 1.0))])
-    return q * flips[:, None]
+    negative = np.einsum("ij,ij->i", qf[1:], qf[:-1]) < 0
+    if not negative.any():
+        return q
+    flip = np.zeros(qf.shape[0], dtype=bool)
+    np.not_equal(np.cumsum(negative) % 2, 0, out=flip[1:])
+    np.negative(qf, out=qf, where=flip[:, None])
+    if not every:
+        q[idx] = qf
+    return q

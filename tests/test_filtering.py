@@ -22,7 +22,6 @@ from pipeline.filter.filtering import (
     guess_stream,
     moving_mean,
     nominal_rate,
-    sign_continuous,
     uniform_grid,
 )
 
@@ -476,14 +475,17 @@ def test_frozen_repeats_equals_ingest_detection(runs, min_repeats, seed):
 
 @settings(max_examples=30, deadline=None)
 @given(seed=st.integers(0, 2**16), flip_rate=st.floats(0.0, 0.9))
-def test_sign_continuous_equals_ingest_helper(seed, flip_rate):
-    from pipeline.core.posetable import make_sign_continuous
+def test_sign_continuity_in_place_on_channels_first_rows(seed, flip_rate):
+    """The stage's use of the one helper: in place on the (4, n) rows of its channel block."""
+    from model.rotation import continuous_sign
 
     rng = np.random.default_rng(seed)
     q = roll_quat(np.cumsum(0.05 * rng.standard_normal(300)))
     q[rng.random(300) < flip_rate] *= -1
-    ours = sign_continuous(q.T.copy()).T
-    np.testing.assert_allclose(ours, make_sign_continuous(q), atol=0)
+    block = np.vstack([np.zeros((3, 300)), q.T])
+    continuous_sign(block[3:7].T, inplace=True)
+    np.testing.assert_array_equal(block[3:7].T, continuous_sign(q))
+    assert (np.einsum("ij,ij->i", block[3:7].T[1:], block[3:7].T[:-1]) >= 0).all()
 
 
 def test_downsampling_filters_first_so_nothing_aliases():

@@ -21,16 +21,23 @@ from model.rotation import (
 )
 from pipeline.core.errors import CompareError
 
+# The pose-table schema: every reader, stage and report takes the column names from here.
 POSITION_AXES = ("x", "y", "z")
+"""Position columns of a body (``NAME.x`` ...), m."""
 QUAT_AXES = ("qw", "qx", "qy", "qz")
+"""Quaternion columns of a body, [w, x, y, z], body -> frame."""
 EULER_AXES = ("roll", "pitch", "yaw")
+"""ZYX Euler-angle columns of a body, rad (derived from the quaternion)."""
+POSE_CHANNELS = (*POSITION_AXES, *QUAT_AXES)
+"""The measured channels of a body: position and quaternion."""
+BODY_COLUMNS = (*POSE_CHANNELS, *EULER_AXES)
+"""Every per-body column suffix of the pose table, in table order."""
 
 
 def check_bodies(table: pd.DataFrame, bodies: Sequence[str], where: str) -> None:
     """Raise CompareError naming the first body whose pose columns are missing."""
     for body in bodies:
-        missing = [f"{body}.{a}" for a in (*POSITION_AXES, *QUAT_AXES)
-                   if f"{body}.{a}" not in table]
+        missing = [f"{body}.{a}" for a in POSE_CHANNELS if f"{body}.{a}" not in table]
         if missing:
             have = sorted({c.split(".", 1)[0] for c in table.columns if "." in c})
             raise CompareError(
@@ -43,7 +50,7 @@ def drop_invalid(table: pd.DataFrame, bodies: Sequence[str],
                  where: str) -> tuple[pd.DataFrame, int]:
     """The rows where every body's pose is finite (a filtered table holds NaN across gaps
     too long to bridge) and how many were dropped; CompareError when none is left."""
-    cols = ["t", *(f"{b}.{a}" for b in bodies for a in (*POSITION_AXES, *QUAT_AXES))]
+    cols = ["t", *(f"{b}.{a}" for b in bodies for a in POSE_CHANNELS)]
     ok = np.isfinite(table[cols].to_numpy(dtype=float)).all(axis=1)
     if ok.sum() < 10:
         raise CompareError(where, f"only {int(ok.sum())} samples hold a finite pose of every "
@@ -64,12 +71,12 @@ def quaternions(table: pd.DataFrame, body: str) -> np.ndarray:
     """Unit quaternions of ``body`` (sign-continuous, normalised), shape (n, 4)."""
     q = table[[f"{body}.{a}" for a in QUAT_AXES]].to_numpy(dtype=float)
     q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    return continuous_sign(q)
+    return continuous_sign(q, inplace=True)
 
 
 def pose_columns(body: str) -> list[str]:
     """The pose-table columns of one body (position, quaternion, Euler angles)."""
-    return [f"{body}.{a}" for a in (*POSITION_AXES, *QUAT_AXES, *EULER_AXES)]
+    return [f"{body}.{a}" for a in BODY_COLUMNS]
 
 
 def pose_frame(t: np.ndarray, poses: Mapping[str, tuple[np.ndarray, np.ndarray]]) -> pd.DataFrame:
@@ -98,7 +105,7 @@ def body_velocities(t: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         q: sign-continuous unit quaternions body -> frame, (n, 4).
     """
     if len(t) < 3:
-        raise CompareError("velocity", f"need at least 3 samples to differentiate, got {len(t)}")
+        raise CompareError(None, f"need at least 3 samples to differentiate, got {len(t)}")
     p_dot = np.gradient(p, t, axis=0)
     q_dot = np.gradient(q, t, axis=0)
     v_b = np.einsum("nji,nj->ni", rotation_matrix(q), p_dot)
@@ -142,95 +149,6 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
 
 
 # --- quaternion streams ---------------------------------------------------------------
-
-
-def quat_to_euler_zyx(q: np.ndarray) -> np.ndarray:
-    """Roll, pitch, yaw (rad, ZYX convention) of unit quaternions [w, x, y, z].
-
-    roll = atan2(2(w x + y z), 1 - 2(x² + y²)), pitch = asin(2(w y - z x)) (clipped to
-    [-1, 1]), yaw = atan2(2(w z + x y), 1 - 2(y² + z²)) — Fossen (2011) eq. 2.83 inverted.
-    NaN rows stay NaN.
-    """
-    q = np.asarray(q, dtype=np.float64)
-    out = np.empty((*q.shape[:-1], 3))
-    if q.ndim == 2 and q.shape[0]:
-        cols = np.empty((7, q.shape[0]))
-        cols[:4] = q.T  # contiguous components: the ufuncs below stream through them
-        angles = np.empty((3, q.shape[0]))
-        euler_into(cols[0], cols[1], cols[2], cols[3], angles, cols[4:])
-        out[:] = angles.T
-        return out
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    euler_into(w, x, y, z, np.moveaxis(out, -1, 0), np.empty((3, *w.shape)))
-    return out
-
-
-def euler_into(
-    w: np.ndarray, x: np.ndarray, y: np.ndarray, z: np.ndarray, out: np.ndarray, tmp: np.ndarray
-) -> None:
-    """:func:`quat_to_euler_zyx` of the components into ``out`` (3, ...): roll, pitch, yaw,
-    with the scratch space ``tmp`` (3, ...); every operation in the same order as the
-    formula, so the results are bit-identical to it."""
-    a, b, c = tmp[0], tmp[1], tmp[2]
-    # roll = atan2(2 (w x + y z), 1 - 2 (x x + y y))
-    np.multiply(w, x, out=a)
-    np.multiply(y, z, out=c)
-    a += c
-    a *= 2.0
-    np.multiply(x, x, out=b)
-    np.multiply(y, y, out=c)
-    b += c
-    b *= 2.0
-    np.subtract(1.0, b, out=b)
-    np.arctan2(a, b, out=out[0])
-    # pitch = asin(clip(2 (w y - z x), -1, 1))
-    np.multiply(w, y, out=a)
-    np.multiply(z, x, out=c)
-    a -= c
-    a *= 2.0
-    np.clip(a, -1.0, 1.0, out=a)
-    np.arcsin(a, out=out[1])
-    # yaw = atan2(2 (w z + x y), 1 - 2 (y y + z z))
-    np.multiply(w, z, out=a)
-    np.multiply(x, y, out=c)
-    a += c
-    a *= 2.0
-    np.multiply(y, y, out=b)
-    np.multiply(z, z, out=c)
-    b += c
-    b *= 2.0
-    np.subtract(1.0, b, out=b)
-    np.arctan2(a, b, out=out[2])
-
-
-def make_sign_continuous(q: np.ndarray) -> np.ndarray:
-    """Flip quaternion signs so consecutive valid samples lie in the same hemisphere.
-
-    q and -q are the same rotation; a sample is negated when its dot product with the
-    previous finite sample (after that one's own flip) is negative. NaN rows are skipped
-    and returned unchanged. Returns a new (n, 4) array.
-    """
-    q = np.array(q, dtype=np.float64, copy=True)
-    return sign_continuous_inplace(q)
-
-
-def sign_continuous_inplace(q: np.ndarray, ok: np.ndarray | None = None) -> np.ndarray:
-    """:func:`make_sign_continuous` on ``q`` itself; ``ok``: its finite rows, if known."""
-    ok = finite_rows(q) if ok is None else ok
-    every = bool(ok.all())
-    finite = None if every else np.flatnonzero(ok)
-    qf = q if every else q[finite]
-    if qf.shape[0] < 2:
-        return q
-    negative = np.einsum("ij,ij->i", qf[1:], qf[:-1]) < 0
-    if not negative.any():
-        return q
-    flip = np.zeros(qf.shape[0], dtype=bool)
-    np.not_equal(np.cumsum(negative) % 2, 0, out=flip[1:])
-    np.negative(qf, out=qf, where=flip[:, None])
-    if not every:
-        q[finite] = qf
-    return q
 
 
 def finite_rows(a: np.ndarray) -> np.ndarray:

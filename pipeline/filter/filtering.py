@@ -55,8 +55,10 @@ import numpy as np
 import pandas as pd
 from scipy import signal
 
+from model.rotation import continuous_sign, rpy_from_quat
 from pipeline.core.errors import FilterError, Origin
 from pipeline.core.manifest import check_filter_values
+from pipeline.core.posetable import EULER_AXES, POSE_CHANNELS, mark_repeat_runs
 from pipeline.core.threads import ordered_map
 
 STREAMS = ("mocap", "loadcell")
@@ -65,8 +67,6 @@ CHECKED = ("cutoff_hz", "order", "mean_window", "max_gap_s", "resample_hz")  # m
 SETTLE_FRACTION = 0.99
 PAD_SETTLE_FACTOR = 3  # odd-extension length at each segment end, in settling lengths
 MAX_LISTED = 100  # gap and segment lists are cut at this length (counts stay exact)
-POSE_CHANNELS = ("x", "y", "z", "qw", "qx", "qy", "qz")
-EULER_CHANNELS = ("roll", "pitch", "yaw")
 
 
 def butter_lowpass(x: np.ndarray, fs: float, cutoff_hz: float, order: int = 6,
@@ -351,7 +351,7 @@ def _filter_group(t: np.ndarray, x: np.ndarray, valid: np.ndarray, tb: TimeBase,
     else:
         tv, xv = t[valid], x[:, valid]
     if quaternion is not None:
-        xv[quaternion] = sign_continuous(xv[quaternion])
+        continuous_sign(xv[quaternion].T, inplace=True, finite=np.ones(len(tv), dtype=bool))
     # gaps are measured against the group's own rate (a 50 Hz body in a 200 Hz table has
     # no gaps between its samples)
     if group_rate is None and len(tv) > 1 and np.any(np.diff(tv) > 0):
@@ -547,23 +547,7 @@ def frozen_repeats(x: np.ndarray, min_repeats: int) -> np.ndarray:
     frozen = np.zeros(n, dtype=bool)
     if n < 2 or not min_repeats:
         return frozen
-    from pipeline.core.posetable import mark_repeat_runs
-
     return mark_repeat_runs((x[:, 1:] == x[:, :-1]).all(axis=0), min_repeats)
-
-
-def sign_continuous(q: np.ndarray) -> np.ndarray:
-    """Channels-first twin of :func:`pipeline.core.posetable.make_sign_continuous` for (4, n)
-    finite quaternions: negate samples so consecutive ones have a non-negative dot product.
-    Works in place and returns ``q``."""
-    if q.shape[1] < 2:
-        return q
-    dots = functools.reduce(np.add, [q[i, 1:] * q[i, :-1] for i in range(4)])
-    flips = dots < 0
-    if flips.any():
-        parity = np.concatenate([[False], np.cumsum(flips) % 2 == 1])
-        q[:, parity] *= -1.0
-    return q
 
 
 def invalid_pose_samples(x: np.ndarray, frozen_min_repeats: int) -> dict[str, np.ndarray]:
@@ -605,8 +589,6 @@ def filter_pose_table(table: pd.DataFrame, params: FilterParams,
         The filtered pose table; ``attrs["metadata"]`` holds the input's metadata plus the
         filter report under ``"filter"``.
     """
-    from pipeline.core.posetable import quat_to_euler_zyx
-
     meta_in, table = _without_attrs(table)
     names = list(bodies) if bodies is not None else pose_bodies(table)
     if not names:
@@ -631,7 +613,7 @@ def filter_pose_table(table: pd.DataFrame, params: FilterParams,
         y, rep = _filter_group(t, x, valid, tb, params, quaternion=slice(3, 7),
                                group_rate=tb.group_rates[k])
         rep["invalid_by_cause"] = {c: int(v.sum()) for c, v in causes.items()}
-        return y, rep, quat_to_euler_zyx(y[3:].T)  # NaN rows stay NaN
+        return y, rep, rpy_from_quat(y[3:].T, unit=True)  # NaN rows stay NaN
 
     columns: dict[str, np.ndarray] = {"t": tb.grid_out}
     groups: dict[str, Any] = {}
@@ -640,7 +622,7 @@ def filter_pose_table(table: pd.DataFrame, params: FilterParams,
         groups[name] = rep
         for i, c in enumerate(POSE_CHANNELS):
             columns[f"{name}.{c}"] = y[i]
-        for i, c in enumerate(EULER_CHANNELS):
+        for i, c in enumerate(EULER_AXES):
             columns[f"{name}.{c}"] = np.ascontiguousarray(euler[:, i])
     out = _trim_rows(pd.DataFrame(columns), params)
     report = _report_head(params, tb, tc, len(table), len(out))

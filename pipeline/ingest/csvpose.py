@@ -144,6 +144,7 @@ def read_csv_pose(path: str | Path, spec: CsvPoseSpec) -> pd.DataFrame:
         IngestError: unreadable or empty file, missing columns, non-numeric cells, no valid
             samples.
     """
+    from model.rotation import quat_from_rpy
     from pipeline.ingest.loadcell import (
         numeric_column,
         read_csv_frame,
@@ -151,7 +152,6 @@ def read_csv_pose(path: str | Path, spec: CsvPoseSpec) -> pd.DataFrame:
         time_column,
     )
     from pipeline.ingest.pose import pose_table, track_from_stamps
-    from pipeline.ingest.rotations import quat_from_euler_zyx
 
     p = Path(path)
     df = read_csv_frame(p, sep=spec.delimiter)
@@ -174,7 +174,7 @@ def read_csv_pose(path: str | Path, spec: CsvPoseSpec) -> pd.DataFrame:
             ang = np.column_stack([col(c) for c in ROTATIONS["euler_zyx"]])
             if spec.angle_unit == "deg":
                 ang = np.deg2rad(ang)
-            quat = quat_from_euler_zyx(ang[:, 0], ang[:, 1], ang[:, 2])
+            quat = quat_from_rpy(ang[:, 0], ang[:, 1], ang[:, 2])
             zero_rot = np.all(ang == 0, axis=1)
         lost = np.all(pos == 0, axis=1) & zero_rot
         pos[lost] = np.nan

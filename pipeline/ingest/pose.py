@@ -21,17 +21,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from pipeline.core.posetable import (
-    detect_frozen_repeats,
-    euler_into,
-    finite_rows,
-    quat_to_euler_zyx,
-    sign_continuous_inplace,
-)
+from model.rotation import continuous_sign, rpy_from_quat, rpy_into
+from pipeline.core.posetable import BODY_COLUMNS, detect_frozen_repeats, finite_rows
 from pipeline.core.threads import ordered_map
-
-POSE_FIELDS = ("x", "y", "z", "qw", "qx", "qy", "qz", "roll", "pitch", "yaw")
-"""Per-body column suffixes of the pose table, in order."""
 
 UNIT_TOL = 1e-9
 """Quaternions within this of unit norm are kept bit-exact, others are normalised."""
@@ -162,7 +154,7 @@ def track_from_stamps(
     if not valid.all():
         pos[~valid] = np.nan
         quat[~valid] = np.nan
-    quat = sign_continuous_inplace(quat, valid)  # the valid rows are the finite ones
+    quat = continuous_sign(quat, inplace=True, finite=valid)  # valid rows: the finite
     t = (stamps - np.int64(start_ns)).astype(np.float64) / 1e9
     return BodyTrack(name, t, pos, quat, valid, frozen, dups, ooo)
 
@@ -231,17 +223,17 @@ def _fill_body(block: np.ndarray, body: tuple[int, BodyTrack, np.ndarray]) -> No
         tmp = np.empty((3, min(EULER_CHUNK, block.shape[1])))
         for a in range(0, block.shape[1], EULER_CHUNK):  # in pieces that stay in cache
             b = min(a + EULER_CHUNK, block.shape[1])
-            euler_into(w[a:b], x[a:b], y[a:b], z[a:b], block[c0 + 7 : c0 + 10, a:b],
-                        tmp[:, : b - a])  # fmt: skip
+            rpy_into(w[a:b], x[a:b], y[a:b], z[a:b], block[c0 + 7 : c0 + 10, a:b],
+                     tmp[:, : b - a])  # fmt: skip
     else:
-        euler = quat_to_euler_zyx(tr.quaternion)
+        euler = rpy_from_quat(tr.quaternion, unit=True)
         for j in range(3):
             block[c0 + j, rows] = tr.position[:, j]
             block[c0 + 7 + j, rows] = euler[:, j]
         for j in range(4):
             block[c0 + 3 + j, rows] = tr.quaternion[:, j]
     if not tr.valid.all():
-        block[c0 : c0 + len(POSE_FIELDS), row[~tr.valid]] = np.nan
+        block[c0 : c0 + len(BODY_COLUMNS), row[~tr.valid]] = np.nan
 
 
 def pose_table(
@@ -260,7 +252,7 @@ def pose_table(
     if len(set(names)) != len(names):
         msg = f"body names must be unique, got {names}"
         raise ValueError(msg)
-    columns = ["t"] + [f"{tr.name}.{f}" for tr in tracks for f in POSE_FIELDS]
+    columns = ["t"] + [f"{tr.name}.{f}" for tr in tracks for f in BODY_COLUMNS]
     meta = dict(metadata)
     bodies_meta = {k: dict(v) for k, v in dict(meta.get("bodies", {})).items()}
     for tr in tracks:
@@ -276,7 +268,7 @@ def pose_table(
     shape = (len(columns), row_t.shape[0])
     block = np.empty(shape) if full else np.full(shape, np.nan)
     block[0] = row_t
-    first_columns = [1 + i * len(POSE_FIELDS) for i in range(len(tracks))]
+    first_columns = [1 + i * len(BODY_COLUMNS) for i in range(len(tracks))]
     bodies = zip(first_columns, tracks, rows, strict=True)
     for _ in ordered_map(partial(_fill_body, block), bodies):
         pass  # the bodies' columns are disjoint: filled side by side

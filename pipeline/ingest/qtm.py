@@ -265,8 +265,8 @@ def read_qtm(
     Raises:
         IngestError: empty or malformed file (naming the line), unknown body, bad values.
     """
+    from model.rotation import quat_from_matrix
     from pipeline.ingest.pose import pose_table, track_from_stamps
-    from pipeline.ingest.rotations import quat_from_euler_xyz_intrinsic, quat_from_matrix
 
     p = Path(path)
     if rotation not in ("auto", "matrix", "euler"):
@@ -374,3 +374,21 @@ def read_qtm(
             f"NO_OF_FRAMES is {info['NO_OF_FRAMES']}, the file has {len(values)} data lines"
         )
     return pose_table(tracks, meta)
+
+
+def quat_from_euler_xyz_intrinsic(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray
+                                  ) -> np.ndarray:
+    """Quaternions [w, x, y, z] of QTM's "Qualisys standard" angles (rad): q = q_x(roll) (x)
+    q_y(pitch) (x) q_z(yaw), R = Rx(roll) Ry(pitch) Rz(yaw), rotations about the body's
+    rotated axes in the order roll, pitch, yaw (not the ZYX angles of the pose table)."""
+    from model.rotation import quat_multiply
+
+    def axis_quat(angle: np.ndarray, axis: int) -> np.ndarray:
+        half = 0.5 * np.asarray(angle, dtype=float)
+        q = np.zeros((*half.shape, 4))
+        q[..., 0] = np.cos(half)
+        q[..., 1 + axis] = np.sin(half)
+        return q
+
+    return quat_multiply(quat_multiply(axis_quat(roll, 0), axis_quat(pitch, 1)),
+                         axis_quat(yaw, 2))

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from model.rotation import quat_from_rpy, rotation_matrix
 from pipeline.ingest.bag_write import PoseStream, typestore_for, write_bag
-from pipeline.ingest.rotations import matrix_from_quat, quat_from_euler_zyx
 
 START_NS = 1_700_000_000_000_000_000
 PWM_DELAY_S = 0.5
@@ -69,7 +69,7 @@ mean_window = 50
 def body_motion(n: int, fs: float, phase: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     t = np.arange(n) / fs
     pos = np.column_stack([np.sin(t + phase), np.cos(t), 1.0 + 0.1 * t])
-    q = quat_from_euler_zyx(0.3 * np.sin(2 * t + phase), 0.1 * np.cos(t), 0.5 * t)
+    q = quat_from_rpy(0.3 * np.sin(2 * t + phase), 0.1 * np.cos(t), 0.5 * t)
     return t, pos, q
 
 
@@ -95,7 +95,7 @@ def write_hydro_bag(path: Path, n: int = 500, fs: float = 100.0) -> dict[str, np
 
 def write_qtm(path: Path, n: int = 400, fs: float = 100.0) -> np.ndarray:
     _, pos, q = body_motion(n, fs, 0.0)
-    rot = matrix_from_quat(q).transpose(0, 2, 1).reshape(n, 9)
+    rot = rotation_matrix(q).transpose(0, 2, 1).reshape(n, 9)
     lines = [f"NO_OF_FRAMES\t{n}", "NO_OF_CAMERAS\t6", "NO_OF_BODIES\t1", f"FREQUENCY\t{fs:g}",
              "NO_OF_ANALOG\t0", "ANALOG_FREQUENCY\t0", "DESCRIPTION\t--",
              "TIME_STAMP\t2024-03-05, 10:20:30\t1.0", "DATA_INCLUDED\t6D",

@@ -6,10 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from model.rotation import quat_from_rpy, rpy_from_quat
 from pipeline.core.errors import IngestError, ManifestError
-from pipeline.core.posetable import quat_to_euler_zyx
 from pipeline.ingest.csvpose import CsvPoseSpec, read_csv_pose
-from pipeline.ingest.rotations import quat_from_euler_zyx
 
 
 def sample(n: int = 300, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -23,7 +22,7 @@ def sample(n: int = 300, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 def test_quaternion_columns_with_prefix_defaults(tmp_path):
     t, pos, rpy = sample()
-    q = quat_from_euler_zyx(*rpy.T)
+    q = quat_from_rpy(*rpy.T)
     f = tmp_path / "mocap.csv"
     cols = {"stamp": t}
     for i, c in enumerate("xyz"):
@@ -58,12 +57,12 @@ def test_euler_degrees_mm_ms_and_explicit_columns(tmp_path):
     np.testing.assert_allclose(table[["B.x", "B.y", "B.z"]], pos, atol=1e-9)
     np.testing.assert_allclose(table[["B.roll", "B.pitch", "B.yaw"]], rpy, atol=1e-9)
     q = table[["B.qw", "B.qx", "B.qy", "B.qz"]].to_numpy()
-    np.testing.assert_allclose(quat_to_euler_zyx(q), rpy, atol=1e-9)
+    np.testing.assert_allclose(rpy_from_quat(q), rpy, atol=1e-9)
 
 
 def test_blank_and_zero_rows_are_lost(tmp_path):
     t, pos, rpy = sample(50)
-    q = quat_from_euler_zyx(*rpy.T)
+    q = quat_from_rpy(*rpy.T)
     df = pd.DataFrame({"t": t, "A.x": pos[:, 0], "A.y": pos[:, 1], "A.z": pos[:, 2],
                        "A.qw": q[:, 0], "A.qx": q[:, 1], "A.qy": q[:, 2], "A.qz": q[:, 3]})
     df.loc[5, "A.x"] = np.nan

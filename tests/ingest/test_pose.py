@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.core.posetable import detect_frozen_repeats, make_sign_continuous, quat_to_euler_zyx
+from model.rotation import continuous_sign, rpy_from_quat
+from pipeline.core.posetable import BODY_COLUMNS, detect_frozen_repeats
 from pipeline.ingest.pose import (
-    POSE_FIELDS,
     BodyTrack,
     drop_unordered,
     pose_table,
@@ -40,7 +40,8 @@ def test_euler_known_values() -> None:
         [0.0, 0.0, 0.0, 1.0],  # 180 deg about z
         [np.nan] * 4,
     ])  # fmt: skip
-    e = quat_to_euler_zyx(q)
+    e = rpy_from_quat(q, unit=True)
+    np.testing.assert_array_equal(e, rpy_from_quat(q), strict=True)  # unit already
     np.testing.assert_allclose(e[0], [0, 0, 0], atol=1e-15)
     np.testing.assert_allclose(e[1], [np.pi / 2, 0, 0], atol=1e-15)
     np.testing.assert_allclose(e[2, 1], np.pi / 2, atol=1e-7)
@@ -58,7 +59,7 @@ def test_euler_known_values() -> None:
 )
 def test_euler_round_trip(roll: float, pitch: float, yaw: float, sign: float) -> None:
     q = sign * quat_from_euler(roll, pitch, yaw)  # -q is the same rotation
-    np.testing.assert_allclose(quat_to_euler_zyx(q[None])[0], [roll, pitch, yaw], atol=1e-9)
+    np.testing.assert_allclose(rpy_from_quat(q[None], unit=True)[0], [roll, pitch, yaw], atol=1e-9)
 
 
 @settings(max_examples=100, deadline=None)
@@ -72,7 +73,7 @@ def test_sign_continuity(seed: int, n: int) -> None:
     flips = rng.choice([-1.0, 1.0], n)
     noisy = smooth * flips[:, None]
     noisy[rng.random(n) < 0.1] = np.nan  # lost samples are skipped
-    out = make_sign_continuous(noisy)
+    out = continuous_sign(noisy)
     ok = np.isfinite(out[:, 0])
     np.testing.assert_array_equal(np.isnan(out), np.isnan(noisy))
     # the same rotations (q or -q) ...
@@ -146,11 +147,11 @@ def test_pose_table_columns_and_join() -> None:
     a = track("A", [0.0, 0.01, 0.02, 0.03])
     b = track("B", [0.0004, 0.0104, 0.0304, 0.0404], [10, 11, 13, 14])  # within 1/4 period
     df = pose_table([a, b], {"source": "x"})
-    assert list(df.columns) == ["t"] + [f"{n}.{f}" for n in "AB" for f in POSE_FIELDS]
+    assert list(df.columns) == ["t"] + [f"{n}.{f}" for n in "AB" for f in BODY_COLUMNS]
     np.testing.assert_allclose(df["t"], [0.0, 0.01, 0.02, 0.03, 0.0404])
     np.testing.assert_array_equal(df["A.x"], [0, 1, 2, 3, np.nan])
     np.testing.assert_array_equal(df["B.x"], [10, 11, np.nan, 13, 14])
-    assert np.isnan(df.loc[2, [f"B.{f}" for f in POSE_FIELDS]].to_numpy(float)).all()
+    assert np.isnan(df.loc[2, [f"B.{f}" for f in BODY_COLUMNS]].to_numpy(float)).all()
     meta = df.attrs["metadata"]
     assert meta["source"] == "x"
     assert meta["bodies"]["B"]["samples"] == 4
@@ -188,7 +189,7 @@ def test_invalid_samples_are_nan_in_the_table() -> None:
     a = track("A", [0.0, 0.01, 0.02])
     a = BodyTrack("A", a.t, a.position, a.quaternion, np.array([True, False, True]))
     df = pose_table([a], {})
-    assert df.loc[1, [f"A.{f}" for f in POSE_FIELDS]].isna().all()
+    assert df.loc[1, [f"A.{f}" for f in BODY_COLUMNS]].isna().all()
     assert df.attrs["metadata"]["bodies"]["A"]["lost"] == 1
 
 
@@ -226,7 +227,7 @@ def test_track_without_copy_equals_copy() -> None:
 
 def test_table_euler_in_chunks_equals_formula() -> None:
     """The table's in-place Euler angles (in cache-sized steps) are bit-identical to the
-    formula of quat_to_euler_zyx written out with numpy temporaries."""
+    formula of rpy_from_quat written out with numpy temporaries."""
     rng = np.random.default_rng(11)
     n = 40_000  # more than two steps
     q = rng.normal(size=(n, 4))
@@ -242,4 +243,4 @@ def test_table_euler_in_chunks_equals_formula() -> None:
     }
     for j, (key, val) in enumerate(want.items()):
         assert np.array_equal(df[f"A.{key}"].to_numpy(), val), key
-        assert np.array_equal(quat_to_euler_zyx(tr.quaternion)[:, j], val), key
+        assert np.array_equal(rpy_from_quat(tr.quaternion, unit=True)[:, j], val), key

@@ -7,14 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from model.rotation import quat_from_matrix, quat_from_rpy, rotation_matrix
 from pipeline.core.errors import IngestError
-from pipeline.ingest.qtm import read_qtm
-from pipeline.ingest.rotations import (
-    matrix_from_quat,
-    quat_from_euler_xyz_intrinsic,
-    quat_from_euler_zyx,
-    quat_from_matrix,
-)
+from pipeline.ingest.qtm import quat_from_euler_xyz_intrinsic, read_qtm
 
 HEADER = [
     "NO_OF_FRAMES\t{n}",
@@ -33,7 +28,7 @@ BLOCK = ["X", "Y", "Z", "Roll", "Pitch", "Yaw", "Residual", *[f"Rot[{i}]" for i 
 
 def euler_xyz_from_quat(q: np.ndarray) -> np.ndarray:
     """Qualisys-standard angles (R = Rx Ry Rz) of quaternions, rad."""
-    r = matrix_from_quat(q)
+    r = rotation_matrix(q)
     pitch = np.arcsin(np.clip(r[:, 0, 2], -1, 1))
     roll = np.arctan2(-r[:, 1, 2], r[:, 2, 2])
     yaw = np.arctan2(-r[:, 0, 1], r[:, 0, 0])
@@ -45,7 +40,7 @@ def poses(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     t = np.arange(n) / 100.0
     pos = np.column_stack([1000 * np.sin(t), 500 * t, 200 + 10 * np.cos(3 * t)])
     pos += 0.01 * rng.standard_normal(pos.shape)
-    q = quat_from_euler_zyx(1.2 * np.sin(t), 0.6 * np.sin(0.7 * t), 2.5 * np.cos(0.3 * t))
+    q = quat_from_rpy(1.2 * np.sin(t), 0.6 * np.sin(0.7 * t), 2.5 * np.cos(0.3 * t))
     return pos, q
 
 
@@ -62,7 +57,7 @@ def write_tsv(path: Path, bodies: dict[str, tuple[np.ndarray, np.ndarray]], fs: 
     lines.append("\t".join(cols) + "\t")
     per_body = {}
     for name, (pos, q) in bodies.items():
-        r = matrix_from_quat(q)
+        r = rotation_matrix(q)
         rot = r.transpose(0, 2, 1).reshape(n, 9)  # column-major, as QTM writes it
         eul = np.rad2deg(euler_xyz_from_quat(q))
         vals = {"X": pos[:, 0], "Y": pos[:, 1], "Z": pos[:, 2], "Roll": eul[:, 0],
@@ -105,7 +100,7 @@ def test_real_export_row_is_column_major():
 
 def test_rotation_helpers_round_trip():
     _, q = poses(500)
-    assert_same_rotation(quat_from_matrix(matrix_from_quat(q)), q, 1e-12)
+    assert_same_rotation(quat_from_matrix(rotation_matrix(q)), q, 1e-12)
     eul = euler_xyz_from_quat(q)
     assert_same_rotation(quat_from_euler_xyz_intrinsic(*eul.T), q, 1e-12)
 
