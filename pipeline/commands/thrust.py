@@ -17,8 +17,8 @@ from typing import Any
 from pipeline.core.errors import PipelineError, ThrustFitError
 from pipeline.core.manifest import (
     DEADBAND_FORMS,
-    FIT_OFFSET,
-    FIT_REVERSE,
+    OFFSET_MODES,
+    REVERSE_MODES,
     ThrustFitSettings,
 )
 
@@ -85,7 +85,7 @@ def _add_fit_options(p: argparse.ArgumentParser, neutral_default: str, defaults:
     g.add_argument("--separate-reverse", dest="reverse", action="store_const", default=None,
                    const="separate", help="fit forward (n > 0) and reverse (n < 0) thrust as "
                                           "two curves (same as --reverse separate)")
-    g.add_argument("--reverse", choices=FIT_REVERSE, default=None,
+    g.add_argument("--reverse", choices=REVERSE_MODES, default=None,
                    help="one curve for both directions, two, or auto: two when the data has "
                         "both and an F-test rejects one common curve at 1 %% (default: auto)")
     g.add_argument("--deadband", default=None, metavar="auto|US",
@@ -94,7 +94,7 @@ def _add_fit_options(p: argparse.ArgumentParser, neutral_default: str, defaults:
     g.add_argument("--deadband-form", choices=DEADBAND_FORMS, default=None,
                    help="shifted: n measured from the deadband edge (fits the T200); zeroed: "
                         "the curve at n, zero inside (default: shifted)")
-    g.add_argument("--offset", choices=FIT_OFFSET, default=None,
+    g.add_argument("--offset", choices=OFFSET_MODES, default=None,
                    help="fit a nuisance force offset (residual tare); auto: for load-cell "
                         "records, not for tables of points (default: auto)")
     g.add_argument("--unweighted", action="store_true", default=None,
@@ -210,9 +210,9 @@ def _options(fit: ThrustFitSettings, neutral: float, is_log: bool) -> Any:
     from pipeline.thrust.fit import FitOptions
 
     offset = {"auto": is_log, "fit": True, "none": False}[fit.offset]
-    return FitOptions(neutral_pwm=neutral, pwm_range=fit.pwm_range_us, reverse=fit.reverse,
-                      deadband=fit.deadband_us, deadband_form=fit.deadband_form,
-                      weighted=fit.weighted, offset=offset)
+    return FitOptions(neutral_pwm_us=neutral, pwm_range_us=fit.pwm_range_us,
+                      reverse=fit.reverse, deadband_us=fit.deadband_us,
+                      deadband_form=fit.deadband_form, weighted=fit.weighted, offset=offset)
 
 
 def _fit_series(series: Any, fit: ThrustFitSettings, neutral: float, source: str
@@ -285,6 +285,15 @@ def _detect_kind(path: Path, args: argparse.Namespace) -> tuple[str, Any]:
 
 
 def run_thrust(args: argparse.Namespace) -> int:
+    from pipeline.core.errors import Origin, located
+
+    origins = {} if args.neutral is None else {
+        "neutral_pwm_us": Origin(args.input, "--neutral", args.neutral)}
+    with located(args.input, origins):  # the library's errors name no file
+        return _run_thrust(args)
+
+
+def _run_thrust(args: argparse.Namespace) -> int:
     from pipeline.core.io import sha256_file
     from pipeline.core.manifest import LoadCellCalibration
     from pipeline.filter.filtering import FilterParams
@@ -354,17 +363,39 @@ def run_thrust(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_origins(campaign: Any, run: Any, args: argparse.Namespace) -> dict[str, Any]:
+    """The manifest origins of the run's fit settings, by the stage's parameter names
+    (FitOptions, PlateauSettings)."""
+    fit = campaign.origins(run.name, "fit")
+    out = dict(fit)
+    for param, setting in (("min_duration_s", "min_dwell_s"), ("trim_start_s", "trim_s"),
+                           ("trim_end_s", "trim_s")):
+        if setting in fit:
+            out[param] = fit[setting]
+    loadcell = campaign.origins(run.name, "loadcell")
+    if args.neutral is None and "neutral_pwm_us" in loadcell:
+        out["neutral_pwm_us"] = loadcell["neutral_pwm_us"]
+    return out
+
+
 def run_thrust_run(args: argparse.Namespace) -> int:
-    from pipeline.core.io import read_table, sha256_file
+    from pipeline.core.errors import located
     from pipeline.core.manifest import load_campaign
-    from pipeline.thrust.document import fit_document
-    from pipeline.thrust.series import series_from_table, step_settle_s
 
     campaign = load_campaign(args.manifest)
     run = campaign.run(args.run)
     if run.kind != "thrust":
         raise ThrustFitError(campaign.manifest, f"run {run.name!r} is a {run.kind} run, not a "
                                                 f"thrust run")
+    with located(args.input, _run_origins(campaign, run, args)):
+        return _run_thrust_run(args, campaign, run)
+
+
+def _run_thrust_run(args: argparse.Namespace, campaign: Any, run: Any) -> int:
+    from pipeline.core.io import read_table, sha256_file
+    from pipeline.thrust.document import fit_document
+    from pipeline.thrust.series import series_from_table, step_settle_s
+
     source = str(args.input)
     df = read_table(args.input)
     neutral = args.neutral if args.neutral is not None else run.loadcell.neutral_pwm_us

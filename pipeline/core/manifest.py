@@ -6,6 +6,7 @@ are :class:`~pipeline.core.errors.ManifestError` naming the key path or the file
 
 from __future__ import annotations
 
+import math
 import re
 import tomllib
 from collections.abc import Mapping
@@ -154,9 +155,43 @@ class PwmSchedule:
             raise ManifestError(None, "needs at least one level", key="levels_pwm_us")
 
 
-FIT_REVERSE = ("auto", "joint", "separate")
-FIT_OFFSET = ("auto", "fit", "none")
-DEADBAND_FORMS = ("shifted", "zeroed")
+REVERSE_MODES = ("auto", "joint", "separate")
+OFFSET_MODES = ("auto", "fit", "none")
+DEADBAND_FORMS = ("shifted", "zeroed")  # the same forms as model.params.DEADBAND_FORMS
+
+
+def fit_value_problems(values: Mapping[str, Any]) -> dict[str, str]:
+    """Setting name -> what is wrong with its value, for the thrust-fit settings of the
+    manifest (:class:`ThrustFitSettings`) and of the stage
+    (:class:`pipeline.thrust.fit.FitOptions`): one set of rules, by name; other names are
+    not checked here."""
+    out = {}
+    choices = {"reverse": REVERSE_MODES, "deadband_form": DEADBAND_FORMS}
+    if isinstance(values.get("offset"), str):  # the stage's offset is a bool
+        choices["offset"] = OFFSET_MODES
+    for name, allowed in choices.items():
+        if name in values and values[name] not in allowed:
+            out[name] = f"must be one of {', '.join(allowed)}, got {values[name]!r}"
+    if "deadband_us" in values:
+        db = values["deadband_us"]
+        if isinstance(db, str):
+            if db != "auto":
+                out["deadband_us"] = f"expected 'auto' or a half-width in us, got {db!r}"
+        elif not (math.isfinite(db) and db >= 0):
+            out["deadband_us"] = f"must be >= 0 us, got {db:g}"
+    rng = values.get("pwm_range_us")
+    if rng is not None and not (math.isfinite(rng[0]) and math.isfinite(rng[1])
+                                and rng[0] < rng[1]):
+        out["pwm_range_us"] = f"needs lo < hi, got {list(rng)}"
+    trim = values.get("trim_s")
+    if trim is not None and min(trim) < 0:
+        out["trim_s"] = f"must be >= 0 s, got {list(trim)}"
+    for name in ("min_dwell_s", "pwm_tolerance_us"):
+        if name in values and not values[name] > 0:
+            out[name] = f"must be positive, got {values[name]}"
+    if "neutral_pwm_us" in values and not math.isfinite(values["neutral_pwm_us"]):
+        out["neutral_pwm_us"] = f"must be finite, got {values['neutral_pwm_us']}"
+    return out
 
 
 @dataclass(frozen=True)
@@ -196,26 +231,7 @@ class ThrustFitSettings:
 
     def problems(self) -> dict[str, str]:
         """Field -> what is wrong with its value (empty when every value is usable)."""
-        out = {}
-        for name, allowed in (("reverse", FIT_REVERSE), ("offset", FIT_OFFSET),
-                              ("deadband_form", DEADBAND_FORMS)):
-            if getattr(self, name) not in allowed:
-                out[name] = (f"must be one of {', '.join(allowed)}, "
-                             f"got {getattr(self, name)!r}")
-        if isinstance(self.deadband_us, str):
-            if self.deadband_us != "auto":
-                out["deadband_us"] = (f"expected 'auto' or a half-width in us, "
-                                      f"got {self.deadband_us!r}")
-        elif not self.deadband_us >= 0:
-            out["deadband_us"] = f"must be >= 0 us, got {self.deadband_us:g}"
-        if self.pwm_range_us is not None and not self.pwm_range_us[0] < self.pwm_range_us[1]:
-            out["pwm_range_us"] = f"needs lo < hi, got {list(self.pwm_range_us)}"
-        if self.trim_s is not None and min(self.trim_s) < 0:
-            out["trim_s"] = f"must be >= 0 s, got {list(self.trim_s)}"
-        for name in ("min_dwell_s", "pwm_tolerance_us"):
-            if not getattr(self, name) > 0:
-                out[name] = f"must be positive, got {getattr(self, name)}"
-        return out
+        return fit_value_problems(vars(self))
 
 
 @dataclass(frozen=True)

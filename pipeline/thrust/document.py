@@ -92,14 +92,14 @@ def fit_document(
         "model": MODEL_TEXT[opts.deadband_form],
         "deadband_form": opts.deadband_form,
         **_coefficients(fwd.quadratic),
-        "neutral_pwm": opts.neutral_pwm,
+        "neutral_pwm": opts.neutral_pwm_us,
         "deadband": cal.deadband,
         "deadband_range": (None if cal.deadband_estimate is None else
                            [cal.deadband_estimate.lo, cal.deadband_estimate.hi]),
         "deadband_method": ("given" if cal.deadband_estimate is None
                             else cal.deadband_estimate.method),
         "pwm_range": [float(cal.points.pwm[cal.used].min()), float(cal.points.pwm[cal.used].max())],
-        "pwm_range_requested": None if opts.pwm_range is None else list(opts.pwm_range),
+        "pwm_range_requested": None if opts.pwm_range_us is None else list(opts.pwm_range_us),
         "weighted": fwd.weighted,
         "separate_reverse": cal.reverse is not None,
         "reverse_mode": opts.reverse,

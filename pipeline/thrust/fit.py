@@ -32,12 +32,11 @@ import numpy as np
 from scipy import stats
 
 from pipeline.core.errors import ThrustFitError
+from pipeline.core.manifest import fit_value_problems
 from pipeline.thrust.points import ThrustPoints
 
 QUADRATIC = "K_L n + K_Q |n| n"
 CLASSIC = "K |n| n"
-DEADBAND_FORMS = ("shifted", "zeroed")
-REVERSE_MODES = ("joint", "separate", "auto")
 
 
 @dataclass(frozen=True)
@@ -45,14 +44,14 @@ class FitOptions:
     """How to fit.
 
     Attributes:
-        neutral_pwm: PWM of zero thrust, us.
-        pwm_range: (lo, hi) PWM window of the points fitted, us (None: all).
+        neutral_pwm_us: PWM of zero thrust, us.
+        pwm_range_us: (lo, hi) PWM window of the points fitted, us (None: all).
         reverse: ``"joint"`` (one curve for both directions), ``"separate"`` (n >= 0 and
             n <= 0 as two curves; points inside the deadband go into both) or ``"auto"``
             (separate when both directions have enough levels and an F-test rejects one
             common curve at ``reverse_alpha``, see :func:`reverse_test`).
         reverse_alpha: significance level of that test.
-        deadband: half-width around neutral, us, or ``"auto"`` (estimated from the
+        deadband_us: half-width around neutral, us, or ``"auto"`` (estimated from the
             points' zero-force range, see :func:`estimate_deadband`).
         deadband_form: ``"shifted"`` (n from the deadband edge) or ``"zeroed"``.
         weighted: weight by 1/se^2 when the points have standard errors.
@@ -62,11 +61,11 @@ class FitOptions:
         zero_tolerance_n: ... or within this absolute tolerance, N (for charts).
     """
 
-    neutral_pwm: float = 1500.0
-    pwm_range: tuple[float, float] | None = None
+    neutral_pwm_us: float = 1500.0
+    pwm_range_us: tuple[float, float] | None = None
     reverse: str = "joint"
     reverse_alpha: float = 0.01
-    deadband: float | str = 0.0
+    deadband_us: float | str = 0.0
     deadband_form: str = "shifted"
     weighted: bool = True
     offset: bool = False
@@ -74,30 +73,17 @@ class FitOptions:
     zero_tolerance_n: float = 1e-9
 
     def __post_init__(self) -> None:
-        if not math.isfinite(self.neutral_pwm):
-            raise ThrustFitError("options", f"neutral must be finite, got {self.neutral_pwm}")
-        if self.pwm_range is not None:
-            lo, hi = self.pwm_range
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-                raise ThrustFitError("options", f"--range needs LO < HI, got {lo:g}:{hi:g}")
-        if isinstance(self.deadband, str):
-            if self.deadband != "auto":
-                raise ThrustFitError("options", f"deadband must be 'auto' or a number of us, "
-                                                f"got {self.deadband!r}")
-        elif not (math.isfinite(self.deadband) and self.deadband >= 0):
-            raise ThrustFitError("options", f"deadband must be >= 0 us, got {self.deadband}")
-        if self.deadband_form not in DEADBAND_FORMS:
-            forms = ", ".join(DEADBAND_FORMS)
-            raise ThrustFitError("options", f"deadband form must be one of {forms}, "
-                                            f"got {self.deadband_form!r}")
-        if self.reverse not in REVERSE_MODES:
-            raise ThrustFitError("options", f"reverse must be one of {', '.join(REVERSE_MODES)}"
-                                            f", got {self.reverse!r}")
+        shared = ("neutral_pwm_us", "pwm_range_us", "reverse", "deadband_us", "deadband_form")
+        for name, message in fit_value_problems({k: getattr(self, k) for k in shared}).items():
+            raise ThrustFitError(None, message, key=name)
         if not 0 < self.reverse_alpha < 1:
-            raise ThrustFitError("options", f"reverse_alpha must be in (0, 1), got "
-                                            f"{self.reverse_alpha}")
-        if self.zero_sigma <= 0 or self.zero_tolerance_n < 0:
-            raise ThrustFitError("options", "zero_sigma must be > 0 and zero_tolerance_n >= 0")
+            raise ThrustFitError(None, f"must be in (0, 1), got {self.reverse_alpha}",
+                                 key="reverse_alpha")
+        if not self.zero_sigma > 0:
+            raise ThrustFitError(None, f"must be > 0, got {self.zero_sigma}", key="zero_sigma")
+        if not self.zero_tolerance_n >= 0:
+            raise ThrustFitError(None, f"must be >= 0 N, got {self.zero_tolerance_n}",
+                                 key="zero_tolerance_n")
 
 
 @dataclass(frozen=True, eq=False)
@@ -212,7 +198,7 @@ def design_matrix(pwm: np.ndarray, neutral: float, deadband: float, form: str, m
     elif model == CLASSIC:
         cols, names = [np.abs(m) * m], ("K",)
     else:
-        raise ThrustFitError("options", f"unknown model {model!r}")
+        raise ThrustFitError(None, f"unknown model {model!r}", key="model")
     if offset:
         cols.append(np.ones_like(m))
         names = (*names, "offset")
@@ -329,7 +315,7 @@ class Calibration:
     Attributes:
         options: the fit options (deadband resolved to a number in ``deadband``).
         deadband: the deadband half-width used, us.
-        deadband_estimate: the estimate when ``options.deadband == "auto"``.
+        deadband_estimate: the estimate when ``options.deadband_us == "auto"``.
         forward: the fit of n >= 0 (or of all points when fitted as one curve).
         reverse: the fit of n <= 0 when fitted separately, else None.
         points: all points given (before the range cut).
@@ -349,7 +335,7 @@ class Calibration:
 
     def thrust(self, pwm: np.ndarray) -> np.ndarray:
         """The fitted curve (no offset), N, at PWM commands (us)."""
-        return curve_values(self.forward.quadratic, pwm, self.options.neutral_pwm,
+        return curve_values(self.forward.quadratic, pwm, self.options.neutral_pwm_us,
                             self.deadband, self.options.deadband_form,
                             None if self.reverse is None else self.reverse.quadratic)
 
@@ -398,7 +384,7 @@ def _fit_side(side: str, pts: ThrustPoints, opts: FitOptions, deadband: float,
     w, weighted = _weights(pts, opts, source)
     fits = {}
     for model in (QUADRATIC, CLASSIC):
-        a, names = design_matrix(pts.pwm, opts.neutral_pwm, deadband, opts.deadband_form,
+        a, names = design_matrix(pts.pwm, opts.neutral_pwm_us, deadband, opts.deadband_form,
                                  model, opts.offset)
         where = f"{source} ({side} curve, {model})"
         fits[model] = weighted_lstsq(a, pts.force, w, names, where)
@@ -414,20 +400,20 @@ def fit_calibration(points: ThrustPoints, options: FitOptions,
         ThrustFitError: too few points or levels in the range, or an unidentifiable fit.
     """
     estimate = None
-    if options.deadband == "auto":
-        estimate = estimate_deadband(points, options.neutral_pwm, options.zero_sigma,
+    if options.deadband_us == "auto":
+        estimate = estimate_deadband(points, options.neutral_pwm_us, options.zero_sigma,
                                      options.zero_tolerance_n, source)
         deadband = estimate.half_width
     else:
-        deadband = float(options.deadband)
+        deadband = float(options.deadband_us)
     used = np.ones(len(points), dtype=bool)
-    if options.pwm_range is not None:
-        lo, hi = options.pwm_range
+    if options.pwm_range_us is not None:
+        lo, hi = options.pwm_range_us
         used = (points.pwm >= lo) & (points.pwm <= hi)
     pts = points.select(used)
     if len(pts) == 0:
-        raise ThrustFitError(source, f"no points inside --range {options.pwm_range[0]:g}:"
-                                     f"{options.pwm_range[1]:g} us (points span "
+        raise ThrustFitError(source, f"no points inside --range {options.pwm_range_us[0]:g}:"
+                                     f"{options.pwm_range_us[1]:g} us (points span "
                                      f"{points.pwm.min():g}..{points.pwm.max():g} us)")
     test = reverse_test(pts, options, deadband, source)
     separate = options.reverse == "separate" or (
@@ -436,7 +422,7 @@ def fit_calibration(points: ThrustPoints, options: FitOptions,
         return Calibration(options, deadband, estimate, _fit_side("both", pts, options,
                                                                    deadband, source),
                            None, points, used, test)
-    m = effective_n(pts.pwm, options.neutral_pwm, deadband, options.deadband_form)
+    m = effective_n(pts.pwm, options.neutral_pwm_us, deadband, options.deadband_form)
     fwd = _fit_side("forward", pts.select(m >= 0), options, deadband, source)
     rev = _fit_side("reverse", pts.select(m <= 0), options, deadband, source)
     return Calibration(options, deadband, estimate, fwd, rev, points, used, test)
@@ -468,7 +454,7 @@ def reverse_test(pts: ThrustPoints, opts: FitOptions, deadband: float,
                  source: str = "points") -> ReverseTest | None:
     """:class:`ReverseTest` of the points, or None when either direction has fewer than
     2 distinct levels outside the deadband (or no degree of freedom is left)."""
-    m = effective_n(pts.pwm, opts.neutral_pwm, deadband, opts.deadband_form)
+    m = effective_n(pts.pwm, opts.neutral_pwm_us, deadband, opts.deadband_form)
     for side in (m > 0, m < 0):
         if np.unique(np.round(pts.pwm[side], 1)).size < 2:
             return None

@@ -84,8 +84,8 @@ class PlateauSettings:
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
-            raise ThrustFitError("plateau settings", f"{bad[0]} = {getattr(self, bad[0])} is "
-                                                     f"out of range (see PlateauSettings)")
+            raise ThrustFitError(None, f"{bad[0]} = {getattr(self, bad[0])} is out of range "
+                                       "(see PlateauSettings)", key=bad[0])
 
 
 @dataclass(frozen=True)

@@ -41,20 +41,20 @@ class ThrustPoints:
         pwm = np.asarray(self.pwm, dtype=float).reshape(-1)
         force = np.asarray(self.force, dtype=float).reshape(-1)
         if pwm.shape != force.shape:
-            raise ThrustFitError("points", f"pwm and force differ in length "
+            raise ThrustFitError(None, f"pwm and force differ in length "
                                            f"({pwm.size} vs {force.size})")
         if not (np.all(np.isfinite(pwm)) and np.all(np.isfinite(force))):
-            raise ThrustFitError("points", "pwm and force must be finite numbers")
+            raise ThrustFitError(None, "pwm and force must be finite numbers")
         object.__setattr__(self, "pwm", pwm)
         object.__setattr__(self, "force", force)
         if self.se is not None:
             se = np.asarray(self.se, dtype=float).reshape(-1)
             if se.shape != pwm.shape or not np.all(np.isfinite(se)) or np.any(se < 0):
-                raise ThrustFitError("points", "se must be one finite value >= 0 per point")
+                raise ThrustFitError(None, "se must be one finite value >= 0 per point")
             object.__setattr__(self, "se", se)
         labels = tuple(self.labels) or tuple(range(pwm.size))
         if len(labels) != pwm.size:
-            raise ThrustFitError("points", "labels must give one tag per point")
+            raise ThrustFitError(None, "labels must give one tag per point")
         object.__setattr__(self, "labels", labels)
 
     def __len__(self) -> int:

@@ -195,7 +195,7 @@ def test_thrust_run_takes_the_fit_settings_of_the_manifest(cli, tmp_path: Path) 
     assert (doc["deadband"], doc["weighted"], doc["pwm_range_requested"]) == (12.0, False, [1500, 1660])
     assert max(p["pwm"] for p in doc["plateaus"] if p["used"]) == 1660
     params = doc["provenance"]["parameters"]
-    assert params["plateaus"]["min_duration_s"] == 8.0 and params["fit"]["deadband"] == 12.0
+    assert params["plateaus"]["min_duration_s"] == 8.0 and params["fit"]["deadband_us"] == 12.0
     plain = tmp_path / "plain.json"
     (tmp_path / "plain").mkdir()
     manifest2, _ = _campaign(tmp_path / "plain", False)

@@ -16,7 +16,7 @@ from pipeline.thrust.document import curve_from_document, fit_document
 def test_model_curve_equals_the_fitted_curve_with_a_deadband(reverse, form):
     pwm, force = t200_points(16)
     cal = fit_calibration(ThrustPoints(pwm, force),
-                          FitOptions(deadband="auto", reverse=reverse, deadband_form=form))
+                          FitOptions(deadband_us="auto", reverse=reverse, deadband_form=form))
     doc = fit_document(cal)
     assert doc["deadband"] > 20  # the T200's zero-force band
     grid = np.linspace(1100, 1900, 801)

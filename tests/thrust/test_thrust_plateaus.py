@@ -147,7 +147,7 @@ def test_deadband_plateaus_and_offset_fit() -> None:
     m = np.sign(pwm - 1500) * np.maximum(np.abs(pwm - 1500) - 20, 0)
     f = 0.03 * m + 2.5e-4 * np.abs(m) * m + 0.3
     se = np.full(pwm.size, 0.01)
-    cal = fit_calibration(ThrustPoints(pwm, f, se), FitOptions(deadband="auto", offset=True,
+    cal = fit_calibration(ThrustPoints(pwm, f, se), FitOptions(deadband_us="auto", offset=True,
                                                                zero_sigma=3.0))
     assert cal.deadband_estimate.lo == 1480.0 and cal.deadband_estimate.hi == 1520.0
     q = cal.forward.quadratic
@@ -183,9 +183,27 @@ def test_settings_and_options_are_checked_on_construction() -> None:
         PlateauSettings(min_duration_s=0)
     with pytest.raises(ThrustFitError, match="se_model"):
         PlateauSettings(se_model="magic")
-    with pytest.raises(ThrustFitError, match=r"deadband must be 'auto' or a number"):
-        FitOptions(deadband="wide")
-    with pytest.raises(ThrustFitError, match=r"--range needs LO < HI, got 1700:1500"):
-        FitOptions(pwm_range=(1700, 1500))
-    with pytest.raises(ThrustFitError, match="deadband form must be one of shifted, zeroed"):
+    with pytest.raises(ThrustFitError, match=r"expected 'auto' or a half-width in us") as info:
+        FitOptions(deadband_us="wide")
+    assert (info.value.path, info.value.key) == (None, "deadband_us")
+    with pytest.raises(ThrustFitError, match=r"needs lo < hi, got \[1700, 1500\]"):
+        FitOptions(pwm_range_us=(1700, 1500))
+    with pytest.raises(ThrustFitError, match="must be one of shifted, zeroed") as info:
         FitOptions(deadband_form="soft")
+    assert info.value.key == "deadband_form"
+
+
+@pytest.mark.parametrize("name, value", [
+    ("reverse", "both"), ("deadband_us", -1.0), ("deadband_us", "wide"),
+    ("deadband_form", "soft"), ("pwm_range_us", (1600.0, 1500.0))])
+def test_manifest_and_stage_refuse_the_same_fit_values(name, value) -> None:
+    """One set of rules: what ThrustFitSettings refuses, FitOptions refuses, in the same words."""
+    from pipeline.core.errors import ManifestError
+    from pipeline.core.manifest import ThrustFitSettings
+
+    with pytest.raises(ManifestError) as manifest:
+        ThrustFitSettings(**{name: value})
+    with pytest.raises(ThrustFitError) as stage:
+        FitOptions(**{name: value})
+    assert (manifest.value.key, stage.value.key) == (name, name)
+    assert manifest.value.message == stage.value.message

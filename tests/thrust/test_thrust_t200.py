@@ -102,7 +102,7 @@ def test_shifted_deadband_fits_the_t200_better_than_zeroed_or_none() -> None:
     for form, db in (("shifted", "auto"), ("zeroed", "auto"), ("shifted", 0.0)):
         pwm, f = t200_points(16)
         cal = fit_calibration(ThrustPoints(pwm, f), FitOptions(
-            deadband=db, deadband_form=form, pwm_range=(1500, 1700)))
+            deadband_us=db, deadband_form=form, pwm_range_us=(1500, 1700)))
         rmse[(form, db)] = cal.forward.quadratic.rmse
         assert len(cal.forward.points) == len(pts)
     assert rmse[("shifted", "auto")] == pytest.approx(0.099, abs=0.002)
@@ -113,7 +113,7 @@ def test_shifted_deadband_fits_the_t200_better_than_zeroed_or_none() -> None:
 def test_reverse_and_forward_differ_as_the_data_says() -> None:
     pwm, f = t200_points(16)
     cal = fit_calibration(ThrustPoints(pwm, f), FitOptions(reverse="separate",
-                                                           deadband="auto"))
+                                                           deadband_us="auto"))
     fwd, rev = cal.forward.quadratic, cal.reverse.quadratic
     # the T200 pushes less in reverse: at full throttle 4.07 kgf against 5.25 kgf
     data_ratio = abs(f[pwm == 1100][0]) / f[pwm == 1900][0]
@@ -126,7 +126,7 @@ def test_reverse_and_forward_differ_as_the_data_says() -> None:
         assert fhi < rlo or rhi < flo, name
     assert rev["K_Q"] < fwd["K_Q"]
     # one curve over both directions fits clearly worse than two
-    both = fit_calibration(ThrustPoints(pwm, f), FitOptions(deadband="auto")).forward
+    both = fit_calibration(ThrustPoints(pwm, f), FitOptions(deadband_us="auto")).forward
     assert both.quadratic.rmse > 1.5 * max(fwd.rmse, rev.rmse)
 
 
@@ -173,7 +173,7 @@ def test_table_columns_must_be_unambiguous_and_the_unit_stated() -> None:
 
 def test_auto_reverse_separates_the_asymmetric_t200_but_not_a_symmetric_thruster() -> None:
     pwm, f = t200_points(16)
-    cal = fit_calibration(ThrustPoints(pwm, f), FitOptions(reverse="auto", deadband="auto"))
+    cal = fit_calibration(ThrustPoints(pwm, f), FitOptions(reverse="auto", deadband_us="auto"))
     assert cal.reverse is not None and cal.reverse_test.p < 1e-10
     fwd_only = fit_calibration(_window(16, 1500, 1700), FitOptions(reverse="auto"))
     assert fwd_only.reverse is None and fwd_only.reverse_test is None
