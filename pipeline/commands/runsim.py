@@ -41,6 +41,8 @@ def located(where: Path) -> Iterator[None]:
     try:
         yield
     except CompareError as err:
+        if err.path is None:  # the library's errors name no file (pipeline.core.errors)
+            raise err.at(where) from err
         if Path(err.path).exists():
             raise
         raise CompareError(where, f"{err.path}: {err.message}") from err

@@ -46,7 +46,7 @@ class RigidTransform:
         r = np.array(self.rotation, dtype=float).reshape(3, 3)
         t = np.array(self.translation, dtype=float).reshape(3)
         if not np.allclose(r.T @ r, np.eye(3), atol=1e-8) or np.linalg.det(r) < 0:
-            raise CompareError("frame alignment", "rotation is not a proper rotation matrix")
+            raise CompareError(None, "rotation is not a proper rotation matrix")
         r.setflags(write=False)
         t.setflags(write=False)
         object.__setattr__(self, "rotation", r)
@@ -162,22 +162,21 @@ def umeyama_rigid(model_points: np.ndarray, tracking_points: np.ndarray,
     x = np.asarray(model_points, dtype=float)
     y = np.asarray(tracking_points, dtype=float)
     if x.shape != y.shape or x.ndim != 2 or x.shape[1] != 3:
-        raise CompareError("frame alignment", f"point sets must both be (n, 3), got {x.shape} "
-                                              f"and {y.shape}")
+        raise CompareError(None, f"point sets must both be (n, 3), got {x.shape} "
+                                 f"and {y.shape}")
     w = np.ones(len(x)) if weights is None else np.asarray(weights, dtype=float)
     ok = np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1) & (w > 0)
     x, y, w = x[ok], y[ok], w[ok]
     if len(x) < 3:
-        raise CompareError("frame alignment", f"need at least 3 finite point pairs, got {len(x)}")
+        raise CompareError(None, f"need at least 3 finite point pairs, got {len(x)}")
     w = w / w.sum()
     mx, my = w @ x, w @ y
     xc, yc = x - mx, y - my
     sigma = (yc * w[:, None]).T @ xc
     u, d, vt = np.linalg.svd(sigma)
     if d[1] < 1e-12 * max(d[0], 1e-300):
-        raise CompareError("frame alignment", "the points lie on a line (or a point); the "
-                                              "rotation about it is undetermined: use a longer "
-                                              "window or more bodies")
+        raise CompareError(None, "the points lie on a line (or a point); the rotation about "
+                                 "it is undetermined: use a longer window or more bodies")
     s = np.diag([1.0, 1.0, np.sign(np.linalg.det(u) * np.linalg.det(vt)) or 1.0])
     r = u @ s @ vt
     tr = RigidTransform(r, my - r @ mx)
@@ -196,8 +195,8 @@ def umeyama_yaw(x: np.ndarray, y: np.ndarray, tilt: np.ndarray) -> tuple[RigidTr
     s = (yc[:, 0] * xc[:, 0] + yc[:, 1] * xc[:, 1]).sum()
     c = (yc[:, 1] * xc[:, 0] - yc[:, 0] * xc[:, 1]).sum()
     if abs(s) + abs(c) < 1e-12:
-        raise CompareError("frame alignment", "no horizontal spread of the points: the yaw "
-                                              "is undetermined; use a longer window")
+        raise CompareError(None, "no horizontal spread of the points: the yaw is "
+                                 "undetermined; use a longer window")
     rz = rot_z(float(np.arctan2(c, s)))
     r = tilt @ rz
     tr = RigidTransform(r, tilt @ (my - rz @ mx))
