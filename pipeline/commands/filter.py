@@ -20,11 +20,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, required=True, help="OUT.parquet or OUT.csv")
     p.add_argument("--stream", choices=("mocap", "loadcell"),
                    help="default: loadcell when the table has cell_ columns, else mocap")
-    p.add_argument("--cutoff", type=float, metavar="HZ", help="Butterworth cutoff, Hz")
+    p.add_argument("--cutoff-hz", "--cutoff", dest="cutoff", type=float, metavar="HZ",
+                   help="Butterworth cutoff, Hz")
     p.add_argument("--order", type=int, help="Butterworth order (default 6)")
     p.add_argument("--mean-window", type=int, metavar="N", help="moving-mean window, samples")
-    p.add_argument("--max-gap", type=float, metavar="S", help="longest gap interpolated, s")
-    p.add_argument("--resample", type=float, metavar="HZ", help="output rate (default nominal)")
+    p.add_argument("--max-gap-s", "--max-gap", dest="max_gap", type=float, metavar="S",
+                   help="longest gap interpolated, s (> 0)")
+    p.add_argument("--resample-hz", "--resample", dest="resample", type=float, metavar="HZ",
+                   help="output rate, Hz (default nominal)")
     p.add_argument("--edge", choices=("report", "trim"),
                    help="edge transients: report the settled interval (default) or trim them")
     p.set_defaults(func=run_filter)
@@ -41,13 +44,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.set_defaults(func=run_filter_run)
 
 
-OPTIONS = {"cutoff_hz": "--cutoff", "order": "--order", "mean_window": "--mean-window",
-           "max_gap_s": "--max-gap", "resample_hz": "--resample", "edge": "--edge"}
+OPTIONS = {"cutoff_hz": "--cutoff-hz", "order": "--order", "mean_window": "--mean-window",
+           "max_gap_s": "--max-gap-s", "resample_hz": "--resample-hz", "edge": "--edge"}
 
 
 def _option_origins(args: argparse.Namespace) -> dict:
-    """The filter settings given as options, as Origins on the input file (``--cutoff =
-    200``), so that an error names the option."""
+    """The filter settings given as options, as Origins on the input file (``--cutoff-hz =
+    200.0``), so that an error names the option."""
     from pipeline.core.errors import Origin
 
     given = {"cutoff_hz": args.cutoff, "order": args.order, "mean_window": args.mean_window,

@@ -44,11 +44,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     lc.add_argument("--scale", nargs="+", type=float, metavar="N_PER_COUNT",
                     help="N per count, one per cell (units counts)")
     lc.add_argument("--offset", nargs="+", type=float, help="subtracted before scaling, per cell")
-    lc.add_argument("--sample-rate", type=float, metavar="HZ",
+    lc.add_argument("--sample-rate-hz", "--sample-rate", dest="sample_rate", type=float,
+                    metavar="HZ",
                     help="time from the sample rate (no time column unless --time-column)")
     lc.add_argument("--time-column", help="time column, s (default t)")
     lc.add_argument("--pwm-column", help="PWM column, us (default pwm)")
-    lc.add_argument("--neutral-pwm", type=float, metavar="US", help="neutral PWM (1500)")
+    lc.add_argument("--neutral-pwm-us", "--neutral-pwm", dest="neutral_pwm", type=float,
+                    metavar="US", help="neutral PWM, us (1500)")
     lc.add_argument("--tare-s", type=float, metavar="S",
                     help="tare over the first S seconds (default: detect the neutral start)")
     lc.add_argument("--rating-kg", type=float, help="the cells' rated capacity, kg")
@@ -127,7 +129,7 @@ def _loadcell_calibration(args: argparse.Namespace):
     time_column = args.time_column if args.time_column else (
         None if args.sample_rate is not None else base.time_column)
     option = {"cells": "--cells", "units": "--units", "scale": "--scale",
-              "offset": "--offset", "sample_rate_hz": "--sample-rate", "tare_s": "--tare-s"}
+              "offset": "--offset", "sample_rate_hz": "--sample-rate-hz", "tare_s": "--tare-s"}
     try:  # LoadCellCalibration checks its values (the manifest's rules)
         return replace(
             base,

@@ -29,10 +29,10 @@ def _range(text: str) -> tuple[float, float]:
     try:
         lo, hi = (float(v) for v in text.split(":"))
     except ValueError:
-        raise ThrustFitError("--range", f"expected LO:HI in us (e.g. 1500:1700), got {text!r}"
-                             ) from None
+        raise ThrustFitError(None, "expected LO:HI in us (e.g. 1500:1700)",
+                             key="pwm_range_us") from None
     if not lo < hi:
-        raise ThrustFitError("--range", f"needs LO < HI, got {text!r}")
+        raise ThrustFitError(None, "needs LO < HI", key="pwm_range_us")
     return lo, hi
 
 
@@ -40,47 +40,80 @@ def _deadband(text: str) -> float | str:
     if text == "auto":
         return "auto"
     try:
-        value = float(text)
+        return float(text)  # the range is checked by ThrustFitSettings
     except ValueError:
-        raise ThrustFitError("--deadband", f"expected 'auto' or a half-width in us, got "
-                                           f"{text!r}") from None
-    if not value >= 0:
-        raise ThrustFitError("--deadband", f"must be >= 0 us, got {text!r}")
-    return value
+        raise ThrustFitError(None, "expected 'auto' or a half-width in us",
+                             key="deadband_us") from None
 
 
 def _trim(text: str) -> tuple[float, float]:
     try:
         parts = [float(v) for v in text.split(":")]
     except ValueError:
-        raise ThrustFitError("--trim", f"expected START[:END] in s, got {text!r}") from None
+        raise ThrustFitError(None, "expected START[:END] in s", key="trim_s") from None
     if len(parts) not in (1, 2) or min(parts) < 0:
-        raise ThrustFitError("--trim", f"expected START[:END] >= 0 s, got {text!r}")
+        raise ThrustFitError(None, "expected START[:END] >= 0 s", key="trim_s")
     return parts[0], parts[-1]
 
 
-def _per_cell(text: str | None, k: int, option: str) -> tuple[float, ...]:
+def _per_cell(text: str | None, k: int, key: str) -> tuple[float, ...]:
     if not text:
         return ()
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
-        raise ThrustFitError(option, f"expected numbers separated by commas, got {text!r}"
-                             ) from None
+        raise ThrustFitError(None, "expected numbers separated by commas", key=key) from None
     if len(values) == 1:
         values *= k
     if len(values) != k:
-        raise ThrustFitError(option, f"give one value or one per cell ({k}), got {len(values)}")
+        raise ThrustFitError(None, f"give one value or one per cell ({k}), got {len(values)}",
+                             key=key)
     return tuple(values)
+
+
+# parameter (ThrustFitSettings, FitOptions, PlateauSettings, LoadCellCalibration) ->
+# (the option that sets it, its argparse dest)
+OPTIONS = {
+    "neutral_pwm_us": ("--neutral-pwm-us", "neutral"),
+    "pwm_range_us": ("--pwm-range-us", "pwm_range"),
+    "reverse": ("--reverse", "reverse"),
+    "deadband_us": ("--deadband-us", "deadband"),
+    "deadband_form": ("--deadband-form", "deadband_form"),
+    "offset": ("--offset", "offset"),
+    "trim_s": ("--trim-s", "trim"),
+    "trim_start_s": ("--trim-s", "trim"),
+    "trim_end_s": ("--trim-s", "trim"),
+    "min_dwell_s": ("--min-dwell-s", "min_dwell"),
+    "min_duration_s": ("--min-dwell-s", "min_dwell"),
+    "pwm_tolerance_us": ("--pwm-tolerance-us", "pwm_tolerance"),
+    "cutoff_hz": ("--cutoff-hz", "cutoff"),
+    "order": ("--order", "order"),
+    "mean_window": ("--mean-window", "mean_window"),
+    "scale": ("--cell-scale", "cell_scale"),
+    "offset_counts": ("--cell-offset", "cell_offset"),
+}
+
+
+def _option_origins(args: argparse.Namespace, path: Path) -> dict[str, Any]:
+    """The settings given as options, as Origins (``--pwm-range-us = "1700"``) on ``path``,
+    so that an error names the option and its value."""
+    from pipeline.core.errors import Origin
+
+    out = {}
+    for param, (flag, dest) in OPTIONS.items():
+        value = getattr(args, dest, None)
+        if value is not None:
+            out[param] = Origin(path, flag, value)
+    return out
 
 
 def _add_fit_options(p: argparse.ArgumentParser, neutral_default: str, defaults: str) -> None:
     """The fit options; each left out takes its value from ``defaults`` (the built-in
     settings, or the run's ``[fit]`` in the manifest)."""
     g = p.add_argument_group("fit", f"options left out take {defaults}")
-    g.add_argument("--neutral", type=float, default=None,
+    g.add_argument("--neutral-pwm-us", "--neutral", dest="neutral", type=float, default=None,
                    help=f"neutral PWM, us (default: {neutral_default})")
-    g.add_argument("--range", dest="pwm_range", metavar="LO:HI",
+    g.add_argument("--pwm-range-us", "--range", dest="pwm_range", metavar="LO:HI",
                    help="fit only the points with LO <= PWM <= HI, us (default: all)")
     g.add_argument("--separate-reverse", dest="reverse", action="store_const", default=None,
                    const="separate", help="fit forward (n > 0) and reverse (n < 0) thrust as "
@@ -88,7 +121,8 @@ def _add_fit_options(p: argparse.ArgumentParser, neutral_default: str, defaults:
     g.add_argument("--reverse", choices=REVERSE_MODES, default=None,
                    help="one curve for both directions, two, or auto: two when the data has "
                         "both and an F-test rejects one common curve at 1 %% (default: auto)")
-    g.add_argument("--deadband", default=None, metavar="auto|US",
+    g.add_argument("--deadband-us", "--deadband", dest="deadband", default=None,
+                   metavar="auto|US",
                    help="deadband half-width around neutral, us, or 'auto' to estimate it "
                         "from the zero-force range (default: 0)")
     g.add_argument("--deadband-form", choices=DEADBAND_FORMS, default=None,
@@ -99,12 +133,13 @@ def _add_fit_options(p: argparse.ArgumentParser, neutral_default: str, defaults:
                         "records, not for tables of points (default: auto)")
     g.add_argument("--unweighted", action="store_true", default=None,
                    help="ordinary least squares even when the points have standard errors")
-    g.add_argument("--trim", metavar="START[:END]",
+    g.add_argument("--trim-s", "--trim", dest="trim", metavar="START[:END]",
                    help="seconds cut after each PWM step (and before the next); default: from "
                         "the settling of the filtered force")
-    g.add_argument("--min-dwell", type=float, default=None,
+    g.add_argument("--min-dwell-s", "--min-dwell", dest="min_dwell", type=float, default=None,
                    help="shortest PWM plateau, s (default: 5)")
-    g.add_argument("--pwm-tolerance", type=float, default=None,
+    g.add_argument("--pwm-tolerance-us", "--pwm-tolerance", dest="pwm_tolerance", type=float,
+                   default=None,
                    help="PWM jitter within one plateau, us (default: 2)")
     g.add_argument("--vehicle", help="vehicle name recorded in the fit")
     g.add_argument("--figure", type=Path, metavar="FIG.svg|pdf|png",
@@ -127,12 +162,10 @@ def _fit(args: argparse.Namespace, base: ThrustFitSettings) -> ThrustFitSettings
         given["pwm_range_us"] = _range(args.pwm_range)
     if args.trim is not None:
         given["trim_s"] = _trim(args.trim)
-    option = {"min_dwell_s": "--min-dwell", "pwm_tolerance_us": "--pwm-tolerance"}
     try:  # ThrustFitSettings checks its values (the manifest's rules)
         return replace(base, **{k: v for k, v in given.items() if v is not None})
-    except PipelineError as err:
-        raise ThrustFitError(option.get(err.key or "", "fit"), f"{err.key} {err.message}"
-                             ) from err
+    except PipelineError as err:  # named by the caller's located(), with the option
+        raise ThrustFitError(None, err.message, key=err.key) from err
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -165,7 +198,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--cell-offset", metavar="COUNTS[,...]",
                    help="zero of each cell in counts (with --cell-scale; default 0)")
     g = p.add_argument_group("raw-log filter (paper sec. VI-C)")
-    g.add_argument("--cutoff", type=float, default=2.0, help="Butterworth cutoff, Hz")
+    g.add_argument("--cutoff-hz", "--cutoff", dest="cutoff", type=float, default=2.0,
+                   help="Butterworth cutoff, Hz")
     g.add_argument("--order", type=int, default=6, help="Butterworth order")
     g.add_argument("--mean-window", type=int, default=500, help="moving-mean window, samples")
     _add_fit_options(p, "the table's metadata, else 1500", "the built-in defaults")
@@ -285,11 +319,9 @@ def _detect_kind(path: Path, args: argparse.Namespace) -> tuple[str, Any]:
 
 
 def run_thrust(args: argparse.Namespace) -> int:
-    from pipeline.core.errors import Origin, located
+    from pipeline.core.errors import located
 
-    origins = {} if args.neutral is None else {
-        "neutral_pwm_us": Origin(args.input, "--neutral", args.neutral)}
-    with located(args.input, origins):  # the library's errors name no file
+    with located(args.input, _option_origins(args, args.input)):  # errors name no file
         return _run_thrust(args)
 
 
@@ -344,10 +376,11 @@ def _run_thrust(args: argparse.Namespace) -> int:
                 raise ThrustFitError(source, "no cell_1..cell_k columns and no thrust column; "
                                              "name them with --cells or --force-column")
             cells = [force]
-        scale = _per_cell(args.cell_scale, len(cells), "--cell-scale")
-        offset = _per_cell(args.cell_offset, len(cells), "--cell-offset")
+        scale = _per_cell(args.cell_scale, len(cells), "scale")
+        offset = _per_cell(args.cell_offset, len(cells), "offset_counts")
         if offset and not scale:
-            raise ThrustFitError("--cell-offset", "applies to raw counts; give --cell-scale too")
+            raise ThrustFitError(None, "applies to raw counts; give --cell-scale too",
+                                 key="offset_counts")
         cal_ = LoadCellCalibration(cells=tuple(cells), units="counts" if scale else "N",
                                    scale=scale, offset=offset, time_column=args.time_column,
                                    pwm_column=args.pwm_column or "pwm", neutral_pwm_us=neutral)
@@ -387,7 +420,8 @@ def run_thrust_run(args: argparse.Namespace) -> int:
     if run.kind != "thrust":
         raise ThrustFitError(campaign.manifest, f"run {run.name!r} is a {run.kind} run, not a "
                                                 f"thrust run")
-    with located(args.input, _run_origins(campaign, run, args)):
+    with located(args.input, {**_run_origins(campaign, run, args),
+                              **_option_origins(args, args.input)}):
         return _run_thrust_run(args, campaign, run)
 
 

@@ -95,7 +95,7 @@ def test_filter_run_uses_the_run_settings(ingested, tmp_path):
 def test_cutoff_above_nyquist(capsys, ingested, tmp_path):
     out = tmp_path / "o.parquet"
     fails(capsys, ["filter", str(ingested["hydro"]), "--out", str(out), "--cutoff", "80"],
-          out, f"error: {ingested['hydro']}: --cutoff = 80.0: above the Nyquist frequency "
+          out, f"error: {ingested['hydro']}: --cutoff-hz = 80.0: above the Nyquist frequency "
                "(50 Hz) of the 100 Hz stream; choose less than 50")
 
 

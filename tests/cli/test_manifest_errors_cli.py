@@ -92,7 +92,7 @@ def test_zero_max_gap_option_names_the_option(capsys, good, tmp_path, monkeypatc
     out = tmp_path / "o.parquet"
     line = fails(capsys, camp, ["filter", "processed/mocap.parquet", "--out", str(out),
                                 "--max-gap", "0"], out)
-    assert line == ("error: processed/mocap.parquet: --max-gap = 0.0: must be positive (the "
+    assert line == ("error: processed/mocap.parquet: --max-gap-s = 0.0: must be positive (the "
                     "longest gap interpolated), got 0 s")
 
 

@@ -103,8 +103,8 @@ def test_bad_table_and_options_give_one_line(cli, tmp_path: Path) -> None:
     good = _write(tmp_path, pd.DataFrame({"pwm": [1500, 1550, 1600, 1650],
                                           "thrust (N)": [0, 1.6, 3.5, 5.9]}), "good.csv")
     status, err = cli("thrust", good, "--out", out, "--range", "1700")
-    assert (status, err) == (2, "error: --range: expected LO:HI in us (e.g. 1500:1700), "
-                                "got '1700'\n")
+    assert (status, err) == (2, f"error: {good}: --pwm-range-us = \"1700\": expected LO:HI in "
+                                "us (e.g. 1500:1700)\n")
     status, err = cli("thrust", good, "--out", out, "--range", "1800:1900")
     assert status == 2 and "no points inside --range 1800:1900 us" in err
     assert not out.exists()
@@ -213,8 +213,12 @@ def test_bad_fit_option_is_one_line(cli, tmp_path: Path) -> None:
     manifest, filtered = _campaign(tmp_path, False)
     out = tmp_path / "fit.json"
     status, err = cli("thrust-run", manifest, "thrust_standard", "--in", filtered, "--out", out,
-                      "--min-dwell", "0")
-    assert status == 2 and err.startswith("error: --min-dwell: min_dwell_s must be positive")
+                      "--min-dwell-s", "0")
+    assert (status, err) == (2, f"error: {filtered}: --min-dwell-s = 0.0: must be positive, "
+                                "got 0.0\n")
+    status, err = cli("thrust-run", manifest, "thrust_standard", "--in", filtered, "--out", out,
+                      "--min-dwell", "0")  # the option's old name
+    assert status == 2 and "--min-dwell-s = 0.0: must be positive" in err
     assert not out.exists()
 
 
@@ -252,5 +256,5 @@ def test_raw_counts_with_cell_scale_match_the_log_in_newtons(cli, tmp_path: Path
     assert db["K_L"] == pytest.approx(da["K_L"], rel=1e-9)
     assert db["K_Q"] == pytest.approx(da["K_Q"], rel=1e-9)
     status, err = cli("thrust", c_log, "--out", b, "--cell-scale", "0.05,0.05")
-    assert (status, err) == (2, "error: --cell-scale: give one value or one per cell (3), "
-                                "got 2\n")
+    assert (status, err) == (2, f"error: {c_log}: --cell-scale = \"0.05,0.05\": give one value "
+                                "or one per cell (3), got 2\n")
