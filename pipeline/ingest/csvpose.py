@@ -65,14 +65,14 @@ class CsvPoseSpec:
 
     @classmethod
     def from_mapping(cls, table: Mapping[str, Any], bodies: Mapping[str, str],
-                     where: str = "csv", manifest: str | Path = "manifest") -> CsvPoseSpec:
+                     where: str = "csv", manifest: str | Path | None = None) -> CsvPoseSpec:
         """Validate a ``[runs.X.csv]`` table; ManifestError naming ``where.KEY`` otherwise.
 
         Args:
             table: the TOML table.
             bodies: body name -> column prefix (the run's ``bodies``).
             where: the table's key path, e.g. ``runs.free_decay.csv``.
-            manifest: the manifest file, for the error.
+            manifest: the manifest file, for the error (None: the caller names it).
         """
         def fail(key: str, message: str) -> ManifestError:
             return ManifestError(manifest, f"{where}.{key}: {message}")
