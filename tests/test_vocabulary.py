@@ -1,0 +1,68 @@
+"""One concept, one name: the pose-table schema, the fit's choices and the renamed manifest
+keys are defined once and imported everywhere else."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+from pipeline.core import manifest, posetable
+
+ROOT = Path(__file__).resolve().parents[1]
+SCHEMA = {posetable.POSITION_AXES, posetable.QUAT_AXES, posetable.EULER_AXES,
+          posetable.POSE_CHANNELS, posetable.BODY_COLUMNS}
+# the report's figures keep their own names until the report rewrite (another lane)
+NOT_YET = {"pipeline/report/figures.py"}
+
+
+def _string_tuples(path: Path) -> list[tuple[int, tuple[str, ...]]]:
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Tuple):
+            items = node.value.elts
+            if items and all(isinstance(e, ast.Constant) and isinstance(e.value, str)
+                             for e in items):
+                out.append((node.lineno, tuple(e.value for e in items)))
+    return out
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "pipeline").rglob("*.py")),
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_the_pose_table_columns_are_declared_once(path):
+    rel = str(path.relative_to(ROOT))
+    if rel in ("pipeline/core/posetable.py", *NOT_YET):
+        return
+    for line, names in _string_tuples(path):
+        assert names not in SCHEMA, f"{rel}:{line} declares {names}; import it from " \
+                                    "pipeline.core.posetable"
+
+
+def test_the_model_writes_the_same_pose_columns():
+    from model.simulation import POSE
+
+    assert POSE == posetable.BODY_COLUMNS
+
+
+def test_the_fit_choices_are_the_models_and_defined_once():
+    from model.params import DEADBAND_FORMS
+
+    assert set(manifest.DEADBAND_FORMS) == set(DEADBAND_FORMS)
+    for path in sorted((ROOT / "pipeline").rglob("*.py")):
+        if path.name == "manifest.py":
+            continue
+        for line, names in _string_tuples(path):
+            assert set(names) not in ({"shifted", "zeroed"}, {"auto", "joint", "separate"}), \
+                f"{path.relative_to(ROOT)}:{line} declares {names}; import it from the manifest"
+
+
+@pytest.mark.parametrize(("table", "old"), sorted(manifest.RENAMED_KEYS))
+def test_renamed_keys_are_gone_and_the_new_ones_carry_a_unit(table, old):
+    new = manifest.RENAMED_KEYS[table, old]
+    assert new.endswith(("_us", "_s", "_hz")), new
+    docs = (ROOT / "docs" / "formats.md").read_text(encoding="utf-8")
+    assert new in docs
+    synth = (ROOT / "pipeline" / "synth" / "campaign.py").read_text(encoding="utf-8")
+    assert f'"{old} =' not in synth
