@@ -358,7 +358,7 @@ def _run_thrust(args: argparse.Namespace) -> int:
     filt = FilterParams(stream="loadcell", cutoff_hz=args.cutoff, order=args.order,
                         mean_window=args.mean_window)
     if kind == "filtered":
-        series = series_from_table(df, source=source, neutral=neutral,
+        series = series_from_table(df, source=source, neutral_pwm_us=neutral,
                                    thrust_column=args.force_column or "thrust",
                                    pwm_column=args.pwm_column or "pwm")
     elif kind == "loadcell":
@@ -433,7 +433,7 @@ def _run_thrust_run(args: argparse.Namespace, campaign: Any, run: Any) -> int:
     source = str(args.input)
     df = read_table(args.input)
     neutral = args.neutral if args.neutral is not None else run.loadcell.neutral_pwm_us
-    series = series_from_table(df, source=source, neutral=neutral, schedule=run.pwm_schedule)
+    series = series_from_table(df, source=source, neutral_pwm_us=neutral, schedule=run.pwm_schedule)
     if series.settle_s == 0.0:  # no filter report in the table: the run's filter settings
         f = run.filter
         series = replace(series, settle_s=step_settle_s(

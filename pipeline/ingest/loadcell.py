@@ -12,7 +12,7 @@ Calibration, per cell i: ``F_i = (raw_i - offset_i) * scale_i`` for counts,
 ``F_i = raw_i - offset_i`` for N. Tare: the mean of each cell over the no-thrust segment,
 ``tare_i``, is subtracted: ``cell_i = F_i - tare_i``. The segment is the first ``tare_s``
 seconds when given (its PWM must be neutral), otherwise detected as the initial samples at
-neutral PWM (|pwm - neutral_pwm| <= 0.5 us) before the first step. ``thrust = sum_i cell_i``.
+neutral PWM (|pwm - neutral_pwm_us| <= 0.5 us) before the first step. ``thrust = sum_i cell_i``.
 
 Output columns: ``t`` (s from the first sample), ``pwm`` (us), ``cell_1 .. cell_k`` (N,
 tared), ``thrust`` (N, tared sum). ``attrs["metadata"]`` records the calibration, the cells'
@@ -36,16 +36,17 @@ STANDARD_GRAVITY = 9.80665  # m/s^2, kg -> N for the cells' rating
 NEUTRAL_TOLERANCE_US = 0.5
 
 
-def pwm_from_schedule(t: np.ndarray, schedule: PwmSchedule, neutral_pwm: float) -> np.ndarray:
+def pwm_from_schedule(t: np.ndarray, schedule: PwmSchedule, neutral_pwm_us: float
+                      ) -> np.ndarray:
     """PWM command, us, at times ``t`` (s from the log's start) from a manifest staircase.
 
     Level i holds for ``start_s + i dwell_s <= t < start_s + (i + 1) dwell_s``; before the
-    first step and after the last level the command is ``neutral_pwm``.
+    first step and after the last level the command is ``neutral_pwm_us``.
     """
     levels = np.asarray(schedule.levels_pwm_us, dtype=float)
     k = np.floor((np.asarray(t, dtype=float) - schedule.start_s) / schedule.dwell_s)
     inside = (k >= 0) & (k < len(levels))
-    out = np.full(np.shape(t), float(neutral_pwm))
+    out = np.full(np.shape(t), float(neutral_pwm_us))
     out[inside] = levels[k[inside].astype(int)]
     return out
 
@@ -108,10 +109,10 @@ def require_columns(df: pd.DataFrame, columns: Sequence[str], path: str | Path,
                                 f"{have}); {hint}")
 
 
-def tare_segment(t: np.ndarray, pwm: np.ndarray, neutral_pwm: float,
+def tare_segment(t: np.ndarray, pwm: np.ndarray, neutral_pwm_us: float,
                  tare_s: float | None, path: str | Path) -> tuple[np.ndarray, str]:
     """Mask of the no-thrust samples used to tare, and how it was found."""
-    neutral = np.abs(pwm - neutral_pwm) <= NEUTRAL_TOLERANCE_US
+    neutral = np.abs(pwm - neutral_pwm_us) <= NEUTRAL_TOLERANCE_US
     if tare_s is not None:
         if tare_s <= 0:
             raise IngestError(path, f"tare_s must be positive, got {tare_s:g}")
@@ -126,7 +127,7 @@ def tare_segment(t: np.ndarray, pwm: np.ndarray, neutral_pwm: float,
         return mask, "tare_s"
     if not neutral[0]:
         raise IngestError(path, f"the log starts at pwm {pwm[0]:g} us, not at neutral "
-                                f"{neutral_pwm:g} us: no no-thrust segment to tare from; "
+                                f"{neutral_pwm_us:g} us: no no-thrust segment to tare from; "
                                 "record one or set tare_s")
     first_step = np.flatnonzero(~neutral)
     end = int(first_step[0]) if len(first_step) else len(t)

@@ -31,7 +31,6 @@ from pipeline.thrust.plateaus import (
 from pipeline.thrust.points import FORCE_UNITS, G0, ThrustPoints, points_from_table
 from pipeline.thrust.series import (
     ForceSeries,
-    schedule_pwm,
     series_from_log,
     series_from_table,
     step_settle_s,
@@ -58,7 +57,6 @@ __all__ = [
     "group_levels",
     "hysteresis",
     "points_from_table",
-    "schedule_pwm",
     "series_from_log",
     "series_from_table",
     "step_settle_s",

@@ -84,14 +84,6 @@ class ForceSeries:
     notes: tuple[str, ...] = ()
 
 
-def schedule_pwm(t: np.ndarray, schedule: PwmSchedule, neutral: float) -> np.ndarray:
-    """The PWM command of a manifest schedule at times t (s from the record's start):
-    level i on [start_s + i dwell_s, start_s + (i+1) dwell_s), neutral outside."""
-    from pipeline.ingest.loadcell import pwm_from_schedule
-
-    return pwm_from_schedule(np.asarray(t, dtype=float), schedule, neutral)
-
-
 def _numeric(df: pd.DataFrame, column: str, source: str) -> np.ndarray:
     if column not in df.columns:
         raise ThrustFitError(source, f"no column {column!r} (columns: "
@@ -115,7 +107,10 @@ def check_time(t: np.ndarray, source: str) -> None:
 
 
 def _pwm(df: pd.DataFrame, t: np.ndarray, pwm_column: str | None,
-         schedule: PwmSchedule | None, neutral: float, source: str) -> tuple[np.ndarray, str]:
+         schedule: PwmSchedule | None, neutral_pwm_us: float, source: str
+         ) -> tuple[np.ndarray, str]:
+    from pipeline.ingest.loadcell import pwm_from_schedule
+
     if pwm_column is not None and pwm_column in df.columns:
         pwm = _numeric(df, pwm_column, source)
         if np.isfinite(pwm).any():
@@ -127,7 +122,7 @@ def _pwm(df: pd.DataFrame, t: np.ndarray, pwm_column: str | None,
     if schedule is None:
         raise ThrustFitError(source, f"no PWM column {pwm_column!r} and no pwm_schedule; give "
                                      f"--pwm-column or a [runs.X.pwm_schedule] in the manifest")
-    pwm = schedule_pwm(t - t[0], schedule, neutral)
+    pwm = pwm_from_schedule(t - t[0], schedule, neutral_pwm_us)
     check_pwm_plausible(pwm, source)
     return pwm, (f"PWM from the manifest schedule (start {schedule.start_s:g} s, "
                  f"{len(schedule.levels_pwm_us)} levels, dwell {schedule.dwell_s:g} s)")
@@ -147,7 +142,7 @@ def _check_force(df: pd.DataFrame, columns: list[str], source: str) -> None:
                                          f"recorded nothing usable; check the log or the cells")
 
 
-def series_from_table(df: pd.DataFrame, *, source: str, neutral: float = 1500.0,
+def series_from_table(df: pd.DataFrame, *, source: str, neutral_pwm_us: float = 1500.0,
                       thrust_column: str = "thrust", pwm_column: str | None = "pwm",
                       schedule: PwmSchedule | None = None,
                       settle_s: float | None = None) -> ForceSeries:
@@ -157,7 +152,7 @@ def series_from_table(df: pd.DataFrame, *, source: str, neutral: float = 1500.0,
         df: the table (``t``, ``pwm``, ``thrust``, ...); ``df.attrs["metadata"]`` may hold
             the filter report of the filter stage.
         source: file name for error messages.
-        neutral: neutral PWM, us (used by a schedule outside its levels).
+        neutral_pwm_us: neutral PWM, us (used by a schedule outside its levels).
         thrust_column: the filtered thrust, N.
         pwm_column: the PWM column, or None to use ``schedule``.
         schedule: PWM schedule when the table has no PWM values.
@@ -171,7 +166,7 @@ def series_from_table(df: pd.DataFrame, *, source: str, neutral: float = 1500.0,
     check_time(t, source)
     _check_force(df, [thrust_column], source)
     force = _numeric(df, thrust_column, source)
-    pwm, note = _pwm(df, t, pwm_column, schedule, neutral, source)
+    pwm, note = _pwm(df, t, pwm_column, schedule, neutral_pwm_us, source)
     fs = 1.0 / float(np.median(np.diff(t)))
     settle = settle_from_metadata(meta, fs) if settle_s is None else settle_s
     return ForceSeries(t, pwm, force, fs, settle, meta, (note, "filtered upstream"))
