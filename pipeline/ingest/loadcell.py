@@ -113,9 +113,7 @@ def tare_segment(t: np.ndarray, pwm: np.ndarray, neutral_pwm_us: float,
                  tare_s: float | None, path: str | Path) -> tuple[np.ndarray, str]:
     """Mask of the no-thrust samples used to tare, and how it was found."""
     neutral = np.abs(pwm - neutral_pwm_us) <= NEUTRAL_TOLERANCE_US
-    if tare_s is not None:
-        if tare_s <= 0:
-            raise IngestError(path, f"tare_s must be positive, got {tare_s:g}")
+    if tare_s is not None:  # > 0: LoadCellCalibration checks it
         mask = t < tare_s
         if not mask.any():
             raise IngestError(path, f"no samples in the first tare_s={tare_s:g} s")
@@ -137,7 +135,7 @@ def tare_segment(t: np.ndarray, pwm: np.ndarray, neutral_pwm_us: float,
 
 
 def loadcell_table(t: np.ndarray, pwm: np.ndarray, raw: np.ndarray,
-                   cal: LoadCellCalibration, path: str | Path = "log",
+                   cal: LoadCellCalibration, path: str | Path | None = None,
                    metadata: dict[str, Any] | None = None) -> pd.DataFrame:
     """Calibrate, tare and sum k cell channels: the load-cell table.
 

@@ -132,7 +132,7 @@ class LinearFit:
 
 
 def weighted_lstsq(design: np.ndarray, y: np.ndarray, weights: np.ndarray,
-                   names: tuple[str, ...], source: str = "points") -> LinearFit:
+                   names: tuple[str, ...], source: str | None = None) -> LinearFit:
     """Solve min sum w (y - A x)^2 and give scaled standard errors and 95 % intervals.
 
     Raises:
@@ -246,7 +246,8 @@ def _levels(points: ThrustPoints, tol_us: float = 0.5) -> tuple[np.ndarray, np.n
 
 
 def estimate_deadband(points: ThrustPoints, neutral: float, zero_sigma: float = 3.0,
-                      zero_tolerance_n: float = 1e-9, source: str = "points") -> DeadbandEstimate:
+                      zero_tolerance_n: float = 1e-9, source: str | None = None
+                      ) -> DeadbandEstimate:
     """The contiguous range of PWM levels around neutral whose thrust is zero.
 
     Starting at the level at neutral (within 2 us; needed as the zero reference), walk
@@ -393,7 +394,7 @@ def _fit_side(side: str, pts: ThrustPoints, opts: FitOptions, deadband: float,
 
 
 def fit_calibration(points: ThrustPoints, options: FitOptions,
-                    source: str = "points") -> Calibration:
+                    source: str | None = None) -> Calibration:
     """Fit eq. 34 and the classic law to the points (see the module docstring).
 
     Raises:
@@ -451,7 +452,7 @@ class ReverseTest:
 
 
 def reverse_test(pts: ThrustPoints, opts: FitOptions, deadband: float,
-                 source: str = "points") -> ReverseTest | None:
+                 source: str | None = None) -> ReverseTest | None:
     """:class:`ReverseTest` of the points, or None when either direction has fewer than
     2 distinct levels outside the deadband (or no degree of freedom is left)."""
     m = effective_n(pts.pwm, opts.neutral_pwm_us, deadband, opts.deadband_form)
