@@ -206,8 +206,9 @@ def series_from_log(df: pd.DataFrame, *, source: str, calibration: LoadCellCalib
         table = loadcell_table(t - t[0], pwm, raw, cal, source,
                                {"absolute_start": float(t[0]), "pwm": {"source": note}})
         out = filter_loadcell_table(table, filter_params)
-    except (IngestError, FilterError) as err:
-        raise ThrustFitError(err.path or source, err.message, key=err.key) from err
+    except (IngestError, FilterError) as err:  # a setting's error is the caller's to place
+        raise ThrustFitError(err.path or (None if err.key else source), err.message,
+                             key=err.key) from err
     meta = dict(out.attrs.get("metadata") or {})
     out.attrs = {}  # pandas deep-copies attrs on every column access
     tt = out["t"].to_numpy(float)

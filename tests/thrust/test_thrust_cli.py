@@ -258,3 +258,14 @@ def test_raw_counts_with_cell_scale_match_the_log_in_newtons(cli, tmp_path: Path
     status, err = cli("thrust", c_log, "--out", b, "--cell-scale", "0.05,0.05")
     assert (status, err) == (2, f"error: {c_log}: --cell-scale = \"0.05,0.05\": give one value "
                                 "or one per cell (3), got 2\n")
+
+
+def test_raw_log_cutoff_above_nyquist_names_the_option(cli, tmp_path: Path) -> None:
+    log = _write(tmp_path, make_log(RIG, 4), "newtons.csv")
+    out = tmp_path / "fit.json"
+    status, err = cli("thrust", log, "--out", out, "--cutoff-hz", "150")
+    rate = 1.0 / float(np.median(np.diff(make_log(RIG, 4)["t"])))
+    assert (status, err) == (2, f"error: {log}: --cutoff-hz = 150.0: above the Nyquist "
+                                f"frequency ({rate / 2:g} Hz) of the {rate:g} Hz stream; "
+                                f"choose less than {rate / 2:g}\n")
+    assert not out.exists()
