@@ -132,7 +132,8 @@ class FilterParams:
         cutoff_hz: Butterworth -3 dB cutoff of one pass, Hz.
         order: Butterworth order of one pass (1..12).
         mean_window: moving-mean window, samples (1 = off).
-        max_gap_s: longest missing time that is interpolated, s; longer gaps split the record.
+        max_gap_s: longest missing time that is interpolated, s (> 0); longer gaps split
+            the record.
         resample_hz: uniform output rate, Hz; None: the stream's nominal rate.
         edge: ``"report"`` (keep edge samples, report the settled interval) or ``"trim"``.
         frozen_min_repeats: motion capture: a pose followed by this many (or more) exact
