@@ -12,7 +12,7 @@ Calibration, per cell i: ``F_i = (raw_i - offset_i) * scale_i`` for counts,
 ``F_i = raw_i - offset_i`` for N. Tare: the mean of each cell over the no-thrust segment,
 ``tare_i``, is subtracted: ``cell_i = F_i - tare_i``. The segment is the first ``tare_s``
 seconds when given (its PWM must be neutral), otherwise detected as the initial samples at
-neutral PWM (|pwm - neutral_pwm| <= 0.5 us) before the first step. ``thrust = sum_i cell_i``.
+neutral PWM (|pwm - neutral_pwm_us| <= 0.5 us) before the first step. ``thrust = sum_i cell_i``.
 
 Output columns: ``t`` (s from the first sample), ``pwm`` (us), ``cell_1 .. cell_k`` (N,
 tared), ``thrust`` (N, tared sum). ``attrs["metadata"]`` records the calibration, the cells'
@@ -36,16 +36,17 @@ STANDARD_GRAVITY = 9.80665  # m/s^2, kg -> N for the cells' rating
 NEUTRAL_TOLERANCE_US = 0.5
 
 
-def pwm_from_schedule(t: np.ndarray, schedule: PwmSchedule, neutral_pwm: float) -> np.ndarray:
+def pwm_from_schedule(t: np.ndarray, schedule: PwmSchedule, neutral_pwm_us: float
+                      ) -> np.ndarray:
     """PWM command, us, at times ``t`` (s from the log's start) from a manifest staircase.
 
     Level i holds for ``start_s + i dwell_s <= t < start_s + (i + 1) dwell_s``; before the
-    first step and after the last level the command is ``neutral_pwm``.
+    first step and after the last level the command is ``neutral_pwm_us``.
     """
-    levels = np.asarray(schedule.levels_us, dtype=float)
+    levels = np.asarray(schedule.levels_pwm_us, dtype=float)
     k = np.floor((np.asarray(t, dtype=float) - schedule.start_s) / schedule.dwell_s)
     inside = (k >= 0) & (k < len(levels))
-    out = np.full(np.shape(t), float(neutral_pwm))
+    out = np.full(np.shape(t), float(neutral_pwm_us))
     out[inside] = levels[k[inside].astype(int)]
     return out
 
@@ -108,13 +109,11 @@ def require_columns(df: pd.DataFrame, columns: Sequence[str], path: str | Path,
                                 f"{have}); {hint}")
 
 
-def tare_segment(t: np.ndarray, pwm: np.ndarray, neutral_pwm: float,
+def tare_segment(t: np.ndarray, pwm: np.ndarray, neutral_pwm_us: float,
                  tare_s: float | None, path: str | Path) -> tuple[np.ndarray, str]:
     """Mask of the no-thrust samples used to tare, and how it was found."""
-    neutral = np.abs(pwm - neutral_pwm) <= NEUTRAL_TOLERANCE_US
-    if tare_s is not None:
-        if tare_s <= 0:
-            raise IngestError(path, f"tare_s must be positive, got {tare_s:g}")
+    neutral = np.abs(pwm - neutral_pwm_us) <= NEUTRAL_TOLERANCE_US
+    if tare_s is not None:  # > 0: LoadCellCalibration checks it
         mask = t < tare_s
         if not mask.any():
             raise IngestError(path, f"no samples in the first tare_s={tare_s:g} s")
@@ -126,7 +125,7 @@ def tare_segment(t: np.ndarray, pwm: np.ndarray, neutral_pwm: float,
         return mask, "tare_s"
     if not neutral[0]:
         raise IngestError(path, f"the log starts at pwm {pwm[0]:g} us, not at neutral "
-                                f"{neutral_pwm:g} us: no no-thrust segment to tare from; "
+                                f"{neutral_pwm_us:g} us: no no-thrust segment to tare from; "
                                 "record one or set tare_s")
     first_step = np.flatnonzero(~neutral)
     end = int(first_step[0]) if len(first_step) else len(t)
@@ -136,7 +135,7 @@ def tare_segment(t: np.ndarray, pwm: np.ndarray, neutral_pwm: float,
 
 
 def loadcell_table(t: np.ndarray, pwm: np.ndarray, raw: np.ndarray,
-                   cal: LoadCellCalibration, path: str | Path = "log",
+                   cal: LoadCellCalibration, path: str | Path | None = None,
                    metadata: dict[str, Any] | None = None) -> pd.DataFrame:
     """Calibrate, tare and sum k cell channels: the load-cell table.
 
@@ -158,7 +157,7 @@ def loadcell_table(t: np.ndarray, pwm: np.ndarray, raw: np.ndarray,
     if dead:
         raise IngestError(path, f"cell column(s) {', '.join(dead)} hold no numbers (all "
                                 "blank or NaN); check the [loadcell] cells")
-    mask, source = tare_segment(t, pwm, cal.neutral_pwm, cal.tare_s, path)
+    mask, source = tare_segment(t, pwm, cal.neutral_pwm_us, cal.tare_s, path)
     with np.errstate(invalid="ignore"):
         tare = np.nanmean(np.where(mask[None, :], forces, np.nan), axis=1)
     if not np.all(np.isfinite(tare)):
@@ -190,7 +189,7 @@ def loadcell_table(t: np.ndarray, pwm: np.ndarray, raw: np.ndarray,
         "resolution_n": cal.resolution_n,
         "count_resolution_n": list(cal.scale) if cal.units == "counts" else None,
         "over_rating_samples": over,
-        "neutral_pwm": cal.neutral_pwm,
+        "neutral_pwm": cal.neutral_pwm_us,
         "tare": {"source": source, "tare_s": cal.tare_s, "t_start": float(t[idx[0]]),
                  "t_end": float(t[idx[-1]]), "samples": len(idx),
                  "values_n": tare.tolist()},
@@ -229,9 +228,9 @@ def read_loadcell(path: str | Path, cal: LoadCellCalibration,
         pwm = numeric_column(df, cal.pwm_column, p, allow_blank=False)
         meta["pwm"] = {"source": "column", "column": cal.pwm_column}
     elif schedule is not None:
-        pwm = pwm_from_schedule(t, schedule, cal.neutral_pwm)
+        pwm = pwm_from_schedule(t, schedule, cal.neutral_pwm_us)
         meta["pwm"] = {"source": "schedule", "start_s": schedule.start_s,
-                       "levels_us": list(schedule.levels_us), "dwell_s": schedule.dwell_s}
+                       "levels_us": list(schedule.levels_pwm_us), "dwell_s": schedule.dwell_s}
     else:
         raise IngestError(p, "no PWM: the [loadcell] table sets no pwm_column and the run "
                              "has no [runs.X.pwm_schedule]; give one of them")

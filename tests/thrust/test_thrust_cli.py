@@ -103,8 +103,8 @@ def test_bad_table_and_options_give_one_line(cli, tmp_path: Path) -> None:
     good = _write(tmp_path, pd.DataFrame({"pwm": [1500, 1550, 1600, 1650],
                                           "thrust (N)": [0, 1.6, 3.5, 5.9]}), "good.csv")
     status, err = cli("thrust", good, "--out", out, "--range", "1700")
-    assert (status, err) == (2, "error: --range: expected LO:HI in us (e.g. 1500:1700), "
-                                "got '1700'\n")
+    assert (status, err) == (2, f"error: {good}: --pwm-range-us = \"1700\": expected LO:HI in "
+                                "us (e.g. 1500:1700)\n")
     status, err = cli("thrust", good, "--out", out, "--range", "1800:1900")
     assert status == 2 and "no points inside --range 1800:1900 us" in err
     assert not out.exists()
@@ -138,7 +138,7 @@ def _campaign(tmp: Path, schedule: bool, fit: str = "") -> tuple[Path, Path]:
     sched = ""
     if schedule:
         levels = ", ".join(f"{v:g}" for v in RIG.levels)
-        sched = (f"[runs.thrust_standard.pwm_schedule]\nstart_s = 0.0\nlevels_us = [{levels}]\n"
+        sched = (f"[runs.thrust_standard.pwm_schedule]\nstart_s = 0.0\nlevels_pwm_us = [{levels}]\n"
                  f"dwell_s = {RIG.dwell_s}\n")
     (tmp / "campaign.toml").write_text(
         "[vehicles.standard]\nparams = 'standard.toml'\n\n"
@@ -187,7 +187,7 @@ def test_thrust_run_from_the_manifest(cli, tmp_path: Path, schedule: bool) -> No
 def test_thrust_run_takes_the_fit_settings_of_the_manifest(cli, tmp_path: Path) -> None:
     """[runs.X.fit] steers thrust-run (which make calls without options); an option given on
     the command line wins over it."""
-    fit = "deadband = 12.0\nweighted = false\npwm_range = [1500, 1660]\nmin_dwell_s = 8.0"
+    fit = "deadband_us = 12.0\nweighted = false\npwm_range_us = [1500, 1660]\nmin_dwell_s = 8.0"
     manifest, filtered = _campaign(tmp_path, False, fit)
     out = tmp_path / "fit.json"
     assert cli("thrust-run", manifest, "thrust_standard", "--in", filtered, "--out", out) == (0, "")
@@ -195,7 +195,7 @@ def test_thrust_run_takes_the_fit_settings_of_the_manifest(cli, tmp_path: Path) 
     assert (doc["deadband"], doc["weighted"], doc["pwm_range_requested"]) == (12.0, False, [1500, 1660])
     assert max(p["pwm"] for p in doc["plateaus"] if p["used"]) == 1660
     params = doc["provenance"]["parameters"]
-    assert params["plateaus"]["min_duration_s"] == 8.0 and params["fit"]["deadband"] == 12.0
+    assert params["plateaus"]["min_duration_s"] == 8.0 and params["fit"]["deadband_us"] == 12.0
     plain = tmp_path / "plain.json"
     (tmp_path / "plain").mkdir()
     manifest2, _ = _campaign(tmp_path / "plain", False)
@@ -213,8 +213,12 @@ def test_bad_fit_option_is_one_line(cli, tmp_path: Path) -> None:
     manifest, filtered = _campaign(tmp_path, False)
     out = tmp_path / "fit.json"
     status, err = cli("thrust-run", manifest, "thrust_standard", "--in", filtered, "--out", out,
-                      "--min-dwell", "0")
-    assert status == 2 and err.startswith("error: --min-dwell: min_dwell_s must be positive")
+                      "--min-dwell-s", "0")
+    assert (status, err) == (2, f"error: {filtered}: --min-dwell-s = 0.0: must be positive, "
+                                "got 0.0\n")
+    status, err = cli("thrust-run", manifest, "thrust_standard", "--in", filtered, "--out", out,
+                      "--min-dwell", "0")  # the option's old name
+    assert status == 2 and "--min-dwell-s = 0.0: must be positive" in err
     assert not out.exists()
 
 
@@ -252,5 +256,16 @@ def test_raw_counts_with_cell_scale_match_the_log_in_newtons(cli, tmp_path: Path
     assert db["K_L"] == pytest.approx(da["K_L"], rel=1e-9)
     assert db["K_Q"] == pytest.approx(da["K_Q"], rel=1e-9)
     status, err = cli("thrust", c_log, "--out", b, "--cell-scale", "0.05,0.05")
-    assert (status, err) == (2, "error: --cell-scale: give one value or one per cell (3), "
-                                "got 2\n")
+    assert (status, err) == (2, f"error: {c_log}: --cell-scale = \"0.05,0.05\": give one value "
+                                "or one per cell (3), got 2\n")
+
+
+def test_raw_log_cutoff_above_nyquist_names_the_option(cli, tmp_path: Path) -> None:
+    log = _write(tmp_path, make_log(RIG, 4), "newtons.csv")
+    out = tmp_path / "fit.json"
+    status, err = cli("thrust", log, "--out", out, "--cutoff-hz", "150")
+    rate = 1.0 / float(np.median(np.diff(make_log(RIG, 4)["t"])))
+    assert (status, err) == (2, f"error: {log}: --cutoff-hz = 150.0: above the Nyquist "
+                                f"frequency ({rate / 2:g} Hz) of the {rate:g} Hz stream; "
+                                f"choose less than {rate / 2:g}\n")
+    assert not out.exists()
