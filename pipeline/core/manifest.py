@@ -347,10 +347,13 @@ def _str_map(t: _Table, k: str) -> dict[str, str]:
     return out
 
 
-def _file(t: _Table, k: str, root: Path, value: str) -> Path:
+def _file(t: _Table, k: str, root: Path, value: str,
+          missing: dict[Path, str] | None = None) -> Path:
     path = (root / value).resolve()
     if not path.exists():
-        raise ManifestError(path, f"file not found (named by {t.key(k)} in {t.manifest})")
+        if missing is None:
+            raise ManifestError(path, f"file not found (named by {t.key(k)} in {t.manifest})")
+        missing.setdefault(path, t.key(k))
     return path
 
 
@@ -473,14 +476,14 @@ def _schedule(t: _Table | None) -> PwmSchedule | None:
 
 def _run(name: str, t: _Table, root: Path, fdefault: FilterSettings,
          ldefault: LoadCellCalibration, fitdefault: ThrustFitSettings,
-         vehicles: Mapping[str, Vehicle]) -> Run:
+         vehicles: Mapping[str, Vehicle], missing: dict[Path, str] | None) -> Run:
     kind = t.get("kind", str, required=True)
     if kind not in RUN_KINDS:
         raise t.fail("kind", f"must be one of {', '.join(RUN_KINDS)}, got {kind!r}")
     names = _str_list(t, "files")
     if not names:
         raise t.fail("files", "a run needs at least one raw file")
-    files = tuple(_file(t, "files", root, n) for n in names)
+    files = tuple(_file(t, "files", root, n, missing) for n in names)
     scenario = t.get("scenario", str, None)
     time_source = t.get("time_source", str, "header")
     if time_source not in ("header", "record"):
@@ -496,7 +499,7 @@ def _run(name: str, t: _Table, root: Path, fdefault: FilterSettings,
         name=name,
         kind=kind,
         files=files,
-        scenario=_file(t, "scenario", root, scenario) if scenario else None,
+        scenario=_file(t, "scenario", root, scenario, missing) if scenario else None,
         bodies=_str_map(t, "bodies"),
         time_source=time_source,
         release_time=t.get("release_time", float, None),
@@ -523,11 +526,14 @@ def _run(name: str, t: _Table, root: Path, fdefault: FilterSettings,
     return run
 
 
-def load_campaign(path: str | Path) -> Campaign:
+def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> Campaign:
     """Parse and check a campaign manifest.
 
     Args:
         path: the manifest file, or the campaign folder holding ``campaign.toml``.
+        missing: when given, a named file that does not exist is recorded here (absolute
+            path -> the manifest key naming it, e.g. ``runs.X.files``) instead of being an
+            error (the make-rule generator makes such files fail their own targets).
 
     Raises:
         ManifestError: on unknown keys, wrong types, missing files or bad references.
@@ -564,7 +570,7 @@ def load_campaign(path: str | Path) -> Campaign:
             assert v is not None
             vehicles[vname] = Vehicle(
                 name=vname,
-                params=_file(v, "params", root, v.get("params", str, required=True)),
+                params=_file(v, "params", root, v.get("params", str, required=True), missing),
                 description=v.get("description", str, ""),
             )
             v.finish()
@@ -579,7 +585,7 @@ def load_campaign(path: str | Path) -> Campaign:
                                    "text not starting with '-'")
         sub = rt.sub(rname)
         assert sub is not None
-        runs[rname] = _run(rname, sub, root, fdefault, ldefault, fitdefault, vehicles)
+        runs[rname] = _run(rname, sub, root, fdefault, ldefault, fitdefault, vehicles, missing)
     rt.finish()
     top.finish()
     for run in runs.values():
