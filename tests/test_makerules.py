@@ -1,20 +1,25 @@
-"""Generated make rules: touching one raw file rebuilds exactly its run (pipeline.rules.makerules)."""
+"""The Makefile and the generated rules (pipeline.rules.makerules), run by real make in a
+scratch project with a stand-in CLI: each change rebuilds exactly what depends on it,
+whatever the mtimes, and nothing is skipped silently."""
 
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
 import subprocess
+import sys
 import textwrap
 import time
 from pathlib import Path
 
 import pytest
 
-from pipeline.core.manifest import load_campaign
-from pipeline.rules.makerules import render_rules, stage_sources
+from pipeline.rules.makerules import generate, scenario_files, stage_sources
 
 pytestmark = pytest.mark.skipif(shutil.which("make") is None, reason="needs GNU make")
+
+PROJECT_ROOT = Path(__file__).resolve().parent.parent
 
 MANIFEST = """
 [vehicles.standard]
@@ -25,6 +30,7 @@ kind = "hydrostatic"
 files = ["hs1.bag"]
 scenario = "hs.toml"
 bodies = { A = "/A/pose", B = "/B/pose" }
+notes = "first"
 
 [runs.hs2]
 kind = "hydrostatic"
@@ -52,93 +58,338 @@ vehicle = "standard"
 files = ["th2.csv"]
 """
 
-# A stand-in for the CLI: logs its subcommand and run, then writes the --out file.
-FAKE = """#!/usr/bin/env bash
-cmd=$1; run=${3:-}; out=""; case "$run" in --*) run="";; esac
+FILES = {
+    "hs.toml": '[modules.A]\nparams = "sphere.toml"\n[modules.B]\nparams = "sphere.toml"\n',
+    "hd.toml": '[modules.A]\nparams = "standard.toml"\n[modules.B]\nparams = "standard.toml"\n',
+    "sphere.toml": "mass = 14.0\n",
+    "standard.toml": 'mass = 14.3\n[[thrusters]]\nname = "T1"\nfit = "fits/t200.json"\n',
+    "fits/t200.json": "{}\n",
+    "hs1.bag": "", "hs2.bag": "", "hd1.mcap": "", "th1.csv": "", "th2.csv": "",
+}
+
+DEMO = """
+[runs.thrust_demo]
+kind = "thrust"
+vehicle = "v"
+files = ["t.csv"]
+[vehicles.v]
+params = "v.toml"
+"""
+
+# A stand-in for the CLI: `rules` is the real generator; `synth` copies a tiny campaign;
+# every other subcommand logs "CAMPAIGN COMMAND RUN" and writes its --out file.
+FAKE = f"""#!/usr/bin/env bash
+here=$(dirname "$0")
+case "$1" in
+  rules) echo rules >> "$here/calls.log"; exec {sys.executable} -m pipeline.cli "$@";;
+  synth) echo synth >> "$here/calls.log"; cp -r "$here/demo-template" "$2"; exit 0;;
+esac
+cmd=$1; camp=$(basename "$(dirname "$2")"); run=${{3:-}}; out=""
+case "$run" in --*) run="";; esac
 while [ $# -gt 0 ]; do [ "$1" = --out ] && out=$2; shift; done
-echo "$cmd $run" >> "$(dirname "$0")/calls.log"
+echo "$camp $cmd $run" >> "$here/calls.log"
 mkdir -p "$(dirname "$out")" && echo done > "$out"
 """
 
-DRIVER = """
-RECONFLAB := ./fake
-VENV_STAMP := stamp
-all:
-stamp: ; touch $@
-include processed/rules.mk
-all: $(CAMPAIGN_TARGETS)
-"""
+
+def write_campaign(folder: Path, manifest: str = MANIFEST) -> None:
+    for name, text in FILES.items():
+        (folder / name).parent.mkdir(parents=True, exist_ok=True)
+        (folder / name).write_text(text)
+    (folder / "campaign.toml").write_text(textwrap.dedent(manifest))
+
+
+def scratch(root: Path) -> Path:
+    root.mkdir(parents=True, exist_ok=True)
+    for name in ("Makefile", "pyproject.toml", "pipeline", "model"):
+        (root / name).symlink_to(PROJECT_ROOT / name)
+    (root / ".venv-ready").touch()  # newer than pyproject.toml: make will not reinstall
+    (root / "fake").write_text(FAKE)
+    (root / "fake").chmod(0o755)
+    demo = root / "demo-template"
+    demo.mkdir()
+    (demo / "campaign.toml").write_text(DEMO)
+    (demo / "t.csv").write_text("")
+    (demo / "v.toml").write_text("mass = 1.0\n")
+    (root / "raw").mkdir()
+    return root
 
 
 @pytest.fixture
 def project(tmp_path: Path) -> Path:
-    camp = tmp_path / "raw" / "c1"
-    camp.mkdir(parents=True)
-    for f in ("standard.toml", "hs1.bag", "hs2.bag", "hd1.mcap", "hs.toml", "hd.toml",
-              "th1.csv", "th2.csv"):
-        (camp / f).write_text(f)
-    (camp / "campaign.toml").write_text(textwrap.dedent(MANIFEST))
-    (tmp_path / "fake").write_text(FAKE)
-    (tmp_path / "fake").chmod(0o755)
-    (tmp_path / "Makefile").write_text(DRIVER.replace("\n    ", "\n\t"))
-    rules = render_rules([load_campaign(camp)], tmp_path)
-    (tmp_path / "processed").mkdir()
-    (tmp_path / "processed" / "rules.mk").write_text(rules)
-    return tmp_path
+    root = scratch(tmp_path)
+    (root / "raw/c1").mkdir()
+    write_campaign(root / "raw/c1")
+    return root
 
 
 def make(project: Path, *args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(["make", "-C", str(project), *args], capture_output=True, text=True)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
+    return subprocess.run(
+        ["make", "-C", str(project), "--no-print-directory", f"RECONFLAB={project}/fake",
+         f"VENV_STAMP={project}/.venv-ready", *args],
+        capture_output=True, text=True, env=env, timeout=600)
 
 
-def calls(project: Path) -> list[str]:
+def calls(project: Path, rules: bool = False) -> list[str]:
+    """The logged CLI calls since the last look (without `rules` unless asked)."""
     log = project / "calls.log"
     lines = log.read_text().splitlines() if log.exists() else []
     log.unlink(missing_ok=True)
-    return sorted(lines)
+    return sorted(c.strip() for c in lines if rules or c != "rules")
+
+
+def built(project: Path, *args: str) -> None:
+    r = make(project, *args)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+
+
+def touch_later(path: Path) -> None:
+    """Make ``path`` newer than everything built so far."""
+    future = time.time() + 5
+    os.utime(path, (future, future))
+
+
+def edit(path: Path, old: str, new: str, *, old_mtime: bool = True) -> None:
+    """Change a file's text, optionally keeping an old mtime (as tar or cp -p would)."""
+    text = path.read_text()
+    assert old in text
+    path.write_text(text.replace(old, new))
+    if old_mtime:
+        os.utime(path, (1e9, 1e9))
+
+
+CAMPAIGN_PAGES = ["c1 report-campaign", "c1 report-paper", "c1 summarize"]
 
 
 def test_full_build_then_nothing_to_do(project):
-    r = make(project, "-j2")
-    assert r.returncode == 0, r.stderr
-    done = calls(project)
-    assert "simulate-run hd1" in done and "thrust-run th1" in done
-    assert "ingest-run hd1" in done and done.count("ingest-run hd1") == 2  # mocap + pwm
-    assert done.count("report-run hs1") == 1
-    assert {"summarize ", "report-campaign ", "report-paper "} <= set(done)
-    assert make(project, "-q").returncode == 0  # up to date: nothing to rebuild
+    built(project, "-j2")
+    done = calls(project, rules=True)
+    assert done.count("rules") == 1
+    assert "c1 simulate-run hd1" in done and "c1 thrust-run th1" in done
+    assert done.count("c1 ingest-run hd1") == 2  # mocap + pwm
+    assert done.count("c1 report-run hs1") == 1
+    assert set(CAMPAIGN_PAGES) <= set(done)
+    r = make(project)
+    assert r.returncode == 0 and r.stdout.splitlines() == ["report: reports/c1/index.html"]
+    assert calls(project, rules=True) == []  # no command, not even the generator
 
 
 def test_touching_one_raw_file_rebuilds_exactly_its_run(project):
-    assert make(project, "-j2").returncode == 0
+    built(project, "-j2")
     calls(project)
-    time.sleep(0.01)
-    future = time.time() + 5
-    os.utime(project / "raw/c1/hs2.bag", (future, future))
-    r = make(project)
-    assert r.returncode == 0, r.stderr
+    touch_later(project / "raw/c1/hs2.bag")
+    built(project)
     assert calls(project) == sorted([
-        "ingest-run hs2", "filter-run hs2", "simulate-run hs2", "compare-run hs2",
-        "report-run hs2", "summarize ", "report-campaign ", "report-paper ",
-    ])
+        "c1 ingest-run hs2", "c1 filter-run hs2", "c1 simulate-run hs2", "c1 compare-run hs2",
+        "c1 report-run hs2", *CAMPAIGN_PAGES])
 
 
 def test_thrust_log_rebuilds_the_fit_and_the_runs_that_use_it(project):
-    assert make(project).returncode == 0
+    built(project)
     calls(project)
-    future = time.time() + 5
-    os.utime(project / "raw/c1/th1.csv", (future, future))
-    assert make(project).returncode == 0
+    touch_later(project / "raw/c1/th1.csv")
+    built(project)
     got = calls(project)
-    assert "thrust-run th1" in got and "simulate-run hd1" in got
+    assert "c1 thrust-run th1" in got and "c1 simulate-run hd1" in got
     assert not any(c.endswith(("hs1", "hs2")) for c in got)
 
 
 def test_odd_run_names_get_safe_targets(project):
-    assert make(project).returncode == 0
+    built(project)
     pages = sorted(p.name for p in (project / "reports/c1/runs").iterdir())
     assert len(pages) == 5
     assert all(":" not in p and "<" not in p for p in pages)
+
+
+def test_a_scenario_parameter_file_resimulates_the_runs_using_it(project):
+    built(project)
+    calls(project)
+    touch_later(project / "raw/c1/sphere.toml")  # named by hs.toml (hs1, hs2), not hd.toml
+    built(project)
+    assert calls(project) == sorted([
+        *(f"c1 {c}-run {r}" for c in ("simulate", "compare", "report") for r in ("hs1", "hs2")),
+        *CAMPAIGN_PAGES])
+    os.utime(project / "raw/c1/sphere.toml", (1e9, 1e9))  # back in the past
+    touch_later(project / "raw/c1/fits/t200.json")  # a thruster's `fit = ...` of hd1's modules
+    built(project)
+    assert calls(project) == sorted(["c1 simulate-run hd1", "c1 compare-run hd1",
+                                     "c1 report-run hd1", *CAMPAIGN_PAGES])
+
+
+def test_editing_one_runs_note_rebuilds_its_page_and_the_campaign_pages(project):
+    built(project)
+    calls(project)
+    edit(project / "raw/c1/campaign.toml", 'notes = "first"', 'notes = "first, redone"')
+    built(project)
+    assert calls(project) == sorted(["c1 report-run hs1", *CAMPAIGN_PAGES])
+
+
+def test_editing_one_runs_cutoff_rebuilds_that_run_only(project):
+    built(project)
+    calls(project)
+    manifest = project / "raw/c1/campaign.toml"
+    manifest.write_text(manifest.read_text() + "\n[runs.hs2.filter]\nmocap_cutoff_hz = 4.0\n")
+    os.utime(manifest, (1e9, 1e9))
+    built(project)
+    assert calls(project) == sorted([
+        "c1 filter-run hs2", "c1 simulate-run hs2", "c1 compare-run hs2", "c1 report-run hs2",
+        *CAMPAIGN_PAGES])
+    stamp = project / "processed/c1/hs2/.settings/filter.json"
+    assert '"mocap_cutoff_hz": 4.0' in stamp.read_text()
+    assert '"mocap_cutoff_hz": 5.0' in (project / "processed/c1/hs1/.settings/filter.json"
+                                        ).read_text()  # the campaign default it inherits
+
+
+def test_a_campaign_copied_in_with_old_mtimes_is_picked_up(project):
+    built(project)
+    calls(project)
+    c2 = project / "raw/c2"
+    shutil.copytree(project / "raw/c1", c2)
+    for p in [c2, *c2.rglob("*")]:
+        os.utime(p, (1e9, 1e9), follow_symlinks=False)  # older than rules.mk
+    built(project)
+    got = calls(project)
+    assert "c2 ingest-run hs1" in got and "c2 report-campaign" in got
+    assert not any(c.startswith("c1 ") for c in got)
+    assert (project / "reports/c2/index.html").exists()
+
+
+def test_a_deleted_campaign_leaves_no_rules_behind(project):
+    shutil.copytree(project / "raw/c1", project / "raw/c2")
+    built(project)
+    shutil.rmtree(project / "raw/c2")
+    r = make(project)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[-1] == "report: reports/c1/index.html"
+    assert "raw/c2" not in (project / "processed/rules.mk").read_text()
+
+
+def test_a_missing_raw_file_fails_its_run_and_the_others_build(project):
+    manifest = project / "raw/c1/campaign.toml"
+    manifest.write_text(manifest.read_text() + textwrap.dedent("""
+        [runs.gone]
+        kind = "hydrostatic"
+        files = ["missing.bag"]
+        scenario = "hs.toml"
+        bodies = { A = "/A/pose", B = "/B/pose" }
+        """))
+    r = make(project, "-k")
+    assert r.returncode != 0
+    assert ("error: raw/c1/missing.bag: file not found (named by runs.gone.files in "
+            "raw/c1/campaign.toml)") in r.stderr
+    got = calls(project)
+    for run in ("hs1", "hs2", "hd1"):
+        assert f"c1 report-run {run}" in got
+    assert not any("gone" in c for c in got)
+    assert "c1 summarize" not in got  # the campaign pages need every run
+    assert make(project).returncode != 0  # without -k too: never a silent success
+    (project / "raw/c1/missing.bag").write_text("")  # the file arrives
+    built(project)
+    assert "c1 report-run gone" in calls(project)
+
+
+def test_a_missing_scenario_parameter_file_names_the_scenario_key(project):
+    (project / "raw/c1/sphere.toml").unlink()
+    r = make(project, "-k")
+    assert r.returncode != 0
+    assert ("error: raw/c1/sphere.toml: file not found (named by modules.A.params in "
+            "raw/c1/hs.toml)") in r.stderr
+    assert "c1 report-run hd1" in calls(project)
+    (project / "raw/c1/sphere.toml").write_text("mass = 14.0\n")
+    built(project)
+
+
+def test_an_unparsable_manifest_fails_its_campaign_only(project):
+    (project / "raw/c2").mkdir()
+    (project / "raw/c2/campaign.toml").write_text("[runs.x\nkind = 1\n")
+    r = make(project, "-k")
+    assert r.returncode != 0
+    assert "error: raw/c2/campaign.toml: not valid TOML" in r.stderr
+    assert set(CAMPAIGN_PAGES) <= set(calls(project))  # c1 was built
+    write_campaign(project / "raw/c2")
+    built(project)
+    assert "c2 report-campaign" in calls(project)
+
+
+def tree(project: Path) -> dict[str, tuple[int, str]]:
+    """Every file and folder under the project (symlinks not followed): mtime and content."""
+    out = {}
+    for folder, dirs, files in os.walk(project):
+        for name in dirs + files:
+            p = Path(folder, name)
+            st = p.lstat()
+            data = p.read_bytes() if p.is_file() and not p.is_symlink() else b""
+            out[str(p.relative_to(project))] = (st.st_mtime_ns, hashlib.sha256(data).hexdigest())
+    return out
+
+
+def test_dry_run_writes_nothing(tmp_path):
+    empty = scratch(tmp_path / "empty")  # raw/ holds no campaign: plain make would make the demo
+    before = tree(empty)
+    r = make(empty, "-n")
+    assert r.returncode == 0, r.stderr
+    assert tree(empty) == before
+    project = scratch(tmp_path / "p")
+    (project / "raw/c1").mkdir()
+    write_campaign(project / "raw/c1")
+    built(project)
+    calls(project)
+    edit(project / "raw/c1/campaign.toml", 'notes = "first"', 'notes = "second"')
+    touch_later(project / "raw/c1/hs2.bag")
+    before = tree(project)
+    r = make(project, "-n")
+    assert r.returncode == 0, r.stderr
+    assert "c1/hs2" in r.stdout and "is out of date" in r.stdout
+    assert tree(project) == before
+    assert make(project, "-q").returncode != 0 and tree(project) == before
+
+
+def test_campaign_target_prints_where_the_report_is(project):
+    r = make(project, "campaign-c1")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[-1] == "report: reports/c1/index.html"
+    assert (project / "reports/c1/index.html").exists()
+    help_text = make(project, "help").stdout
+    assert "campaign-NAME" in help_text and "campaign-c1" in help_text
+
+
+def test_the_demo_is_made_only_when_raw_holds_no_campaign(project, tmp_path):
+    built(project)
+    assert "synth" not in calls(project) and not (project / "raw/demo").exists()
+    empty = scratch(tmp_path / "empty")
+    r = make(empty)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[-1] == "report: reports/demo/index.html"
+    assert calls(empty, rules=True).count("rules") == 1  # the demo is in the first rules
+    r = make(project, "demo")  # asked for: built beside the user's campaign, and only it
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[-1] == "report: reports/demo/index.html"
+    got = calls(project)
+    assert "synth" in got and not any(c.startswith("c1 ") for c in got)
+
+
+def test_processed_and_reports_folders_are_honoured(project):
+    built(project, "PROCESSED=out/p", "REPORTS=out/r")
+    assert (project / "out/r/c1/index.html").exists()
+    assert (project / "out/p/c1/hs1/sim.parquet").exists()
+    assert (project / "out/p/c1/hs1/.settings/simulate.json").exists()
+    assert not (project / "processed").exists() and not (project / "reports").exists()
+
+
+def test_rules_for_named_files(project):
+    rules = generate([project / "raw/c1/campaign.toml"], project)
+    sim = next(line for line in rules.text.splitlines()
+               if line.startswith("processed/c1/hd1/sim.parquet:"))
+    for dep in ("raw/c1/hd.toml", "raw/c1/standard.toml", "raw/c1/fits/t200.json",
+                "processed/c1/th1/thrust_fit.json", "processed/c1/hd1/.settings/simulate.json"):
+        assert dep in sim.split(), dep
+    assert "campaign.toml" not in sim  # the settings stamp stands for the manifest
+    named, tomls = scenario_files(project / "raw/c1/hd.toml")
+    assert [(n.path.name, n.key) for n in named] == [
+        ("standard.toml", "modules.A.params"), ("t200.json", "thrusters[0].fit"),
+        ("standard.toml", "modules.B.params"), ("t200.json", "thrusters[0].fit")]
+    assert {p.name for p in tomls} == {"hd.toml", "standard.toml"}
 
 
 def test_stage_sources_are_the_real_files(project_root):
@@ -154,17 +405,24 @@ def test_stage_sources_are_the_real_files(project_root):
     report = stage_sources("report", project_root)
     assert "pipeline/thrust/figure.py" in report  # drawn by the thrust stage's figure code
     assert any(f.startswith("pipeline/report/templates/") for f in report)
+    for stage, command in (("ingest", "ingest"), ("simulate", "runsim"), ("compare", "compare"),
+                           ("report", "report")):
+        commands = [f for f in stage_sources(stage, project_root)
+                    if f.startswith("pipeline/commands/")]
+        assert commands == [f"pipeline/commands/{command}.py"], stage  # not another stage's CLI
 
 
 def test_stage_sources_follow_imports_inside_functions(tmp_path):
     from pipeline.rules.makerules import STAGE_COMMANDS
 
     body = {"ingest": "def run():\n    import pipeline.b.c\n",
-            "filter": "from pipeline.b import L\n"}
+            "filter": "from pipeline.b import L\n",
+            "compare": "from pipeline.commands.runsim import helper\n"}
     for stage, command in STAGE_COMMANDS.items():
         f = tmp_path / command
         f.parent.mkdir(parents=True, exist_ok=True)
         f.write_text(body.get(stage, ""))
+    (tmp_path / "pipeline/commands/runsim.py").write_text("def run():\n    import pipeline.b.d\n")
     files = {
         "pipeline/__init__.py": "",
         "pipeline/b/__init__.py": ("from typing import TYPE_CHECKING\nfrom . import d\n"
@@ -185,3 +443,6 @@ def test_stage_sources_follow_imports_inside_functions(tmp_path):
     # using the package's names does
     assert stage_sources("filter", tmp_path) == sorted(
         [*common, "pipeline/b/lazy.py", "pipeline/commands/filter.py"])
+    # a helper borrowed from another stage's CLI module does not make that stage's sources ours
+    assert stage_sources("compare", tmp_path) == ["pipeline/__init__.py",
+                                                  "pipeline/commands/compare.py"]

@@ -12,8 +12,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "rules", help="generate the per-run make rules from raw/<campaign>/campaign.toml",
         description="Write the make rules of every campaign (one per folder of RAW holding a "
-        "campaign.toml) to OUT. The Makefile includes OUT and regenerates it when a "
-        "manifest changes.",
+        "campaign.toml) to OUT, and the settings stamps the rules depend on "
+        "(PROCESSED/<campaign>/<run>/.settings/<stage>.json, rewritten only when the manifest "
+        "values they hold change). The Makefile includes OUT and regenerates it when the "
+        "manifests change. A manifest that cannot be parsed, or names a missing file, still "
+        "gets rules: the targets it breaks fail with its error.",
     )
     p.add_argument("raw", type=Path, help="the raw/ folder")
     p.add_argument("--out", type=Path, required=True, help="the makefile to write (.mk)")
@@ -26,12 +29,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from pipeline.core.io import write_text
-    from pipeline.core.manifest import MANIFEST_NAME, load_campaign
-    from pipeline.rules.makerules import render_rules
+    from pipeline.rules.makerules import campaign_manifests, generate, write_stamps
 
     if not args.raw.is_dir():
         raise ManifestError(args.raw, "raw folder not found")
-    manifests = sorted(args.raw.glob(f"*/{MANIFEST_NAME}"))
-    campaigns = [load_campaign(m) for m in manifests]
-    write_text(args.out, render_rules(campaigns, args.root.resolve(), args.processed, args.reports))
+    rules = generate(campaign_manifests(args.raw), args.root.resolve(), args.processed,
+                     args.reports)
+    write_stamps(rules.stamps)
+    write_text(args.out, rules.text)
     return 0

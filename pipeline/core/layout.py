@@ -1,4 +1,5 @@
-"""The processed layout: where each stage writes a run's outputs below ``processed/``."""
+"""The processed layout: where each stage writes a run's outputs below ``processed/``, and
+where ``reconflab rules`` keeps the settings stamps the make rules depend on."""
 
 from __future__ import annotations
 
@@ -20,3 +21,16 @@ def run_outputs(campaign: Campaign, run: Run, processed: str) -> dict[str, str]:
     out["sim"] = f"{d}/sim.parquet"
     out["comparison"] = f"{d}/comparison.json"
     return out
+
+
+def settings_stamp(campaign: Campaign, run: Run, stage: str, processed: str) -> str:
+    """The settings stamp of a run's stage, ``processed/<c>/<run>/.settings/<stage>.json``:
+    the manifest values that stage uses, rewritten by ``reconflab rules`` only when they
+    change (the make rules depend on it instead of on the manifest's mtime)."""
+    return f"{processed}/{campaign.root.name}/{run.slug}/.settings/{stage}.json"
+
+
+def campaign_stamp(campaign: Campaign, processed: str) -> str:
+    """The campaign's settings stamp, ``processed/<c>/.settings/campaign.json``: the whole
+    parsed manifest (what the campaign pages depend on)."""
+    return f"{processed}/{campaign.root.name}/.settings/campaign.json"

@@ -1,19 +1,40 @@
-"""Generate the per-run make rules from campaign manifests.
+"""Generate the per-run make rules from the campaign manifests (``reconflab rules``).
 
-The Makefile includes the generated file: every output under processed/<campaign>/<run>/
-depends on that run's raw files, on the manifest and on the source of the stage that makes
-it, so touching one raw file rebuilds only that run and what depends on it (the campaign
-summary and the report). The rules call the CLI through ``$(RECONFLAB)``.
+The Makefile includes the generated file (processed/rules.mk). Every output under
+processed/<campaign>/<run>/ depends on
+
+- the files its stage reads: the run's raw files or the upstream outputs, and for the
+  simulation and the comparison the scenario and every file it names (module parameter
+  files and their thrusters' ``fit = ...`` documents, see :func:`scenario_files`);
+- the run's settings stamp of that stage, processed/<c>/<run>/.settings/<stage>.json: the
+  canonical JSON of exactly the manifest values the stage uses (the campaign defaults it
+  inherits included, :data:`RUN_SETTINGS`). :func:`write_stamps` rewrites a stamp only when
+  its content changes, so editing one run's entry rebuilds that run only, whatever the mtimes;
+- the source of the stage (:func:`stage_sources`).
+
+The campaign pages (summary, index, paper) depend on processed/<c>/.settings/campaign.json,
+the whole parsed manifest, and on the vehicle and scenario parameter files they tabulate.
+
+Nothing is skipped silently: every named file gets a rule that fails when the file is missing,
+naming the key that names it; a manifest that cannot be parsed gives its campaign one target,
+``campaign-NAME``, that fails with the manifest's error. The rules call the CLI through
+``$(RECONFLAB)``.
 """
 
 from __future__ import annotations
 
 import ast
-from collections.abc import Iterable, Sequence
+import dataclasses
+import json
+import tomllib
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from pipeline.core.layout import run_outputs
-from pipeline.core.manifest import Campaign
+from pipeline.core.errors import PipelineError
+from pipeline.core.layout import campaign_stamp, run_outputs, settings_stamp
+from pipeline.core.manifest import MANIFEST_NAME, Campaign, Run, load_campaign
 
 #: The CLI module of each stage; a stage's sources are the project modules it imports,
 #: followed transitively (imports inside functions included), plus its package data.
@@ -26,6 +47,9 @@ STAGE_COMMANDS: dict[str, str] = {
     "summary": "pipeline/commands/summary.py",
     "report": "pipeline/commands/report.py",
 }
+#: Other stages' CLI modules are not followed: a stage may borrow a helper from one, but it
+#: does not run that module's subcommands (which import their own stage).
+COMMANDS_PACKAGE = "pipeline.commands"
 PROJECT_PACKAGES = ("pipeline", "model")
 DATA_SUFFIXES = (".html", ".j2", ".css", ".toml", ".json")
 
@@ -91,7 +115,8 @@ def _imported_modules(path: Path, root: Path, with_lazy: bool) -> dict[str, bool
 
 def stage_sources(stage: str, project_root: Path) -> list[str]:
     """The source files a stage runs (relative to the project root, sorted): its CLI module,
-    every project module reachable through imports, and the data files beside them."""
+    every project module reachable through imports (other CLI modules excepted), and the
+    data files beside them."""
     root = project_root
     todo: list[tuple[Path, bool]] = [(root / STAGE_COMMANDS[stage], True)]
     done: dict[Path, bool] = {}
@@ -101,6 +126,8 @@ def stage_sources(stage: str, project_root: Path) -> list[str]:
             continue
         done[f] = used
         for name, name_used in _imported_modules(f, root, with_lazy=used).items():
+            if name == COMMANDS_PACKAGE or name.startswith(COMMANDS_PACKAGE + "."):
+                continue
             m = _module_file(name, root)
             if m is not None:
                 todo.append((m, name_used))
@@ -110,6 +137,24 @@ def stage_sources(stage: str, project_root: Path) -> list[str]:
             if data.is_file() and data.suffix in DATA_SUFFIXES:
                 files.add(data)
     return sorted(str(f.relative_to(root)) for f in files)
+
+
+#: The manifest values (fields of :class:`~pipeline.core.manifest.Run`, campaign defaults
+#: merged in) that each stage of a run uses: its settings stamp holds exactly these, plus the
+#: run's name (None: the run's whole entry). The stages in :data:`NAMES_CAMPAIGN` write the
+#: campaign's name into their output, so their stamps hold it too; a run page also shows the
+#: names of the runs before and after it.
+RUN_SETTINGS: dict[str, tuple[str, ...] | None] = {
+    "ingest-mocap": ("kind", "files", "bodies", "time_source", "csv"),
+    "ingest-pwm": ("kind", "files", "bodies", "time_source", "pwm_topic", "pwm_channels"),
+    "ingest-loadcell": ("kind", "files", "loadcell", "pwm_schedule"),
+    "filter": ("kind", "filter"),
+    "thrust": ("kind", "vehicle", "loadcell", "pwm_schedule", "filter", "fit"),
+    "simulate": ("kind", "scenario", "bodies", "release_time", "onset_time", "thrust_fits"),
+    "compare": ("kind", "scenario", "bodies", "release_time", "onset_time"),
+    "report": None,
+}
+NAMES_CAMPAIGN = ("simulate", "compare", "report")
 
 
 def _rel(path: Path, root: Path) -> str:
@@ -125,11 +170,165 @@ def _esc(path: str) -> str:
             .replace("#", "\\#"))
 
 
-class _Writer:
-    def __init__(self, project_root: Path) -> None:
+def _q(arg: str) -> str:
+    """Quote a shell argument for a recipe line (make passes the line to /bin/sh)."""
+    return "'" + arg.replace("$", "$$").replace("'", "'\\''") + "'"
+
+
+def _fail(message: str) -> str:
+    """A shell command printing ``message`` (one line) on stderr and failing with status 2."""
+    return f"printf '%s\\n' {_q(' '.join(message.split()))} >&2; exit 2"
+
+
+# --- files named by scenarios ------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Named:
+    """A file named by a manifest or a scenario.
+
+    Attributes:
+        path: the file, absolute.
+        key: the key naming it, e.g. ``modules.A.params`` or ``thrusters[0].fit``.
+        source: the file holding that key, absolute.
+    """
+
+    path: Path
+    key: str
+    source: Path
+
+
+def _read_toml(path: Path) -> dict[str, Any] | None:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+
+
+def scenario_files(scenario: Path) -> tuple[list[Named], list[Path]]:
+    """The files a scenario names, found as ``model.load_scenario`` reads them: each module's
+    ``params`` file and every thruster's ``fit = ...`` document (relative to the module file,
+    or to the scenario for a module without ``params``; inline ``thrusters`` replace the
+    module file's).
+
+    Returns:
+        (the named files, the TOML files read to find them: the scenario and its module
+        files, existing or not). A file that cannot be read names nothing here; the
+        simulation reports it.
+    """
+    scenario = scenario.resolve()
+    tomls = [scenario]
+    doc = _read_toml(scenario)
+    modules = doc.get("modules") if doc else None
+    named: list[Named] = []
+    for mname, entry in (modules.items() if isinstance(modules, Mapping) else ()):
+        if not isinstance(entry, Mapping):
+            continue
+        src, key, where = scenario, f"modules.{mname}.thrusters", scenario
+        thrusters = entry.get("thrusters")
+        if isinstance(entry.get("params"), str):
+            src = (scenario.parent / entry["params"]).resolve()
+            named.append(Named(src, f"modules.{mname}.params", scenario))
+            tomls.append(src)
+            if "thrusters" not in entry:
+                thrusters, key, where = (_read_toml(src) or {}).get("thrusters"), "thrusters", src
+        for i, t in enumerate(thrusters if isinstance(thrusters, list) else ()):
+            if isinstance(t, Mapping) and isinstance(t.get("fit"), str):
+                named.append(Named((src.parent / t["fit"]).resolve(), f"{key}[{i}].fit", where))
+    return named, tomls
+
+
+# --- settings stamps ----------------------------------------------------------------------
+
+
+def _plain(value: Any, root: Path) -> Any:
+    """Manifest values as JSON values (paths relative to the project root)."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _plain(getattr(value, f.name), root) for f in dataclasses.fields(value)}
+    if isinstance(value, Path):
+        return _rel(value, root)
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v, root) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v, root) for v in value]
+    return value
+
+
+def _canonical(doc: Mapping[str, Any]) -> str:
+    # Key order is the manifest's (the order of bodies or thrusters is meaningful).
+    return json.dumps(doc, indent=1, ensure_ascii=False) + "\n"
+
+
+def run_settings(campaign: Campaign, run: Run, stage: str, root: Path) -> str:
+    """The settings stamp content of one stage of a run (:data:`RUN_SETTINGS`)."""
+    fields = RUN_SETTINGS[stage]
+    doc: dict[str, Any] = {"run": run.name}
+    if fields is None:
+        doc["entry"] = _plain(run, root)
+    else:
+        doc.update({k: _plain(getattr(run, k), root) for k in fields})
+    if stage.split("-")[0] in NAMES_CAMPAIGN:
+        doc["campaign"] = campaign.name
+    if stage == "report":
+        names = list(campaign.runs)
+        i = names.index(run.name)
+        doc["previous"] = names[i - 1] if i > 0 else None
+        doc["next"] = names[i + 1] if i + 1 < len(names) else None
+    return _canonical(doc)
+
+
+def write_stamps(stamps: Mapping[str, str]) -> list[str]:
+    """Write each settings stamp whose file does not hold its content yet, atomically;
+    returns the stamps written (an unchanged stamp keeps its mtime)."""
+    from pipeline.core.io import atomic_open
+
+    written = []
+    for path, text in stamps.items():
+        p = Path(path)
+        try:
+            if p.read_text(encoding="utf-8") == text:
+                continue
+        except (OSError, UnicodeDecodeError):
+            pass
+        with atomic_open(p) as fh:
+            fh.write(text)
+        written.append(path)
+    return written
+
+
+# --- the rules ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Rules:
+    """What ``reconflab rules`` writes.
+
+    Attributes:
+        text: the makefile (processed/rules.mk).
+        stamps: settings stamp path -> its content (:func:`write_stamps`).
+    """
+
+    text: str
+    stamps: Mapping[str, str]
+
+
+class _Generator:
+    def __init__(self, project_root: Path, processed: str, reports: str) -> None:
         self.root = project_root
+        self.processed = processed
+        self.reports = reports
         self.lines: list[str] = []
         self.src_vars: dict[str, str] = {}
+        self.targets: set[str] = set()
+        self.named: dict[str, str] = {}  # file -> "named by KEY in FILE" (its first naming)
+        self.inputs: set[str] = set()  # scenario and module files the rules were made from
+        self.absent: set[str] = set()  # ... those of them that were missing
+        self.stamps: dict[str, str] = {}
+        self.campaign_targets: list[str] = []
+        self._scenarios: dict[Path, list[str]] = {}
+
+    def rel(self, path: Path) -> str:
+        return _rel(path, self.root)
 
     def sources(self, stage: str) -> str:
         var = f"SRC_{stage.upper()}"
@@ -138,110 +337,186 @@ class _Writer:
         return f"$({var})"
 
     def rule(self, target: str, deps: Iterable[str], stage: str, command: str) -> None:
-        dep_text = " ".join(_esc(d) for d in deps)
-        self.lines.append(f"{_esc(target)}: {dep_text} {self.sources(stage)} | $(VENV_STAMP)")
+        deps = list(dict.fromkeys(deps))
+        self.targets.add(target)
+        self.lines.append(f"{_esc(target)}: {' '.join(_esc(d) for d in deps)} "
+                          f"{self.sources(stage)} | $(VENV_STAMP)")
         self.lines.append(f"\t$(RECONFLAB) {command}")
         self.lines.append("")
 
+    def name(self, path: Path, key: str, source: Path) -> str:
+        rel = self.rel(path)
+        self.named.setdefault(rel, f"named by {key} in {self.rel(source)}")
+        return rel
 
-def _q(arg: str) -> str:
-    """Quote a shell argument for a recipe line (make passes the line to /bin/sh)."""
-    return "'" + arg.replace("$", "$$").replace("'", "'\\''") + "'"
+    def stamp(self, path: str, text: str) -> str:
+        self.stamps[path] = text
+        return path
+
+    def scenario(self, scenario: Path) -> list[str]:
+        """The scenario's named files (relative), registering their rules once."""
+        if scenario not in self._scenarios:
+            named, tomls = scenario_files(scenario)
+            for f in tomls:
+                (self.inputs if f.exists() else self.absent).add(self.rel(f))
+            self._scenarios[scenario] = [self.name(n.path, n.key, n.source) for n in named]
+        return self._scenarios[scenario]
+
+    def broken(self, manifest: Path, err: PipelineError) -> None:
+        """A manifest that cannot be parsed: one failing target for its campaign."""
+        target = f"campaign-{manifest.parent.name}"
+        where = self.rel(Path(err.path)) if err.path else self.rel(manifest)
+        self.lines += [f"# campaign {manifest.parent.name}: {self.rel(manifest)} (cannot be read)",
+                       f".PHONY: {_esc(target)}", f"{_esc(target)}:",
+                       f"\t@{_fail(f'error: {where}: {err.message}')}", ""]
+        self.campaign_targets.append(target)
+
+    def campaign(self, manifest: Path) -> None:
+        missing: dict[Path, str] = {}
+        try:
+            campaign = load_campaign(manifest, missing)
+        except PipelineError as err:
+            self.broken(manifest, err)
+            return
+        for path, key in missing.items():
+            self.name(path, key, campaign.manifest)
+        self.campaign_rules(campaign)
+
+    def campaign_rules(self, campaign: Campaign) -> None:
+        root, processed, rdir = self.root, self.processed, f"{self.reports}/{campaign.root.name}"
+        start = len(self.lines)
+        mq = _q(self.rel(campaign.manifest))
+        man = self.rel(campaign.manifest)
+        outputs = {name: run_outputs(campaign, run, processed)
+                   for name, run in campaign.runs.items()}
+        vehicle_files = [self.name(v.params, f"vehicles.{v.name}.params", campaign.manifest)
+                         for v in campaign.vehicles.values()]
+        parameter_files: list[str] = []  # what the campaign page's parameter tables read
+        summary_deps: list[str] = []
+        paper_deps: list[str] = []
+        report_pages: list[str] = []
+        for name, run in campaign.runs.items():
+            o = outputs[name]
+            raw = [self.name(f, f"runs.{name}.files", campaign.manifest) for f in run.files]
+            rq = _q(name)
+
+            def stamp(stage: str, run: Run = run) -> str:
+                return self.stamp(settings_stamp(campaign, run, stage, processed),
+                                  run_settings(campaign, run, stage, root))
+
+            if run.kind == "thrust":
+                self.rule(o["loadcell"], [*raw, stamp("ingest-loadcell")], "ingest",
+                          f"ingest-run {mq} {rq} --stream loadcell --out {_q(o['loadcell'])}")
+                self.rule(o["loadcell_filtered"], [o["loadcell"], stamp("filter")], "filter",
+                          f"filter-run {mq} {rq} --stream loadcell --in {_q(o['loadcell'])} "
+                          f"--out {_q(o['loadcell_filtered'])}")
+                self.rule(o["fit"], [o["loadcell_filtered"], stamp("thrust")], "thrust",
+                          f"thrust-run {mq} {rq} --in {_q(o['loadcell_filtered'])} "
+                          f"--out {_q(o['fit'])}")
+                summary_deps.append(o["fit"])
+                page_deps = [o["fit"], o["loadcell_filtered"]]
+            else:
+                self.rule(o["mocap"], [*raw, stamp("ingest-mocap")], "ingest",
+                          f"ingest-run {mq} {rq} --stream mocap --out {_q(o['mocap'])}")
+                self.rule(o["mocap_filtered"], [o["mocap"], stamp("filter")], "filter",
+                          f"filter-run {mq} {rq} --stream mocap --in {_q(o['mocap'])} "
+                          f"--out {_q(o['mocap_filtered'])}")
+                scenario: list[str] = []
+                if run.scenario is not None:
+                    scenario = [self.name(run.scenario, f"runs.{name}.scenario",
+                                          campaign.manifest), *self.scenario(run.scenario)]
+                    parameter_files += [scenario[0], *(
+                        f for f in scenario[1:] if f.endswith(".toml"))]
+                sim_deps = [o["mocap_filtered"], stamp("simulate"), *scenario]
+                sim_args = f"--measured {_q(o['mocap_filtered'])}"
+                if "pwm" in o:
+                    self.rule(o["pwm"], [*raw, stamp("ingest-pwm")], "ingest",
+                              f"ingest-run {mq} {rq} --stream pwm --out {_q(o['pwm'])}")
+                    sim_deps.append(o["pwm"])
+                    sim_args += f" --pwm {_q(o['pwm'])}"
+                for thruster, fit_run in sorted(run.thrust_fits.items()):
+                    fit = outputs[fit_run]["fit"]
+                    sim_deps.append(fit)
+                    sim_args += f" --fit {_q(thruster + '=' + fit)}"
+                self.rule(o["sim"], sim_deps, "simulate",
+                          f"simulate-run {mq} {rq} {sim_args} --out {_q(o['sim'])}")
+                self.rule(o["comparison"], [o["sim"], o["mocap_filtered"], stamp("compare"),
+                                            *scenario], "compare",
+                          f"compare-run {mq} {rq} --sim {_q(o['sim'])} --measured "
+                          f"{_q(o['mocap_filtered'])} --out {_q(o['comparison'])}")
+                summary_deps.append(o["comparison"])
+                page_deps = [o["comparison"], o["sim"], o["mocap_filtered"]]
+                paper_deps += page_deps
+            page = f"{rdir}/runs/{run.slug}.html"
+            self.rule(page, [*page_deps, stamp("report")], "report",
+                      f"report-run {mq} {rq} --processed {_q(processed)} --out {_q(page)}")
+            report_pages.append(page)
+        whole = self.stamp(campaign_stamp(campaign, processed),
+                           _canonical(_plain(campaign, root)))
+        pages = [whole, *vehicle_files, *dict.fromkeys(parameter_files)]
+        summary = f"{processed}/{campaign.root.name}/summary.json"
+        self.rule(summary, [*summary_deps, whole], "summary",
+                  f"summarize {mq} --processed {_q(processed)} --out {_q(summary)}")
+        index = f"{rdir}/index.html"
+        self.rule(index, [summary, *pages], "report",
+                  f"report-campaign {mq} --processed {_q(processed)} --out {_q(index)}")
+        paper = f"{rdir}/paper/MANIFEST.json"
+        self.rule(paper, [summary, *summary_deps, *paper_deps, *pages], "report",
+                  f"report-paper {mq} --processed {_q(processed)} --out {_q(paper)}")
+        targets = [index, *report_pages, paper]
+        var = f"CAMPAIGN_{campaign.root.name.upper().replace('-', '_')}"
+        phony = f"campaign-{campaign.root.name}"
+        self.lines[start:start] = [
+            f"# campaign {campaign.root.name}: {man}",
+            f"{var} := {' '.join(_esc(t) for t in targets)}",
+            f".PHONY: {_esc(phony)}",
+            f"{_esc(phony)}: $({var})",
+            f"\t@echo {_q('report: ' + index)}",
+            "",
+        ]
+        self.campaign_targets.extend(targets)
+
+    def render(self) -> str:
+        named = []
+        for path, how in sorted(self.named.items()):
+            if path in self.targets:  # e.g. a fit document that a thrust run writes
+                continue
+            fail = _fail(f"error: {path}: file not found ({how})")
+            named += [f"{_esc(path)}:", f"\t@test -e {_q(path)} || {{ {fail}; }}"]
+        out = [
+            "# Generated by `reconflab rules` from the campaign manifests; do not edit.",
+            "# The Makefile regenerates it when the manifests, the scenario and module files",
+            "# below or the sources change (reconflab's make section in README.md).",
+            "",
+            *(f"{var} := {value}" for var, value in sorted(self.src_vars.items())),
+            "",
+            *self.lines,
+            "# Every file the manifests and scenarios name: a missing one fails its targets.",
+            *named,
+            "",
+            "# What the Makefile checks to know these rules are current.",
+            f"RULES_INPUTS := {' '.join(_esc(f) for f in sorted(self.inputs))}",
+            f"RULES_ABSENT := {' '.join(_esc(f) for f in sorted(self.absent))}",
+            f"SETTINGS_STAMPS := {' '.join(_esc(f) for f in sorted(self.stamps))}",
+            "$(SETTINGS_STAMPS):",
+            "",
+            f"CAMPAIGN_TARGETS := {' '.join(_esc(t) for t in self.campaign_targets)}",
+            "",
+        ]
+        return "\n".join(out)
 
 
-
-def campaign_rules(campaign: Campaign, project_root: Path, processed: str = "processed",
-                   reports: str = "reports") -> tuple[list[str], list[str]]:
-    """Make rules for one campaign; returns (rule lines, the campaign's final targets)."""
-    w = _Writer(project_root)
-    root = project_root
-    man = _rel(campaign.manifest, root)
-    mq = _q(man)
-    vehicle_files = [_rel(v.params, root) for v in campaign.vehicles.values()]
-    outputs = {name: run_outputs(campaign, run, processed) for name, run in campaign.runs.items()}
-    summary_deps: list[str] = []
-    report_pages: list[str] = []
-    rdir = f"{reports}/{campaign.root.name}"
-    for name, run in campaign.runs.items():
-        o = outputs[name]
-        raw = [_rel(f, root) for f in run.files]
-        rq = _q(name)
-        if run.kind == "thrust":
-            w.rule(o["loadcell"], [*raw, man], "ingest",
-                   f"ingest-run {mq} {rq} --stream loadcell --out {_q(o['loadcell'])}")
-            w.rule(o["loadcell_filtered"], [o["loadcell"], man], "filter",
-                   f"filter-run {mq} {rq} --stream loadcell --in {_q(o['loadcell'])} "
-                   f"--out {_q(o['loadcell_filtered'])}")
-            w.rule(o["fit"], [o["loadcell_filtered"], man], "thrust",
-                   f"thrust-run {mq} {rq} --in {_q(o['loadcell_filtered'])} --out {_q(o['fit'])}")
-            summary_deps.append(o["fit"])
-            page_deps = [o["fit"], o["loadcell_filtered"]]
-        else:
-            w.rule(o["mocap"], [*raw, man], "ingest",
-                   f"ingest-run {mq} {rq} --stream mocap --out {_q(o['mocap'])}")
-            w.rule(o["mocap_filtered"], [o["mocap"], man], "filter",
-                   f"filter-run {mq} {rq} --stream mocap --in {_q(o['mocap'])} "
-                   f"--out {_q(o['mocap_filtered'])}")
-            sim_deps = [o["mocap_filtered"], man, _rel(run.scenario, root), *vehicle_files]
-            sim_args = f"--measured {_q(o['mocap_filtered'])}"
-            if "pwm" in o:
-                w.rule(o["pwm"], [*raw, man], "ingest",
-                       f"ingest-run {mq} {rq} --stream pwm --out {_q(o['pwm'])}")
-                sim_deps.append(o["pwm"])
-                sim_args += f" --pwm {_q(o['pwm'])}"
-            for thruster, fit_run in sorted(run.thrust_fits.items()):
-                fit = outputs[fit_run]["fit"]
-                sim_deps.append(fit)
-                sim_args += f" --fit {_q(thruster + '=' + fit)}"
-            w.rule(o["sim"], sorted(set(sim_deps), key=sim_deps.index), "simulate",
-                   f"simulate-run {mq} {rq} {sim_args} --out {_q(o['sim'])}")
-            w.rule(o["comparison"], [o["sim"], o["mocap_filtered"], man], "compare",
-                   f"compare-run {mq} {rq} --sim {_q(o['sim'])} --measured "
-                   f"{_q(o['mocap_filtered'])} --out {_q(o['comparison'])}")
-            summary_deps.append(o["comparison"])
-            page_deps = [o["comparison"], o["sim"], o["mocap_filtered"]]
-        page = f"{rdir}/runs/{run.slug}.html"
-        w.rule(page, [*page_deps, man], "report",
-               f"report-run {mq} {rq} --processed {_q(processed)} --out {_q(page)}")
-        report_pages.append(page)
-    summary = f"{processed}/{campaign.root.name}/summary.json"
-    w.rule(summary, [*summary_deps, man], "summary",
-           f"summarize {mq} --processed {_q(processed)} --out {_q(summary)}")
-    index = f"{rdir}/index.html"
-    w.rule(index, [summary, man, *vehicle_files], "report",
-           f"report-campaign {mq} --processed {_q(processed)} --out {_q(index)}")
-    paper = f"{rdir}/paper/MANIFEST.json"
-    w.rule(paper, [summary, *summary_deps, man, *vehicle_files], "report",
-           f"report-paper {mq} --processed {_q(processed)} --out {_q(paper)}")
-    targets = [index, *report_pages, paper]
-    head = [f"{var} := {value}" for var, value in sorted(w.src_vars.items())]
-    var = f"CAMPAIGN_{campaign.root.name.upper().replace('-', '_')}"
-    lines = [
-        f"# campaign {campaign.root.name}: {man}",
-        *head,
-        "",
-        f"{var} := {' '.join(_esc(t) for t in targets)}",
-        f".PHONY: campaign-{campaign.root.name}",
-        f"campaign-{campaign.root.name}: $({var})",
-        "",
-        *w.lines,
-    ]
-    return lines, targets
+def generate(manifests: Iterable[Path], project_root: Path, processed: str = "processed",
+             reports: str = "reports") -> Rules:
+    """The rules and settings stamps of the given manifests (a manifest that cannot be parsed
+    gets a failing ``campaign-NAME`` target; a named file that is missing fails the targets
+    that need it)."""
+    g = _Generator(project_root, processed, reports)
+    for m in manifests:
+        g.campaign(Path(m))
+    return Rules(g.render(), dict(sorted(g.stamps.items())))
 
 
-def render_rules(campaigns: Sequence[Campaign], project_root: Path,
-                 processed: str = "processed", reports: str = "reports") -> str:
-    """The whole generated makefile for the given campaigns."""
-    out = [
-        "# Generated by `reconflab rules` from the campaign manifests; do not edit.",
-        "# Regenerated by make whenever a manifest changes.",
-        "",
-    ]
-    all_targets: list[str] = []
-    for campaign in campaigns:
-        lines, targets = campaign_rules(campaign, project_root, processed, reports)
-        out.extend(lines)
-        all_targets.extend(targets)
-    out.append(f"CAMPAIGN_TARGETS := {' '.join(_esc(t) for t in all_targets)}")
-    out.append("")
-    return "\n".join(out)
+def campaign_manifests(raw: Path) -> list[Path]:
+    """raw/<campaign>/campaign.toml of every campaign folder, sorted."""
+    return sorted(raw.glob(f"*/{MANIFEST_NAME}"))
