@@ -1,5 +1,6 @@
 # reconflab: a thin driver over the `reconflab` CLI. Per-run rules are generated from the
-# campaign manifests (raw/<campaign>/campaign.toml) into $(RULES) by `reconflab rules`.
+# campaign manifests (raw/<campaign>/campaign.toml) into $(RULES) by `reconflab rules`
+# (pipeline/rules/makerules.py says what each output depends on). Needs GNU make >= 4.2.
 SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
@@ -21,8 +22,10 @@ ifneq ($(filter-out $(NO_RULES_GOALS),$(or $(MAKECMDGOALS),all)),)
 NEED_RULES := yes
 endif
 # `make -n` (and -q, -t) write nothing: no demo, no settings stamps, no rules regeneration.
-MAKE_LETTERS := $(firstword -$(MAKEFLAGS))
-DRY_RUN := $(if $(findstring n,$(MAKE_LETTERS))$(findstring q,$(MAKE_LETTERS))$(findstring t,$(MAKE_LETTERS)),yes)
+# (The single-letter flags are MAKEFLAGS's first word when it is not an --option.)
+MAKE_LETTERS := $(filter-out -% %=%,$(firstword $(MAKEFLAGS)))
+DRY_RUN := $(if $(findstring n,$(MAKE_LETTERS))$(findstring q,$(MAKE_LETTERS)),yes)
+DRY_RUN := $(if $(findstring t,$(MAKE_LETTERS)),yes,$(DRY_RUN))
 
 MANIFESTS := $(sort $(wildcard $(RAW)/*/campaign.toml))
 SOURCES := $(wildcard pipeline/*.py pipeline/*/*.py pipeline/*/templates/* model/*.py)
