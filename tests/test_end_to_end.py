@@ -98,6 +98,25 @@ def test_touching_one_raw_file_rebuilds_only_that_run(project):
     assert raw_hashes(project) == before  # raw/ is never written to
 
 
+def test_editing_one_runs_note_rebuilds_only_its_page(project):
+    """The rules depend on each run's own manifest values, not on the manifest's mtime."""
+    manifest = project / "raw/demo/campaign.toml"
+    text = manifest.read_text()
+    old = 'notes = "free decay 2 of 5'
+    assert old in text
+    stat = manifest.stat()
+    manifest.write_text(text.replace(old, 'notes = "free decay two of 5'))
+    os.utime(manifest, ns=(stat.st_atime_ns, stat.st_mtime_ns))  # as cp -p would leave it
+    r = make(project)
+    assert r.returncode == 0, r.stderr[-3000:]
+    ran = {line.split()[1] + (" " + line.split()[3].strip("'") if "-run" in line else "")
+           for line in r.stdout.splitlines() if line.split()[0].endswith("/reconflab")}
+    assert ran == {"rules", "report-run hydrostatic_2", "summarize", "report-campaign",
+                   "report-paper"}
+    assert "free decay two of 5" in (project / "reports/demo/runs/hydrostatic_2.html").read_text()
+    assert nothing_to_do(project)
+
+
 def test_make_clean_keeps_raw(project):
     before = raw_hashes(project)
     assert make(project, "clean").returncode == 0
