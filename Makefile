@@ -55,7 +55,7 @@ $(RULES): $(RULES_KEY) $(wildcard $(RULES_INPUTS)) $(SOURCES) \
   $(if $(RULES_STALE),$(if $(MAKE_RESTARTS),,FORCE)) \
   $(if $(MANIFESTS),,$(RAW)/demo/campaign.toml) | $(VENV_STAMP)
 	$(call update,$(RULES_KEY),$(rules_key))
-	$(RECONFLAB) rules $(RAW) --out $@ --processed $(PROCESSED) --reports $(REPORTS)
+	$(RECONFLAB) rules $(RAW) --out $@ --processed $(PROCESSED) --reports $(REPORTS) --keep-going
 endif
 endif
 

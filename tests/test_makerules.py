@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.rules.makerules import generate, scenario_files, stage_sources
+from pipeline.rules.makerules import render_rules, scenario_files, stage_sources
 
 pytestmark = pytest.mark.skipif(shutil.which("make") is None, reason="needs GNU make")
 
@@ -378,7 +378,7 @@ def test_processed_and_reports_folders_are_honoured(project):
 
 
 def test_rules_for_named_files(project):
-    rules = generate([project / "raw/c1/campaign.toml"], project)
+    rules = render_rules([project / "raw/c1/campaign.toml"], project)
     sim = next(line for line in rules.text.splitlines()
                if line.startswith("processed/c1/hd1/sim.parquet:"))
     for dep in ("raw/c1/hd.toml", "raw/c1/standard.toml", "raw/c1/fits/t200.json",

@@ -313,8 +313,10 @@ class Rules:
 
 
 class _Generator:
-    def __init__(self, project_root: Path, processed: str, reports: str) -> None:
+    def __init__(self, project_root: Path, processed: str, reports: str,
+                 keep_going: bool = True) -> None:
         self.root = project_root
+        self.keep_going = keep_going
         self.processed = processed
         self.reports = reports
         self.lines: list[str] = []
@@ -374,8 +376,10 @@ class _Generator:
     def campaign(self, manifest: Path) -> None:
         missing: dict[Path, str] = {}
         try:
-            campaign = load_campaign(manifest, missing)
+            campaign = load_campaign(manifest, missing if self.keep_going else None)
         except PipelineError as err:
+            if not self.keep_going:
+                raise
             self.broken(manifest, err)
             return
         for path, key in missing.items():
@@ -506,15 +510,28 @@ class _Generator:
         return "\n".join(out)
 
 
-def generate(manifests: Iterable[Path], project_root: Path, processed: str = "processed",
-             reports: str = "reports") -> Rules:
-    """The rules and settings stamps of the given manifests (a manifest that cannot be parsed
-    gets a failing ``campaign-NAME`` target; a named file that is missing fails the targets
-    that need it)."""
-    g = _Generator(project_root, processed, reports)
+def render_rules(manifests: Iterable[Path], project_root: Path, processed: str = "processed",
+                 reports: str = "reports", keep_going: bool = False) -> Rules:
+    """The rules and settings stamps of the given manifests.
+
+    Args:
+        keep_going: rules even for broken campaigns (what the Makefile asks for): a manifest
+            that cannot be parsed gets a failing ``campaign-NAME`` target, a missing raw file
+            or scenario a failing rule. Otherwise a broken manifest is a ManifestError.
+    """
+    g = _Generator(project_root, processed, reports, keep_going)
     for m in manifests:
         g.campaign(Path(m))
     return Rules(g.render(), dict(sorted(g.stamps.items())))
+
+
+def campaign_rules(campaign: Campaign, project_root: Path, processed: str = "processed",
+                   reports: str = "reports") -> tuple[list[str], list[str]]:
+    """The rule lines of one parsed campaign (without the rules of the files it names) and
+    its final targets (the pages)."""
+    g = _Generator(project_root, processed, reports)
+    g.campaign_rules(campaign)
+    return g.lines, g.campaign_targets
 
 
 def campaign_manifests(raw: Path) -> list[Path]:
