@@ -8,34 +8,37 @@ JSON contract of docs/formats.md) and :mod:`figure` (the Fig.-7-style comparison
 
 from __future__ import annotations
 
-from pipeline.thrust.fit import (
-    CLASSIC,
-    QUADRATIC,
-    Calibration,
-    CurveFit,
-    DeadbandEstimate,
-    FitOptions,
-    LinearFit,
-    estimate_deadband,
-    fit_calibration,
-    weighted_lstsq,
-)
-from pipeline.thrust.plateaus import (
-    Plateau,
-    PlateauSet,
-    PlateauSettings,
-    detect_plateaus,
-    group_levels,
-    hysteresis,
-)
-from pipeline.thrust.points import FORCE_UNITS, G0, ThrustPoints, points_from_table
-from pipeline.thrust.series import (
-    ForceSeries,
-    schedule_pwm,
-    series_from_log,
-    series_from_table,
-    step_settle_s,
-)
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the names are loaded on first use (see __getattr__)
+    from pipeline.thrust.fit import (
+        CLASSIC,
+        QUADRATIC,
+        Calibration,
+        CurveFit,
+        DeadbandEstimate,
+        FitOptions,
+        LinearFit,
+        estimate_deadband,
+        fit_calibration,
+        weighted_lstsq,
+    )
+    from pipeline.thrust.plateaus import (
+        Plateau,
+        PlateauSet,
+        PlateauSettings,
+        detect_plateaus,
+        group_levels,
+        hysteresis,
+    )
+    from pipeline.thrust.points import FORCE_UNITS, G0, ThrustPoints, points_from_table
+    from pipeline.thrust.series import (
+        ForceSeries,
+        schedule_pwm,
+        series_from_log,
+        series_from_table,
+        step_settle_s,
+    )
 
 __all__ = [
     "CLASSIC",
@@ -64,3 +67,28 @@ __all__ = [
     "step_settle_s",
     "weighted_lstsq",
 ]
+
+#: public name -> submodule; the submodules (scipy.signal and scipy.stats among their
+#: imports) load on first use, so that ``pipeline.thrust.figure`` and ``.document`` stay
+#: light for the report.
+_SUBMODULE = {
+    **dict.fromkeys(("CLASSIC", "QUADRATIC", "Calibration", "CurveFit", "DeadbandEstimate",
+                     "FitOptions", "LinearFit", "estimate_deadband", "fit_calibration",
+                     "weighted_lstsq"), "fit"),
+    **dict.fromkeys(("Plateau", "PlateauSet", "PlateauSettings", "detect_plateaus",
+                     "group_levels", "hysteresis"), "plateaus"),
+    **dict.fromkeys(("FORCE_UNITS", "G0", "ThrustPoints", "points_from_table"), "points"),
+    **dict.fromkeys(("ForceSeries", "schedule_pwm", "series_from_log", "series_from_table",
+                     "step_settle_s"), "series"),
+}
+
+
+def __getattr__(name: str) -> object:
+    module = _SUBMODULE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'pipeline.thrust' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f"pipeline.thrust.{module}"), name)
+    globals()[name] = value
+    return value

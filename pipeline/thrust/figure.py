@@ -14,7 +14,6 @@ from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
-from scipy import stats
 
 from pipeline.thrust.document import curve_from_document
 from pipeline.thrust.fit import effective_n
@@ -34,7 +33,11 @@ def _band(doc: Mapping[str, Any], branch: Mapping[str, Any], pwm: np.ndarray) ->
                     str(doc.get("deadband_form", "zeroed")))
     g = np.column_stack([m, np.abs(m) * m])
     var = np.einsum("ij,jk,ik->i", g, c, g)
-    return float(stats.t.ppf(0.975, int(dof))) * np.sqrt(np.maximum(var, 0.0))
+    # Student's t quantile: scipy.special.stdtrit is what scipy.stats.t.ppf evaluates
+    # (the same number), without loading scipy.stats (~1 s) for a figure
+    from scipy.special import stdtrit
+
+    return float(stdtrit(int(dof), 0.975)) * np.sqrt(np.maximum(var, 0.0))
 
 
 def _branches(doc: Mapping[str, Any], lo: float, hi: float

@@ -29,7 +29,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
 
 from pipeline.errors import ThrustFitError
 from pipeline.thrust.points import ThrustPoints
@@ -181,6 +180,8 @@ def weighted_lstsq(design: np.ndarray, y: np.ndarray, weights: np.ndarray,
     cov_unscaled = (rinv @ rinv.T) / np.outer(scale, scale)
     cov = cov_unscaled * chi2_red
     se = np.sqrt(np.diag(cov))
+    from scipy import stats  # here, not at import: scipy.stats costs ~1 s to load
+
     tq = float(stats.t.ppf(0.975, dof))
     ybar = float(np.sum(weights * y) / np.sum(weights))
     sst = float(np.sum(weights * (y - ybar) ** 2))
@@ -486,6 +487,8 @@ def reverse_test(pts: ThrustPoints, opts: FitOptions, deadband: float,
     cj = weighted_lstsq(joint, pts.force, w, names_j, source).chi2
     cs = weighted_lstsq(sep, pts.force, w, names_s, source).chi2
     f = ((cj - cs) / 2.0) / (cs / dof) if cs > 0 else math.inf
+    from scipy import stats
+
     p = float(stats.f.sf(f, 2, dof)) if math.isfinite(f) else 0.0
     return ReverseTest(F=float(f), p=p, dof=dof, chi2_joint=cj, chi2_separate=cs)
 
