@@ -2,8 +2,10 @@
 Figs. 5 and 6 and the thrust characteristic of Fig. 7, as deterministic SVG and PDF.
 
 Determinism: SVG ids come from ``svg.hashsalt`` (fixed per figure), dates are left out of
-the metadata, so the same data gives the same bytes. Long 250 Hz series are decimated for
-plotting only (the metrics come from comparison.json, never from the plot).
+the metadata, so the same data gives the same bytes. Long 250 Hz series are reduced for
+plotting only (the metrics come from comparison.json, never from the plot) to the min/max
+envelope of the columns a 300 dpi print of the panel has (:func:`envelope`): every peak
+stays drawn.
 """
 
 from __future__ import annotations
@@ -26,7 +28,10 @@ from pipeline.errors import ReportError
 #: Two-column paper sizes, inches (IEEE: 3.5 in column, 7.16 in full text width).
 COLUMN_WIDTH_IN = 3.5
 FULL_WIDTH_IN = 7.16
+#: Most vertices a plotted series keeps (min and max of MAX_POINTS / 2 columns).
 MAX_POINTS = 1200
+#: Columns per inch a plotted series is reduced to (a 300 dpi print shows no more).
+PLOT_DPI = 300
 POSITIONS = ("x", "y", "z")
 ANGLES = ("roll", "pitch", "yaw")
 #: Smallest y span of a panel (m, deg): rounding noise is not drawn as a signal.
@@ -52,10 +57,42 @@ _RC = {
 }
 
 
-def decimate(n: int, max_points: int = MAX_POINTS) -> slice:
-    """A stride slice keeping at most ``max_points`` of ``n`` samples (plots only)."""
-    step = max(1, math.ceil(n / max_points))
-    return slice(None, None, step)
+def envelope(y: np.ndarray, columns: int) -> np.ndarray:
+    """Indices of ``y`` that draw the same line at ``columns`` columns (plots only).
+
+    The samples are cut into at most ``columns`` consecutive chunks; of each chunk the
+    smallest and the largest finite sample are kept (in their order), so every extreme the
+    figure can show survives, and the first and last samples are always kept. A chunk with
+    missing values (NaN) keeps its first NaN too, so a gap stays a break in the line.
+    Series of at most ``2 * columns`` samples are kept whole.
+    """
+    y = np.asarray(y, float)
+    n = len(y)
+    if n <= 2 * max(columns, 1):
+        return np.arange(n)
+    size = math.ceil(n / columns)
+    chunks = math.ceil(n / size)
+    pad = chunks * size - n
+    bad = ~np.isfinite(y)
+    lo = np.pad(np.where(bad, np.inf, y), (0, pad), constant_values=np.inf)
+    hi = np.pad(np.where(bad, -np.inf, y), (0, pad), constant_values=-np.inf)
+    start = np.arange(chunks) * size
+    keep = [start + np.argmin(lo.reshape(chunks, size), axis=1),
+            start + np.argmax(hi.reshape(chunks, size), axis=1), np.array([0, n - 1])]
+    if bad.any():
+        holes = np.pad(bad, (0, pad)).reshape(chunks, size)
+        rows = np.flatnonzero(holes.any(axis=1))
+        keep.append(start[rows] + np.argmax(holes[rows], axis=1))
+    idx = np.unique(np.concatenate(keep))
+    return idx[idx < n]
+
+
+def plot_columns(ax: Any, dpi: float = PLOT_DPI) -> int:
+    """How many columns of ``dpi`` an axes spans (what a line in it can show), at most
+    ``MAX_POINTS / 2``."""
+    fig = ax.get_figure()
+    width_in = ax.get_position().width * fig.get_figwidth()
+    return max(1, min(MAX_POINTS // 2, math.ceil(width_in * dpi)))
 
 
 def _is_identity(q: Sequence[float], t: Sequence[float]) -> bool:
@@ -162,7 +199,6 @@ def overlay_figure(aligned: pd.DataFrame, sim: pd.DataFrame, body: str,
         raise ReportError(source, f"no samples of {body!r} in the compared window "
                           f"[{lo:g}, {hi:g}] s")
     ts, tm = ts[ks], tm[km]
-    ds, dm = decimate(len(ts)), decimate(len(tm))
     with mpl.rc_context(_RC):
         fig = Figure(figsize=(width, width * 0.72))
         gs = fig.add_gridspec(4, 3, height_ratios=[3, 1.2, 3, 1.2], left=0.09, right=0.985,
@@ -183,6 +219,8 @@ def overlay_figure(aligned: pd.DataFrame, sim: pd.DataFrame, body: str,
                 for a, nbins in ((ax, 5), (rax, 3)):
                     a.yaxis.set_major_locator(MaxNLocator(nbins))
                     a.xaxis.set_major_locator(MaxNLocator(6))
+                cols = plot_columns(ax)
+                dm, ds = envelope(m, cols), envelope(s, cols)
                 ax.plot(tm[dm], m[dm], label="measured", **MEASURED_STYLE)
                 ax.plot(ts[ds], s[ds], label="simulated", **SIM_STYLE)
                 _floor_span(ax, (m[dm], s[ds]), MIN_SPAN[unit])
@@ -191,9 +229,10 @@ def overlay_figure(aligned: pd.DataFrame, sim: pd.DataFrame, body: str,
                 res = np.interp(ts, tm, m, left=np.nan, right=np.nan) - s
                 if unit == "deg":
                     res = (res + 180.0) % 360.0 - 180.0
-                rax.plot(ts[ds], res[ds], color="#444444", lw=0.8)
+                dr = envelope(res, cols)
+                rax.plot(ts[dr], res[dr], color="#444444", lw=0.8)
                 rax.axhline(0.0, color="#888888", lw=0.5)
-                _floor_span(rax, (res[ds],), MIN_SPAN[unit])
+                _floor_span(rax, (res[dr],), MIN_SPAN[unit])
                 if j == 0:
                     rax.set_ylabel("resid.", labelpad=1)
                 if block == 1:
@@ -259,9 +298,12 @@ def svg_bytes(fig: Figure, salt: str) -> bytes:
 
 
 def pdf_bytes(fig: Figure) -> bytes:
-    """The figure as PDF (TrueType fonts embedded) without creation or modification date."""
+    """The figure as PDF (TrueType fonts embedded, subset by
+    :func:`pipeline.report.fonts.lean_subsets`) without creation or modification date."""
+    from pipeline.report.fonts import lean_subsets
+
     buf = io.BytesIO()
-    with mpl.rc_context(_RC):
+    with mpl.rc_context(_RC), lean_subsets():
         fig.savefig(buf, format="pdf", metadata={"CreationDate": None, "ModDate": None})
     return buf.getvalue()
 

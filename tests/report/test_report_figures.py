@@ -73,11 +73,50 @@ def test_alignment_of_a_missing_body_names_the_column(run1):
         figures.align_measured(run1.measured, ["C"], run1.comparison, "c.json")
 
 
-@given(st.integers(1, 100_000), st.integers(10, 5000))
-def test_decimate_bounds_the_points(n, cap):
-    kept = len(range(n)[figures.decimate(n, cap)])
-    assert 1 <= kept <= cap
-    assert kept >= min(n, cap) // 2
+@given(st.integers(1, 50_000), st.integers(1, 600), st.integers(0, 2**32 - 1))
+def test_envelope_keeps_the_extremes_and_the_ends(n, columns, seed):
+    """Of every chunk the min and max survive (so each column of the plot shows the same
+    span), with the first and last samples, and at most two points per column (+ ends)."""
+    rng = np.random.default_rng(seed)
+    y = np.cumsum(rng.normal(size=n)) + 50.0 * (rng.random(n) < 0.001)   # walk + spikes
+    idx = figures.envelope(y, columns)
+    assert idx[0] == 0 and idx[-1] == n - 1
+    assert np.all(np.diff(idx) > 0)                                     # in time order
+    assert len(idx) <= max(n if n <= 2 * columns else 0, 2 * columns + 2)
+    assert y[idx].min() == y.min() and y[idx].max() == y.max()
+    size = math.ceil(n / columns)
+    for a in range(0, n, size) if n > 2 * columns else ():
+        chunk = y[a:a + size]
+        kept = y[idx[(idx >= a) & (idx < a + size)]]
+        assert kept.min() == chunk.min() and kept.max() == chunk.max()
+
+
+def test_envelope_keeps_a_gap_as_a_break():
+    y = np.sin(np.linspace(0, 20, 10_000))
+    y[4000:4100] = np.nan
+    idx = figures.envelope(y, 100)
+    assert np.isnan(y[idx]).any()                            # the line still breaks there
+    assert np.nanmax(y[idx]) == np.nanmax(y) and np.nanmin(y[idx]) == np.nanmin(y)
+    assert len(figures.envelope(np.full(5000, np.nan), 10)) >= 2
+
+
+def test_overlay_draws_the_extremes_of_a_spiky_measurement(run1):
+    """A one-sample spike in the measured roll is still drawn after the reduction."""
+    meas = run1.measured.copy()
+    k = len(meas) // 2 + 7
+    meas.loc[k, "A.roll"] = meas["A.roll"].iloc[k] + 0.5               # rad; identity frame
+    comp = {"time_alignment": {"t_event": 3.0},
+            "frame_alignment": {"quaternion": [1, 0, 0, 0], "translation_m": [0, 0, 0]}}
+    al = figures.align_measured(meas, ["A"], comp)
+    fig = figures.overlay_figure(al, run1.sim, "A", (0.0, 30.0))
+    roll_ax = next(a for a in fig.axes if a.get_title() == "roll (deg)")
+    drawn = roll_ax.lines[0].get_ydata()
+    tm = al["t"].to_numpy()
+    m = figures._unwrap_deg(al["A.roll"].to_numpy()[(tm >= 0.0) & (tm <= 30.0)])
+    assert len(drawn) < len(m)                                        # reduced ...
+    assert drawn.max() == pytest.approx(m.max()) and drawn.min() == pytest.approx(m.min())
+    x = roll_ax.lines[0].get_xdata()
+    assert x[0] == tm[tm >= 0.0][0] and x[-1] == tm[tm <= 30.0][-1]   # ... to the same ends
 
 
 def test_overlay_svg_is_deterministic_and_salted(run1):
@@ -90,7 +129,7 @@ def test_overlay_svg_is_deterministic_and_salted(run1):
     text = a.decode()
     assert "<dc:date>" not in text
     assert text.count("<g id=\"axes_") == 12                        # 6 channels + residuals
-    # decimated: no line holds more than MAX_POINTS vertices
+    # reduced: no line holds more than MAX_POINTS vertices
     for d in re.findall(r'<path d="([^"]+)"', text):
         assert d.count(" L ") < figures.MAX_POINTS + 10
 
