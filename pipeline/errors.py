@@ -22,6 +22,11 @@ class PipelineError(ValueError):
         self.message = message
         super().__init__(f"{self.path}: {message}")
 
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:
+        # picklable (a worker process can raise it to its parent): the default pickles
+        # the formatted args, which __init__ does not take
+        return (type(self), (self.path, self.message))
+
 
 class ManifestError(PipelineError):
     """A campaign manifest (raw/<campaign>/campaign.toml) is malformed."""

@@ -13,7 +13,7 @@ import functools
 import hashlib
 import json
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +25,7 @@ from pipeline.manifest import Campaign, Run
 from pipeline.report import figures, latex, tables
 from pipeline.report.inputs import CampaignData, RunData
 from pipeline.report.tables import Column, Table
+from pipeline.report.workers import fork_map
 
 PX_PER_IN = 96
 
@@ -175,17 +176,29 @@ def figure_view(fig: Any, fig_id: str, alt: str, caption: str, css: str = "") ->
                       round(w * PX_PER_IN), round(h * PX_PER_IN), css)
 
 
-def overlay_figures(data: RunData, width: float = figures.FULL_WIDTH_IN) -> list[tuple[str, Any]]:
-    """(body, Figure) of every module of a compared run (Figs. 5 and 6)."""
+def overlay_bodies(data: RunData) -> list[str]:
+    """The modules of a compared run that get an overlay figure, in order."""
+    return list((data.comparison or {}).get("bodies") or data.run.bodies)
+
+
+def overlay_figure(data: RunData, body: str, width: float = figures.FULL_WIDTH_IN) -> Any:
+    """Figs. 5 and 6 for one module of a compared run."""
     comp = data.comparison or {}
     src = str(data.files.get("comparison", "comparison.json"))
-    bodies = list(comp.get("bodies") or data.run.bodies)
-    aligned = figures.align_measured(data.measured, bodies, comp, src)
+    aligned = figures.align_measured(data.measured, [body], comp, src)
     window = figures.compared_window(comp, data.sim["t"].to_numpy(float))
-    return [(b, figures.overlay_figure(aligned, data.sim, b, window, width,
-                                       title=f"Module {b}: measured and simulated",
-                                       source=str(data.files.get("sim", "sim.parquet"))))
-            for b in bodies]
+    return figures.overlay_figure(aligned, data.sim, body, window, width,
+                                  title=f"Module {body}: measured and simulated",
+                                  source=str(data.files.get("sim", "sim.parquet")))
+
+
+def overlay_figures(data: RunData, width: float = figures.FULL_WIDTH_IN) -> list[tuple[str, Any]]:
+    """(body, Figure) of every module of a compared run (Figs. 5 and 6)."""
+    return [(b, overlay_figure(data, b, width)) for b in overlay_bodies(data)]
+
+
+def _call(job: Callable[[], Any]) -> Any:
+    return job()
 
 
 def thrust_curve_figure(fits: Mapping[str, Mapping[str, Any]],
@@ -243,13 +256,17 @@ def run_sections(data: RunData) -> list[Section]:
                         text="" if extra else "The fit compared no other models.")]
     comp = data.comparison or {}
     src = str(data.files.get("comparison", "comparison.json"))
-    views = []
-    for body, fig in overlay_figures(data):
-        views.append(figure_view(
-            fig, f"fig-overlay-{body}", f"Measured and simulated trajectory of module {body}",
+
+    def view(body: str) -> FigureView:
+        return figure_view(
+            overlay_figure(data, body), f"fig-overlay-{body}",
+            f"Measured and simulated trajectory of module {body}",
             f"Module {body}: positions (m) and Euler angles (deg, ZYX) of the measurement "
             "(solid, after the time and frame alignment) and the simulation (dashed); "
-            "the small panels are the residuals, measured − simulated."))
+            "the small panels are the residuals, measured − simulated.")
+
+    # one module per worker process (matplotlib draws under the GIL)
+    views = fork_map(view, overlay_bodies(data))
     sections = []
     warnings = tables.warnings_of(comp)
     if warnings:
@@ -496,29 +513,38 @@ def paper_tables(cdata: CampaignData) -> list[Export]:
     return out
 
 
-def paper_figures(cdata: CampaignData, runs: Sequence[RunData]) -> list[Export]:
-    """Vector figures (PDF and SVG): thrust curves at column width, overlays at full width."""
-    out: list[Export] = []
+def paper_figures(cdata: CampaignData, runs: Sequence[RunData],
+                  workers: int | None = None) -> list[Export]:
+    """Vector figures (PDF and SVG): thrust curves at column width, overlays at full width.
 
-    def add(stem: str, fig: Any, desc: str, inputs: Sequence[str]) -> None:
+    Each figure is built and rendered in a worker process of its own
+    (:func:`pipeline.report.workers.fork_map`, ``workers`` of them, default the usable
+    cores); the exports come back in the same order.
+    """
+
+    def exports(stem: str, fig: Any, desc: str, inputs: Sequence[str]) -> list[Export]:
         size = tuple(float(x) for x in fig.get_size_inches())
-        out.append(Export(f"{stem}.pdf", figures.pdf_bytes(fig), "figure", desc,
-                          tuple(inputs), size))
-        out.append(Export(f"{stem}.svg", figures.svg_bytes(fig, stem), "figure", desc,
-                          tuple(inputs), size))
+        return [Export(f"{stem}.pdf", figures.pdf_bytes(fig), "figure", desc,
+                       tuple(inputs), size),
+                Export(f"{stem}.svg", figures.svg_bytes(fig, stem), "figure", desc,
+                       tuple(inputs), size)]
 
+    jobs: list[Callable[[], list[Export]]] = []
     if cdata.fits:
-        add("fig_thrust", thrust_curve_figure(vehicle_fits(cdata), figures.COLUMN_WIDTH_IN),
+        jobs.append(lambda: exports(
+            "fig_thrust", thrust_curve_figure(vehicle_fits(cdata), figures.COLUMN_WIDTH_IN),
             "Thrust characteristic per vehicle (cf. Fig. 7), column width",
-            [cdata.where[r] for r in cdata.fits])
+            [cdata.where[r] for r in cdata.fits]))
     for data in runs:
         if data.run.kind == "thrust":
             continue
-        for body, fig in overlay_figures(data, figures.FULL_WIDTH_IN):
-            add(f"fig_overlay_{data.run.slug}_{body}", fig,
-                f"Run {data.run.name}: module {body}, measured and simulated (cf. Figs. 5, 6)",
-                [str(p) for p in data.files.values()])
-    return out
+        for body in overlay_bodies(data):
+            jobs.append(functools.partial(
+                lambda d, b: exports(
+                    f"fig_overlay_{d.run.slug}_{b}", overlay_figure(d, b, figures.FULL_WIDTH_IN),
+                    f"Run {d.run.name}: module {b}, measured and simulated (cf. Figs. 5, 6)",
+                    [str(p) for p in d.files.values()]), data, body))
+    return [e for pair in fork_map(_call, jobs, workers) for e in pair]
 
 
 def paper_manifest(cdata: CampaignData, exports: Sequence[Export]) -> dict[str, Any]:

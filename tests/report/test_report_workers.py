@@ -1,0 +1,61 @@
+"""The report's worker processes and PDF font subsets: same results as in one process."""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+
+import matplotlib as mpl
+import pytest
+from matplotlib.figure import Figure
+
+from pipeline.errors import ReportError
+from pipeline.report import figures, fonts
+from pipeline.report.workers import fork_map
+
+
+def _pid_square(x: int) -> tuple[int, int]:
+    return x * x, os.getpid()
+
+
+def test_fork_map_keeps_the_order_and_uses_processes():
+    out = fork_map(_pid_square, range(12), workers=3)
+    assert [v for v, _ in out] == [x * x for x in range(12)]
+    assert len({pid for _, pid in out} - {os.getpid()}) >= 1
+
+
+def test_fork_map_with_one_worker_stays_in_this_process():
+    out = fork_map(_pid_square, [1, 2], workers=1)
+    assert {pid for _, pid in out} == {os.getpid()}
+
+
+def test_fork_map_raises_the_first_error_in_input_order_with_its_type():
+    def fail(x: int) -> int:
+        if x in (2, 5):
+            raise ReportError(f"f{x}.json", "broken")
+        return x
+
+    with pytest.raises(ReportError, match=r"^f2\.json: broken$") as info:
+        fork_map(fail, range(8), workers=2)
+    assert info.value.path == "f2.json"
+
+
+def test_lean_font_subsets_embed_the_same_glyphs():
+    def pdf(lean: bool) -> bytes:
+        fig = Figure(figsize=(2, 1))
+        fig.text(0.1, 0.5, "t (s) −1.5×10² µs")
+        if lean:
+            return figures.pdf_bytes(fig)
+        buf = io.BytesIO()
+        with mpl.rc_context(figures._RC):                   # Type 42, matplotlib's subsets
+            fig.savefig(buf, format="pdf", metadata={"CreationDate": None})
+        return buf.getvalue()
+
+    old, new = pdf(False), pdf(True)
+    fonts_of = lambda b: sorted(re.findall(rb"/BaseFont /([A-Z]{6}\+[\w-]+)", b))  # noqa: E731
+    assert fonts_of(old) == fonts_of(new) and fonts_of(new)
+    for key in (rb"/W \[", rb"/CIDToGIDMap", rb"/FontFile2"):
+        assert len(re.findall(key, old)) == len(re.findall(key, new))
+    assert len(new) < len(old)                              # without GSUB/GPOS/GDEF
+    assert fonts._subset.cache_info().currsize >= 1
