@@ -181,11 +181,62 @@ def _floor_span(ax: Any, series: Sequence[np.ndarray], span: float) -> None:
         ax.set_ylim(mid - span / 2, mid + span / 2)
 
 
+#: This process's overlay figures by width (``overlay_figure(..., reuse=True)``).
+_REUSABLE: dict[float, tuple[Figure, list[list[Any]]]] = {}
+
+
+def _overlay_skeleton(width: float) -> tuple[Figure, list[list[Any]]]:
+    """The overlay figure without data: its 12 panels, empty lines, titles, labels, legend.
+
+    Returns the figure and per channel [channel, unit, axes, residual axes, measured line,
+    simulated line, residual line, zero line (None until the data is in)].
+    """
+    with mpl.rc_context(_RC):
+        fig = Figure(figsize=(width, width * 0.72))
+        gs = fig.add_gridspec(4, 3, height_ratios=[3, 1.2, 3, 1.2], left=0.09, right=0.985,
+                              bottom=0.075, top=0.90, wspace=0.28, hspace=0.32)
+        first = None
+        panels = []
+        for block, (names, unit) in enumerate(((POSITIONS, "m"), (ANGLES, "deg"))):
+            for j, ch in enumerate(names):
+                ax = fig.add_subplot(gs[2 * block, j], sharex=first)
+                first = first or ax
+                rax = fig.add_subplot(gs[2 * block + 1, j], sharex=first)
+                for a, nbins in ((ax, 5), (rax, 3)):
+                    a.yaxis.set_major_locator(MaxNLocator(nbins))
+                    a.xaxis.set_major_locator(MaxNLocator(6))
+                (measured,) = ax.plot([], [], label="measured", **MEASURED_STYLE)
+                (simulated,) = ax.plot([], [], label="simulated", **SIM_STYLE)
+                ax.set_title(f"{ch} ({unit})", pad=2, y=1.0)
+                ax.tick_params(labelbottom=False)
+                (residual,) = rax.plot([], [], color="#444444", lw=0.8)
+                if j == 0:
+                    rax.set_ylabel("resid.", labelpad=1)
+                if block == 1:
+                    rax.set_xlabel("t (s)")
+                else:
+                    rax.tick_params(labelbottom=False)
+                panels.append([ch, unit, ax, rax, measured, simulated, residual, None])
+        assert first is not None
+        handles, labels = first.get_legend_handles_labels()
+        fig.legend(handles, labels, loc="upper right", ncols=2, frameon=False,
+                   bbox_to_anchor=(0.99, 0.995))
+    return fig, panels
+
+
 def overlay_figure(aligned: pd.DataFrame, sim: pd.DataFrame, body: str,
                    window: tuple[float, float], width: float = FULL_WIDTH_IN,
-                   title: str | None = None, source: str = "sim.parquet") -> Figure:
+                   title: str | None = None, source: str = "sim.parquet",
+                   reuse: bool = False) -> Figure:
     """Figs. 5/6 for one module: x, y, z (m) and roll, pitch, yaw (deg) of measurement and
     simulation over the compared window, each with a residual panel (measured - simulated).
+
+    Args:
+        reuse: draw into this process's overlay figure of that width, made on first use
+            and kept: only the lines' data, the axis limits and the title are replaced, so
+            the 12 panels, their ticks and texts are not built again (~0.3 s of CPU per
+            figure). It draws what a new figure draws (tested), but the figure returned
+            is only valid until the next ``reuse`` call: render it before.
     """
     for c in (*POSITIONS, *ANGLES):
         if f"{body}.{c}" not in sim:
@@ -199,49 +250,43 @@ def overlay_figure(aligned: pd.DataFrame, sim: pd.DataFrame, body: str,
         raise ReportError(source, f"no samples of {body!r} in the compared window "
                           f"[{lo:g}, {hi:g}] s")
     ts, tm = ts[ks], tm[km]
+    key = float(width)
+    if reuse and key in _REUSABLE:
+        fig, panels = _REUSABLE[key]
+    else:
+        fig, panels = _overlay_skeleton(width)
+        if reuse:
+            _REUSABLE[key] = (fig, panels)
     with mpl.rc_context(_RC):
-        fig = Figure(figsize=(width, width * 0.72))
-        gs = fig.add_gridspec(4, 3, height_ratios=[3, 1.2, 3, 1.2], left=0.09, right=0.985,
-                              bottom=0.075, top=0.90, wspace=0.28, hspace=0.32)
-        first = None
-        for block, (names, unit) in enumerate(((POSITIONS, "m"), (ANGLES, "deg"))):
-            for j, ch in enumerate(names):
-                ax = fig.add_subplot(gs[2 * block, j], sharex=first)
-                first = first or ax
-                rax = fig.add_subplot(gs[2 * block + 1, j], sharex=first)
-                s = sim[f"{body}.{ch}"].to_numpy(float)[ks]
-                m = aligned[f"{body}.{ch}"].to_numpy(float)[km]
-                if unit == "deg":
-                    s, m = _unwrap_deg(s), _unwrap_deg(m)
-                    if np.isfinite(s).any() and np.isfinite(m).any():
-                        k = np.round((s[np.isfinite(s)][0] - m[np.isfinite(m)][0]) / 360.0)
-                        m = m + 360.0 * k
-                for a, nbins in ((ax, 5), (rax, 3)):
-                    a.yaxis.set_major_locator(MaxNLocator(nbins))
-                    a.xaxis.set_major_locator(MaxNLocator(6))
-                cols = plot_columns(ax)
-                dm, ds = envelope(m, cols), envelope(s, cols)
-                ax.plot(tm[dm], m[dm], label="measured", **MEASURED_STYLE)
-                ax.plot(ts[ds], s[ds], label="simulated", **SIM_STYLE)
-                _floor_span(ax, (m[dm], s[ds]), MIN_SPAN[unit])
-                ax.set_title(f"{ch} ({unit})", pad=2, y=1.0)
-                ax.tick_params(labelbottom=False)
-                res = np.interp(ts, tm, m, left=np.nan, right=np.nan) - s
-                if unit == "deg":
-                    res = (res + 180.0) % 360.0 - 180.0
-                dr = envelope(res, cols)
-                rax.plot(ts[dr], res[dr], color="#444444", lw=0.8)
-                rax.axhline(0.0, color="#888888", lw=0.5)
-                _floor_span(rax, (res[dr],), MIN_SPAN[unit])
-                if j == 0:
-                    rax.set_ylabel("resid.", labelpad=1)
-                if block == 1:
-                    rax.set_xlabel("t (s)")
-                else:
-                    rax.tick_params(labelbottom=False)
-        handles, labels = first.get_legend_handles_labels()
-        fig.legend(handles, labels, loc="upper right", ncols=2, frameon=False,
-                   bbox_to_anchor=(0.99, 0.995))
+        for panel in panels:
+            ch, unit, ax, rax, measured, simulated, residual, zero = panel
+            s = sim[f"{body}.{ch}"].to_numpy(float)[ks]
+            m = aligned[f"{body}.{ch}"].to_numpy(float)[km]
+            if unit == "deg":
+                s, m = _unwrap_deg(s), _unwrap_deg(m)
+                if np.isfinite(s).any() and np.isfinite(m).any():
+                    k = np.round((s[np.isfinite(s)][0] - m[np.isfinite(m)][0]) / 360.0)
+                    m = m + 360.0 * k
+            cols = plot_columns(ax)
+            dm, ds = envelope(m, cols), envelope(s, cols)
+            measured.set_data(tm[dm], m[dm])
+            simulated.set_data(ts[ds], s[ds])
+            ax.relim()
+            ax.autoscale(enable=True)                # limits from this data (at draw)
+            _floor_span(ax, (m[dm], s[ds]), MIN_SPAN[unit])
+            res = np.interp(ts, tm, m, left=np.nan, right=np.nan) - s
+            if unit == "deg":
+                res = (res + 180.0) % 360.0 - 180.0
+            dr = envelope(res, cols)
+            residual.set_data(ts[dr], res[dr])
+            if zero is not None:
+                zero.remove()
+            rax.relim()
+            rax.autoscale(enable=True)
+            # added after the data, as always: axhline widens the limits only when 0 is
+            # outside those of the residuals
+            panel[7] = rax.axhline(0.0, color="#888888", lw=0.5)
+            _floor_span(rax, (res[dr],), MIN_SPAN[unit])
         fig.suptitle(title or f"Module {body}", x=0.02, y=0.985, ha="left", fontsize=8)
     return fig
 

@@ -181,15 +181,18 @@ def overlay_bodies(data: RunData) -> list[str]:
     return list((data.comparison or {}).get("bodies") or data.run.bodies)
 
 
-def overlay_figure(data: RunData, body: str, width: float = figures.FULL_WIDTH_IN) -> Any:
-    """Figs. 5 and 6 for one module of a compared run."""
+def overlay_figure(data: RunData, body: str, width: float = figures.FULL_WIDTH_IN,
+                   reuse: bool = False) -> Any:
+    """Figs. 5 and 6 for one module of a compared run (``reuse``: see
+    :func:`pipeline.report.figures.overlay_figure`; render it before the next one)."""
     comp = data.comparison or {}
     src = str(data.files.get("comparison", "comparison.json"))
     aligned = figures.align_measured(data.measured, [body], comp, src)
     window = figures.compared_window(comp, data.sim["t"].to_numpy(float))
     return figures.overlay_figure(aligned, data.sim, body, window, width,
                                   title=f"Module {body}: measured and simulated",
-                                  source=str(data.files.get("sim", "sim.parquet")))
+                                  source=str(data.files.get("sim", "sim.parquet")),
+                                  reuse=reuse)
 
 
 def overlay_figures(data: RunData, width: float = figures.FULL_WIDTH_IN) -> list[tuple[str, Any]]:
@@ -259,7 +262,7 @@ def run_sections(data: RunData) -> list[Section]:
 
     def view(body: str) -> FigureView:
         return figure_view(
-            overlay_figure(data, body), f"fig-overlay-{body}",
+            overlay_figure(data, body, reuse=True), f"fig-overlay-{body}",
             f"Measured and simulated trajectory of module {body}",
             f"Module {body}: positions (m) and Euler angles (deg, ZYX) of the measurement "
             "(solid, after the time and frame alignment) and the simulation (dashed); "
@@ -529,6 +532,13 @@ def paper_figures(cdata: CampaignData, runs: Sequence[RunData],
                 Export(f"{stem}.svg", figures.svg_bytes(fig, stem), "figure", desc,
                        tuple(inputs), size)]
 
+    def overlay(data: RunData, body: str) -> list[Export]:
+        # rendered at once, so the worker's one overlay figure is refilled (reuse)
+        fig = overlay_figure(data, body, figures.FULL_WIDTH_IN, reuse=True)
+        return exports(f"fig_overlay_{data.run.slug}_{body}", fig,
+                       f"Run {data.run.name}: module {body}, measured and simulated "
+                       "(cf. Figs. 5, 6)", [str(p) for p in data.files.values()])
+
     jobs: list[Callable[[], list[Export]]] = []
     if cdata.fits:
         jobs.append(lambda: exports(
@@ -539,11 +549,7 @@ def paper_figures(cdata: CampaignData, runs: Sequence[RunData],
         if data.run.kind == "thrust":
             continue
         for body in overlay_bodies(data):
-            jobs.append(functools.partial(
-                lambda d, b: exports(
-                    f"fig_overlay_{d.run.slug}_{b}", overlay_figure(d, b, figures.FULL_WIDTH_IN),
-                    f"Run {d.run.name}: module {b}, measured and simulated (cf. Figs. 5, 6)",
-                    [str(p) for p in d.files.values()]), data, body))
+            jobs.append(functools.partial(overlay, data, body))
     return [e for pair in fork_map(_call, jobs, workers) for e in pair]
 
 

@@ -210,3 +210,21 @@ def test_overlay_alignment_reproduces_the_compare_stage(run1):
             e = (e + math.pi) % (2 * math.pi) - math.pi
         assert float(np.mean(e * e)) == pytest.approx(doc["channels"][ch]["mse"], rel=1e-3,
                                                       abs=1e-10)
+
+
+def test_a_reused_overlay_figure_draws_what_a_new_one_draws(labweek, run1):
+    """overlay_figure(..., reuse=True) refills this process's figure: after drawing another
+    run's module into it, it gives the bytes of a figure made anew, in SVG and PDF."""
+    from pipeline.report import render
+
+    c = load_campaign(labweek.manifest)
+    other = load_run(c, c.runs["hydrodynamic_identical"], labweek.processed)
+    fresh = render.overlay_figure(run1, "B")
+    svg, pdf = figures.svg_bytes(fresh, "x"), figures.pdf_bytes(fresh)
+    first = render.overlay_figure(other, "A", reuse=True)
+    figures.svg_bytes(first, "x")
+    again = render.overlay_figure(run1, "B", reuse=True)
+    assert again is first                                   # the same Figure, refilled
+    assert figures.svg_bytes(again, "x") == svg
+    assert figures.pdf_bytes(again) == pdf
+    assert render.overlay_figure(run1, "B") is not fresh    # without reuse: a new one
