@@ -129,12 +129,25 @@ def paper(args: argparse.Namespace) -> int:
     exports = [*paper_tables(cdata), *paper_figures(cdata, runs)]
     folder = args.out.parent
     command = _command(args)
+    hashed: dict[str, str] = {}  # each input hashed once, not once per export naming it
     for e in exports:
         write_bytes(folder / e.name, e.data,
-                    Provenance("report-paper", (str(campaign.manifest), *e.inputs),
-                               {"file": e.name, "command": command}))
+                    _hashed_once("report-paper", (str(campaign.manifest), *e.inputs),
+                                 {"file": e.name, "command": command}, hashed))
     inputs = [*cdata.files, *(p for r in runs for p in r.files.values())]
     write_json(args.out, paper_manifest(cdata, exports),
-               Provenance("report-paper", tuple(dict.fromkeys(str(p) for p in inputs)),
-                          {"processed": str(args.processed), "command": command}))
+               _hashed_once("report-paper", tuple(dict.fromkeys(str(p) for p in inputs)),
+                            {"processed": str(args.processed), "command": command}, hashed))
     return 0
+
+
+def _hashed_once(stage: str, inputs: tuple[str, ...], params: dict[str, Any],
+                 hashed: dict[str, str]) -> RecordedProvenance:
+    """Provenance(stage, inputs, params), its inputs' SHA-256 taken from ``hashed`` (and
+    added to it): the paper's exports name the same few processed files many times."""
+    from pipeline.io import sha256_file
+
+    record = Provenance(stage, (), params).record()
+    record["inputs"] = [{"path": p, "sha256": hashed.get(p) or hashed.setdefault(
+        p, sha256_file(p))} for p in map(str, inputs)]
+    return RecordedProvenance(stage, tuple(inputs), params, record)
