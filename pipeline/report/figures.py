@@ -353,6 +353,21 @@ def pdf_bytes(fig: Figure) -> bytes:
     return buf.getvalue()
 
 
+def pdf_and_svg_bytes(fig: Figure, salt: str) -> tuple[bytes, bytes]:
+    """:func:`pdf_bytes` and :func:`svg_bytes` (ids salted by ``salt``) from one draw
+    (:mod:`pipeline.report.tee`); the same PDF bytes, the SVG within ~0.05 pt of a save
+    as SVG. Figures the one draw cannot serve (rasterized artists) are saved twice."""
+    from pipeline.report.fonts import lean_subsets
+    from pipeline.report.tee import pdf_and_svg
+
+    try:
+        with lean_subsets():
+            return pdf_and_svg(fig, {**_RC, "svg.hashsalt": salt},
+                               {"CreationDate": None, "ModDate": None}, {"Date": None})
+    except NotImplementedError:
+        return pdf_bytes(fig), svg_bytes(fig, salt)
+
+
 def svg_data_uri(svg: bytes) -> str:
     """A ``data:image/svg+xml;base64,...`` URI for an ``<img>`` (self-contained page)."""
     return "data:image/svg+xml;base64," + base64.b64encode(svg).decode("ascii")

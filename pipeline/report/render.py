@@ -527,10 +527,9 @@ def paper_figures(cdata: CampaignData, runs: Sequence[RunData],
 
     def exports(stem: str, fig: Any, desc: str, inputs: Sequence[str]) -> list[Export]:
         size = tuple(float(x) for x in fig.get_size_inches())
-        return [Export(f"{stem}.pdf", figures.pdf_bytes(fig), "figure", desc,
-                       tuple(inputs), size),
-                Export(f"{stem}.svg", figures.svg_bytes(fig, stem), "figure", desc,
-                       tuple(inputs), size)]
+        pdf, svg = figures.pdf_and_svg_bytes(fig, stem)  # one draw for both
+        return [Export(f"{stem}.pdf", pdf, "figure", desc, tuple(inputs), size),
+                Export(f"{stem}.svg", svg, "figure", desc, tuple(inputs), size)]
 
     def overlay(data: RunData, body: str) -> list[Export]:
         # rendered at once, so the worker's one overlay figure is refilled (reuse)

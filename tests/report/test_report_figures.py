@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from matplotlib.figure import Figure
 
 from model import rotation
 from pipeline.errors import ReportError
@@ -228,3 +229,40 @@ def test_a_reused_overlay_figure_draws_what_a_new_one_draws(labweek, run1):
     assert figures.svg_bytes(again, "x") == svg
     assert figures.pdf_bytes(again) == pdf
     assert render.overlay_figure(run1, "B") is not fresh    # without reuse: a new one
+
+
+def _numbers(svg: bytes) -> tuple[str, np.ndarray]:
+    text = re.sub(r'(id="|url\(#|href="#)[a-z]?[0-9a-f]{10}', r"\1ID", svg.decode())
+    nums = re.compile(r"-?\d+\.\d+")
+    return nums.sub("#", text), np.array([float(x) for x in nums.findall(text)])
+
+
+@pytest.mark.parametrize("which", ["overlay", "thrust"])
+def test_one_draw_gives_the_pdf_and_the_svg_of_two_saves(which, run1, labweek):
+    """pdf_and_svg_bytes draws once for both formats: the PDF is byte for byte the one a
+    save writes; the SVG has the same elements, styles and text, every coordinate within
+    0.05 pt (it is laid out with the PDF backend's text metrics)."""
+    def make():
+        if which == "overlay":
+            al = figures.align_measured(run1.measured, ["A"], run1.comparison)
+            return figures.overlay_figure(al, run1.sim, "A", (0.0, 30.0))
+        return figures.thrust_figure({"standard": labweek.fits["thrust_standard"],
+                                      "small": labweek.fits["thrust_small"]})
+
+    fig = make()
+    pdf, svg = figures.pdf_bytes(fig), figures.svg_bytes(fig, "salt")
+    pdf1, svg1 = figures.pdf_and_svg_bytes(make(), "salt")
+    assert pdf1 == pdf
+    shape, nums = _numbers(svg)
+    shape1, nums1 = _numbers(svg1)
+    assert shape1 == shape
+    assert np.max(np.abs(nums1 - nums)) < 0.05
+    assert figures.pdf_and_svg_bytes(make(), "salt") == (pdf1, svg1)      # deterministic
+
+
+def test_rasterized_artists_fall_back_to_two_saves():
+    fig = Figure(figsize=(2, 1))
+    ax = fig.add_subplot()
+    ax.plot([0, 1], [0, 1], rasterized=True)
+    pdf, svg = figures.pdf_and_svg_bytes(fig, "s")
+    assert pdf.startswith(b"%PDF") and b"<image" in svg                 # as savefig does
