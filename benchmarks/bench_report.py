@@ -33,6 +33,7 @@ import os
 import platform
 import resource
 import shutil
+import signal
 import statistics
 import subprocess
 import sys
@@ -191,6 +192,8 @@ def main() -> int:
     reps = 1 if args.quick else args.reps
     started = dt.datetime.now(dt.UTC)
     load0 = os.getloadavg()
+    # a kill (SIGTERM) unwinds too, so the old revision's worktree is removed
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     with tempfile.TemporaryDirectory(prefix="bench-report-") as tmpdir:
         tmp = Path(tmpdir)
         old_src = tmp / "old"
