@@ -13,6 +13,7 @@ from __future__ import annotations
 import base64
 import io
 import math
+import threading
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -181,8 +182,8 @@ def _floor_span(ax: Any, series: Sequence[np.ndarray], span: float) -> None:
         ax.set_ylim(mid - span / 2, mid + span / 2)
 
 
-#: This process's overlay figures by width (``overlay_figure(..., reuse=True)``).
-_REUSABLE: dict[float, tuple[Figure, list[list[Any]]]] = {}
+#: This thread's overlay figures by width (``overlay_figure(..., reuse=True)``).
+_REUSABLE = threading.local()
 
 
 def _overlay_skeleton(width: float) -> tuple[Figure, list[list[Any]]]:
@@ -232,7 +233,7 @@ def overlay_figure(aligned: pd.DataFrame, sim: pd.DataFrame, body: str,
     simulation over the compared window, each with a residual panel (measured - simulated).
 
     Args:
-        reuse: draw into this process's overlay figure of that width, made on first use
+        reuse: draw into this thread's overlay figure of that width, made on first use
             and kept: only the lines' data, the axis limits and the title are replaced, so
             the 12 panels, their ticks and texts are not built again (~0.3 s of CPU per
             figure). It draws what a new figure draws (tested), but the figure returned
@@ -251,12 +252,14 @@ def overlay_figure(aligned: pd.DataFrame, sim: pd.DataFrame, body: str,
                           f"[{lo:g}, {hi:g}] s")
     ts, tm = ts[ks], tm[km]
     key = float(width)
-    if reuse and key in _REUSABLE:
-        fig, panels = _REUSABLE[key]
+    kept: dict[float, tuple[Figure, list[list[Any]]]] = _REUSABLE.__dict__.setdefault(
+        "figures", {})
+    if reuse and key in kept:
+        fig, panels = kept[key]
     else:
         fig, panels = _overlay_skeleton(width)
         if reuse:
-            _REUSABLE[key] = (fig, panels)
+            kept[key] = (fig, panels)
     with mpl.rc_context(_RC):
         for panel in panels:
             ch, unit, ax, rax, measured, simulated, residual, zero = panel

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import gc
 import multiprocessing
+import threading
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
@@ -22,6 +23,7 @@ R = TypeVar("R")
 
 #: The job of the pool being run: (function, items), inherited by the forked workers.
 _JOB: tuple[Callable[[Any], Any], Sequence[Any]] | None = None
+_lock = threading.Lock()
 
 
 def _run(i: int) -> tuple[bool, Any]:
@@ -46,16 +48,21 @@ def fork_map(fn: Callable[[T], R], items: Sequence[T], workers: int | None = Non
     n = min(usable_cpus() if workers is None else workers, len(items))
     if n <= 1 or "fork" not in multiprocessing.get_all_start_methods():
         return [fn(x) for x in items]
-    if _JOB is not None:  # a job already running here (nested call): no pool in a pool
+    # one pool at a time: in a worker (nested call) or while another thread's pool runs,
+    # the items are done here, in this thread
+    if _JOB is not None or not _lock.acquire(blocking=False):
         return [fn(x) for x in items]
-    _JOB = (fn, items)
-    gc.freeze()  # the workers' collections skip (and so do not copy) the parent's objects
     try:
-        with multiprocessing.get_context("fork").Pool(n) as pool:
-            results = pool.map(_run, range(len(items)), chunksize=1)
+        _JOB = (fn, items)
+        gc.freeze()  # the workers' collections skip (so do not copy) the parent's objects
+        try:
+            with multiprocessing.get_context("fork").Pool(n) as pool:
+                results = pool.map(_run, range(len(items)), chunksize=1)
+        finally:
+            _JOB = None
+            gc.unfreeze()
     finally:
-        _JOB = None
-        gc.unfreeze()
+        _lock.release()
     for ok, value in results:
         if not ok:
             raise value

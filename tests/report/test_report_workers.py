@@ -59,3 +59,15 @@ def test_lean_font_subsets_embed_the_same_glyphs():
         assert len(re.findall(key, old)) == len(re.findall(key, new))
     assert len(new) < len(old)                              # without GSUB/GPOS/GDEF
     assert fonts._subset.cache_info().currsize >= 1
+
+
+def test_fork_map_from_two_threads_at_once_gives_each_its_results():
+    from concurrent.futures import ThreadPoolExecutor
+
+    def job(offset: int) -> list[int]:
+        return [v for v, _ in fork_map(_pid_square, [offset + i for i in range(6)], workers=2)]
+
+    with ThreadPoolExecutor(2) as pool:
+        a, b = pool.map(job, (0, 100))
+    assert a == [i * i for i in range(6)]
+    assert b == [(100 + i) ** 2 for i in range(6)]
