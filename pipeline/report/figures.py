@@ -217,6 +217,11 @@ def _overlay_skeleton(width: float) -> tuple[Figure, list[list[Any]]]:
                     rax.set_xlabel("t (s)")
                 else:
                     rax.tick_params(labelbottom=False)
+                # an axis without a label need not place it (by its tick labels' extents)
+                # at every draw: a fixed place for the empty label saves that work
+                for axis in (ax.xaxis, ax.yaxis, rax.xaxis, rax.yaxis):
+                    if not axis.label.get_text():
+                        axis.set_label_coords(0.5, 0.5)
                 panels.append([ch, unit, ax, rax, measured, simulated, residual, None])
         assert first is not None
         handles, labels = first.get_legend_handles_labels()

@@ -266,3 +266,15 @@ def test_rasterized_artists_fall_back_to_two_saves():
     ax.plot([0, 1], [0, 1], rasterized=True)
     pdf, svg = figures.pdf_and_svg_bytes(fig, "s")
     assert pdf.startswith(b"%PDF") and b"<image" in svg                 # as savefig does
+
+
+def test_fixed_places_of_the_empty_axis_labels_change_nothing_drawn(run1):
+    """The overlay's empty axis labels get a fixed place (no per-draw placement): the
+    bytes are those of the figure with matplotlib's automatic placement."""
+    al = figures.align_measured(run1.measured, ["B"], run1.comparison)
+    fixed = figures.overlay_figure(al, run1.sim, "B", (0.0, 30.0))
+    auto = figures.overlay_figure(al, run1.sim, "B", (0.0, 30.0))
+    for ax in auto.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            axis._autolabelpos = True                  # matplotlib's default
+    assert figures.pdf_and_svg_bytes(fixed, "s") == figures.pdf_and_svg_bytes(auto, "s")
