@@ -5,13 +5,17 @@ figure (:func:`matplotlib.backends._backend_pdf_ps.get_glyphs_subset`); for Deja
 that costs ~0.2-0.35 s, most of it spent parsing and subsetting the OpenType layout
 tables (GSUB, GPOS, GDEF) that a PDF never uses: the backend places every glyph itself
 and viewers draw glyphs by index, without shaping. :func:`lean_subsets` swaps in a
-subsetter with matplotlib's options that also drops those layout tables (outlines,
-metrics, cmap and names are kept as before; ~0.1 s instead of ~0.3 s per font), and
-memoises its result by font and glyph set (the same figure saved again costs nothing).
-Subsetting a fixed superset alphabet so that all figures share one subset was measured
-too: 30 ms less per PDF, 20 kB more per file; not worth it.
+subsetter with matplotlib's options that
 
-Used only around :func:`pipeline.report.figures.pdf_bytes`'s ``savefig``; if this
+- also drops those layout tables (outlines, metrics, cmap and names are kept as before;
+  ~0.1 s instead of ~0.3 s per font), and
+- subsets to the glyphs asked for *plus* those of a fixed alphabet (printable ASCII and
+  the symbols the figures use), memoised by that glyph set: the figures of a process then
+  share one subset per font instead of making one each (-7 % of report-paper's CPU, for
+  ~20 kB more per PDF). The bytes depend only on the glyphs asked for, not on which
+  figures came before.
+
+Used only around the PDF saves of :mod:`pipeline.report.figures`; if this
 matplotlib has no such hook, the backend's own subsetter is left in place.
 """
 
@@ -29,6 +33,16 @@ LAYOUT_TABLES = ("GSUB", "GPOS", "GDEF", "BASE", "JSTF", "MATH")
 CACHE_SIZE = 16
 
 _lock = threading.Lock()
+#: Characters whose glyphs every subset carries (so that the figures' subsets coincide).
+ALPHABET = "".join(chr(c) for c in range(0x20, 0x7F)) + "−µ×²³°–·±"
+
+
+@functools.lru_cache(maxsize=32)
+def _alphabet_glyphs(path: str, face_index: int) -> frozenset[int]:
+    from matplotlib.ft2font import FT2Font
+
+    font = FT2Font(path, face_index=face_index) if face_index else FT2Font(path)
+    return frozenset(g for g in (font.get_char_index(ord(c)) for c in ALPHABET) if g)
 
 
 class _Subset:
@@ -78,7 +92,7 @@ def _lean_get_glyphs_subset(fontfile: Any, glyphs: Iterable[int]) -> Any:
     path = str(fontfile)
     face = int(getattr(fontfile, "face_index", 0) or 0)
     wanted = frozenset(int(g) for g in glyphs)
-    data, mapping = _subset(path, face, wanted)
+    data, mapping = _subset(path, face, wanted | _alphabet_glyphs(path, face))
     return _backend_pdf_ps.SubsetResults(_Subset(data), dict(mapping))._as_cm()
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import os
 import re
+import zlib
 
 import matplotlib as mpl
 import pytest
@@ -41,7 +42,18 @@ def test_fork_map_raises_the_first_error_in_input_order_with_its_type():
     assert info.value.path == "f2.json"
 
 
-def test_lean_font_subsets_embed_the_same_glyphs():
+def _embedded_fonts(pdf: bytes) -> list:
+    from fontTools.ttLib import TTFont
+
+    fonts_ = []
+    for m in re.finditer(rb"/Length1 \d+.*?stream\r?\n", pdf, re.S):
+        start = m.end()
+        data = zlib.decompressobj().decompress(pdf[start:pdf.index(b"endstream", start)])
+        fonts_.append(TTFont(io.BytesIO(data)))
+    return fonts_
+
+
+def test_lean_font_subsets_embed_the_glyphs_without_the_layout_tables():
     def pdf(lean: bool) -> bytes:
         fig = Figure(figsize=(2, 1))
         fig.text(0.1, 0.5, "t (s) −1.5×10² µs")
@@ -53,11 +65,21 @@ def test_lean_font_subsets_embed_the_same_glyphs():
         return buf.getvalue()
 
     old, new = pdf(False), pdf(True)
-    fonts_of = lambda b: sorted(re.findall(rb"/BaseFont /([A-Z]{6}\+[\w-]+)", b))  # noqa: E731
-    assert fonts_of(old) == fonts_of(new) and fonts_of(new)
+    names = lambda b: [n[7:] for n in re.findall(rb"/BaseFont /([A-Z]{6}\+[\w-]+)", b)]  # noqa: E731
+    assert names(old) == names(new) and names(new)          # the same fonts (subset tags aside)
     for key in (rb"/W \[", rb"/CIDToGIDMap", rb"/FontFile2"):
         assert len(re.findall(key, old)) == len(re.findall(key, new))
-    assert len(new) < len(old)                              # without GSUB/GPOS/GDEF
+    olds, news = _embedded_fonts(old), _embedded_fonts(new)
+    assert len(olds) == len(news) >= 1
+    for a, b in zip(olds, news, strict=True):
+        assert "GSUB" in a or "GPOS" in a                   # matplotlib keeps them ...
+        assert not {"GSUB", "GPOS", "GDEF"} & set(b.keys())  # ... a PDF does not use them
+        ca, cb = a.getBestCmap(), b.getBestCmap()
+        assert ca and set(ca) <= set(cb)                    # every character drawn is there
+        for code in ca:                                     # with the same outline
+            assert a["glyf"][ca[code]].getCoordinates(a["glyf"])[0] == \
+                b["glyf"][cb[code]].getCoordinates(b["glyf"])[0]
+    assert figures.pdf_bytes(Figure(figsize=(1, 1))) == figures.pdf_bytes(Figure(figsize=(1, 1)))
     assert fonts._subset.cache_info().currsize >= 1
 
 
