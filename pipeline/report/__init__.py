@@ -4,7 +4,10 @@
 - :mod:`~pipeline.report.tables` builds the tables as data (Tables I-IV, run metrics);
 - :mod:`~pipeline.report.figures` draws the overlays (Figs. 5, 6) and thrust curves (Fig. 7);
 - :mod:`~pipeline.report.latex` writes booktabs tables;
-- :mod:`~pipeline.report.render` fills the jinja2 templates (autoescaped) and the exports.
+- :mod:`~pipeline.report.render` fills the jinja2 templates (autoescaped) and the exports;
+- :mod:`~pipeline.report.workers`, :mod:`~pipeline.report.tee` and
+  :mod:`~pipeline.report.fonts` make the figures fast: forked workers, one draw for the PDF
+  and the SVG, lean PDF font subsets.
 """
 
 from __future__ import annotations
