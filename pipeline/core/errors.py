@@ -38,12 +38,24 @@ class PipelineError(ValueError):
         self.key = key
         super().__init__(f"{self.path or '<input>'}: {message}")
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # picklable (a worker process raises it to its parent): the default pickles the
+        # formatted args, which __init__ does not take
+        return (_rebuild, (type(self), self.path, self.message, self.key))
+
     def at(self, path: str | Path, message: str | None = None) -> PipelineError:
         """The same error (same class) on ``path``, optionally with a new message."""
         err = type(self).__new__(type(self))
         PipelineError.__init__(err, path, self.message if message is None else message,
                                key=self.key)
         return err
+
+
+def _rebuild(cls: type[PipelineError], path: str | None, message: str,
+             key: str | None) -> PipelineError:
+    err = cls.__new__(cls)
+    PipelineError.__init__(err, path, message, key=key)
+    return err
 
 
 class ManifestError(PipelineError):

@@ -2,8 +2,10 @@
 Figs. 5 and 6 and the thrust characteristic of Fig. 7, as deterministic SVG and PDF.
 
 Determinism: SVG ids come from ``svg.hashsalt`` (fixed per figure), dates are left out of
-the metadata, so the same data gives the same bytes. Long 250 Hz series are decimated for
-plotting only (the metrics come from comparison.json, never from the plot).
+the metadata, so the same data gives the same bytes. Long 250 Hz series are reduced for
+plotting only (the metrics come from comparison.json, never from the plot) to the min/max
+envelope of the columns a 300 dpi print of the panel has (:func:`envelope`): every peak
+stays drawn.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import base64
 import io
 import math
+import threading
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -26,7 +29,10 @@ from pipeline.core.errors import ReportError
 #: Two-column paper sizes, inches (IEEE: 3.5 in column, 7.16 in full text width).
 COLUMN_WIDTH_IN = 3.5
 FULL_WIDTH_IN = 7.16
+#: Most vertices a plotted series keeps (min and max of MAX_POINTS / 2 columns).
 MAX_POINTS = 1200
+#: Columns per inch a plotted series is reduced to (a 300 dpi print shows no more).
+PLOT_DPI = 300
 POSITIONS = ("x", "y", "z")
 ANGLES = ("roll", "pitch", "yaw")
 #: Smallest y span of a panel (m, deg): rounding noise is not drawn as a signal.
@@ -52,10 +58,42 @@ _RC = {
 }
 
 
-def decimate(n: int, max_points: int = MAX_POINTS) -> slice:
-    """A stride slice keeping at most ``max_points`` of ``n`` samples (plots only)."""
-    step = max(1, math.ceil(n / max_points))
-    return slice(None, None, step)
+def envelope(y: np.ndarray, columns: int) -> np.ndarray:
+    """Indices of ``y`` that draw the same line at ``columns`` columns (plots only).
+
+    The samples are cut into at most ``columns`` consecutive chunks; of each chunk the
+    smallest and the largest finite sample are kept (in their order), so every extreme the
+    figure can show survives, and the first and last samples are always kept. A chunk with
+    missing values (NaN) keeps its first NaN too, so a gap stays a break in the line.
+    Series of at most ``2 * columns`` samples are kept whole.
+    """
+    y = np.asarray(y, float)
+    n = len(y)
+    if n <= 2 * max(columns, 1):
+        return np.arange(n)
+    size = math.ceil(n / columns)
+    chunks = math.ceil(n / size)
+    pad = chunks * size - n
+    bad = ~np.isfinite(y)
+    lo = np.pad(np.where(bad, np.inf, y), (0, pad), constant_values=np.inf)
+    hi = np.pad(np.where(bad, -np.inf, y), (0, pad), constant_values=-np.inf)
+    start = np.arange(chunks) * size
+    keep = [start + np.argmin(lo.reshape(chunks, size), axis=1),
+            start + np.argmax(hi.reshape(chunks, size), axis=1), np.array([0, n - 1])]
+    if bad.any():
+        holes = np.pad(bad, (0, pad)).reshape(chunks, size)
+        rows = np.flatnonzero(holes.any(axis=1))
+        keep.append(start[rows] + np.argmax(holes[rows], axis=1))
+    idx = np.unique(np.concatenate(keep))
+    return idx[idx < n]
+
+
+def plot_columns(ax: Any, dpi: float = PLOT_DPI) -> int:
+    """How many columns of ``dpi`` an axes spans (what a line in it can show), at most
+    ``MAX_POINTS / 2``."""
+    fig = ax.get_figure()
+    width_in = ax.get_position().width * fig.get_figwidth()
+    return max(1, min(MAX_POINTS // 2, math.ceil(width_in * dpi)))
 
 
 def _is_identity(q: Sequence[float], t: Sequence[float]) -> bool:
@@ -144,11 +182,67 @@ def _floor_span(ax: Any, series: Sequence[np.ndarray], span: float) -> None:
         ax.set_ylim(mid - span / 2, mid + span / 2)
 
 
+#: This thread's overlay figures by width (``overlay_figure(..., reuse=True)``).
+_REUSABLE = threading.local()
+
+
+def _overlay_skeleton(width: float) -> tuple[Figure, list[list[Any]]]:
+    """The overlay figure without data: its 12 panels, empty lines, titles, labels, legend.
+
+    Returns the figure and per channel [channel, unit, axes, residual axes, measured line,
+    simulated line, residual line, zero line (None until the data is in)].
+    """
+    with mpl.rc_context(_RC):
+        fig = Figure(figsize=(width, width * 0.72))
+        gs = fig.add_gridspec(4, 3, height_ratios=[3, 1.2, 3, 1.2], left=0.09, right=0.985,
+                              bottom=0.075, top=0.90, wspace=0.28, hspace=0.32)
+        first = None
+        panels = []
+        for block, (names, unit) in enumerate(((POSITIONS, "m"), (ANGLES, "deg"))):
+            for j, ch in enumerate(names):
+                ax = fig.add_subplot(gs[2 * block, j], sharex=first)
+                first = first or ax
+                rax = fig.add_subplot(gs[2 * block + 1, j], sharex=first)
+                for a, nbins in ((ax, 5), (rax, 3)):
+                    a.yaxis.set_major_locator(MaxNLocator(nbins))
+                    a.xaxis.set_major_locator(MaxNLocator(6))
+                (measured,) = ax.plot([], [], label="measured", **MEASURED_STYLE)
+                (simulated,) = ax.plot([], [], label="simulated", **SIM_STYLE)
+                ax.set_title(f"{ch} ({unit})", pad=2, y=1.0)
+                ax.tick_params(labelbottom=False)
+                (residual,) = rax.plot([], [], color="#444444", lw=0.8)
+                if j == 0:
+                    rax.set_ylabel("resid.", labelpad=1)
+                if block == 1:
+                    rax.set_xlabel("t (s)")
+                else:
+                    rax.tick_params(labelbottom=False)
+                # an axis without a label need not place it (by its tick labels' extents)
+                # at every draw: a fixed place for the empty label saves that work
+                for axis in (ax.xaxis, ax.yaxis, rax.xaxis, rax.yaxis):
+                    if not axis.label.get_text():
+                        axis.set_label_coords(0.5, 0.5)
+                panels.append([ch, unit, ax, rax, measured, simulated, residual, None])
+        assert first is not None
+        handles, labels = first.get_legend_handles_labels()
+        fig.legend(handles, labels, loc="upper right", ncols=2, frameon=False,
+                   bbox_to_anchor=(0.99, 0.995))
+    return fig, panels
+
+
 def overlay_figure(aligned: pd.DataFrame, sim: pd.DataFrame, body: str,
                    window: tuple[float, float], width: float = FULL_WIDTH_IN,
-                   title: str | None = None, source: str = "sim.parquet") -> Figure:
+                   title: str | None = None, source: str = "sim.parquet",
+                   reuse: bool = False) -> Figure:
     """Figs. 5/6 for one module: x, y, z (m) and roll, pitch, yaw (deg) of measurement and
     simulation over the compared window, each with a residual panel (measured - simulated).
+
+    Args:
+        reuse: draw into this thread's overlay figure of that width, made on first use
+            and kept: only the lines' data, the axis limits and the title are replaced, so
+            the 12 panels, their ticks and texts are not built again (~0.3 s of CPU per
+            figure). It draws what a new figure draws (tested), but the figure returned
+            is only valid until the next ``reuse`` call: render it before.
     """
     for c in (*POSITIONS, *ANGLES):
         if f"{body}.{c}" not in sim:
@@ -162,47 +256,45 @@ def overlay_figure(aligned: pd.DataFrame, sim: pd.DataFrame, body: str,
         raise ReportError(source, f"no samples of {body!r} in the compared window "
                           f"[{lo:g}, {hi:g}] s")
     ts, tm = ts[ks], tm[km]
-    ds, dm = decimate(len(ts)), decimate(len(tm))
+    key = float(width)
+    kept: dict[float, tuple[Figure, list[list[Any]]]] = _REUSABLE.__dict__.setdefault(
+        "figures", {})
+    if reuse and key in kept:
+        fig, panels = kept[key]
+    else:
+        fig, panels = _overlay_skeleton(width)
+        if reuse:
+            kept[key] = (fig, panels)
     with mpl.rc_context(_RC):
-        fig = Figure(figsize=(width, width * 0.72))
-        gs = fig.add_gridspec(4, 3, height_ratios=[3, 1.2, 3, 1.2], left=0.09, right=0.985,
-                              bottom=0.075, top=0.90, wspace=0.28, hspace=0.32)
-        first = None
-        for block, (names, unit) in enumerate(((POSITIONS, "m"), (ANGLES, "deg"))):
-            for j, ch in enumerate(names):
-                ax = fig.add_subplot(gs[2 * block, j], sharex=first)
-                first = first or ax
-                rax = fig.add_subplot(gs[2 * block + 1, j], sharex=first)
-                s = sim[f"{body}.{ch}"].to_numpy(float)[ks]
-                m = aligned[f"{body}.{ch}"].to_numpy(float)[km]
-                if unit == "deg":
-                    s, m = _unwrap_deg(s), _unwrap_deg(m)
-                    if np.isfinite(s).any() and np.isfinite(m).any():
-                        k = np.round((s[np.isfinite(s)][0] - m[np.isfinite(m)][0]) / 360.0)
-                        m = m + 360.0 * k
-                for a, nbins in ((ax, 5), (rax, 3)):
-                    a.yaxis.set_major_locator(MaxNLocator(nbins))
-                    a.xaxis.set_major_locator(MaxNLocator(6))
-                ax.plot(tm[dm], m[dm], label="measured", **MEASURED_STYLE)
-                ax.plot(ts[ds], s[ds], label="simulated", **SIM_STYLE)
-                _floor_span(ax, (m[dm], s[ds]), MIN_SPAN[unit])
-                ax.set_title(f"{ch} ({unit})", pad=2, y=1.0)
-                ax.tick_params(labelbottom=False)
-                res = np.interp(ts, tm, m, left=np.nan, right=np.nan) - s
-                if unit == "deg":
-                    res = (res + 180.0) % 360.0 - 180.0
-                rax.plot(ts[ds], res[ds], color="#444444", lw=0.8)
-                rax.axhline(0.0, color="#888888", lw=0.5)
-                _floor_span(rax, (res[ds],), MIN_SPAN[unit])
-                if j == 0:
-                    rax.set_ylabel("resid.", labelpad=1)
-                if block == 1:
-                    rax.set_xlabel("t (s)")
-                else:
-                    rax.tick_params(labelbottom=False)
-        handles, labels = first.get_legend_handles_labels()
-        fig.legend(handles, labels, loc="upper right", ncols=2, frameon=False,
-                   bbox_to_anchor=(0.99, 0.995))
+        for panel in panels:
+            ch, unit, ax, rax, measured, simulated, residual, zero = panel
+            s = sim[f"{body}.{ch}"].to_numpy(float)[ks]
+            m = aligned[f"{body}.{ch}"].to_numpy(float)[km]
+            if unit == "deg":
+                s, m = _unwrap_deg(s), _unwrap_deg(m)
+                if np.isfinite(s).any() and np.isfinite(m).any():
+                    k = np.round((s[np.isfinite(s)][0] - m[np.isfinite(m)][0]) / 360.0)
+                    m = m + 360.0 * k
+            cols = plot_columns(ax)
+            dm, ds = envelope(m, cols), envelope(s, cols)
+            measured.set_data(tm[dm], m[dm])
+            simulated.set_data(ts[ds], s[ds])
+            ax.relim()
+            ax.autoscale(enable=True)                # limits from this data (at draw)
+            _floor_span(ax, (m[dm], s[ds]), MIN_SPAN[unit])
+            res = np.interp(ts, tm, m, left=np.nan, right=np.nan) - s
+            if unit == "deg":
+                res = (res + 180.0) % 360.0 - 180.0
+            dr = envelope(res, cols)
+            residual.set_data(ts[dr], res[dr])
+            if zero is not None:
+                zero.remove()
+            rax.relim()
+            rax.autoscale(enable=True)
+            # added after the data, as always: axhline widens the limits only when 0 is
+            # outside those of the residuals
+            panel[7] = rax.axhline(0.0, color="#888888", lw=0.5)
+            _floor_span(rax, (res[dr],), MIN_SPAN[unit])
         fig.suptitle(title or f"Module {body}", x=0.02, y=0.985, ha="left", fontsize=8)
     return fig
 
@@ -259,11 +351,29 @@ def svg_bytes(fig: Figure, salt: str) -> bytes:
 
 
 def pdf_bytes(fig: Figure) -> bytes:
-    """The figure as PDF (TrueType fonts embedded) without creation or modification date."""
+    """The figure as PDF (TrueType fonts embedded, subset by
+    :func:`pipeline.report.fonts.lean_subsets`) without creation or modification date."""
+    from pipeline.report.fonts import lean_subsets
+
     buf = io.BytesIO()
-    with mpl.rc_context(_RC):
+    with mpl.rc_context(_RC), lean_subsets():
         fig.savefig(buf, format="pdf", metadata={"CreationDate": None, "ModDate": None})
     return buf.getvalue()
+
+
+def pdf_and_svg_bytes(fig: Figure, salt: str) -> tuple[bytes, bytes]:
+    """:func:`pdf_bytes` and :func:`svg_bytes` (ids salted by ``salt``) from one draw
+    (:mod:`pipeline.report.tee`); the same PDF bytes, the SVG within ~0.05 pt of a save
+    as SVG. Figures the one draw cannot serve (rasterized artists) are saved twice."""
+    from pipeline.report.fonts import lean_subsets
+    from pipeline.report.tee import pdf_and_svg
+
+    try:
+        with lean_subsets():
+            return pdf_and_svg(fig, {**_RC, "svg.hashsalt": salt},
+                               {"CreationDate": None, "ModDate": None}, {"Date": None})
+    except NotImplementedError:
+        return pdf_bytes(fig), svg_bytes(fig, salt)
 
 
 def svg_data_uri(svg: bytes) -> str:

@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from matplotlib.figure import Figure
 
 from model import rotation
 from pipeline.core.errors import ReportError
@@ -73,11 +74,50 @@ def test_alignment_of_a_missing_body_names_the_column(run1):
         figures.align_measured(run1.measured, ["C"], run1.comparison.to_document(), "c.json")
 
 
-@given(st.integers(1, 100_000), st.integers(10, 5000))
-def test_decimate_bounds_the_points(n, cap):
-    kept = len(range(n)[figures.decimate(n, cap)])
-    assert 1 <= kept <= cap
-    assert kept >= min(n, cap) // 2
+@given(st.integers(1, 50_000), st.integers(1, 600), st.integers(0, 2**32 - 1))
+def test_envelope_keeps_the_extremes_and_the_ends(n, columns, seed):
+    """Of every chunk the min and max survive (so each column of the plot shows the same
+    span), with the first and last samples, and at most two points per column (+ ends)."""
+    rng = np.random.default_rng(seed)
+    y = np.cumsum(rng.normal(size=n)) + 50.0 * (rng.random(n) < 0.001)   # walk + spikes
+    idx = figures.envelope(y, columns)
+    assert idx[0] == 0 and idx[-1] == n - 1
+    assert np.all(np.diff(idx) > 0)                                     # in time order
+    assert len(idx) <= max(n if n <= 2 * columns else 0, 2 * columns + 2)
+    assert y[idx].min() == y.min() and y[idx].max() == y.max()
+    size = math.ceil(n / columns)
+    for a in range(0, n, size) if n > 2 * columns else ():
+        chunk = y[a:a + size]
+        kept = y[idx[(idx >= a) & (idx < a + size)]]
+        assert kept.min() == chunk.min() and kept.max() == chunk.max()
+
+
+def test_envelope_keeps_a_gap_as_a_break():
+    y = np.sin(np.linspace(0, 20, 10_000))
+    y[4000:4100] = np.nan
+    idx = figures.envelope(y, 100)
+    assert np.isnan(y[idx]).any()                            # the line still breaks there
+    assert np.nanmax(y[idx]) == np.nanmax(y) and np.nanmin(y[idx]) == np.nanmin(y)
+    assert len(figures.envelope(np.full(5000, np.nan), 10)) >= 2
+
+
+def test_overlay_draws_the_extremes_of_a_spiky_measurement(run1):
+    """A one-sample spike in the measured roll is still drawn after the reduction."""
+    meas = run1.measured.copy()
+    k = len(meas) // 2 + 7
+    meas.loc[k, "A.roll"] = meas["A.roll"].iloc[k] + 0.5               # rad; identity frame
+    comp = {"time_alignment": {"t_event": 3.0},
+            "frame_alignment": {"quaternion": [1, 0, 0, 0], "translation_m": [0, 0, 0]}}
+    al = figures.align_measured(meas, ["A"], comp)
+    fig = figures.overlay_figure(al, run1.sim, "A", (0.0, 30.0))
+    roll_ax = next(a for a in fig.axes if a.get_title() == "roll (deg)")
+    drawn = roll_ax.lines[0].get_ydata()
+    tm = al["t"].to_numpy()
+    m = figures._unwrap_deg(al["A.roll"].to_numpy()[(tm >= 0.0) & (tm <= 30.0)])
+    assert len(drawn) < len(m)                                        # reduced ...
+    assert drawn.max() == pytest.approx(m.max()) and drawn.min() == pytest.approx(m.min())
+    x = roll_ax.lines[0].get_xdata()
+    assert x[0] == tm[tm >= 0.0][0] and x[-1] == tm[tm <= 30.0][-1]   # ... to the same ends
 
 
 def test_overlay_svg_is_deterministic_and_salted(run1):
@@ -90,7 +130,7 @@ def test_overlay_svg_is_deterministic_and_salted(run1):
     text = a.decode()
     assert "<dc:date>" not in text
     assert text.count("<g id=\"axes_") == 12                        # 6 channels + residuals
-    # decimated: no line holds more than MAX_POINTS vertices
+    # reduced: no line holds more than MAX_POINTS vertices
     for d in re.findall(r'<path d="([^"]+)"', text):
         assert d.count(" L ") < figures.MAX_POINTS + 10
 
@@ -171,3 +211,70 @@ def test_overlay_alignment_reproduces_the_compare_stage(run1):
             e = (e + math.pi) % (2 * math.pi) - math.pi
         assert float(np.mean(e * e)) == pytest.approx(result.channels[ch].mse, rel=1e-3,
                                                       abs=1e-10)
+
+
+def test_a_reused_overlay_figure_draws_what_a_new_one_draws(labweek, run1):
+    """overlay_figure(..., reuse=True) refills this process's figure: after drawing another
+    run's module into it, it gives the bytes of a figure made anew, in SVG and PDF."""
+    from pipeline.report import render
+
+    c = load_campaign(labweek.manifest)
+    other = load_run(c, c.runs["hydrodynamic_identical"], labweek.processed)
+    fresh = render.overlay_figure(run1, "B")
+    svg, pdf = figures.svg_bytes(fresh, "x"), figures.pdf_bytes(fresh)
+    first = render.overlay_figure(other, "A", reuse=True)
+    figures.svg_bytes(first, "x")
+    again = render.overlay_figure(run1, "B", reuse=True)
+    assert again is first                                   # the same Figure, refilled
+    assert figures.svg_bytes(again, "x") == svg
+    assert figures.pdf_bytes(again) == pdf
+    assert render.overlay_figure(run1, "B") is not fresh    # without reuse: a new one
+
+
+def _numbers(svg: bytes) -> tuple[str, np.ndarray]:
+    text = re.sub(r'(id="|url\(#|href="#)[a-z]?[0-9a-f]{10}', r"\1ID", svg.decode())
+    nums = re.compile(r"-?\d+\.\d+")
+    return nums.sub("#", text), np.array([float(x) for x in nums.findall(text)])
+
+
+@pytest.mark.parametrize("which", ["overlay", "thrust"])
+def test_one_draw_gives_the_pdf_and_the_svg_of_two_saves(which, run1, labweek):
+    """pdf_and_svg_bytes draws once for both formats: the PDF is byte for byte the one a
+    save writes; the SVG has the same elements, styles and text, every coordinate within
+    0.05 pt (it is laid out with the PDF backend's text metrics)."""
+    def make():
+        if which == "overlay":
+            al = figures.align_measured(run1.measured, ["A"], run1.comparison.to_document())
+            return figures.overlay_figure(al, run1.sim, "A", (0.0, 30.0))
+        return figures.thrust_figure({"standard": labweek.fits["thrust_standard"],
+                                      "small": labweek.fits["thrust_small"]})
+
+    fig = make()
+    pdf, svg = figures.pdf_bytes(fig), figures.svg_bytes(fig, "salt")
+    pdf1, svg1 = figures.pdf_and_svg_bytes(make(), "salt")
+    assert pdf1 == pdf
+    shape, nums = _numbers(svg)
+    shape1, nums1 = _numbers(svg1)
+    assert shape1 == shape
+    assert np.max(np.abs(nums1 - nums)) < 0.05
+    assert figures.pdf_and_svg_bytes(make(), "salt") == (pdf1, svg1)      # deterministic
+
+
+def test_rasterized_artists_fall_back_to_two_saves():
+    fig = Figure(figsize=(2, 1))
+    ax = fig.add_subplot()
+    ax.plot([0, 1], [0, 1], rasterized=True)
+    pdf, svg = figures.pdf_and_svg_bytes(fig, "s")
+    assert pdf.startswith(b"%PDF") and b"<image" in svg                 # as savefig does
+
+
+def test_fixed_places_of_the_empty_axis_labels_change_nothing_drawn(run1):
+    """The overlay's empty axis labels get a fixed place (no per-draw placement): the
+    bytes are those of the figure with matplotlib's automatic placement."""
+    al = figures.align_measured(run1.measured, ["B"], run1.comparison.to_document())
+    fixed = figures.overlay_figure(al, run1.sim, "B", (0.0, 30.0))
+    auto = figures.overlay_figure(al, run1.sim, "B", (0.0, 30.0))
+    for ax in auto.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            axis._autolabelpos = True                  # matplotlib's default
+    assert figures.pdf_and_svg_bytes(fixed, "s") == figures.pdf_and_svg_bytes(auto, "s")
