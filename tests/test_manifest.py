@@ -30,7 +30,7 @@ kind = "hydrostatic"
 files = ["hs1.bag"]
 scenario = "scen.toml"
 bodies = { A = "/A/pose", B = "/B/pose" }
-release_time = 3.0
+release_time_s = 3.0
 
 [runs.thrust_std]
 kind = "thrust"
@@ -63,7 +63,7 @@ def test_good_manifest_parses(tmp_path):
     assert c.name == "c1" and c.description == "two runs"
     assert list(c.runs) == ["hs1", "thrust_std"]
     hs = c.run("hs1")
-    assert hs.kind == "hydrostatic" and hs.release_time == 3.0
+    assert hs.kind == "hydrostatic" and hs.release_time_s == 3.0
     assert hs.bodies == {"A": "/A/pose", "B": "/B/pose"}
     assert hs.filter.mocap_cutoff_hz == 4.0 and hs.filter.order == 6
     th = c.run("thrust_std")
@@ -78,7 +78,8 @@ def test_good_manifest_parses(tmp_path):
     [
         ('kind = "hydrostatic"', 'kind = "hydrostatic"\ncolour = "red"', r"unknown key runs\.hs1\.colour"),
         ('kind = "hydrostatic"', 'kind = "static"', r"runs\.hs1\.kind: must be one of"),
-        ('release_time = 3.0', 'release_time = "soon"', r"runs\.hs1\.release_time: expected float"),
+        ('release_time_s = 3.0', 'release_time_s = "soon"', r"runs\.hs1\.release_time_s: expected float"),
+        ('release_time_s = 3.0', 'release_time = 3.0', r"runs\.hs1\.release_time: renamed to release_time_s"),
         ('files = ["hs1.bag"]', 'files = ["nope.bag"]', r"nope\.bag: file not found \(named by runs\.hs1\.files"),
         ('mocap_cutoff_hz = 4.0', 'mocap_cutoff_hz = -1', r": filter\.mocap_cutoff_hz = -1: must be positive"),
         ('mocap_cutoff_hz = 4.0', 'max_gap_s = 0', r": filter\.max_gap_s = 0: must be positive"),
@@ -197,7 +198,7 @@ def test_origins_name_the_table_that_set_each_setting(tmp_path):
     assert c.origins("thrust_std", "pwm_schedule")["dwell_s"].key == \
         "runs.thrust_std.pwm_schedule.dwell_s"
     assert c.origins("thrust_std", "loadcell")["scale"].key == "loadcell.scale"
-    assert c.origins("hs1", "run")["release_time"].describe() == "runs.hs1.release_time = 3.0"
+    assert c.origins("hs1", "run")["release_time_s"].describe() == "runs.hs1.release_time_s = 3.0"
     with pytest.raises(ValueError, match="stage must be one of"):
         c.origins("hs1", "filtering")
 

@@ -154,8 +154,8 @@ def run_compare_run(args: argparse.Namespace) -> int:
         raise CompareError(args.sim, f"this simulation is of run {meta.get('run')!r}, not "
                                      f"{r.name!r}; rebuild it with simulate-run")
     setup = _setup(args.sim, sim)
-    manifest_time = r.release_time if r.kind == "hydrostatic" else r.onset_time
-    with located(args.measured, run_origins(campaign, r, ("release_time", "onset_time"))):
+    manifest_time = r.release_time_s if r.kind == "hydrostatic" else r.onset_time_s
+    with located(args.measured, run_origins(campaign, r, ("release_time_s", "onset_time_s"))):
         event = _event(setup, measured, bodies, r.kind, None, manifest_time)
         result = compare(sim, measured, bodies, r.kind, event, _joints(scenario), setup,
                          options, run=r.name, sources=CompareSources(args.sim, args.measured))

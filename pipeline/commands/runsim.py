@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pipeline.core.errors import CompareError, located
+from pipeline.core.errors import CompareError, Origin, located
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -13,7 +13,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "simulate-run", help="simulate a hydrostatic/hydrodynamic run from its measured state",
         description="Build RUN's scenario from MANIFEST (its scenario file, the thrust fits, the "
         "PWM commands) and the measured state at the release / onset (detected unless the "
-        "manifest gives release_time / onset_time), simulate it and write the simulated pose "
+        "manifest gives release_time_s / onset_time_s), simulate it and write the simulated pose "
         "table (sim time: t = 0 at the event; model frame). How the event, tilt and initial "
         "state were found is stored in the table's metadata (run_simulation).",
     )
@@ -27,9 +27,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tilt", choices=("auto", "zero", "static", "joint"), default="auto",
                    help="tracking-frame tilt for the initial state (default: static for "
                    "hydrodynamic runs, zero for hydrostatic runs)")
-    p.add_argument("--rate", type=float, metavar="HZ", help="output rate (default: scenario's)")
-    p.add_argument("--duration", type=float, metavar="S",
-                   help="simulated time after the event (default: to the end of the record)")
+    p.add_argument("--rate-hz", "--rate", dest="rate_hz", type=float, metavar="HZ",
+                   help="output rate, Hz (default: the scenario's)")
+    p.add_argument("--duration-s", "--duration", dest="duration_s", type=float, metavar="S",
+                   help="simulated time after the event, s (default: to the end of the record)")
     p.set_defaults(func=run)
 
 
@@ -56,7 +57,11 @@ def run(args: argparse.Namespace) -> int:
     inputs = [args.manifest, args.measured, *([args.pwm] if args.pwm else []),
               *fit_paths.values()]
     check_out(args.out, inputs)
-    options = SimOptions(tilt=args.tilt, rate=args.rate, duration=args.duration)
+    given = {"rate_hz": args.rate_hz, "duration_s": args.duration_s}
+    flags = {k: Origin(args.measured, "--" + k.replace("_", "-"), v)
+             for k, v in given.items() if v is not None}
+    with located(args.measured, flags):
+        options = SimOptions(tilt=args.tilt, **given)
     campaign = load_campaign(args.manifest)
     r = campaign.run(args.run)
     if r.kind not in ("hydrostatic", "hydrodynamic"):
@@ -69,8 +74,8 @@ def run(args: argparse.Namespace) -> int:
     measured = read_table(args.measured)
     pwm = read_table(args.pwm) if args.pwm else None
     fits = {k: read_json(v) for k, v in fit_paths.items()}
-    manifest_time = r.release_time if r.kind == "hydrostatic" else r.onset_time
-    origins = run_origins(campaign, r, ("release_time", "onset_time", "pwm_channels",
+    manifest_time = r.release_time_s if r.kind == "hydrostatic" else r.onset_time_s
+    origins = run_origins(campaign, r, ("release_time_s", "onset_time_s", "pwm_channels",
                                         "thrust_fits"))
     with located(args.measured, origins):
         result = simulate_run(template, r.kind, list(r.bodies), measured,
@@ -81,8 +86,8 @@ def run(args: argparse.Namespace) -> int:
                 time="sim time, s: t = 0 at the event (run_simulation.event.t_event in the "
                      "measured table's time base)",
                 run_simulation=result.record.to_document())
-    params = {"run": r.name, "kind": r.kind, "tilt": args.tilt, "rate": args.rate,
-              "duration": args.duration, "fits": {k: str(v) for k, v in fit_paths.items()},
+    params = {"run": r.name, "kind": r.kind, "tilt": args.tilt, "rate_hz": args.rate_hz,
+              "duration_s": args.duration_s, "fits": {k: str(v) for k, v in fit_paths.items()},
               "manifest_time": manifest_time}
     write_table(args.out, result.table,
                 Provenance("simulate", existing([*inputs, r.scenario]), params), metadata=meta)

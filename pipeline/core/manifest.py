@@ -27,6 +27,8 @@ RENAMED_KEYS = {
     ("pwm_schedule", "levels_us"): "levels_pwm_us",
     ("fit", "deadband"): "deadband_us",
     ("fit", "pwm_range"): "pwm_range_us",
+    ("run", "release_time"): "release_time_s",
+    ("run", "onset_time"): "onset_time_s",
 }
 MANIFEST_NAME = "campaign.toml"
 
@@ -260,8 +262,8 @@ class Run:
         scenario: model scenario used as the template of the run's simulation.
         bodies: body name -> topic (bags), body name (QTM) or column prefix (CSV).
         time_source: ``"header"`` (message header stamp) or ``"record"`` (bag record time).
-        release_time: free-decay release, s from the run's start (None: detect).
-        onset_time: thrust-step onset, s from the run's start (None: detect).
+        release_time_s: free-decay release, s from the run's start (None: detect).
+        onset_time_s: thrust-step onset, s from the run's start (None: detect).
         pwm_topic: topic carrying the thruster PWM commands (hydrodynamic runs).
         pwm_channels: the thruster (``MODULE.THRUSTER``) of each element of the PWM message.
         thrust_fits: thruster (``MODULE.THRUSTER``) -> name of the thrust run whose fit it uses.
@@ -282,8 +284,8 @@ class Run:
     scenario: Path | None = None
     bodies: Mapping[str, str] = field(default_factory=dict)
     time_source: str = "header"
-    release_time: float | None = None
-    onset_time: float | None = None
+    release_time_s: float | None = None
+    onset_time_s: float | None = None
     pwm_topic: str | None = None
     pwm_channels: tuple[str, ...] = ()
     thrust_fits: Mapping[str, str] = field(default_factory=dict)
@@ -347,7 +349,7 @@ class Campaign:
         Args:
             run_name: the run's name (its key under ``[runs]``).
             stage: ``"filter"``, ``"loadcell"``, ``"fit"``, ``"pwm_schedule"`` (the settings
-                tables) or ``"run"`` (the run's own top-level keys: ``release_time``, ...).
+                tables) or ``"run"`` (the run's own top-level keys: ``release_time_s``, ...).
 
         Returns:
             setting name (the dataclass field, e.g. ``"mocap_cutoff_hz"``) -> :class:`Origin`
@@ -417,7 +419,8 @@ class _Table:
 
     def check_renamed(self) -> None:
         """A key renamed before 1.0 (:data:`RENAMED_KEYS`) is an error naming the new key."""
-        table = self.where.rsplit(".", 1)[-1]
+        parts = self.where.split(".")
+        table = "run" if len(parts) == 2 and parts[0] == "runs" else parts[-1]
         for k in sorted(self.data):
             if (table, k) in RENAMED_KEYS:
                 raise self.fail(k, f"renamed to {RENAMED_KEYS[table, k]} (units in the name; "
@@ -591,7 +594,7 @@ def _schedule(t: _Table | None) -> Parsed:
     return sched, origins
 
 
-RUN_ORIGIN_KEYS = ("kind", "files", "scenario", "time_source", "release_time", "onset_time",
+RUN_ORIGIN_KEYS = ("kind", "files", "scenario", "time_source", "release_time_s", "onset_time_s",
                    "pwm_topic", "pwm_channels", "vehicle", "bodies", "thrust_fits", "csv")
 
 
@@ -628,8 +631,8 @@ def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
         scenario=_file(t, "scenario", root, scenario, missing) if scenario else None,
         bodies=bodies,
         time_source=time_source,
-        release_time=t.get("release_time", float, None),
-        onset_time=t.get("onset_time", float, None),
+        release_time_s=t.get("release_time_s", float, None),
+        onset_time_s=t.get("onset_time_s", float, None),
         pwm_topic=t.get("pwm_topic", str, None),
         pwm_channels=_str_list(t, "pwm_channels"),
         thrust_fits=thrust_fits,

@@ -225,10 +225,10 @@ def _facts(run: Run, campaign: Campaign) -> list[tuple[str, str]]:
         facts.append(("Scenario", _show_path(run.scenario, campaign.root)))
     if run.kind != "thrust":
         facts.append(("Time source", run.time_source))
-    if run.release_time is not None:
-        facts.append(("Release time (manifest)", f"{run.release_time:g} s"))
-    if run.onset_time is not None:
-        facts.append(("Onset time (manifest)", f"{run.onset_time:g} s"))
+    if run.release_time_s is not None:
+        facts.append(("Release time (manifest)", f"{run.release_time_s:g} s"))
+    if run.onset_time_s is not None:
+        facts.append(("Onset time (manifest)", f"{run.onset_time_s:g} s"))
     if run.pwm_topic:
         facts.append(("PWM topic", f"{run.pwm_topic} ({', '.join(run.pwm_channels)})"))
     if run.thrust_fits:

@@ -150,8 +150,8 @@ RUN_SETTINGS: dict[str, tuple[str, ...] | None] = {
     "ingest-loadcell": ("kind", "files", "loadcell", "pwm_schedule"),
     "filter": ("kind", "filter"),
     "thrust": ("kind", "vehicle", "loadcell", "pwm_schedule", "filter", "fit"),
-    "simulate": ("kind", "scenario", "bodies", "release_time", "onset_time", "thrust_fits"),
-    "compare": ("kind", "scenario", "bodies", "release_time", "onset_time"),
+    "simulate": ("kind", "scenario", "bodies", "release_time_s", "onset_time_s", "thrust_fits"),
+    "compare": ("kind", "scenario", "bodies", "release_time_s", "onset_time_s"),
     "report": None,
 }
 NAMES_CAMPAIGN = ("simulate", "compare", "report")

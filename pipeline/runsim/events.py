@@ -254,7 +254,7 @@ def find_event(table: pd.DataFrame, bodies: Sequence[str], event: str,
     s = settings or EventSettings()
     if event not in ("release", "onset"):
         raise CompareError(None, f"unknown event {event!r}; use 'release' or 'onset'")
-    key = "release_time" if event == "release" else "onset_time"
+    key = "release_time_s" if event == "release" else "onset_time_s"
     t = table["t"].to_numpy(dtype=float)
     if manifest_time is not None and not t[0] <= manifest_time <= t[-1]:
         raise CompareError(None, f"the manifest's {key} = {manifest_time:g} s lies outside "

@@ -64,8 +64,8 @@ class SimOptions:
     Attributes:
         tilt: ``auto`` (``static`` for hydrodynamic runs, ``zero`` for hydrostatic runs),
             ``zero``, ``static`` or ``joint`` (see the module docstring).
-        rate: output rate, Hz (None: the template's).
-        duration: simulated time after the event, s (None: to the end of the record).
+        rate_hz: output rate, Hz (None: the template's).
+        duration_s: simulated time after the event, s (None: to the end of the record).
         static_max_s: longest held segment used for the static tilt, s.
         static_guard_s: gap between the static segment and the event (filter smear), s.
         rest_s: last part of the static segment averaged for the initial pose, s.
@@ -78,8 +78,8 @@ class SimOptions:
     """
 
     tilt: str = "auto"
-    rate: float | None = None
-    duration: float | None = None
+    rate_hz: float | None = None
+    duration_s: float | None = None
     static_max_s: float = 5.0
     static_guard_s: float = 0.15
     rest_s: float = 0.5
@@ -93,7 +93,7 @@ class SimOptions:
         if self.tilt not in TILT_MODES:
             raise CompareError(None, f"tilt must be one of {', '.join(TILT_MODES)}, "
                                      f"got {self.tilt!r}", key="tilt")
-        for name in ("rate", "duration"):
+        for name in ("rate_hz", "duration_s"):
             v = getattr(self, name)
             if v is not None and not v > 0:
                 raise CompareError(None, f"{name} must be positive, got {v}", key=name)
@@ -181,10 +181,10 @@ def check_kind(kind: str) -> str:
 def sim_span(t: np.ndarray, t_event: float, opts: SimOptions,
              template: model.Scenario) -> tuple[float, float]:
     """Simulated duration (s) and output rate (Hz); too short a record is an error."""
-    duration = t[-1] - t_event if opts.duration is None else opts.duration
+    duration = t[-1] - t_event if opts.duration_s is None else opts.duration_s
     if duration <= 0:
         raise CompareError(None, f"the event at {t_event:.3f} s leaves no record to simulate")
-    rate = opts.rate or template.rate
+    rate = opts.rate_hz or template.rate
     if duration * rate < 10:
         raise CompareError(None, f"only {duration:.3f} s after the event at {t_event:.3f} s; "
                                  "too short to compare")
@@ -329,7 +329,7 @@ def simulate_run(template: model.Scenario, kind: str, bodies: Sequence[str],
         kind: ``hydrostatic`` (free decay: release) or ``hydrodynamic`` (thrust step: onset).
         bodies: the run's tracked bodies (must equal the scenario's modules).
         measured: the filtered pose table (tracking frame, run time base).
-        manifest_time: the manifest's release_time / onset_time (overrides the detection).
+        manifest_time: the manifest's release_time_s / onset_time_s (overrides the detection).
         pwm: the run's PWM table (``t, MODULE.THRUSTER ...``, us), if any.
         fits: ``MODULE.THRUSTER -> thrust-fit document``.
         options: settings.

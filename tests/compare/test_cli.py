@@ -30,14 +30,14 @@ kind = "hydrostatic"
 files = ["run.bag"]
 scenario = "scenarios/hydrostatic.toml"
 bodies = { A = "/A/pose", B = "/B/pose" }
-release_time = 6.0
+release_time_s = 6.0
 
 [runs.far]
 kind = "hydrostatic"
 files = ["run.bag"]
 scenario = "scenarios/hydrostatic.toml"
 bodies = { A = "/A/pose", B = "/B/pose" }
-release_time = 99.0
+release_time_s = 99.0
 
 [runs.mismatch]
 kind = "hydrostatic"
@@ -161,7 +161,7 @@ def test_a_wrong_manifest_release_time_is_reported_in_the_comparison(campaign, t
     doc = read_json(tmp_path / "c.json")
     assert doc["time_alignment"]["from_manifest"] is True
     assert doc["time_alignment"]["t_event"] == 6.0
-    assert any("release_time = 6 s looks wrong: strong motion already from" in w
+    assert any("release_time_s = 6 s looks wrong: strong motion already from" in w
                for w in doc["warnings"])
 
 
@@ -245,13 +245,13 @@ def test_a_manifest_setting_at_fault_is_named_with_its_key_and_value(campaign, t
     out = tmp_path / "sim.parquet"
     _bad(["simulate-run", campaign / "campaign.toml", "far", "--measured",
           campaign / "data" / "measured.parquet", "--out", out], capsys,
-         f"{campaign / 'campaign.toml'}: runs.far.release_time = 99.0: the manifest's "
-         "release_time = 99 s lies outside the record", out)
+         f"{campaign / 'campaign.toml'}: runs.far.release_time_s = 99.0: the manifest's "
+         "release_time_s = 99 s lies outside the record", out)
     out = tmp_path / "c.json"
     _bad(["compare-run", campaign / "campaign.toml", "far", "--sim",
           campaign / "data" / "measured.parquet", "--measured",
           campaign / "data" / "measured.parquet", "--out", out], capsys,
-         "runs.far.release_time = 99.0: the manifest's release_time", out)
+         "runs.far.release_time_s = 99.0: the manifest's release_time_s", out)
 
 
 def test_a_malformed_sim_record_names_the_sim_file(processed, campaign, tmp_path, capsys):

@@ -59,7 +59,7 @@ def test_a_manifest_release_time_overrides_and_agrees():
     assert ev.from_manifest and ev.t_event == 2.05
     assert ev.detected == pytest.approx(2.0, abs=0.01)
     assert ev.warnings == ()
-    assert ev.method.startswith("manifest release_time")
+    assert ev.method.startswith("manifest release_time_s")
 
 
 def test_a_manifest_release_time_long_after_the_motion_is_reported():

@@ -23,7 +23,7 @@ def _joints(scenario):
 
 def _run(scenario, kind, measured, options=None, compare_options=None, **kwargs):
     rs = simulate_run(scenario, kind, BODIES, measured,
-                      options=options or SimOptions(rate=RATE), **kwargs)
+                      options=options or SimOptions(rate_hz=RATE), **kwargs)
     # what compare-run sees: the record as stored in sim.parquet, read back
     record = RunSimulation.from_document(rs.record.to_document())
     assert record == rs.record
@@ -129,7 +129,7 @@ def test_a_tilted_frame_is_recovered_by_the_joint_estimate(hydrostatic_scenario,
     measured = measured_from(hydrostatic_truth, hold_s=2.0, offset=true, sigma_p=SIGMA,
                              sigma_a=SIGMA, seed=5)
     rs, doc = _run(hydrostatic_scenario, "hydrostatic", measured,
-                   options=SimOptions(rate=RATE, tilt="joint"),
+                   options=SimOptions(rate_hz=RATE, tilt="joint"),
                    compare_options=CompareOptions(rotation="rigid"))
     assert rs.record.tilt.method.startswith("joint")
     assert rs.record.iterations[-1].change_deg < 0.005
@@ -148,7 +148,7 @@ def test_a_wrong_manifest_release_time_is_reported(hydrostatic_scenario, noisy_d
     ta = doc["time_alignment"]
     assert ta["from_manifest"] and ta["t_event"] == 5.0
     assert ta["detected"] == pytest.approx(2.0, abs=0.05)
-    assert any("release_time = 5 s looks wrong" in w for w in doc["warnings"])
+    assert any("release_time_s = 5 s looks wrong" in w for w in doc["warnings"])
     # and it matters: the comparison is far off the noise floor
     assert doc["mse"]["primary"] > 100 * SIGMA**2
 
