@@ -4,6 +4,7 @@ exports, from a campaign's processed outputs."""
 from __future__ import annotations
 
 import argparse
+import functools
 import shlex
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -11,7 +12,6 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.errors import ReportError
-from pipeline.io import Provenance
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -43,14 +43,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=paper)
 
 
-@dataclass(frozen=True)
-class RecordedProvenance(Provenance):
-    """A provenance record taken once, so that a page and its sidecar show the same one."""
+@functools.cache
+def _recorded_class() -> type:
+    """RecordedProvenance, defined on first use: pipeline.io imports pandas, and every CLI
+    call imports this module to build the parser."""
+    from pipeline.io import Provenance
 
-    recorded: Mapping[str, Any] = field(default_factory=dict)
+    @dataclass(frozen=True)
+    class RecordedProvenance(Provenance):
+        """A provenance record taken once, so that a page and its sidecar show the same one."""
 
-    def record(self) -> dict[str, Any]:
-        return dict(self.recorded)
+        recorded: Mapping[str, Any] = field(default_factory=dict)
+
+        def record(self) -> dict[str, Any]:
+            return dict(self.recorded)
+
+    return RecordedProvenance
 
 
 def _command(args: argparse.Namespace, *positional: str) -> str:
@@ -64,14 +72,15 @@ def _check_out(out: Path, suffix: str) -> None:
         raise ReportError(out, f"the output must be a {suffix} file")
 
 
-def _provenance(stage: str, inputs: list[Path], params: dict[str, Any]) -> RecordedProvenance:
-    from pipeline.io import existing
+def _provenance(stage: str, inputs: list[Path], params: dict[str, Any]) -> Any:
+    """A RecordedProvenance (a pipeline.io.Provenance whose record is taken now)."""
+    from pipeline.io import Provenance, existing
 
     base = Provenance(stage, existing(inputs), params)
-    return RecordedProvenance(base.stage, base.inputs, base.parameters, base.record())
+    return _recorded_class()(base.stage, base.inputs, base.parameters, base.record())
 
 
-def _view(prov: RecordedProvenance, command: str) -> Any:
+def _view(prov: Any, command: str) -> Any:
     from pipeline.report.inputs import upstream
     from pipeline.report.render import provenance_view
 
@@ -116,7 +125,7 @@ def campaign_page(args: argparse.Namespace) -> int:
 
 
 def paper(args: argparse.Namespace) -> int:
-    from pipeline.io import write_bytes, write_json
+    from pipeline.io import Provenance, write_bytes, write_json
     from pipeline.manifest import load_campaign
     from pipeline.report.inputs import load_campaign_data, load_run
     from pipeline.report.render import paper_figures, paper_manifest, paper_tables
