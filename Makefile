@@ -12,6 +12,10 @@ RULES := $(PROCESSED)/rules.mk
 DEMO_SEED ?= 1
 
 .DEFAULT_GOAL := all
+# Parallel by default, one job per core; an explicit -j on the command line wins.
+ifeq ($(filter -j%,$(MAKEFLAGS))$(findstring j,$(firstword -$(MAKEFLAGS))),)
+MAKEFLAGS += -j$(shell nproc 2>/dev/null || echo 1)
+endif
 .DELETE_ON_ERROR:
 .PHONY: all setup test lint bench browser clean help
 
