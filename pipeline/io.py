@@ -227,7 +227,13 @@ def write_table(
             blob = json.dumps({"provenance": record, "metadata": meta}, allow_nan=False)
             schema_meta = dict(arrow.schema.metadata or {})
             schema_meta[METADATA_KEY] = blob.encode()
-            pq.write_table(arrow.replace_schema_metadata(schema_meta), fh, compression="zstd")
+            # float columns: byte-stream split, no dictionary (dictionary-encoding 150,000
+            # distinct floats only to give it up cost 4x the write; this is smaller too)
+            floats = [f.name for f in arrow.schema if pa.types.is_floating(f.type)]
+            others = [f.name for f in arrow.schema if f.name not in floats]
+            pq.write_table(arrow.replace_schema_metadata(schema_meta), fh, compression="zstd",
+                           use_dictionary=others or False,
+                           use_byte_stream_split=floats or False)
         else:
             fh.write(table.to_csv(index=False, float_format="%.10g").encode())
 
