@@ -31,15 +31,17 @@ import sys
 import threading
 import time
 import traceback
+from collections.abc import Callable
 
 from pipeline import client
 
-PRELOAD = (
-    "numpy", "scipy.signal", "scipy.optimize", "scipy.integrate", "scipy.interpolate",
-    "scipy.stats", "scipy.linalg", "pandas", "pyarrow", "pyarrow.parquet", "pandas.io.parquet",
-    "matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.backends.backend_pdf",
-    "matplotlib.backends.backend_svg", "jinja2", "rosbags.highlevel", "rosbags.typesys",
-    "numba",
+PRELOAD = (  # in the order the stages of a clean build need them
+    "numpy", "pandas", "pyarrow", "pyarrow.parquet", "pandas.io.parquet", "rosbags.highlevel",
+    "rosbags.typesys", "pipeline.cli", "pipeline.ingest.dispatch", "scipy.signal",
+    "pipeline.filtering", "scipy.optimize", "scipy.stats", "scipy.integrate",
+    "scipy.interpolate", "scipy.linalg", "numba", "model.simulation", "pipeline.runsim",
+    "matplotlib", "matplotlib.figure", "matplotlib.backends.backend_agg",
+    "matplotlib.backends.backend_pdf", "matplotlib.backends.backend_svg", "jinja2",
 )
 PRELOAD_VARIABLE = "RECONFLAB_WORKER_PRELOAD"
 """``0``: the server imports nothing ahead (its children import what they use; tests)."""
@@ -53,14 +55,19 @@ def log(message: str) -> None:
     print(f"{time.strftime('%H:%M:%S')} [{os.getpid()}] {message}", flush=True)
 
 
-def preload() -> None:
-    """Import the heavy libraries and the project's modules; load the compiled kernels."""
-    import matplotlib
+def preload(between: Callable[[], None] = lambda: None) -> None:
+    """Import the heavy libraries and the project's modules; load the compiled kernels.
 
-    matplotlib.use("Agg")  # before pyplot; the environment (part of the key) is left alone
+    ``between`` runs after each module (the server serves requests that came meanwhile:
+    their children import the rest themselves)."""
     for name in PRELOAD:
+        if name == "matplotlib":
+            import matplotlib
+
+            matplotlib.use("Agg")  # the environment (part of the key) is left alone
         with contextlib.suppress(ImportError):
             importlib.import_module(name)
+        between()
     import model
     import pipeline
 
@@ -71,6 +78,7 @@ def preload() -> None:
                     importlib.import_module(info.name)
                 except Exception as err:  # a broken module fails in its child, not here
                     log(f"preload {info.name}: {type(err).__name__}: {err}")
+                between()
     _warm_kernels()
     gc.collect()
     gc.freeze()  # the preloaded objects stay shared with the children (copy-on-write)
@@ -263,39 +271,47 @@ class Server:
             conn.close()
             self.last_work = time.monotonic()
 
-    def serve(self) -> None:
+    def start(self) -> None:
+        """Listen for requests and for SIGCHLD/SIGTERM."""
         wake_r, wake_w = socket.socketpair()
         wake_r.setblocking(False)
         wake_w.setblocking(False)
+        self.wake = (wake_r, wake_w)
         signal.set_wakeup_fd(wake_w.fileno(), warn_on_full_buffer=False)
         signal.signal(signal.SIGCHLD, lambda *_: None)
         signal.signal(signal.SIGTERM, self._stop)
         signal.signal(signal.SIGINT, self._stop)
-        sel = selectors.DefaultSelector()
-        sel.register(wake_r, selectors.EVENT_READ)
+        self.sel = selectors.DefaultSelector()
+        self.sel.register(wake_r, selectors.EVENT_READ)
         assert self.listener is not None
-        sel.register(self.listener, selectors.EVENT_READ)
-        last_check = time.monotonic()
+        self.sel.register(self.listener, selectors.EVENT_READ)
+        self.last_check = time.monotonic()
+
+    def step(self, timeout: float) -> None:
+        """Serve what is pending (waiting at most ``timeout`` s); reap; stop when due."""
+        for k, _ in self.sel.select(timeout):
+            if k.fileobj is self.wake[0]:
+                with contextlib.suppress(BlockingIOError):
+                    self.wake[0].recv(4096)
+            elif self.listener is not None:
+                with contextlib.suppress(BlockingIOError, InterruptedError):
+                    conn, _ = self.listener.accept()
+                    self.handle(conn)
+        self.reap()
+        now = time.monotonic()
+        if self.listener is not None:
+            if self.stopping:
+                self._unregister(self.sel, "SIGTERM")
+            elif not self.children and now - self.last_work > self.idle_s:
+                self._unregister(self.sel, f"idle for {self.idle_s:g} s")
+            elif now - self.last_check >= STALE_CHECK_S:
+                self.last_check = now
+                if self.stale():
+                    self._unregister(self.sel, "the project's files changed")
+
+    def serve(self) -> None:
         while self.listener is not None or self.children:
-            for k, _ in sel.select(STALE_CHECK_S):
-                if k.fileobj is wake_r:
-                    with contextlib.suppress(BlockingIOError):
-                        wake_r.recv(4096)
-                elif self.listener is not None:
-                    with contextlib.suppress(BlockingIOError, InterruptedError):
-                        conn, _ = self.listener.accept()
-                        self.handle(conn)
-            self.reap()
-            now = time.monotonic()
-            if self.listener is not None:
-                if self.stopping:
-                    self._unregister(sel, "SIGTERM")
-                elif not self.children and now - self.last_work > self.idle_s:
-                    self._unregister(sel, f"idle for {self.idle_s:g} s")
-                elif now - last_check >= STALE_CHECK_S:
-                    last_check = now
-                    if self.stale():
-                        self._unregister(sel, "the project's files changed")
+            self.step(STALE_CHECK_S)
 
     def _unregister(self, sel: selectors.BaseSelector, why: str) -> None:
         if self.listener is not None:
@@ -325,9 +341,10 @@ def serve(key: str) -> int:
     idle_s = float(os.environ.get(client.IDLE_VARIABLE, "") or 120)
     server = Server(files, key, idle_s)
     server.bind()
+    server.start()
     t0 = time.perf_counter()
     if os.environ.get(PRELOAD_VARIABLE, "1").strip() != "0":
-        preload()
+        preload(lambda: server.step(0) if server.listener is not None else None)
     threads = len(os.listdir("/proc/self/task")) if os.path.isdir("/proc/self/task") else -1
     log(f"ready in {time.perf_counter() - t0:.2f} s; {threads} OS threads; idle {idle_s:g} s")
     try:
