@@ -28,7 +28,8 @@ endif
 MANIFESTS := $(sort $(wildcard $(RAW)/*/campaign.toml) $(RAW)/demo/campaign.toml)
 SOURCES := $(wildcard pipeline/*.py pipeline/*/*.py pipeline/*/templates/* model/*.py)
 
-all: $(CAMPAIGN_TARGETS) ## install, generate the demo campaign if missing, build every report
+# The paper exports first: the longest job, so that make -j starts it once the summary is there.
+all: $(filter %/MANIFEST.json,$(CAMPAIGN_TARGETS)) $(CAMPAIGN_TARGETS) ## install, generate the demo campaign if missing, build every report
 	@for f in $(filter %/index.html,$(CAMPAIGN_TARGETS)); do echo "report: $$f"; done
 
 setup: $(VENV_STAMP) ## create .venv and install reconflab with its pinned dependencies

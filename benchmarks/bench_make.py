@@ -20,6 +20,7 @@ The baseline runs its CLI as ``python -m pipeline.cli`` from its worktree (this 
 the load average; writes benchmarks/results/bench_make.json.
 
 Run: .venv/bin/python benchmarks/bench_make.py [--quick] [--repeat N] [--baseline REV]
+         [--ingest-repeat N] [--jobs-rounds N]
 """
 
 from __future__ import annotations
@@ -173,6 +174,18 @@ def bench_builds(projects: list[Project], repeat: int, quick: bool, worker_dir: 
     return times
 
 
+def bench_jobs(new: Project, rounds: int) -> dict[str, list[float]]:
+    """Clean builds of this tree with -j1 and with the default (-j per core), alternately,
+    the server warm."""
+    times: dict[str, list[float]] = {"clean -j1": [], "clean default -j": []}
+    for _ in range(rounds):
+        for label, args in (("clean -j1", ["-j1"]), ("clean default -j", [])):
+            new.make("clean")
+            times[label].append(new.make(*args))
+            print(f"  {label}: {times[label][-1]:.2f} s", flush=True)
+    return times
+
+
 def bench_ingest(projects: list[Project], repeat: int, worker_dir: Path) -> dict[str, list]:
     from bench_ingest_bags import BODIES, ensure_bags
 
@@ -213,6 +226,8 @@ def main() -> int:
     parser.add_argument("--repeat", type=int, default=1, help="build rounds (default 1)")
     parser.add_argument("--ingest-repeat", type=int, default=5, help="ingest rounds")
     parser.add_argument("--baseline", default="6aa5338", help="baseline revision")
+    parser.add_argument("--jobs-rounds", type=int, default=0, metavar="N",
+                        help="also N rounds of clean builds with -j1 vs the default -j")
     parser.add_argument("--out", type=Path, default=RESULTS / "bench_make.json")
     args = parser.parse_args()
     started = dt.datetime.now(dt.UTC)
@@ -227,6 +242,7 @@ def main() -> int:
         builds = bench_builds(projects, 1 if args.quick else args.repeat, args.quick,
                               worker_dir)
         ingest = bench_ingest(projects, 1 if args.quick else args.ingest_repeat, worker_dir)
+        jobs = bench_jobs(projects[0], args.jobs_rounds)
     finally:
         stop_servers(worker_dir)
         for p in projects[1:]:
@@ -235,11 +251,11 @@ def main() -> int:
         shutil.rmtree(tmp, ignore_errors=True)
         shutil.rmtree(worker_dir, ignore_errors=True)
     load_after = os.getloadavg()
-    report(args, started, load_before, load_after, gen, builds, ingest)
+    report(args, started, load_before, load_after, gen, builds, ingest, jobs)
     return 0
 
 
-def report(args, started, load_before, load_after, gen, builds, ingest) -> None:
+def report(args, started, load_before, load_after, gen, builds, ingest, jobs) -> None:
     from pipeline.io import Provenance, write_json
 
     def best(v: list[float]) -> float:
@@ -255,14 +271,22 @@ def report(args, started, load_before, load_after, gen, builds, ingest) -> None:
         o, n = builds.get(f"old {old_key}"), builds[f"new {new_key}"]
         ratio = f"{best(o) / best(n):>8.1f}x" if o else f"{'':>9}"
         print(f"{new_key:<44}{best(o) if o else float('nan'):>9.2f}{best(n):>9.2f}{ratio}")
+    print("(old: the baseline's own make, serial; new: make -j by default, the warm worker)")
     for key in sorted(k for k in builds if k.startswith("new clean") and "no server" not in k):
         print(f"{key[4:]:<44}{'':>9}{best(builds[key]):>9.2f}")
-    print(f"\nwhole-process `ingest mocap` of the 300,000-message ROS1 bag (wall s, best of "
-          f"{len(next(iter(ingest.values())))}; median)")
-    ref = best(ingest["rosbags highlevel process"])
+    print(f"\nwhole-process `ingest mocap` of the 300,000-message ROS1 bag, "
+          f"{len(next(iter(ingest.values())))} interleaved rounds: wall s best, median; "
+          "rosbags / route per round: median (range)")
+    ref = ingest["rosbags highlevel process"]
     for label, v in ingest.items():
+        ratios = [a / b for a, b in zip(ref, v, strict=True)]
         print(f"{label:<44}{best(v):>9.3f}{statistics.median(v):>9.3f}"
-              f"{ref / best(v):>8.1f}x vs rosbags")
+              f"{statistics.median(ratios):>8.1f}x ({min(ratios):.1f}-{max(ratios):.1f})")
+    if any(jobs.values()):
+        print(f"\nclean make of this tree, server warm, {args.jobs_rounds} alternating rounds:")
+        for label, v in jobs.items():
+            print(f"{label:<44}{best(v):>9.2f}{statistics.median(v):>9.2f}  "
+                  + " ".join(f"{x:.1f}" for x in v))
     print("raw/demo generation (synth, wall s): "
           + ", ".join(f"{k} {v:.1f}" for k, v in gen.items()))
     print(f"{started.isoformat(timespec='minutes')}, load average (1/5/15 min) "
@@ -271,7 +295,7 @@ def report(args, started, load_before, load_after, gen, builds, ingest) -> None:
     doc = {"started_utc": started.isoformat(timespec="seconds"), "baseline": args.baseline,
            "quick": args.quick, "load_average_before": load_before,
            "load_average_after": load_after, "generation_s": gen, "make_s": builds,
-           "ingest_s": ingest}
+           "ingest_s": ingest, "jobs_s": jobs}
     write_json(args.out, doc, Provenance("bench_make", parameters={"quick": args.quick}))
     print(f"results: {args.out}")
 

@@ -48,6 +48,7 @@ PRELOAD_VARIABLE = "RECONFLAB_WORKER_PRELOAD"
 SKIP_MODULES = ("pipeline.worker", "pipeline.client")
 STALE_CHECK_S = 1.0
 KILL_GRACE_S = 2.0
+LOG_LIMIT = 1 << 20
 
 
 def log(message: str) -> None:
@@ -335,6 +336,9 @@ def serve(key: str) -> int:
         fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         return client.EXIT_LOCKED
+    with contextlib.suppress(OSError):
+        if os.fstat(1).st_size > LOG_LIMIT:
+            os.ftruncate(1, 0)  # the log is appended to by every server of this key
     if client.code_key() != key:
         log("the project's files changed before the server started")
         return 1
