@@ -2,7 +2,7 @@
 
 Python and the stage libraries take 1.5-2.5 s to import, far longer than most stage calls
 compute, so the command is sent to a server that has imported them once: the client
-passes argv, cwd, umask, environment and its stdin/stdout/stderr descriptors over a Unix
+passes argv, cwd, umask, niceness, environment and its stdin/stdout/stderr descriptors over a Unix
 socket (SCM_RIGHTS); the server forks a child that runs ``pipeline.cli.main`` on them and
 the client exits with the child's status. SIGINT/SIGTERM/SIGHUP are forwarded to the
 child, and the child ends when the client goes away.
@@ -157,17 +157,22 @@ def _std_fds() -> list[int]:
 
 
 def _request(argv: list[str]) -> bytes:
+    """argv, cwd, umask, niceness and environment, framed for the server."""
     umask = os.umask(0)
     os.umask(umask)
-    payload = marshal.dumps((argv, os.getcwd(), umask, dict(os.environ)))
+    try:
+        cwd = os.getcwd()
+    except OSError:  # the folder was removed: nothing a server could chdir to
+        raise Fallback from None
+    payload = marshal.dumps((argv, cwd, umask, os.nice(0), dict(os.environ)))
     return b"RQ" + len(payload).to_bytes(4, "big") + payload
 
 
 def _run_remote(s: _socket.socket, argv: list[str]) -> int:
     """Send the command; relay signals until the status comes back."""
-    data = _request(argv)
     fds = array.array("i", _std_fds()).tobytes()
     try:
+        data = _request(argv)
         sent = s.sendmsg([data], [(_socket.SOL_SOCKET, _socket.SCM_RIGHTS, fds)])
         if sent < len(data):
             s.sendall(data[sent:])

@@ -5,7 +5,7 @@ takes the lock of its key (another server for the same code: exit 3), listens on
 key's socket at once (clients queue meanwhile), preloads numpy, scipy, pandas, pyarrow,
 matplotlib (Agg), jinja2, rosbags, numba's compiled model kernels and every module of the
 pipeline and model packages, then forks one child per request. A child takes the client's
-descriptors, cwd, umask and environment, runs ``pipeline.cli.main`` and sends its status;
+descriptors, cwd, umask, niceness and environment, runs ``pipeline.cli.main`` and sends its status;
 it stops when the client's connection closes (SIGINT first, so that partial outputs are
 removed; then ``os._exit``). The server starts no threads (forking after threads is
 unsafe) and exits after ``RECONFLAB_WORKER_IDLE_S`` idle seconds, on SIGTERM, or as soon
@@ -137,7 +137,7 @@ def _exit_code(code: object) -> int:
 
 def run_child(conn: socket.socket, request: tuple, fds: list[int]) -> None:
     """In the forked child: become the client's process, run the CLI, report, exit."""
-    argv, cwd, umask, env = request
+    argv, cwd, umask, nice, env = request
     code = 1
     state = {"done": False}
     try:
@@ -153,6 +153,8 @@ def run_child(conn: socket.socket, request: tuple, fds: list[int]) -> None:
         sys.stderr = _stdio(2, "w", sys.__stderr__)
         os.chdir(cwd)
         os.umask(umask)
+        if nice > os.nice(0):
+            os.nice(nice - os.nice(0))  # `nice make` is nice in the worker too
         os.environ.clear()
         os.environ.update(env)
         sys.argv = ["reconflab", *argv]
