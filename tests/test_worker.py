@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import _alive, stop_servers
+from worker_servers import alive, stop_servers
 
 from pipeline import __version__
 
@@ -133,13 +133,13 @@ def test_concurrent_clients(warm, tmp_path):
 
 def test_killed_client_kills_child(warm, tmp_path):
     env, path = warm
-    p = spawn(env, "simulate", str(SCENARIO), "--duration", "50000", "--rate", "1", "--out",
+    p = spawn(env, "simulate", str(SCENARIO), "--duration", "500000", "--rate", "0.1", "--out",
               "long.csv", cwd=tmp_path)
     pid = child_pid(path, str(tmp_path))
-    time.sleep(0.5)
+    time.sleep(0.2)  # computing (for seconds), not yet writing
     p.kill()
     p.wait()
-    assert wait_for(lambda: not _alive(pid), 15)
+    assert wait_for(lambda: not alive(pid), 15)
     time.sleep(0.5)
     assert not (tmp_path / "long.csv").exists()
     assert list(tmp_path.iterdir()) == []  # no partial output either
@@ -147,14 +147,14 @@ def test_killed_client_kills_child(warm, tmp_path):
 
 def test_sigint_is_forwarded(warm, tmp_path):
     env, path = warm
-    p = spawn(env, "simulate", str(SCENARIO), "--duration", "50000", "--rate", "1", "--out",
+    p = spawn(env, "simulate", str(SCENARIO), "--duration", "500000", "--rate", "0.1", "--out",
               "long.csv", cwd=tmp_path)
     pid = child_pid(path, str(tmp_path))
-    time.sleep(0.5)
+    time.sleep(0.2)  # computing (for seconds), not yet writing
     p.send_signal(signal.SIGINT)
     _out, err = p.communicate(timeout=60)
     assert p.returncode == 130 and "error: interrupted" in err
-    assert wait_for(lambda: not _alive(pid), 15)
+    assert wait_for(lambda: not alive(pid), 15)
     assert not (tmp_path / "long.csv").exists()
 
 
@@ -221,5 +221,5 @@ def test_idle_server_exits(folder):
     assert reconflab(env, "--version").returncode == 0
     (pid_file,) = folder.glob("*.pid")
     pid = int(pid_file.read_text())
-    assert wait_for(lambda: not _alive(pid), 30)
+    assert wait_for(lambda: not alive(pid), 30)
     assert not any(folder.glob("*.sock")) and not pid_file.exists()
