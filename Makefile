@@ -13,6 +13,10 @@ RULES := $(PROCESSED)/rules.mk
 DEMO_SEED ?= 1
 
 .DEFAULT_GOAL := all
+# Parallel by default, one job per core; an explicit -j on the command line wins.
+ifeq ($(filter -j%,$(MAKEFLAGS))$(findstring j,$(firstword -$(MAKEFLAGS))),)
+MAKEFLAGS += -j$(shell nproc 2>/dev/null || echo 1)
+endif
 .DELETE_ON_ERROR:
 .PHONY: all setup test lint bench browser clean help demo FORCE
 
@@ -59,7 +63,8 @@ $(RULES): $(RULES_KEY) $(wildcard $(RULES_INPUTS)) $(SOURCES) \
 endif
 endif
 
-all: $(CAMPAIGN_TARGETS) ## build the report of every campaign in raw/ (the demo when there is none)
+# The paper exports first: the longest job, so that make -j starts it once the summary is there.
+all: $(filter %/MANIFEST.json,$(CAMPAIGN_TARGETS)) $(CAMPAIGN_TARGETS) ## build the report of every campaign in raw/ (the demo when there is none)
 	@for f in $(filter %/index.html,$(CAMPAIGN_TARGETS)); do echo "report: $$f"; done
 
 setup: $(VENV_STAMP) ## create .venv and install reconflab with its pinned dependencies

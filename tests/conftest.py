@@ -14,3 +14,27 @@ DATA = Path(__file__).resolve().parent / "data"
 def project_root() -> Path:
     """The source tree's root folder."""
     return PROJECT_ROOT
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Warm-worker servers started by the tests' ``reconflab`` calls live in a folder of this
+    session's own, idle out soon, and are stopped when the session ends."""
+    import os
+    import tempfile
+
+    folder = tempfile.mkdtemp(prefix="reconflab-w-")
+    os.environ["RECONFLAB_WORKER_DIR"] = folder
+    os.environ.setdefault("RECONFLAB_WORKER_IDLE_S", "60")
+    config._reconflab_worker_dir = folder  # type: ignore[attr-defined]
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    import shutil
+
+    from worker_servers import stop_servers
+
+    folder = getattr(config, "_reconflab_worker_dir", None)
+    if folder:
+        stop_servers(Path(folder))
+        shutil.rmtree(folder, ignore_errors=True)
+

@@ -23,7 +23,7 @@ ALLOWED["rules"] = {"core"}
 ALLOWED["synth"] = {"core", "ingest"}  # the bag writer, for the demo's bags
 ALLOWED["commands"] = {*STAGES, "rules", "synth"}
 ALLOWED["cli"] = {"core", "commands"}
-ALLOWED["worker"] = {"core", "commands", "cli"}
+ALLOWED["worker"] = {"core", "commands", "cli", "client"}
 ALLOWED["client"] = set()
 
 

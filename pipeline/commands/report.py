@@ -4,6 +4,7 @@ exports, from a campaign's processed outputs."""
 from __future__ import annotations
 
 import argparse
+import functools
 import shlex
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -11,7 +12,6 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.core.errors import ReportError
-from pipeline.core.io import Provenance
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -43,14 +43,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=paper)
 
 
-@dataclass(frozen=True)
-class RecordedProvenance(Provenance):
-    """A provenance record taken once, so that a page and its sidecar show the same one."""
+@functools.cache
+def _recorded_class() -> type:
+    """RecordedProvenance, defined on first use: pipeline.core.io imports pandas, and every CLI
+    call imports this module to build the parser."""
+    from pipeline.core.io import Provenance
 
-    recorded: Mapping[str, Any] = field(default_factory=dict)
+    @dataclass(frozen=True)
+    class RecordedProvenance(Provenance):
+        """A provenance record taken once, so that a page and its sidecar show the same one."""
 
-    def record(self) -> dict[str, Any]:
-        return dict(self.recorded)
+        recorded: Mapping[str, Any] = field(default_factory=dict)
+
+        def record(self) -> dict[str, Any]:
+            return dict(self.recorded)
+
+    return RecordedProvenance
 
 
 def _command(args: argparse.Namespace, *positional: str) -> str:
@@ -64,14 +72,15 @@ def _check_out(out: Path, suffix: str) -> None:
         raise ReportError(out, f"the output must be a {suffix} file")
 
 
-def _provenance(stage: str, inputs: list[Path], params: dict[str, Any]) -> RecordedProvenance:
-    from pipeline.core.io import existing
+def _provenance(stage: str, inputs: list[Path], params: dict[str, Any]) -> Any:
+    """A RecordedProvenance (a pipeline.core.io.Provenance whose record is taken now)."""
+    from pipeline.core.io import Provenance, existing
 
     base = Provenance(stage, existing(inputs), params)
-    return RecordedProvenance(base.stage, base.inputs, base.parameters, base.record())
+    return _recorded_class()(base.stage, base.inputs, base.parameters, base.record())
 
 
-def _view(prov: RecordedProvenance, command: str) -> Any:
+def _view(prov: Any, command: str) -> Any:
     from pipeline.report.inputs import upstream
     from pipeline.report.render import provenance_view
 
@@ -142,12 +151,12 @@ def paper(args: argparse.Namespace) -> int:
 
 
 def _hashed_once(stage: str, inputs: tuple[str, ...], params: dict[str, Any],
-                 hashed: dict[str, str]) -> RecordedProvenance:
+                 hashed: dict[str, str]) -> Any:
     """Provenance(stage, inputs, params), its inputs' SHA-256 taken from ``hashed`` (and
     added to it): the paper's exports name the same few processed files many times."""
-    from pipeline.core.io import sha256_file
+    from pipeline.core.io import Provenance, sha256_file
 
     record = Provenance(stage, (), params).record()
     record["inputs"] = [{"path": p, "sha256": hashed.get(p) or hashed.setdefault(
         p, sha256_file(p))} for p in map(str, inputs)]
-    return RecordedProvenance(stage, tuple(inputs), params, record)
+    return _recorded_class()(stage, tuple(inputs), params, record)
