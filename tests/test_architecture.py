@@ -24,7 +24,7 @@ ALLOWED["synth"] = {"core", "ingest"}  # the bag writer, for the demo's bags
 ALLOWED["commands"] = {*STAGES, "rules", "synth"}
 ALLOWED["cli"] = {"core", "commands"}
 ALLOWED["worker"] = {"core", "commands", "cli", "client"}
-ALLOWED["client"] = set()
+ALLOWED["client"] = {"cli"}  # runs the command in process when no server serves it
 
 
 def _package_of(module: str) -> str | None:

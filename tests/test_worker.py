@@ -192,7 +192,7 @@ def test_stale_code_is_not_used(folder, tmp_path):
     old_log = first.with_suffix(".log")
     assert "run '--version'" in old_log.read_text()
     later = time.time() + 5
-    os.utime(src / "pipeline" / "manifest.py", (later, later))
+    os.utime(src / "pipeline" / "core" / "manifest.py", (later, later))
     r = reconflab(env, "--version", cwd=tmp_path)
     assert r.returncode == 0 and r.stdout == f"reconflab {__version__}\n"
     assert old_log.read_text().count("run '--version'") == 1  # the old server was not used
