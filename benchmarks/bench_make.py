@@ -135,10 +135,12 @@ def setup(tmp: Path, baseline: str | None, worker_dir: Path) -> tuple[list[Proje
         subprocess.run([*cli.split(), "synth", str(tmp / "raw-old"), "--seed", "1"], cwd=old,
                        env=old_env, check=True, capture_output=True)
         gen["old"] = time.perf_counter() - t0
-        shutil.rmtree(tmp / "raw-old")
+    # each project gets the demo as its own code writes it (the manifest's keys were renamed
+    # since the baseline: neutral_pwm -> neutral_pwm_us, ...)
+    sources = {"new": raw, "old": tmp / "raw-old"}
     for p in projects:
         (p.path / "raw").mkdir(exist_ok=True)
-        shutil.copytree(raw, p.path / "raw" / "demo")
+        shutil.copytree(sources[p.name], p.path / "raw" / "demo")
         (p.path / ".venv-ready").touch()
     return projects, gen
 
@@ -167,6 +169,9 @@ def bench_builds(projects: list[Project], repeat: int, quick: bool, worker_dir: 
                 args = ["-j1"] if "-j1" in extra else []
                 env = {k: v for k, v in extra.items() if not k.startswith("-")}
                 add(f"{p.name} {label}", p.make(*args, extra_env=env))
+                if not (p.path / "reports/demo/paper/MANIFEST.json").is_file():
+                    # the baseline's make skipped a campaign it could not read and said 0
+                    raise RuntimeError(f"{p.name}: the clean make built no report")
             add(f"{p.name} no-op", p.make())
             os.utime(p.path / "raw/demo/hydrostatic_3.bag")
             add(f"{p.name} touch: run + campaign pages", p.make(*p.pages()))
