@@ -15,10 +15,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("scenario", type=Path, help="the scenario file (.toml)")
     p.add_argument("--out", type=Path, required=True, help="output table (.csv or .parquet)")
-    p.add_argument("--duration", type=float, default=None,
-                   help="simulated time, s (default: the scenario's)")
-    p.add_argument("--rate", type=float, default=None,
-                   help="output rate, Hz (default: the scenario's)")
+    p.add_argument("--duration-s", "--duration", dest="duration_s", type=float, default=None,
+                   metavar="S", help="simulated time, s (default: the scenario's)")
+    p.add_argument("--rate-hz", "--rate", dest="rate_hz", type=float, default=None,
+                   metavar="HZ", help="output rate, Hz (default: the scenario's)")
     p.set_defaults(func=run)
 
 
@@ -28,12 +28,12 @@ def run(args: argparse.Namespace) -> int:
 
     check_table_path(args.out)
     scenario = model.load_scenario(args.scenario)
-    table = model.simulate(scenario, duration=args.duration, rate=args.rate)
+    table = model.simulate(scenario, duration=args.duration_s, rate=args.rate_hz)
     files = [args.scenario, *_module_files(args.scenario)]
     provenance = Provenance(
         stage="simulate",
         inputs=tuple(str(f) for f in files),
-        parameters={"duration": args.duration, "rate": args.rate},
+        parameters={"duration_s": args.duration_s, "rate_hz": args.rate_hz},
     )
     write_table(args.out, table, provenance, metadata=table.attrs.get("metadata", {}))
     return 0

@@ -205,11 +205,13 @@ def umeyama_yaw(x: np.ndarray, y: np.ndarray, tilt: np.ndarray) -> tuple[RigidTr
 
 
 def mean_quaternion(q: np.ndarray) -> np.ndarray:
-    """Chordal L2 mean of unit quaternions (Markley et al. 2007): top eigenvector of sum q q^T
-    (sign: w >= 0)."""
-    _vals, vecs = np.linalg.eigh(q.T @ q)
-    m = vecs[:, -1]
-    return m if m[0] >= 0 else -m
+    """Chordal L2 mean of unit quaternions ``[w, x, y, z]`` (Markley et al. 2007: the top
+    eigenvector of sum q q^T), by scipy's ``Rotation.mean``; sign: w >= 0."""
+    from scipy.spatial.transform import Rotation
+
+    m = Rotation.from_quat(np.asarray(q, dtype=float), scalar_first=True).mean()
+    out = m.as_quat(scalar_first=True)
+    return out if out[0] >= 0 else -out
 
 
 def quat_angle_deg(q: np.ndarray, ref: np.ndarray) -> np.ndarray:

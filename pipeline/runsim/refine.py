@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
 
-from model.rotation import axis_angle_matrix, rotation_matrix
+from model.rotation import rotation_matrix
 from pipeline.core.frames import RigidTransform, umeyama_yaw
 from pipeline.core.posetable import positions, quaternions, spline_pose
 from pipeline.runsim.record import TiltIteration
@@ -99,21 +99,18 @@ def refine_event_time(measured: pd.DataFrame, sim: pd.DataFrame, bodies: Sequenc
 
 
 def tilt_of(v: np.ndarray) -> np.ndarray:
-    """Tilt matrix of a horizontal rotation vector ``[a, b]`` (rad): Rodrigues' formula."""
-    w = np.array([v[0], v[1], 0.0])
-    angle = float(np.linalg.norm(w))
-    if angle < 1e-15:
-        return np.eye(3)
-    return axis_angle_matrix(w / angle, angle)
+    """Tilt matrix of a horizontal rotation vector ``[a, b]`` (rad)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_rotvec([v[0], v[1], 0.0]).as_matrix()
 
 
 def vec_of(tilt: np.ndarray) -> np.ndarray:
-    """Horizontal rotation vector ``[a, b]`` (rad) of a tilt matrix."""
-    c = np.clip((np.trace(tilt) - 1) / 2, -1.0, 1.0)
-    angle = float(np.arccos(c))
-    axis = np.array([tilt[2, 1] - tilt[1, 2], tilt[0, 2] - tilt[2, 0]])
-    s = np.sin(angle)
-    return axis * (angle / (2 * s)) if s > 1e-12 else axis / 2
+    """Horizontal rotation vector ``[a, b]`` (rad) of a tilt matrix (its vertical component
+    is zero for a tilt)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(tilt).as_rotvec()[:2]
 
 
 def position_residuals(measured: pd.DataFrame, sim: pd.DataFrame, bodies: Sequence[str],
