@@ -76,13 +76,40 @@ def test_units_are_dimensionally_consistent():
     assert [c.name for c in d.coefficients] == [*SNAME_LINEAR, *SNAME_QUADRATIC]
     for c in d.coefficients:
         assert c.unit == UNITS[c.name]
-        expected = "N" if c.name[0] in "XYZ" else "N m"
-        assert force[c.unit] == expected
-    # eq. 30 by dimensions: sqrt((N m/rad) (kg m^2)) = kg m^2/s = N m s
-    # eq. 32: (N m s/rad) / (N m s^2/rad^2) * (N m s^2/rad^2) = N m s/rad
-    # scaling the rho (kg/m^3) by 1000 (g/L -> kg/m^3 style) scales every D_Q, D_L linearly
-    d2 = _derive(_vehicle("standard"), rho=1e6)
-    assert d2["X_uu"].value == pytest.approx(1000 * d["X_uu"].value, rel=1e-12)
+        assert force[c.unit] == ("N" if c.name[0] in "XYZ" else "N m")
+
+
+# (mass, length, time) exponents of the coefficients' units (rad is 1)
+DIMENSIONS = {"N s/m": (1, 0, -1), "N m s/rad": (1, 2, -1), "N s^2/m^2": (1, -1, 0),
+              "N m s^2/rad^2": (1, 2, 0)}
+
+
+@pytest.mark.parametrize(("a", "b", "c"), [(1e3, 1.0, 1.0), (1.0, 0.01, 1.0), (1.0, 1.0, 60.0),
+                                           (0.3, 7.0, 0.2)])
+def test_rules_are_dimensionally_homogeneous(a, b, c):
+    """Every input in new units (a kg, b m, c s) gives every coefficient in those units:
+    a quantity of dimension M^i L^j T^k has the value x a^-i b^-j c^-k."""
+
+    def f(i, j, k):
+        return a**-i * b**-j * c**-k
+
+    p = _vehicle("standard")
+    added = np.diag(p.added_mass).copy()
+    added[:3] *= f(1, 0, 0)
+    added[3:] *= f(1, 2, 0)
+    q = dataclasses.replace(p, mass=p.mass * f(1, 0, 0), inertia=p.inertia * f(1, 2, 0),
+                            added_mass=np.diag(added), r_g=p.r_g * f(0, 1, 0),
+                            r_b=p.r_b * f(0, 1, 0), weight=p.weight * f(1, 1, -2),
+                            buoyancy=p.buoyancy * f(1, 1, -2), thrusters=())
+    cd, area, rho, speed, xi, quad = (0.4, 0.5, 0.6), 0.05, 1000.0, 0.16, (0.05, 0.08), (
+        0.0082, 0.05, 0.108)
+    si = derive_damping(p, DragInputs(cd, (area,) * 3, rho, speed), RotationInputs(xi, quad))
+    new = derive_damping(q, DragInputs(cd, (area * f(0, 2, 0),) * 3, rho * f(1, -3, 0),
+                                       speed * f(0, 1, -1)),
+                         RotationInputs(xi, tuple(v * f(1, 2, 0) for v in quad)))
+    for coef in si.coefficients:
+        expected = coef.value * f(*DIMENSIONS[coef.unit])
+        assert new[coef.name].value == pytest.approx(expected, rel=1e-12)
 
 
 def _log_decrement(t: np.ndarray, x: np.ndarray) -> float:
