@@ -21,6 +21,7 @@ from pipeline.core.errors import ReportError
 from pipeline.core.io import SIDECAR_SUFFIX, read_json, read_table
 from pipeline.core.layout import run_outputs
 from pipeline.core.manifest import Campaign, Run
+from pipeline.report.joint_loads import Peak, peaks
 
 
 @dataclass(frozen=True)
@@ -75,6 +76,9 @@ class CampaignData:
         vehicles: vehicle name -> its parameter set.
         scenarios: scenario file -> (run names using it, its modules' parameter sets).
         files: every file read (for provenance).
+        where: run name -> the comparison or fit file read.
+        joint_peaks: motion run name -> peak joint loads of its sim.parquet
+            (:func:`pipeline.report.joint_loads.peaks`).
     """
 
     campaign: Campaign
@@ -86,6 +90,7 @@ class CampaignData:
     scenarios: Mapping[Path, tuple[tuple[str, ...], tuple[ParameterSet, ...]]]
     files: tuple[Path, ...] = field(default_factory=tuple)
     where: Mapping[str, str] = field(default_factory=dict)
+    joint_peaks: Mapping[str, tuple[Peak, ...]] = field(default_factory=dict)
 
 
 def run_files(campaign: Campaign, run: Run, processed: str | Path) -> dict[str, Path]:
@@ -142,6 +147,7 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
     where: dict[str, str] = {}
     comparisons: dict[str, Comparison] = {}
     fits: dict[str, Mapping[str, Any]] = {}
+    joint_peaks: dict[str, tuple[Peak, ...]] = {}
     for run in campaign.runs.values():
         outs = run_outputs(campaign, run, str(processed))
         if run.kind == "thrust":
@@ -150,6 +156,9 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
         else:
             p = Path(outs["comparison"])
             comparisons[run.name] = read_comparison(p)
+            sim = Path(outs["sim"])
+            joint_peaks[run.name] = tuple(peaks(read_table(sim), str(sim)))
+            files.append(sim)
         files.append(p)
         where[run.name] = str(p)
     vehicles = {}
@@ -170,7 +179,7 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
             files.extend(s.path for s in sets if s.path != run.scenario)
     unique = tuple(dict.fromkeys(files))
     return CampaignData(campaign, summary, spath, comparisons, fits, vehicles, scenarios,
-                        unique, where)
+                        unique, where, joint_peaks)
 
 
 def upstream(path: Path) -> Mapping[str, Any] | None:

@@ -9,6 +9,7 @@ links, so a page is one self-contained file that opens from file:// with no netw
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import json
@@ -22,7 +23,7 @@ from urllib.parse import quote
 import jinja2
 
 from pipeline.core.manifest import Campaign, Run
-from pipeline.report import figures, latex, tables
+from pipeline.report import figures, joint_loads, latex, tables
 from pipeline.report.inputs import CampaignData, RunData
 from pipeline.report.tables import Column, Table
 from pipeline.report.workers import fork_map
@@ -35,7 +36,8 @@ PX_PER_IN = 96
 
 @dataclass(frozen=True)
 class FigureView:
-    """An embedded figure: ``data:`` URI, alt text, caption and its size in CSS px."""
+    """An embedded figure: ``data:`` URI, alt text, caption and its size in CSS px; ``data``
+    (optional) is what it draws, offered beside it as a CSV download named ``data_name``."""
 
     id: str
     uri: str
@@ -44,6 +46,8 @@ class FigureView:
     width_px: int
     height_px: int
     css: str = ""
+    data: Table | None = None
+    data_name: str = ""
 
 
 @dataclass(frozen=True)
@@ -168,12 +172,13 @@ def table_html(table: Table, csv_name: str, links: Mapping[int, str] | None = No
 # --- figures ------------------------------------------------------------------------------
 
 
-def figure_view(fig: Any, fig_id: str, alt: str, caption: str, css: str = "") -> FigureView:
+def figure_view(fig: Any, fig_id: str, alt: str, caption: str, css: str = "",
+                data: Table | None = None, data_name: str = "") -> FigureView:
     """Render a matplotlib figure to an embedded SVG view (ids salted by ``fig_id``)."""
     svg = figures.svg_bytes(fig, fig_id)
     w, h = fig.get_size_inches()
     return FigureView(fig_id, figures.svg_data_uri(svg), alt, caption,
-                      round(w * PX_PER_IN), round(h * PX_PER_IN), css)
+                      round(w * PX_PER_IN), round(h * PX_PER_IN), css, data, data_name)
 
 
 def overlay_bodies(data: RunData) -> list[str]:
@@ -292,7 +297,33 @@ def run_sections(data: RunData) -> list[Section]:
     if decay is not None:
         sections.append(Section("decay", "Free decay", (decay,)))
     sections.append(Section("channels", "Error per channel", (tables.channel_table(comp),)))
+    loads = joint_loads_section(data)
+    if loads is not None:
+        sections.append(loads)
     return sections
+
+
+def joint_loads_figure(data: RunData, width: float = figures.FULL_WIDTH_IN) -> Any:
+    """The joint loads of a motion run over its simulation (:func:`joint_loads.figure`)."""
+    assert data.sim is not None
+    return joint_loads.figure(data.sim, width, title=f"Run {data.run.name}: joint loads",
+                              source=str(data.files.get("sim", "sim.parquet")))
+
+
+def joint_loads_section(data: RunData) -> Section | None:
+    """"Joint loads": the figure, the peaks per joint and the plotted series as CSV; None
+    for a run whose simulation has no joints."""
+    if data.sim is None or not joint_loads.joints_of(data.sim):
+        return None
+    src = str(data.files.get("sim", "sim.parquet"))
+    view = figure_view(joint_loads_figure(data), "fig-joint-loads",
+                       f"Simulated joint loads of run {data.run.name}", joint_loads.CAPTION,
+                       data=joint_loads.plotted_table(data.sim, data.run.slug, src),
+                       data_name=f"{data.run.slug}-joint-loads.csv")
+    return Section("joint-loads", "Joint loads",
+                   (joint_loads.peaks_table(joint_loads.peaks(data.sim, src), src),), (view,),
+                   text="As the model gives them: the wrench each joint exerts on its module "
+                   "A at the joint point, in A's body frame (B feels the opposite).")
 
 
 def joint_broken(data: RunData) -> bool:
@@ -387,6 +418,17 @@ def parameter_tables(cdata: CampaignData) -> list[Table]:
     return out
 
 
+def design_loads_table(cdata: CampaignData) -> Table | None:
+    """Peak joint loads per scenario and the run that sets each; None without joints."""
+    c = cdata.campaign
+    peaks = {r: p for r, p in cdata.joint_peaks.items() if p}
+    if not peaks:
+        return None
+    scen = {r: _show_path(c.runs[r].scenario, c.root) if c.runs[r].scenario else "–"
+            for r in peaks}
+    return joint_loads.design_table(joint_loads.design_loads(peaks, scen))
+
+
 def campaign_tables(cdata: CampaignData) -> dict[str, Table | None]:
     """Every table of the campaign page, by role."""
     entries = tables.mse_entries(cdata.comparisons)
@@ -402,6 +444,7 @@ def campaign_tables(cdata: CampaignData) -> dict[str, Table | None]:
             title="Mean square error of the thrust steps (cf. Fig. 6)")
     thrust = tables.thrust_fit_table(cdata.fits, cdata.where) if cdata.fits else None
     return {"runs": runs_table(cdata), "vehicles": vehicles_table(cdata), "mse": mse,
+            "joint_loads": design_loads_table(cdata),
             "mse_wide": tables.mse_table_wide(mse) if mse else None,
             "mse_hydrodynamic": mse_hd, "thrust": thrust}
 
@@ -431,6 +474,11 @@ def campaign_page(cdata: CampaignData, prov: ProvenanceView,
         for i, name in enumerate(t["thrust"].column("run")):
             if name in slug:
                 thrust_links[i] = f"runs/{slug[name]}.html"
+    joint_links = {}
+    if t["joint_loads"] is not None:
+        slug = {r.name: r.slug for r in runs}
+        joint_links = {i: f"runs/{slug[n]}.html#s-joint-loads"
+                       for i, n in enumerate(t["joint_loads"].column("run_F")) if n in slug}
     thrust_figures = []
     if cdata.fits:
         fig = thrust_curve_figure(vehicle_fits(cdata), figures.COLUMN_WIDTH_IN)
@@ -447,6 +495,7 @@ def campaign_page(cdata: CampaignData, prov: ProvenanceView,
         counts=counts, runs_table=t["runs"], run_links=run_links,
         vehicles_table=t["vehicles"], mse_table=t["mse"], mse_wide=t["mse_wide"],
         mse_hydrodynamic=t["mse_hydrodynamic"],
+        joint_loads_table=t["joint_loads"], joint_links=joint_links,
         thrust_table=t["thrust"], thrust_links=thrust_links, thrust_figures=thrust_figures,
         parameter_tables=parameter_tables(cdata),
         run_pages=[Link(r.name, f"runs/{r.slug}.html", r.kind) for r in runs],
@@ -475,6 +524,17 @@ class Export:
 
 
 THRUST_LATEX_COLUMNS = ("vehicle", "K_L", "K_L_se", "K_Q", "K_Q_se", "R2", "rmse")
+#: The design-load table in one 3.5 in column: the runs and times are in its CSV.
+JOINT_LATEX_COLUMNS = ("scenario", "joint", "peak_F", "peak_M")
+
+
+def _column_design_loads(table: Table) -> Table:
+    """The design loads for one column: scenario file stems, a note without the times."""
+    key = [c.key for c in table.columns].index("scenario")
+    rows = tuple((*r[:key], Path(str(r[key])).stem, *r[key + 1:]) for r in table.rows)
+    return dataclasses.replace(table, rows=rows, notes=(
+        "Largest force and moment magnitudes over the simulated runs of each scenario: the "
+        "wrench the joint exerts on module A at the joint point, in A's body frame.",))
 
 
 def paper_tables(cdata: CampaignData) -> list[Export]:
@@ -507,6 +567,13 @@ def paper_tables(cdata: CampaignData) -> list[Export]:
         add("table_thrust_full.tex", latex.booktabs(t["thrust"], "tab:thrust-full", wide=True),
             "Thrust fits with 95 % intervals and model choice")
         add("table_thrust.csv", t["thrust"].to_csv(), "Thrust fits as CSV")
+    if t["joint_loads"] is not None:
+        add("table_joint_loads.tex", latex.booktabs(_column_design_loads(t["joint_loads"]),
+                                                    "tab:joint-loads",
+                                                    columns=JOINT_LATEX_COLUMNS),
+            "Peak joint loads per scenario (design loads), N and N m, column width")
+        add("table_joint_loads.csv", t["joint_loads"].to_csv(),
+            "Peak joint loads per scenario with the runs and times setting them, as CSV")
     for table in parameter_tables(cdata):
         add(f"table_{table.id}.tex", latex.booktabs(table, f"tab:{table.id}"), table.title)
         add(f"table_{table.id}.csv", table.to_csv(), f"{table.title} as CSV")
@@ -546,6 +613,13 @@ def paper_figures(cdata: CampaignData, runs: Sequence[RunData],
             continue
         for body in overlay_bodies(data):
             jobs.append(functools.partial(overlay, data, body))
+    largest = joint_loads.largest_run(cdata.joint_peaks)
+    for data in runs:
+        if data.run.name == largest:
+            jobs.append(functools.partial(
+                lambda d: exports("fig_joint_loads", joint_loads_figure(d, figures.FULL_WIDTH_IN),
+                                  f"Joint loads of run {d.run.name} (largest peak |F| of the "
+                                  "campaign), N and N m", [str(d.files["sim"])]), data))
     return [e for pair in fork_map(_call, jobs, workers) for e in pair]
 
 

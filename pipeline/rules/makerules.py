@@ -398,6 +398,7 @@ class _Generator:
         parameter_files: list[str] = []  # what the campaign page's parameter tables read
         summary_deps: list[str] = []
         paper_deps: list[str] = []
+        sims: list[str] = []  # the campaign page's joint design loads read them
         report_pages: list[str] = []
         for name, run in campaign.runs.items():
             o = outputs[name]
@@ -451,6 +452,7 @@ class _Generator:
                 summary_deps.append(o["comparison"])
                 page_deps = [o["comparison"], o["sim"], o["mocap_filtered"]]
                 paper_deps += page_deps
+                sims.append(o["sim"])
             page = f"{rdir}/runs/{run.slug}.html"
             self.rule(page, [*page_deps, stamp("report")], "report",
                       f"report-run {mq} {rq} --processed {_q(processed)} --out {_q(page)}")
@@ -462,7 +464,7 @@ class _Generator:
         self.rule(summary, [*summary_deps, whole], "summary",
                   f"summarize {mq} --processed {_q(processed)} --out {_q(summary)}")
         index = f"{rdir}/index.html"
-        self.rule(index, [summary, *pages], "report",
+        self.rule(index, [summary, *sims, *pages], "report",
                   f"report-campaign {mq} --processed {_q(processed)} --out {_q(index)}")
         paper = f"{rdir}/paper/MANIFEST.json"
         self.rule(paper, [summary, *summary_deps, *paper_deps, *pages], "report",

@@ -5,6 +5,11 @@ docs/formats.md: a manifest with two vehicles, hydrostatic runs (one named
 ``<script>alert(1)</script>``), a hydrodynamic run and two thrust runs; pose tables at
 250 Hz (measured, in a tracking frame offset by a known rigid transform) and 50 Hz
 (simulated); comparison, thrust-fit and summary JSON documents with fixed numbers.
+
+The simulated tables' joint loads (``rod.fx .. rod.mz``) are the model's own
+(:func:`model.simulate` of the fixture's scenario): hydrostatic_1 at rest in its
+equilibrium (A rolled -45 deg, the rod holding B B G sin 45 deg), the other hydrostatic runs
+released 10 and 20 deg off it, the hydrodynamic run from its scenario's start.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import model
 from pipeline.cli import main
 from pipeline.core.io import Provenance, write_json, write_table
 from pipeline.core.manifest import load_campaign, run_slug
@@ -337,6 +343,26 @@ def _fit(run: str, vehicle: str, kl: float, kq: float, seed: int) -> dict:
     }
 
 
+#: A's roll offset from the hydrostatic equilibrium (-45 deg) each hydrostatic run starts at.
+RELEASE_OFFSET_DEG = {"hydrostatic_1": 0.0, "hydrostatic_2": 10.0, XSS: 20.0}
+
+
+def joint_loads(scenario: Path, run: str, ts: np.ndarray) -> dict[str, np.ndarray]:
+    """The model's joint-load columns for a fixture run, at the times ``ts`` (s)."""
+    import dataclasses
+
+    from model.rotation import quat_from_rpy
+
+    sc = model.load_scenario(scenario)
+    if run in RELEASE_OFFSET_DEG:
+        roll = math.radians(-45.0 + RELEASE_OFFSET_DEG[run])
+        sc = dataclasses.replace(sc, initial={"A": model.InitialState(
+            [0.0, 0.0, 1.0], quat_from_rpy(roll, 0.0, 0.0))})
+    table = model.simulate(sc, float(ts[-1]), 1.0 / float(ts[1] - ts[0]))
+    assert len(table) == len(ts)
+    return {c: table[c].to_numpy(float) for c in table.columns if c.startswith("rod.")}
+
+
 def build(root: Path) -> Fixture:
     """Write the campaign and its processed outputs under ``root``."""
     raw = root / "raw" / CAMPAIGN
@@ -377,6 +403,7 @@ def build(root: Path) -> Fixture:
             ts, {"A": _decay(ts, 0.3, period, 0.78), "B": _decay(ts, 0.3, period, 0.78 - 1.5708)},
             {"A": np.stack([0.01 * ts, ys, 1.0 + ys], -1),
              "B": np.stack([0.01 * ts, 0.596 + ys, 1.0 + ys], -1)})
+        sim = sim.assign(**joint_loads(run.scenario, run.name, ts))
         tr = tm - t_event
         rng = np.random.default_rng(i)
         hold = np.clip(tr, 0, None)

@@ -101,7 +101,7 @@ def test_index_opens_clean_and_holds_the_mse_numbers(browser, built, labweek, tm
 def test_run_page_tables_hold_the_comparison(browser, built, labweek):
     v = Visit(browser, built / "runs" / "hydrostatic_1.html")
     _check_clean(v)
-    assert len(v.images()) == 2
+    assert len(v.images()) == 3  # two overlays, the joint loads
     comp = labweek.comparisons["hydrostatic_1"]
     rows = v.cells("channels")
     assert len(rows) == len(comp["channels"])

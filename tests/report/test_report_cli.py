@@ -47,16 +47,21 @@ def test_paper_manifest_lists_every_export_with_its_hash(built):
 def test_paper_exports_are_deterministic(built, labweek):
     """Tables and figures made again from the same inputs have the MANIFEST's hashes."""
     from pipeline.core.manifest import load_campaign
+    from pipeline.report import joint_loads
     from pipeline.report.inputs import load_campaign_data, load_run
     from pipeline.report.render import paper_figures, paper_tables
 
     c = load_campaign(labweek.manifest)
     cdata = load_campaign_data(c, labweek.processed)
+    largest = joint_loads.largest_run(cdata.joint_peaks)  # its joint-load figure
     again = [*paper_tables(cdata),
-             *paper_figures(cdata, [load_run(c, c.runs["hydrostatic_1"], labweek.processed)])]
+             *paper_figures(cdata, [load_run(c, c.runs[r], labweek.processed)
+                                    for r in dict.fromkeys(("hydrostatic_1", largest))])]
     listed = {f["name"]: f["sha256"] for f in
               json.loads((built / "paper" / "MANIFEST.json").read_text())["files"]}
-    assert len(again) == 3 + 2 + 3 + 3 * 2 + 2 + 2 * 2   # MSE, MSE steps, thrust, params; figs
+    # MSE, MSE steps, thrust, joint loads, params; figs: thrust, overlays, joint loads
+    n_overlays = 2 * (2 if largest == "hydrostatic_1" else 4)
+    assert len(again) == 3 + 2 + 3 + 2 + 3 * 2 + 2 + n_overlays + 2
     for e in again:
         assert listed[e.name] == e.sha256, e.name
 

@@ -99,7 +99,7 @@ def test_demo_pages_hold_the_processed_numbers(demo_report):
         comp = read_json(o["comparison"])
         got = [float(row[2]) for row in _values(page, "channels")]
         assert sorted(got) == sorted(ch["mse"] for ch in comp["channels"].values())
-        assert page.count("<img ") == len(comp["bodies"])
+        assert page.count("<img ") == len(comp["bodies"]) + 1  # overlays, joint loads
 
 
 @pytest.mark.browser

@@ -80,7 +80,9 @@ def test_run_tables_match_the_golden_file(labweek):
     parts = []
     for name in ("hydrostatic_1", "thrust_standard"):
         sections = run_sections(load_run(c, c.runs[name], labweek.processed))
-        parts += [table_html(t, f"{t.id}.csv") for s in sections for t in s.tables]
+        # (the joint-load peaks are the model's numbers: test_report_joint_loads.py)
+        parts += [table_html(t, f"{t.id}.csv") for s in sections for t in s.tables
+                  if t.id != "joint-peaks"]
     _golden("run_tables.html", "\n".join(parts))
 
 
@@ -124,7 +126,7 @@ def test_manifest_text_is_escaped_on_the_run_page(xss_html):
 
 def test_every_table_has_a_csv_download_holding_its_numbers(index_html, labweek):
     links = re.findall(r'<a class="csv" download="([^"]+)" href="([^"]+)"', index_html)
-    assert len(links) == 9               # runs, vehicles, 2 MSE, MSE steps, thrust, 3 params
+    assert len(links) == 10   # runs, vehicles, 2 MSE, MSE steps, joint loads, thrust, 3 params
     by_name = {name: unquote(html.unescape(href).split(",", 1)[1]) for name, href in links}
     rows = list(csv.reader(io.StringIO(by_name["labweek-mse.csv"])))
     assert rows[0][0] == "Run" and rows[0][2] == "MSE (primary) (rad²)"
@@ -163,7 +165,7 @@ def test_figures_are_embedded_and_nothing_is_fetched(index_html, xss_html):
         assert srcs and all(s.startswith("data:image/svg+xml;base64,") for s in srcs)
         assert not re.search(r'(src|href)="(https?:)?//', page)
         assert "<link" not in page
-    assert len(re.findall(r"<img ", xss_html)) == 2          # one overlay per module
+    assert len(re.findall(r"<img ", xss_html)) == 3   # one overlay per module, joint loads
 
 
 def test_thrust_run_page_has_the_fit(labweek, prov):
