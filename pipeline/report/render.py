@@ -616,11 +616,22 @@ def paper_figures(cdata: CampaignData, runs: Sequence[RunData],
     largest = joint_loads.largest_run(cdata.joint_peaks)
     for data in runs:
         if data.run.name == largest:
-            jobs.append(functools.partial(
-                lambda d: exports("fig_joint_loads", joint_loads_figure(d, figures.FULL_WIDTH_IN),
-                                  f"Joint loads of run {d.run.name} (largest peak |F| of the "
-                                  "campaign), N and N m", [str(d.files["sim"])]), data))
-    return [e for pair in fork_map(_call, jobs, workers) for e in pair]
+            jobs.append(functools.partial(joint_loads_exports, data, exports))
+    return [e for group in fork_map(_call, jobs, workers) for e in group]
+
+
+def joint_loads_exports(data: RunData, exports: Callable[..., list[Export]]) -> list[Export]:
+    """fig_joint_loads.{pdf,svg} of a run (full width) and the plotted data beside them as
+    fig_joint_loads.csv (s, N, N m)."""
+    desc = (f"Joint loads of run {data.run.name} (largest peak |F| of the campaign), "
+            "N and N m")
+    sim = str(data.files.get("sim", "sim.parquet"))
+    figs = exports("fig_joint_loads", joint_loads_figure(data, figures.FULL_WIDTH_IN), desc,
+                   [sim])
+    assert data.sim is not None
+    csv = joint_loads.plotted_table(data.sim, data.run.slug, sim).to_csv()
+    return [*figs, Export("fig_joint_loads.csv", csv.encode("utf-8"), "figure data",
+                          f"{desc}: the plotted series as CSV", (sim,))]
 
 
 def paper_manifest(cdata: CampaignData, exports: Sequence[Export]) -> dict[str, Any]:

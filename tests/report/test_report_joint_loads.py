@@ -139,8 +139,10 @@ def test_campaign_page_and_paper_exports(built):
     manifest = json.loads((built / "paper" / "MANIFEST.json").read_text(encoding="utf-8"))
     names = {f["name"]: f for f in manifest["files"]}
     for name in ("table_joint_loads.tex", "table_joint_loads.csv", "fig_joint_loads.pdf",
-                 "fig_joint_loads.svg"):
+                 "fig_joint_loads.svg", "fig_joint_loads.csv"):
         assert name in names and (built / "paper" / name).is_file()
     tex = (built / "paper" / "table_joint_loads.tex").read_text(encoding="utf-8")
     assert "\\begin{table}[tbp]" in tex and "\\toprule" in tex and "N\\,m" in tex
     assert names["fig_joint_loads.pdf"]["size_in"][0] == pytest.approx(7.16)
+    head = (built / "paper" / "fig_joint_loads.csv").read_text(encoding="utf-8").splitlines()[0]
+    assert head.startswith("Joint,t (s),fx (N)") and head.endswith("|M| (N m)")
