@@ -116,15 +116,13 @@ def plateau_index(pwm: Array) -> NDArray[np.int64]:
 
 
 def cell_counts(pwm: Array, curve: TrueThrust, rig: LoadCellRig, rng: np.random.Generator,
-                plateau_factor: Array | None = None, drift_n: Array | None = None
-                ) -> tuple[Array, NDArray[np.int64]]:
+                plateau_factor: Array | None = None) -> tuple[Array, NDArray[np.int64]]:
     """The true thrust (N, after the lag) and the three cells' raw readings (counts).
 
     f = lag(plateau_factor[k] * curve(pwm)) on segment k (the factor models what changes
     from one plateau to the next: the tank's recirculation, the battery sagging);
     counts_i = round(zero_i + (tare_i + share_i f + noise_i) / scale), with
-    noise_i ~ N(0, (noise_counts scale)^2 + (noise_rel share_i f)^2); ``drift_n`` (N per
-    sample, shared equally by the cells) adds a slow drift of the cells' zero.
+    noise_i ~ N(0, (noise_counts scale)^2 + (noise_rel share_i f)^2).
     """
     f_static = curve.thrust(pwm)
     if plateau_factor is not None:
@@ -133,8 +131,6 @@ def cell_counts(pwm: Array, curve: TrueThrust, rig: LoadCellRig, rng: np.random.
     f = lfilter([1.0 - a], [1.0, -a], f_static, zi=[a * f_static[0]])[0]
     shares = np.asarray(rig.shares)
     load = np.asarray(rig.tare_n) + f[:, None] * shares
-    if drift_n is not None:
-        load = load + np.asarray(drift_n, dtype=float)[:, None] / shares.size
     sigma = np.hypot(rig.noise_counts * rig.scale_n, rig.noise_rel * np.abs(f[:, None]) * shares)
     noisy = load + sigma * rng.standard_normal(load.shape)
     counts = np.rint(np.asarray(rig.zero_counts) + noisy / rig.scale_n).astype(np.int64)
@@ -150,40 +146,3 @@ def loadcell_csv(t: Array, pwm: Array, counts: NDArray[np.int64]) -> str:
             np.rint(pwm).astype(np.int64).tolist(), *(counts[:, i].tolist() for i in range(k))]
     fmt = "{}.{:03d}" + ",{}" * (k + 1)
     return header + "\n" + "\n".join(fmt.format(*row) for row in zip(*cols, strict=True)) + "\n"
-
-
-COVERAGE_SHAPES = ("tare_first", "short_tare", "drift", "up_down")
-
-
-def coverage_log(shape: str, seed: int, curve: TrueThrust | None = None,
-                 dwell_s: float = 30.0) -> tuple[Array, Array, NDArray[np.int64], LoadCellRig]:
-    """A seeded thrust-stand log of one of :data:`COVERAGE_SHAPES` (coverage benchmarks).
-
-    Three cells at 200 Hz, 0.18 N per count, 1.2 N white noise per cell, a 0.4 s lag and
-    tare offsets of a few newtons drawn per seed; PWM 1525..1700 us in 25 us steps held
-    ``dwell_s`` after a no-thrust tare segment at neutral:
-
-    - ``tare_first``: a tare segment of ``dwell_s`` (long enough to be a plateau itself);
-    - ``short_tare``: a 4 s tare segment (shorter than a plateau);
-    - ``drift``: as ``tare_first`` with the cells' zero drifting linearly by 0.02 N in
-      total over the log (about two thirds of a plateau's standard error);
-    - ``up_down``: up 1525..1700 then down to 1525 and a final neutral plateau (a real
-      zero-force measurement, unlike the tare).
-
-    Returns (t s, pwm us, counts (n, 3), rig).
-    """
-    if shape not in COVERAGE_SHAPES:
-        raise SynthError("coverage log", f"unknown shape {shape!r}; one of {COVERAGE_SHAPES}")
-    curve = curve or TrueThrust(3.123e-2, 2.52e-4, 3.123e-2, 2.52e-4)
-    rng = np.random.default_rng(seed)
-    rig = LoadCellRig(scale_n=0.18, shares=(0.5, 0.3, 0.2), zero_counts=(0.0, 0.0, 0.0),
-                      tare_n=tuple(float(v) for v in rng.uniform(-5.0, 5.0, 3)),
-                      noise_counts=1.2 / 0.18, noise_rel=0.0, lag_s=0.4, rate_hz=200.0)
-    levels = staircase_levels(1525.0, 1700.0, 25.0)
-    if shape == "up_down":
-        levels = levels + levels[-2::-1] + [1500.0]
-    tare_s = 4.0 if shape == "short_tare" else dwell_s
-    t, pwm = staircase(levels, tare_s, dwell_s, rig.rate_hz)
-    drift = 0.02 * t / t[-1] if shape == "drift" else None
-    _, counts = cell_counts(pwm, curve, rig, rng, drift_n=drift)
-    return t, pwm, counts, rig

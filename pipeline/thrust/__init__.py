@@ -27,11 +27,9 @@ if TYPE_CHECKING:  # the names are loaded on first use (see __getattr__)
         Plateau,
         PlateauSet,
         PlateauSettings,
-        TareReference,
         detect_plateaus,
         group_levels,
         hysteresis,
-        tare_reference,
     )
     from pipeline.thrust.points import FORCE_UNITS, G0, ThrustPoints, points_from_table
     from pipeline.thrust.series import (
@@ -55,7 +53,6 @@ __all__ = [
     "Plateau",
     "PlateauSet",
     "PlateauSettings",
-    "TareReference",
     "ThrustPoints",
     "detect_plateaus",
     "estimate_deadband",
@@ -66,7 +63,6 @@ __all__ = [
     "series_from_log",
     "series_from_table",
     "step_settle_s",
-    "tare_reference",
     "weighted_lstsq",
 ]
 
@@ -77,9 +73,8 @@ _SUBMODULE = {
     **dict.fromkeys(("CLASSIC", "QUADRATIC", "Calibration", "CurveFit", "DeadbandEstimate",
                      "FitOptions", "LinearFit", "estimate_deadband", "fit_calibration",
                      "weighted_lstsq"), "fit"),
-    **dict.fromkeys(("Plateau", "PlateauSet", "PlateauSettings", "TareReference",
-                     "detect_plateaus", "group_levels", "hysteresis", "tare_reference"),
-                    "plateaus"),
+    **dict.fromkeys(("Plateau", "PlateauSet", "PlateauSettings", "detect_plateaus",
+                     "group_levels", "hysteresis"), "plateaus"),
     **dict.fromkeys(("FORCE_UNITS", "G0", "ThrustPoints", "points_from_table"), "points"),
     **dict.fromkeys(("ForceSeries", "series_from_log", "series_from_table",
                      "step_settle_s"), "series"),

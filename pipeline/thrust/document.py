@@ -7,9 +7,7 @@ or null), ``plateaus``, ``residuals``, ``hysteresis``, ``alternatives``, ``prefe
 Additions beyond the minimal contract: ``deadband_form``, ``deadband_range``, ``offset``
 (the fitted residual tare, N, not part of the curve), ``chi2_red``, ``dof``,
 ``covariance`` (for the 95 % band), ``levels`` (plateaus grouped by PWM), ``points``,
-``uncertainty`` (how the standard errors were obtained), ``tare`` (the zero reference of a
-load-cell log: ``used_as_zero``, ``se_n``, the segment, the plateaus not fitted because
-they are the tare itself; null for a table of points) and ``notes``.
+``uncertainty`` (how the standard errors were obtained) and ``notes``.
 """
 
 from __future__ import annotations
@@ -113,13 +111,6 @@ def fit_document(
             "method": "F-test of one common curve against separate forward/reverse K_L, K_Q"},
         "reverse": None if cal.reverse is None else _side(cal.reverse),
         "points": int(cal.used.sum()),
-        "tare": None if cal.tare is None else {
-            "used_as_zero": True, "se_n": cal.tare.se_n,
-            "t_start": cal.tare.t_start, "t_end": cal.tare.t_end,
-            "plateaus_excluded": list(cal.tare.excluded),
-            "noise_plateau": cal.tare.noise_plateau, "se_method": cal.tare.method,
-            "covariance": "Cov(y) = diag(se_i^2) + se_n^2 1 1^T (every plateau mean shares "
-                          "the tare's error); generalised least squares"},
         "alternatives": _alternatives(fwd),
         "preferred": fwd.preferred,
     }
@@ -145,10 +136,8 @@ def fit_document(
             "tau_int_samples": plateaus.tau_samples,
             "tau_estimated": plateaus.tau_estimated,
             "sample_rate_hz": plateaus.sample_rate_hz,
-            "coefficients": ("covariance scaled by chi2_red; 95 % intervals from Student's t "
-                             "with dof = points - parameters"
-                             + ("" if cal.tare is None else
-                                "; plateau errors share the tare's error (see tare)")),
+            "coefficients": "covariance scaled by chi2_red; 95 % intervals from Student's t "
+                            "with dof = points - parameters",
         }
         notes = [*notes, *(f"plateau dropped: {d}" for d in plateaus.dropped)]
     else:

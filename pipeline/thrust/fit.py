@@ -21,31 +21,6 @@ scale comes from the scatter about the fit. This keeps the intervals honest when
 plateau standard errors are only known up to a factor (autocorrelated, filtered samples)
 and when the model itself is imperfect (a chart that is not exactly eq. 34). The 95 %
 intervals use Student's t with dof = points - parameters.
-
-Tare (issue #15): a load-cell log is tared by subtracting the mean of its no-thrust
-segment, T_hat = T + e_t, from every sample, so the plateau means are
-y_i = f(n_i) + e_i - e_t with independent e_i (var s_i^2) and one shared e_t (var s_t^2):
-Cov(y) = diag(s_i^2) + s_t^2 1 1^T. Two consequences:
-
-1. The plateau inside the tare segment is the tare itself (its mean is ~0 by
-   construction, its error e_0 - e_t ~ 0, not s_0): it is the zero reference, not a
-   point of the curve, and is not fitted (``Calibration.tare.excluded``). Fitting it as
-   an independent zero-force point pinned the offset at the tare's own error and gave
-   intervals that covered the truth in only 89-92 % of generated logs.
-2. The fit is generalised least squares with that covariance (whitened by its Cholesky
-   factor). With the offset b in the model, 1 lies in the design's column space (A g = 1
-   for g the unit vector of b), and for V = D + c 1 1^T
-   (A^T V^-1 A)^-1 = (A^T D^-1 A)^-1 + c g g^T, with the same estimate: the shared error
-   is absorbed by b exactly, K_L and K_Q and their covariance are those of weighted least
-   squares, only b's variance grows by s_t^2. Without the offset the tare's covariance
-   carries the zero reference (the same as fitting the untared means with the tare
-   segment as a point of variance s_t^2 and T a parameter).
-
-s_t comes from the autocorrelation-corrected plateau standard errors
-(:func:`pipeline.thrust.plateaus.tare_reference`). Coverage of the 95 % intervals on 400
-generated logs of four shapes (benchmarks/bench_thrust_coverage.py, offset fitted as for
-every log): K_L 93.2 %, K_Q 92.2 % before (91 % / 92 % on tare-first logs), 95.2 % and
-94.8 % after.
 """
 
 from __future__ import annotations
@@ -57,7 +32,6 @@ import numpy as np
 
 from pipeline.core.errors import ThrustFitError
 from pipeline.core.manifest import fit_value_problems
-from pipeline.thrust.plateaus import TareReference
 from pipeline.thrust.points import ThrustPoints
 
 QUADRATIC = "K_L n + K_Q |n| n"
@@ -157,13 +131,8 @@ class LinearFit:
 
 
 def weighted_lstsq(design: np.ndarray, y: np.ndarray, weights: np.ndarray,
-                   names: tuple[str, ...], source: str | None = None,
-                   shared_var: float = 0.0) -> LinearFit:
+                   names: tuple[str, ...], source: str | None = None) -> LinearFit:
     """Solve min sum w (y - A x)^2 and give scaled standard errors and 95 % intervals.
-
-    With ``shared_var`` = c > 0 the errors share a common term (the tare's error): the fit
-    is generalised least squares with Cov(y) = diag(1/w) + c 1 1^T, whitened by its
-    Cholesky factor L (min |L^-1 (y - A x)|^2); chi2 is r^T Cov^-1 r.
 
     Raises:
         ThrustFitError: when the design is rank deficient or leaves no degree of freedom.
@@ -173,14 +142,9 @@ def weighted_lstsq(design: np.ndarray, y: np.ndarray, weights: np.ndarray,
     if m <= p:
         raise ThrustFitError(source, f"{m} point(s) for {p} parameter(s); the fit needs at "
                                      f"least {p + 1} points (add PWM levels or widen --range)")
-    if shared_var > 0:
-        chol = np.linalg.cholesky(np.diag(1.0 / np.asarray(weights, dtype=float)) + shared_var)
-        aw = np.linalg.solve(chol, a)
-        yw = np.linalg.solve(chol, y)
-    else:
-        sw = np.sqrt(weights)
-        aw = a * sw[:, None]
-        yw = y * sw
+    sw = np.sqrt(weights)
+    aw = a * sw[:, None]
+    yw = y * sw
     # column scaling keeps the normal matrix well conditioned (n ~ 1e2, n^2 ~ 1e4)
     scale = np.linalg.norm(aw, axis=0)
     if np.any(scale == 0):
@@ -195,8 +159,7 @@ def weighted_lstsq(design: np.ndarray, y: np.ndarray, weights: np.ndarray,
     xs = np.linalg.solve(r, q.T @ yw)
     x = xs / scale
     resid = y - a @ x
-    chi2 = (float(np.sum((yw - aw @ x) ** 2)) if shared_var > 0
-            else float(np.sum(weights * resid**2)))
+    chi2 = float(np.sum(weights * resid**2))
     dof = m - p
     chi2_red = chi2 / dof
     rinv = np.linalg.inv(r)
@@ -361,9 +324,6 @@ class Calibration:
         used: mask of the points inside the PWM range.
         reverse_test: the one-curve-or-two F-test (None when not both directions have
             enough levels).
-        tare: the zero reference the points were tared on (None: not known, e.g. a
-            table of points): its standard error enters the covariance, the plateaus
-            inside its segment are not fitted.
     """
 
     options: FitOptions
@@ -374,7 +334,6 @@ class Calibration:
     points: ThrustPoints
     used: np.ndarray = field(repr=False)
     reverse_test: ReverseTest | None = None
-    tare: TareReference | None = None
 
     def thrust(self, pwm: np.ndarray) -> np.ndarray:
         """The fitted curve (no offset), N, at PWM commands (us)."""
@@ -421,34 +380,23 @@ def _weights(pts: ThrustPoints, opts: FitOptions, source: str) -> tuple[np.ndarr
     return 1.0 / np.maximum(pts.se, floor) ** 2, True
 
 
-def _shared_var(tare: TareReference | None, weighted: bool) -> float:
-    """The tare's variance, N^2, shared by every point (0 without a tare or weights)."""
-    return tare.se_n ** 2 if tare is not None and weighted else 0.0
-
-
 def _fit_side(side: str, pts: ThrustPoints, opts: FitOptions, deadband: float,
-              source: str, tare: TareReference | None = None) -> CurveFit:
+              source: str) -> CurveFit:
     _check_levels(side, pts, opts, source)
     w, weighted = _weights(pts, opts, source)
-    shared = _shared_var(tare, weighted)
     fits = {}
     for model in (QUADRATIC, CLASSIC):
         a, names = design_matrix(pts.pwm, opts.neutral_pwm_us, deadband, opts.deadband_form,
                                  model, opts.offset)
         where = f"{source} ({side} curve, {model})"
-        fits[model] = weighted_lstsq(a, pts.force, w, names, where, shared)
+        fits[model] = weighted_lstsq(a, pts.force, w, names, where)
     return CurveFit(side=side, points=pts, quadratic=fits[QUADRATIC], classic=fits[CLASSIC],
                     weighted=weighted)
 
 
 def fit_calibration(points: ThrustPoints, options: FitOptions,
-                    source: str | None = None, tare: TareReference | None = None
-                    ) -> Calibration:
+                    source: str | None = None) -> Calibration:
     """Fit eq. 34 and the classic law to the points (see the module docstring).
-
-    ``tare`` (from :func:`pipeline.thrust.plateaus.tare_reference`): the points labelled
-    with its ``excluded`` plateau indices are not fitted (marked unused), and its error is
-    shared by all points (see "Tare" in the module docstring).
 
     Raises:
         ThrustFitError: too few points or levels in the range, or an unidentifiable fit.
@@ -464,28 +412,22 @@ def fit_calibration(points: ThrustPoints, options: FitOptions,
     if options.pwm_range_us is not None:
         lo, hi = options.pwm_range_us
         used = (points.pwm >= lo) & (points.pwm <= hi)
-    if tare is not None and tare.excluded:
-        used &= ~np.isin(np.asarray(points.labels), np.asarray(tare.excluded))
     pts = points.select(used)
-    if len(pts) == 0 and options.pwm_range_us is None:
-        raise ThrustFitError(source, f"every plateau ({len(points)}) is inside the tare "
-                                     f"segment: the zero reference, not a point of the curve; "
-                                     f"record PWM steps after the tare")
     if len(pts) == 0:
         raise ThrustFitError(source, f"no points inside --range {options.pwm_range_us[0]:g}:"
                                      f"{options.pwm_range_us[1]:g} us (points span "
                                      f"{points.pwm.min():g}..{points.pwm.max():g} us)")
-    test = reverse_test(pts, options, deadband, source, tare)
+    test = reverse_test(pts, options, deadband, source)
     separate = options.reverse == "separate" or (
         options.reverse == "auto" and test is not None and test.p < options.reverse_alpha)
     if not separate:
         return Calibration(options, deadband, estimate, _fit_side("both", pts, options,
-                                                                   deadband, source, tare),
-                           None, points, used, test, tare)
+                                                                   deadband, source),
+                           None, points, used, test)
     m = effective_n(pts.pwm, options.neutral_pwm_us, deadband, options.deadband_form)
-    fwd = _fit_side("forward", pts.select(m >= 0), options, deadband, source, tare)
-    rev = _fit_side("reverse", pts.select(m <= 0), options, deadband, source, tare)
-    return Calibration(options, deadband, estimate, fwd, rev, points, used, test, tare)
+    fwd = _fit_side("forward", pts.select(m >= 0), options, deadband, source)
+    rev = _fit_side("reverse", pts.select(m <= 0), options, deadband, source)
+    return Calibration(options, deadband, estimate, fwd, rev, points, used, test)
 
 
 @dataclass(frozen=True)
@@ -511,16 +453,14 @@ class ReverseTest:
 
 
 def reverse_test(pts: ThrustPoints, opts: FitOptions, deadband: float,
-                 source: str | None = None, tare: TareReference | None = None
-                 ) -> ReverseTest | None:
+                 source: str | None = None) -> ReverseTest | None:
     """:class:`ReverseTest` of the points, or None when either direction has fewer than
     2 distinct levels outside the deadband (or no degree of freedom is left)."""
     m = effective_n(pts.pwm, opts.neutral_pwm_us, deadband, opts.deadband_form)
     for side in (m > 0, m < 0):
         if np.unique(np.round(pts.pwm[side], 1)).size < 2:
             return None
-    w, weighted = _weights(pts, opts, source)
-    shared = _shared_var(tare, weighted)
+    w, _ = _weights(pts, opts, source)
     ones = [np.ones_like(m)] if opts.offset else []
     joint = np.column_stack([m, np.abs(m) * m, *ones])
     mp, mn = np.maximum(m, 0.0), np.minimum(m, 0.0)
@@ -531,8 +471,8 @@ def reverse_test(pts: ThrustPoints, opts: FitOptions, deadband: float,
     extra = ("offset",) if opts.offset else ()
     names_j = ("K_L", "K_Q", *extra)
     names_s = ("K_L_forward", "K_Q_forward", "K_L_reverse", "K_Q_reverse", *extra)
-    cj = weighted_lstsq(joint, pts.force, w, names_j, source, shared).chi2
-    cs = weighted_lstsq(sep, pts.force, w, names_s, source, shared).chi2
+    cj = weighted_lstsq(joint, pts.force, w, names_j, source).chi2
+    cs = weighted_lstsq(sep, pts.force, w, names_s, source).chi2
     f = ((cj - cs) / 2.0) / (cs / dof) if cs > 0 else math.inf
     from scipy import stats
 

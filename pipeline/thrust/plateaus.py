@@ -35,7 +35,6 @@ On generated logs (tests/thrust/test_thrust_coverage.py) this gives chi^2_red ~ 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -459,53 +458,3 @@ def _groups(plateaus: tuple[Plateau, ...], tol_us: float) -> list[list[Plateau]]
         else:
             groups.append([p])
     return groups
-
-
-@dataclass(frozen=True)
-class TareReference:
-    """The no-thrust segment a load-cell log was tared on: the fit's zero reference.
-
-    Attributes:
-        t_start: first tare sample, s.
-        t_end: last tare sample, s.
-        se_n: standard error of the tare (the mean subtracted from every sample), N.
-        excluded: indices of the plateaus that overlap the tare segment (not fitted: their
-            mean is the tare itself, zero by construction).
-        noise_plateau: index of the plateau whose noise gave ``se_n``.
-        method: how ``se_n`` was found.
-    """
-
-    t_start: float
-    t_end: float
-    se_n: float
-    excluded: tuple[int, ...]
-    noise_plateau: int
-    method: str
-
-
-def tare_reference(plateaus: PlateauSet, metadata: object) -> TareReference | None:
-    """The tare of a load-cell record (``metadata["tare"]`` of the ingest stage) as the
-    fit's zero reference, or None when the metadata records no tare.
-
-    The tare is the mean of the raw cells over the no-thrust segment, so its standard
-    error is that of a mean over the segment's ``N_t`` samples with the record's
-    zero-thrust noise. A plateau's se^2 = s^2 tau / (N - tau) estimates sigma^2 tau_int / N
-    (the long-run variance over its N samples; the filter does not change it), so
-    se_tare = se_p sqrt(N_p / N_t) with p the plateau inside the tare segment (else the
-    plateau of the smallest |force|, whose noise is nearest the no-thrust noise).
-    """
-    tare = metadata.get("tare") if isinstance(metadata, Mapping) else None
-    if not isinstance(tare, Mapping) or not plateaus.plateaus:
-        return None
-    try:
-        t0, t1 = float(tare["t_start"]), float(tare["t_end"])
-    except (KeyError, TypeError, ValueError):
-        return None
-    inside = [p for p in plateaus.plateaus if p.t_start <= t1 and p.t_end >= t0]
-    ref = inside[0] if inside else min(plateaus.plateaus, key=lambda p: abs(p.mean))
-    n_tare = max((t1 - t0) * plateaus.sample_rate_hz + 1.0, 1.0)
-    se = ref.se * math.sqrt(ref.samples / n_tare)
-    where = "inside the tare segment" if inside else "of the smallest |force|"
-    return TareReference(t_start=t0, t_end=t1, se_n=float(se),
-                         excluded=tuple(p.index for p in inside), noise_plateau=ref.index,
-                         method=f"se_p sqrt(N_p / N_tare), p the plateau {where}")

@@ -48,9 +48,8 @@ def _bad_logs() -> dict[str, tuple[pd.DataFrame, str]]:
     backwards.loc[5000, "t"] = backwards.loc[4000, "t"]
     return {
         "no plateau": (_log(t, ramp), r"no PWM plateau of at least 5 s"),
-        # the one plateau is the tare segment (the zero reference), not a point to fit
-        "single plateau": (_log(t, single), r"every plateau \(1\) is inside the tare "
-                                            r"segment"),
+        "single plateau": (_log(t, single), r"1 distinct PWM level\(s\) \(1500 us\); fitting "
+                                            r"K_L, K_Q and the offset needs at least 4"),
         "constant pwm": (_log(t, np.full(t.size, 1600.0)), r"PWM is constant at 1600 us"),
         "all-NaN cells": (nan_cells, r"column 'cell_2' is all NaN or empty"),
         "implausible pwm": (_log(t, steps / 1000.0), r"PWM ranges 1.5..1.65 us, outside any "
@@ -89,10 +88,9 @@ def test_bad_logs_raise_thrust_fit_error_in_the_library(case: str) -> None:
                                                                           "loadcell"))
         plateaus = detect_plateaus(series.t, series.pwm, series.force,
                                    PlateauSettings(min_trim_s=series.settle_s), "log.csv")
-        from pipeline.thrust import FitOptions, fit_calibration, tare_reference
+        from pipeline.thrust import FitOptions, fit_calibration
 
-        fit_calibration(plateaus.points(), FitOptions(offset=True), "log.csv",
-                        tare_reference(plateaus, series.metadata))
+        fit_calibration(plateaus.points(), FitOptions(offset=True), "log.csv")
 
 
 def test_bad_table_and_options_give_one_line(cli, tmp_path: Path) -> None:
