@@ -10,6 +10,7 @@ import math
 import re
 from typing import Any
 
+from pipeline.report.table import number_parts
 from pipeline.report.tables import Column, Table, latex_symbol
 
 _SPECIAL = {
@@ -30,15 +31,8 @@ def number(v: float | None, fmt: str = "sig", digits: int = 4) -> str:
     """A number in math mode: ``$0.0042$``, ``$3.123\\times10^{-2}$``; ``--`` if missing."""
     if v is None or not math.isfinite(v):
         return "--"
-    if fmt == "int":
-        return f"${round(v):d}$"
-    if fmt == "fixed":
-        return f"${v:.{digits}f}$"
-    text = f"{v:.{digits}e}" if fmt == "sci" else f"{v:.{digits}g}"
-    if "e" not in text:
-        return f"${text}$"
-    mant, exp = text.split("e")
-    return f"${mant}\\times10^{{{int(exp)}}}$"
+    mant, exp = number_parts(v, fmt, digits)
+    return f"${mant}$" if exp is None else f"${mant}\\times10^{{{exp}}}$"
 
 
 def cell(v: Any, column: Column) -> str:

@@ -137,21 +137,30 @@ def pretty_unit(unit: str) -> str:
 _SUPERSCRIPT = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
 
 
+def number_parts(v: float, fmt: str = "sig", digits: int = 4) -> tuple[str, int | None]:
+    """The digits of a number in format ``fmt`` (``sig``, ``sci``, ``fixed``, ``int``) and
+    its power of ten (None when written without one); shared by the HTML and LaTeX tables."""
+    if fmt == "int":
+        return f"{round(v):d}", None
+    if fmt == "fixed":
+        return f"{v:.{digits}f}", None
+    text = f"{v:.{digits}e}" if fmt == "sci" else f"{v:.{digits}g}"
+    if "e" not in text:
+        return text, None
+    mant, exp = text.split("e")
+    return mant, int(exp)
+
+
 def format_number(v: float, fmt: str = "sig", digits: int = 4) -> str:
     """Human format of a number: ``0.0042``, ``3.123×10⁻²``; ``–`` for missing."""
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "–"
-    if fmt == "int":
-        return f"{round(v):d}"
-    if fmt == "fixed":
-        return f"{v:.{digits}f}"
-    text = f"{v:.{digits}e}" if fmt == "sci" else f"{v:.{digits}g}"
-    if "e" not in text:
-        return text
-    mant, exp = text.split("e")
+    mant, exp = number_parts(v, fmt, digits)
+    if exp is None:
+        return mant
     if fmt == "sci":
         mant = mant.rstrip("0").rstrip(".") if "." in mant else mant
-    return f"{mant}×10{str(int(exp)).translate(_SUPERSCRIPT)}"
+    return f"{mant}×10{str(exp).translate(_SUPERSCRIPT)}"
 
 
 def format_value(v: Any, column: Column) -> str:
