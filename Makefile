@@ -66,6 +66,7 @@ endif
 # The paper exports first: the longest job, so that make -j starts it once the summary is there.
 all: $(filter %/MANIFEST.json,$(CAMPAIGN_TARGETS)) $(CAMPAIGN_TARGETS) ## build the report of every campaign in raw/ (the demo when there is none)
 	@for f in $(filter %/index.html,$(CAMPAIGN_TARGETS)); do echo "report: $$f"; done
+	@$(call check_status,$(RAW)/*/campaign.toml)
 
 setup: $(VENV_STAMP) ## create .venv and install reconflab with its pinned dependencies
 
@@ -83,6 +84,11 @@ demo: | $(VENV_STAMP) ## generate the synthetic demo campaign raw/demo if missin
 	@$(MAKE) --no-print-directory campaign-demo
 
 FORCE:
+
+# The last step: fail while a run's last build failed (`reconflab status` names them). The
+# status records are grepped first, so that a build where nothing failed starts no process.
+check_status = if grep -qs '"outcome": "[fs]' $(PROCESSED)/*/*/.status/*.json; then \
+  $(RECONFLAB) status $1 --processed $(PROCESSED); fi
 
 test: $(VENV_STAMP) browser ## ruff, then the test suite
 	$(VENV)/bin/ruff check .

@@ -4,12 +4,18 @@ Each module in :mod:`pipeline.commands` registers its subcommands through
 ``register(subparsers)``; a subcommand's handler takes the parsed arguments and returns an
 exit status. Known errors (bad input) become one line ``error: <file>: <message>`` and exit
 status 2; anything else is a bug and keeps its traceback so that it can be reported.
+
+The run-stage commands make calls (:data:`RUN_STAGES`) also leave a status record of the
+attempt beside their output (:mod:`pipeline.core.status`): ok, failed (the stale output is
+removed) or skipped (an input is missing because its own stage failed).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import pkgutil
 import sys
 from collections.abc import Sequence
@@ -18,6 +24,16 @@ from pipeline import __version__, commands
 from pipeline.core.errors import PipelineError
 
 EXIT_BAD_INPUT = 2
+
+#: command -> (its stage, the arguments naming the processed inputs it reads).
+RUN_STAGES: dict[str, tuple[str, tuple[str, ...]]] = {
+    "ingest-run": ("ingest", ()),
+    "filter-run": ("filter", ("input",)),
+    "quality-run": ("quality", ("raw", "filtered")),
+    "thrust-run": ("thrust", ("input",)),
+    "simulate-run": ("simulate", ("measured", "pwm", "fit")),
+    "compare-run": ("compare", ("sim", "measured")),
+}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,21 +63,64 @@ def _is_bad_input(err: Exception) -> bool:
     return model_errors is not None and isinstance(err, model_errors.ModelError)
 
 
+def _stage_inputs(args: argparse.Namespace, names: Sequence[str]) -> list[str]:
+    out: list[str] = []
+    for name in names:
+        value = getattr(args, name, None)
+        for v in value if isinstance(value, list) else [value]:
+            if v is not None:
+                out.append(str(v).partition("=")[2] if name == "fit" else str(v))
+    return out
+
+
+def _remove_stale(out: str, inputs: Sequence[str]) -> None:
+    """Remove the output of an earlier attempt: only a file this project wrote (it has a
+    provenance sidecar) and never one of the command's inputs."""
+    from pipeline.core.io import SIDECAR_SUFFIX
+
+    target = os.path.realpath(out)
+    if not os.path.exists(out + SIDECAR_SUFFIX) or any(
+            os.path.realpath(i) == target for i in inputs):
+        return
+    for f in (out, out + SIDECAR_SUFFIX):
+        with contextlib.suppress(FileNotFoundError, IsADirectoryError):
+            os.unlink(f)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit status (0 ok, 2 bad input)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    stage, inputs = RUN_STAGES.get(args.command, (None, ()))
+    out = str(args.out) if stage and getattr(args, "out", None) else None
+    if out is not None:
+        from pipeline.core.status import StageStatus, failed_input, write_status
+
+        read = _stage_inputs(args, inputs)
+        cause = failed_input(read)
+        if cause is not None:
+            _remove_stale(out, read)
+            line = f"{out}: not built: its input {cause[0]} failed ({cause[1].stage} stage)"
+            write_status(StageStatus(stage, out, "skipped", line, str(cause[0])))
+            print(f"skipped: {line}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     try:
         status = args.func(args)
     except Exception as err:
         if not _is_bad_input(err):
             raise
         where = getattr(err, "path", None) or "<input>"
-        print(f"error: {where}: {err.message}", file=sys.stderr)  # type: ignore[attr-defined]
+        line = f"{where}: {err.message}"  # type: ignore[attr-defined]
+        print(f"error: {line}", file=sys.stderr)
+        if out is not None:
+            _remove_stale(out, _stage_inputs(args, inputs))
+            write_status(StageStatus(stage, out, "failed", line))  # type: ignore[arg-type]
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    if out is not None and not status:
+        write_status(StageStatus(stage, out, "ok"))  # type: ignore[arg-type]
     return int(status or 0)
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-STAGES = ("core", "ingest", "filter", "thrust", "runsim", "compare", "report")
+STAGES = ("core", "ingest", "filter", "quality", "thrust", "runsim", "compare", "report")
 # what each package may import (besides itself and the model)
 ALLOWED = {stage: set(STAGES[:i]) for i, stage in enumerate(STAGES)}
 ALLOWED["rules"] = {"core"}

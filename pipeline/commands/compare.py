@@ -132,13 +132,12 @@ def run_compare_run(args: argparse.Namespace) -> int:
     from pipeline.compare.compare import CompareSources, compare
     from pipeline.compare.result import write_comparison
     from pipeline.core.io import Provenance, read_table
-    from pipeline.core.manifest import load_campaign
+    from pipeline.core.manifest import load_run_campaign
     from pipeline.runsim.simulate import check_scenario_bodies
 
     _check_json_out(args.out, [args.manifest, args.sim, args.measured])
     options = _options(args)
-    campaign = load_campaign(args.manifest)
-    r = campaign.run(args.run)
+    campaign, r = load_run_campaign(args.manifest, args.run)
     if r.kind not in ("hydrostatic", "hydrodynamic"):
         raise CompareError(campaign.manifest, f"run {r.name!r} is a {r.kind} run; only "
                                               "hydrostatic and hydrodynamic runs are compared")

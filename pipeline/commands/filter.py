@@ -87,11 +87,10 @@ def run_filter(args: argparse.Namespace) -> int:
 def run_filter_run(args: argparse.Namespace) -> int:
     from pipeline.core.errors import located
     from pipeline.core.io import check_out, read_table
-    from pipeline.core.manifest import load_campaign
+    from pipeline.core.manifest import load_run_campaign
     from pipeline.filter.filtering import FilterParams, filter_table, param_origins
 
-    campaign = load_campaign(args.manifest)
-    run = campaign.run(args.run)
+    campaign, run = load_run_campaign(args.manifest, args.run)
     check_out(args.out, [args.input, campaign.manifest, *run.files])
     want = "loadcell" if run.kind == "thrust" else "mocap"
     if args.stream != want:

@@ -169,11 +169,10 @@ def run_loadcell(args: argparse.Namespace) -> int:
 
 def run_ingest_run(args: argparse.Namespace) -> int:
     from pipeline.core.io import Provenance, write_table
-    from pipeline.core.manifest import load_campaign
+    from pipeline.core.manifest import load_run_campaign
     from pipeline.ingest.dispatch import ingest_run
 
-    campaign = load_campaign(args.manifest)
-    run = campaign.run(args.run)
+    campaign, run = load_run_campaign(args.manifest, args.run)
     from pipeline.core.io import check_out
 
     check_out(args.out, [Path(f) for f in run.files] + [campaign.manifest])

@@ -96,7 +96,7 @@ def run_page(args: argparse.Namespace) -> int:
     from pipeline.report.render import run_page as render
 
     _check_out(args.out, ".html")
-    campaign = load_campaign(args.manifest)
+    campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure
     run = campaign.run(args.run)
     data = load_run(campaign, run, args.processed)
     command = _command(args, args.run)
@@ -114,7 +114,7 @@ def campaign_page(args: argparse.Namespace) -> int:
     from pipeline.report.render import campaign_page as render
 
     _check_out(args.out, ".html")
-    campaign = load_campaign(args.manifest)
+    campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure
     cdata = load_campaign_data(campaign, args.processed)
     command = _command(args)
     prov = _provenance("report-campaign", list(cdata.files),
@@ -131,10 +131,10 @@ def paper(args: argparse.Namespace) -> int:
     from pipeline.report.render import paper_figures, paper_manifest, paper_tables
 
     _check_out(args.out, ".json")
-    campaign = load_campaign(args.manifest)
+    campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure
     cdata = load_campaign_data(campaign, args.processed)
     runs = [load_run(campaign, r, args.processed) for r in campaign.runs.values()
-            if r.kind != "thrust"]
+            if r.kind in ("hydrostatic", "hydrodynamic") and r.name not in cdata.failures]
     exports = [*paper_tables(cdata), *paper_figures(cdata, runs)]
     folder = args.out.parent
     command = _command(args)

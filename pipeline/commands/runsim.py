@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     import model
     from pipeline.commands.origins import run_origins
     from pipeline.core.io import Provenance, check_out, existing, read_json, read_table, write_table
-    from pipeline.core.manifest import load_campaign
+    from pipeline.core.manifest import load_run_campaign
     from pipeline.runsim.simulate import SimOptions, Sources, check_scenario_bodies, simulate_run
 
     fit_paths = parse_fits(args.fit)
@@ -62,8 +62,7 @@ def run(args: argparse.Namespace) -> int:
              for k, v in given.items() if v is not None}
     with located(args.measured, flags):
         options = SimOptions(tilt=args.tilt, **given)
-    campaign = load_campaign(args.manifest)
-    r = campaign.run(args.run)
+    campaign, r = load_run_campaign(args.manifest, args.run)
     if r.kind not in ("hydrostatic", "hydrodynamic"):
         raise CompareError(campaign.manifest, f"run {r.name!r} is a {r.kind} run; only "
                                               "hydrostatic and hydrodynamic runs are simulated")

@@ -14,7 +14,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Read processed/<campaign>/<run>/comparison.json of every hydrostatic and "
         "hydrodynamic run and thrust_fit.json of every thrust run, and write the campaign "
         "summary: the MSE table with runs as columns, mean and spread (like the paper's "
-        "Table II, shown beside it), and the thrust fits (docs/formats.md).",
+        "Table II, shown beside it), and the thrust fits (docs/formats.md). A run whose "
+        "last build failed is listed with its stage and error instead.",
     )
     p.add_argument("manifest", type=Path, help="the campaign manifest")
     p.add_argument("--processed", type=Path, required=True, help="the processed/ folder")
@@ -29,14 +30,22 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.core.io import Provenance, read_json, write_json
     from pipeline.core.layout import run_outputs
     from pipeline.core.manifest import load_campaign
+    from pipeline.core.status import run_failure
+    from pipeline.quality.document import check_quality
 
     if args.out.suffix != ".json":
         raise CompareError(args.out, "the summary is JSON; name the output *.json")
-    campaign = load_campaign(args.manifest)
+    campaign = load_campaign(args.manifest, {})
     runs, comparisons, fits = {}, {}, {}
     inputs = [str(campaign.manifest)]
     for name, r in campaign.runs.items():
         outs = run_outputs(campaign, r, str(args.processed))
+        failure = run_failure(outs.values())
+        if failure is not None:
+            runs[name] = {"kind": r.kind, "slug": r.slug,
+                          "failed": {"stage": failure.stage, "error": failure.error,
+                                     "output": failure.output}}
+            continue
         if r.kind == "thrust":
             doc = read_json(outs["fit"])
             with located(outs["fit"]):
@@ -46,6 +55,11 @@ def run(args: argparse.Namespace) -> int:
             runs[name] = {"kind": r.kind, "slug": r.slug, "fit": outs["fit"],
                           "vehicle": r.vehicle}
             inputs.append(outs["fit"])
+        elif r.kind == "measurement":
+            with located(outs["quality"]):
+                check_quality(read_json(outs["quality"]))
+            runs[name] = {"kind": r.kind, "slug": r.slug, "quality": outs["quality"]}
+            inputs.append(outs["quality"])
         else:
             comparisons[name] = read_comparison(outs["comparison"])
             runs[name] = {"kind": r.kind, "slug": r.slug, "comparison": outs["comparison"]}

@@ -413,10 +413,9 @@ def _run_origins(campaign: Any, run: Any, args: argparse.Namespace) -> dict[str,
 
 def run_thrust_run(args: argparse.Namespace) -> int:
     from pipeline.core.errors import located
-    from pipeline.core.manifest import load_campaign
+    from pipeline.core.manifest import load_run_campaign
 
-    campaign = load_campaign(args.manifest)
-    run = campaign.run(args.run)
+    campaign, run = load_run_campaign(args.manifest, args.run)
     if run.kind != "thrust":
         raise ThrustFitError(campaign.manifest, f"run {run.name!r} is a {run.kind} run, not a "
                                                 f"thrust run")

@@ -15,7 +15,10 @@ def run_outputs(campaign: Campaign, run: Run, processed: str) -> dict[str, str]:
             "loadcell_filtered": f"{d}/loadcell_filtered.parquet",
             "fit": f"{d}/thrust_fit.json",
         }
-    out = {"mocap": f"{d}/mocap.parquet", "mocap_filtered": f"{d}/mocap_filtered.parquet"}
+    out = {"mocap": f"{d}/mocap.parquet", "mocap_filtered": f"{d}/mocap_filtered.parquet",
+           "quality": f"{d}/quality.json"}
+    if run.kind == "measurement":
+        return out
     if run.kind == "hydrodynamic" and run.pwm_topic:
         out["pwm"] = f"{d}/pwm.parquet"
     out["sim"] = f"{d}/sim.parquet"

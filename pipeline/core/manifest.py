@@ -16,7 +16,9 @@ from typing import Any
 
 from pipeline.core.errors import ManifestError, Origin, PipelineError
 
-RUN_KINDS = ("hydrostatic", "hydrodynamic", "thrust")
+RUN_KINDS = ("hydrostatic", "hydrodynamic", "thrust", "measurement")
+"""Run kinds: a free decay, a thrust step (both simulated and compared), a load-cell thrust
+run, and a tracking run measured alone (ingested, filtered and checked; no model)."""
 ORIGIN_STAGES = ("run", "filter", "loadcell", "fit", "pwm_schedule")
 # (table, old key) -> new key, for the keys renamed before 1.0 (units in every name)
 RENAMED_KEYS = {
@@ -257,7 +259,7 @@ class Run:
 
     Attributes:
         name: the key under ``[runs]``; also the folder name under processed/.
-        kind: ``hydrostatic``, ``hydrodynamic`` or ``thrust``.
+        kind: ``hydrostatic``, ``hydrodynamic``, ``thrust`` or ``measurement``.
         files: the run's raw files, absolute.
         scenario: model scenario used as the template of the run's simulation.
         bodies: body name -> topic (bags), body name (QTM) or column prefix (CSV).
@@ -658,6 +660,12 @@ def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
             raise t.fail("scenario", f"a {kind} run needs a scenario file to simulate")
         if not run.bodies:
             raise t.fail("bodies", "name the tracked bodies, e.g. bodies = { A = '/A/pose' }")
+    if kind == "measurement":
+        if run.scenario is not None:
+            raise t.fail("scenario", "a measurement run is not simulated; to compare it with "
+                                     "a model set kind = 'hydrostatic' or 'hydrodynamic'")
+        if not run.bodies:
+            raise t.fail("bodies", "name the tracked bodies, e.g. bodies = { A = '/A/pose' }")
     if kind == "thrust" and run.vehicle is None:
         raise t.fail("vehicle", "a thrust run names the vehicle it measured")
     return run
@@ -736,3 +744,23 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
         name=name, root=root, manifest=p, description=description, synthetic=synthetic,
         vehicles=vehicles, runs=runs,
     )
+
+
+def load_run_campaign(path: str | Path, run_name: str) -> tuple[Campaign, Run]:
+    """The campaign and one of its runs, for a command that works on that run alone.
+
+    A file named for another run that does not exist is that run's problem (its own stages
+    fail on it), not this one's: it is not an error here. A missing file of this run, or a
+    campaign-wide one (a vehicle's parameter file), is.
+
+    Raises:
+        ManifestError: as :func:`load_campaign`, for this run; no run ``run_name``.
+    """
+    missing: dict[Path, str] = {}
+    campaign = load_campaign(path, missing)
+    run = campaign.run(run_name)
+    own = f"runs.{run_name}."
+    for file, key in missing.items():
+        if key.startswith(own) or not key.startswith("runs."):
+            raise ManifestError(file, f"file not found (named by {key} in {campaign.manifest})")
+    return campaign, run

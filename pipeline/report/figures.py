@@ -170,6 +170,33 @@ def _unwrap_deg(v: np.ndarray) -> np.ndarray:
     return out
 
 
+#: Largest span (deg) an unwrapped angle is drawn with; a body turning further is drawn
+#: wrapped to (-180, 180] instead, with breaks at the wrap (readable at any spin).
+MAX_UNWRAPPED_DEG = 360.0
+
+
+def readable_angles_deg(s: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Simulated and measured angles (rad) as drawn, deg: unwrapped and on the same turn
+    while both stay within :data:`MAX_UNWRAPPED_DEG`, else both wrapped to (-180, 180]
+    with a NaN at each wrap so that no line crosses the panel."""
+    s, m = _unwrap_deg(s), _unwrap_deg(m)
+    if np.isfinite(s).any() and np.isfinite(m).any():
+        k = np.round((s[np.isfinite(s)][0] - m[np.isfinite(m)][0]) / 360.0)
+        m = m + 360.0 * k
+    spans = [np.nanmax(v) - np.nanmin(v) for v in (s, m) if np.isfinite(v).any()]
+    if not spans or max(spans) <= MAX_UNWRAPPED_DEG:
+        return s, m
+    return wrap_with_breaks(s), wrap_with_breaks(m)
+
+
+def wrap_with_breaks(deg: np.ndarray) -> np.ndarray:
+    """deg wrapped to (-180, 180]; the sample after each wrap jump becomes NaN."""
+    w = -np.mod(-deg + 180.0, 360.0) + 180.0
+    jump = np.flatnonzero(np.abs(np.diff(w)) > 180.0) + 1
+    w[jump] = np.nan
+    return w
+
+
 def _floor_span(ax: Any, series: Sequence[np.ndarray], span: float) -> None:
     """Widen a panel's y range to at least ``span`` around its data."""
     vals = np.concatenate([np.asarray(v, float).ravel() for v in series])
@@ -271,10 +298,7 @@ def overlay_figure(aligned: pd.DataFrame, sim: pd.DataFrame, body: str,
             s = sim[f"{body}.{ch}"].to_numpy(float)[ks]
             m = aligned[f"{body}.{ch}"].to_numpy(float)[km]
             if unit == "deg":
-                s, m = _unwrap_deg(s), _unwrap_deg(m)
-                if np.isfinite(s).any() and np.isfinite(m).any():
-                    k = np.round((s[np.isfinite(s)][0] - m[np.isfinite(m)][0]) / 360.0)
-                    m = m + 360.0 * k
+                s, m = readable_angles_deg(s, m)
             cols = plot_columns(ax)
             dm, ds = envelope(m, cols), envelope(s, cols)
             measured.set_data(tm[dm], m[dm])

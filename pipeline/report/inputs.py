@@ -21,6 +21,7 @@ from pipeline.core.errors import ReportError
 from pipeline.core.io import SIDECAR_SUFFIX, read_json, read_table
 from pipeline.core.layout import run_outputs
 from pipeline.core.manifest import Campaign, Run
+from pipeline.core.status import StageStatus, run_failure
 from pipeline.report.joint_loads import Peak, peaks
 
 
@@ -36,6 +37,10 @@ class RunData:
         sim: simulated pose table.
         fit: thrust_fit.json (thrust runs).
         loadcell: filtered load-cell table (thrust runs).
+        quality: quality.json (motion-capture runs).
+        raw: the ingested pose table (measurement runs: drawn under the filtered one).
+        failure: the status record of the stage that failed, when the run's last build
+            failed (then nothing else is read).
     """
 
     run: Run
@@ -45,6 +50,9 @@ class RunData:
     sim: pd.DataFrame | None = None
     fit: Mapping[str, Any] | None = None
     loadcell: pd.DataFrame | None = None
+    quality: Mapping[str, Any] | None = None
+    raw: pd.DataFrame | None = None
+    failure: StageStatus | None = None
 
 
 @dataclass(frozen=True)
@@ -79,6 +87,9 @@ class CampaignData:
         where: run name -> the comparison or fit file read.
         joint_peaks: motion run name -> peak joint loads of its sim.parquet
             (:func:`pipeline.report.joint_loads.peaks`).
+        qualities: motion run name -> its quality.json.
+        failures: run name -> the status record of the stage that failed (those runs are
+            not read).
     """
 
     campaign: Campaign
@@ -91,13 +102,16 @@ class CampaignData:
     files: tuple[Path, ...] = field(default_factory=tuple)
     where: Mapping[str, str] = field(default_factory=dict)
     joint_peaks: Mapping[str, tuple[Peak, ...]] = field(default_factory=dict)
+    qualities: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    failures: Mapping[str, StageStatus] = field(default_factory=dict)
 
 
 def run_files(campaign: Campaign, run: Run, processed: str | Path) -> dict[str, Path]:
     """The processed files a run page reads, by role (the make rule's dependencies)."""
     outs = run_outputs(campaign, run, str(processed))
-    roles = ("fit", "loadcell_filtered") if run.kind == "thrust" else (
-        "comparison", "sim", "mocap_filtered")
+    roles = {"thrust": ("fit", "loadcell_filtered"),
+             "measurement": ("quality", "mocap", "mocap_filtered")}.get(
+        run.kind, ("comparison", "sim", "mocap_filtered"))
     return {role: Path(outs[role]) for role in roles}
 
 
@@ -109,6 +123,13 @@ def summary_path(campaign: Campaign, processed: str | Path) -> Path:
 def load_run(campaign: Campaign, run: Run, processed: str | Path) -> RunData:
     """Read a run's processed outputs; a PipelineError naming the missing file otherwise."""
     files = run_files(campaign, run, processed)
+    failure = run_failure(run_outputs(campaign, run, str(processed)).values())
+    if failure is not None:
+        return RunData(run, {}, failure=failure)
+    if run.kind == "measurement":
+        return RunData(run, files, quality=read_json(files["quality"]),
+                       raw=read_table(files["mocap"]),
+                       measured=read_table(files["mocap_filtered"]))
     if run.kind == "thrust":
         return RunData(run, files, fit=read_json(files["fit"]),
                        loadcell=read_table(files["loadcell_filtered"]))
@@ -148,11 +169,23 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
     comparisons: dict[str, Comparison] = {}
     fits: dict[str, Mapping[str, Any]] = {}
     joint_peaks: dict[str, tuple[Peak, ...]] = {}
+    qualities: dict[str, Mapping[str, Any]] = {}
+    failures: dict[str, StageStatus] = {}
     for run in campaign.runs.values():
         outs = run_outputs(campaign, run, str(processed))
+        failure = run_failure(outs.values())
+        if failure is not None:
+            failures[run.name] = failure
+            continue
+        if "quality" in outs:
+            q = Path(outs["quality"])
+            qualities[run.name] = read_json(q)
+            files.append(q)
         if run.kind == "thrust":
             p = Path(outs["fit"])
             fits[run.name] = read_json(p)
+        elif run.kind == "measurement":
+            p = Path(outs["quality"])
         else:
             p = Path(outs["comparison"])
             comparisons[run.name] = read_comparison(p)
@@ -167,7 +200,7 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
         files.append(v.params)
     scenarios: dict[Path, tuple[tuple[str, ...], tuple[ParameterSet, ...]]] = {}
     for run in campaign.runs.values():
-        if run.scenario is None:
+        if run.scenario is None or run.name in failures:
             continue
         if run.scenario in scenarios:
             names, sets = scenarios[run.scenario]
@@ -179,7 +212,7 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
             files.extend(s.path for s in sets if s.path != run.scenario)
     unique = tuple(dict.fromkeys(files))
     return CampaignData(campaign, summary, spath, comparisons, fits, vehicles, scenarios,
-                        unique, where, joint_peaks)
+                        unique, where, joint_peaks, qualities, failures)
 
 
 def upstream(path: Path) -> Mapping[str, Any] | None:

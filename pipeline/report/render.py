@@ -23,7 +23,7 @@ from urllib.parse import quote
 import jinja2
 
 from pipeline.core.manifest import Campaign, Run
-from pipeline.report import figures, joint_loads, latex, tables
+from pipeline.report import figures, joint_loads, latex, quality, tables
 from pipeline.report.inputs import CampaignData, RunData
 from pipeline.report.tables import Column, Table
 from pipeline.report.workers import fork_map
@@ -243,8 +243,52 @@ def _facts(run: Run, campaign: Campaign) -> list[tuple[str, str]]:
     return facts
 
 
+def failure_section(data: RunData) -> Section:
+    """What failed, for a run whose last build failed."""
+    st = data.failure
+    assert st is not None
+    what = ("was not built: an input of it failed" if st.outcome == "skipped"
+            else "failed")
+    return Section("failed", "Build failed", items=(st.error,), css="warnings",
+                   text=f"The {st.stage} stage of this run {what} ({st.output}); the rest of "
+                   "the campaign was built without it. Fix the file or manifest key named "
+                   "below and run make again.")
+
+
+def quality_sections(data: RunData) -> list[Section]:
+    """A measurement run's page: the data quality per body, the lost intervals and each
+    body's trajectory and attitude."""
+    assert data.quality is not None and data.raw is not None and data.measured is not None
+    src = str(data.files.get("quality", "quality.json"))
+    tabs = [quality.body_table(data.quality, src)]
+    lost = quality.intervals_table(data.quality, src)
+    if lost is not None:
+        tabs.append(lost)
+    bodies = list(data.quality.get("bodies") or {})
+
+    def view(body: str) -> FigureView:
+        return figure_view(
+            quality.trajectory_figure(data.raw, data.measured, body), f"fig-trajectory-{body}",
+            f"Measured trajectory and attitude of {body}",
+            f"Body {body}: positions (m) and ZYX Euler angles (deg, wrapped to ±180) over "
+            "the run; light: every ingested sample, dark: the filtered signal.",
+            data=quality.plotted_table(data.raw, data.measured, body, data.run.slug),
+            data_name=f"{data.run.slug}-{body}-trajectory.csv")
+
+    return [Section("quality", "Data quality", tuple(tabs),
+                    text="What the tracking delivered before any model: the sample rate and "
+                    "its jitter, what was lost, the gaps the filter bridged or split, and the "
+                    "noise floor of the stillest stretch."),
+            Section("trajectories", "Trajectories and attitudes",
+                    figures=tuple(fork_map(view, bodies)))]
+
+
 def run_sections(data: RunData) -> list[Section]:
     """The sections of a run page (tables and figures), from its processed outputs."""
+    if data.failure is not None:
+        return [failure_section(data)]
+    if data.run.kind == "measurement":
+        return quality_sections(data)
     if data.run.kind == "thrust":
         assert data.fit is not None
         src = str(data.files.get("fit", "thrust_fit.json"))
@@ -367,14 +411,19 @@ def runs_table(cdata: CampaignData) -> Table:
     rows = []
     c = cdata.campaign
     for run in c.runs.values():
-        mse, joint = None, ""
+        mse, joint, notes = None, "", run.notes
+        failure = cdata.failures.get(run.name)
+        if failure is not None:
+            joint = "–"
+            notes = f"FAILED ({failure.stage}): {failure.error}" + (
+                f" — {run.notes}" if run.notes else "")
         comp = cdata.comparisons.get(run.name)
         if comp is not None:
             mse = comp.mse.primary
             joint = ("yes" if comp.joints_ok else "NO") if comp.joint_integrity else "–"
         setup = run.vehicle or (_show_path(run.scenario, c.root) if run.scenario else "")
         rows.append((run.name, run.kind, ", ".join(f.name for f in run.files), setup, mse,
-                     joint, run.notes))
+                     joint, notes))
     return Table("runs", "Runs of the campaign", cols, tuple(rows))
 
 
@@ -444,6 +493,7 @@ def campaign_tables(cdata: CampaignData) -> dict[str, Table | None]:
             title="Mean square error of the thrust steps (cf. Fig. 6)")
     thrust = tables.thrust_fit_table(cdata.fits, cdata.where) if cdata.fits else None
     return {"runs": runs_table(cdata), "vehicles": vehicles_table(cdata), "mse": mse,
+            "quality": quality.campaign_table(cdata.qualities),
             "joint_loads": design_loads_table(cdata),
             "mse_wide": tables.mse_table_wide(mse) if mse else None,
             "mse_hydrodynamic": mse_hd, "thrust": thrust}
@@ -498,6 +548,9 @@ def campaign_page(cdata: CampaignData, prov: ProvenanceView,
         joint_loads_table=t["joint_loads"], joint_links=joint_links,
         thrust_table=t["thrust"], thrust_links=thrust_links, thrust_figures=thrust_figures,
         parameter_tables=parameter_tables(cdata),
+        quality_table=t["quality"],
+        failures=[(c.runs[n], st, f"runs/{c.runs[n].slug}.html")
+                  for n, st in cdata.failures.items()],
         run_pages=[Link(r.name, f"runs/{r.slug}.html", r.kind) for r in runs],
         paper_href=paper_href,
     )

@@ -44,6 +44,7 @@ STAGE_COMMANDS: dict[str, str] = {
     "thrust": "pipeline/commands/thrust.py",
     "simulate": "pipeline/commands/runsim.py",
     "compare": "pipeline/commands/compare.py",
+    "quality": "pipeline/commands/quality.py",
     "summary": "pipeline/commands/summary.py",
     "report": "pipeline/commands/report.py",
 }
@@ -149,12 +150,15 @@ RUN_SETTINGS: dict[str, tuple[str, ...] | None] = {
     "ingest-pwm": ("kind", "files", "bodies", "time_source", "pwm_topic", "pwm_channels"),
     "ingest-loadcell": ("kind", "files", "loadcell", "pwm_schedule"),
     "filter": ("kind", "filter"),
+    "quality": ("bodies",),
     "thrust": ("kind", "vehicle", "loadcell", "pwm_schedule", "filter", "fit"),
     "simulate": ("kind", "scenario", "bodies", "release_time_s", "onset_time_s", "thrust_fits"),
     "compare": ("kind", "scenario", "bodies", "release_time_s", "onset_time_s"),
     "report": None,
 }
 NAMES_CAMPAIGN = ("simulate", "compare", "report")
+#: The stages of one run: a failure is recorded (pipeline.core.status), make goes on.
+RUN_STAGES = ("ingest", "filter", "quality", "thrust", "simulate", "compare")
 
 
 def _rel(path: Path, root: Path) -> str:
@@ -339,11 +343,15 @@ class _Generator:
         return f"$({var})"
 
     def rule(self, target: str, deps: Iterable[str], stage: str, command: str) -> None:
+        """A rule calling the CLI. A run's own stages (:data:`RUN_STAGES`) do not stop make
+        when they fail: their status record says so, the campaign pages show it and
+        ``reconflab status`` (make's last step) fails."""
         deps = list(dict.fromkeys(deps))
         self.targets.add(target)
         self.lines.append(f"{_esc(target)}: {' '.join(_esc(d) for d in deps)} "
                           f"{self.sources(stage)} | $(VENV_STAMP)")
-        self.lines.append(f"\t$(RECONFLAB) {command}")
+        ignore = "-" if stage in RUN_STAGES else ""
+        self.lines.append(f"\t{ignore}$(RECONFLAB) {command}")
         self.lines.append("")
 
     def name(self, path: Path, key: str, source: Path) -> str:
@@ -400,6 +408,7 @@ class _Generator:
         paper_deps: list[str] = []
         sims: list[str] = []  # the campaign page's joint design loads read them
         report_pages: list[str] = []
+        qualities: list[str] = []  # the campaign page's data-quality table reads them
         for name, run in campaign.runs.items():
             o = outputs[name]
             raw = [self.name(f, f"runs.{name}.files", campaign.manifest) for f in run.files]
@@ -426,6 +435,19 @@ class _Generator:
                 self.rule(o["mocap_filtered"], [o["mocap"], stamp("filter")], "filter",
                           f"filter-run {mq} {rq} --stream mocap --in {_q(o['mocap'])} "
                           f"--out {_q(o['mocap_filtered'])}")
+                self.rule(o["quality"], [o["mocap"], o["mocap_filtered"], stamp("quality")],
+                          "quality", f"quality-run {mq} {rq} --raw {_q(o['mocap'])} "
+                          f"--filtered {_q(o['mocap_filtered'])} --out {_q(o['quality'])}")
+                qualities.append(o["quality"])
+                if run.kind == "measurement":
+                    summary_deps.append(o["quality"])
+                    page_deps = [o["quality"], o["mocap"], o["mocap_filtered"]]
+                    page = f"{rdir}/runs/{run.slug}.html"
+                    self.rule(page, [*page_deps, stamp("report")], "report",
+                              f"report-run {mq} {rq} --processed {_q(processed)} "
+                              f"--out {_q(page)}")
+                    report_pages.append(page)
+                    continue
                 scenario: list[str] = []
                 if run.scenario is not None:
                     scenario = [self.name(run.scenario, f"runs.{name}.scenario",
@@ -464,7 +486,7 @@ class _Generator:
         self.rule(summary, [*summary_deps, whole], "summary",
                   f"summarize {mq} --processed {_q(processed)} --out {_q(summary)}")
         index = f"{rdir}/index.html"
-        self.rule(index, [summary, *sims, *pages], "report",
+        self.rule(index, [summary, *sims, *qualities, *pages], "report",
                   f"report-campaign {mq} --processed {_q(processed)} --out {_q(index)}")
         paper = f"{rdir}/paper/MANIFEST.json"
         self.rule(paper, [summary, *summary_deps, *paper_deps, *pages], "report",
@@ -478,6 +500,7 @@ class _Generator:
             f".PHONY: {_esc(phony)}",
             f"{_esc(phony)}: $({var})",
             f"\t@echo {_q('report: ' + index)}",
+            f"\t@$(call check_status,{mq})",
             "",
         ]
         self.campaign_targets.extend(targets)
@@ -488,7 +511,7 @@ class _Generator:
             if path in self.targets:  # e.g. a fit document that a thrust run writes
                 continue
             fail = _fail(f"error: {path}: file not found ({how})")
-            named += [f"{_esc(path)}:", f"\t@test -e {_q(path)} || {{ {fail}; }}"]
+            named += [f"{_esc(path)}:", f"\t-@test -e {_q(path)} || {{ {fail}; }}"]
         out = [
             "# Generated by `reconflab rules` from the campaign manifests; do not edit.",
             "# The Makefile regenerates it when the manifests, the scenario and module files",

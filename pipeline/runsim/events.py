@@ -248,8 +248,13 @@ def find_event(table: pd.DataFrame, bodies: Sequence[str], event: str,
     against the data and a disagreement (strong motion long before it, or nothing happening
     at it) becomes a warning.
 
+    When the manifest gives the time and the detection finds no motion (a robot already
+    moving when the log starts, a stream too slow or too still), the manifest's time is used
+    and the failed cross-check is a warning, not an error.
+
     Raises:
-        CompareError: no motion at all in the run, or a PWM table that never steps.
+        CompareError: no motion at all in a run without a manifest time, or a PWM table
+        that never steps.
     """
     s = settings or EventSettings()
     if event not in ("release", "onset"):
@@ -263,12 +268,25 @@ def find_event(table: pd.DataFrame, bodies: Sequence[str], event: str,
     floor_end = None
     if manifest_time is not None and manifest_time < t[0] + s.floor_s + s.sustain_s:
         floor_end = t[0] + 0.8 * (manifest_time - t[0])
-    motion = detect_motion(table, bodies, kind, s, floor_end)
+    if event == "onset" and pwm_onset is not None:
+        motion = None
+    elif manifest_time is not None:
+        try:
+            motion = detect_motion(table, bodies, kind, s, floor_end)
+        except CompareError as err:  # the manifest's time stands; the cross-check is a note
+            return EventReport(event, float(manifest_time), f"manifest {key} (the "
+                               "detection found nothing to cross-check it)", True, None,
+                               float(manifest_time), "manifest", None,
+                               (f"the manifest's {key} = {manifest_time:g} s was used as "
+                                f"given; the detection could not check it ({err.message})",))
+    else:
+        motion = detect_motion(table, bodies, kind, s, floor_end)
     if event == "onset" and pwm_onset is not None:
         detected, step = pwm_onset
         signal, thr = "pwm", s.pwm_step_us
         how = f"first PWM command step ({step:.0f} us) in the PWM table"
     else:
+        assert motion is not None
         detected, thr = motion.t, motion.threshold
         signal = "angular_rate" if kind == "rate" else "linear_speed"
         unit = "rad/s" if kind == "rate" else "m/s"

@@ -1,0 +1,1 @@
+"""Data quality of the tracked bodies of a run: rate, jitter, lost intervals, gaps, noise."""

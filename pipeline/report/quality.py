@@ -1,0 +1,155 @@
+"""The data-quality views: per-body tables, the campaign's table across runs, and the
+trajectory and attitude figure of a measured body (a measurement run's page).
+
+Numbers come from quality.json (:mod:`pipeline.quality.document`); the figure from the
+ingested and filtered pose tables. Angles are drawn wrapped to (-180, 180] deg: a spinning
+body stays readable.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import matplotlib as mpl
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
+
+from pipeline.report import figures
+from pipeline.report.table import Column, Table
+
+RAW_STYLE = {"color": "#9aa7b8", "lw": 0.6}
+FILTERED_STYLE = {"color": "#1f4e9a", "lw": 1.0}
+
+QUALITY_COLUMNS = (
+    Column("rate", "Rate", "Hz", digits=4),
+    Column("jitter", "Jitter (std)", "ms", digits=2),
+    Column("jitter_p99", "Jitter (p99)", "ms", digits=2),
+    Column("valid", "Valid samples", fmt="int"),
+    Column("lost", "Lost", fmt="int"),
+    Column("lost_runs", "Lost intervals", fmt="int"),
+    Column("bridged", "Gaps bridged", fmt="int"),
+    Column("split", "Gaps split", fmt="int"),
+    Column("noise_mm", "Noise (position)", "mm", digits=2),
+    Column("noise_deg", "Noise (attitude)", "deg", digits=2),
+)
+
+
+def _row(q: Mapping[str, Any]) -> tuple[Any, ...]:
+    noise = q.get("noise") or {}
+    return (q.get("rate_hz"), q.get("jitter_std_ms"), q.get("jitter_p99_ms"), q.get("valid"),
+            q.get("lost"), q.get("lost_interval_count"), q.get("interpolated_gaps"),
+            q.get("split_gaps"), noise.get("position_rms_mm"), noise.get("attitude_rms_deg"))
+
+
+NOTES = ("Rate: 1 / the median sample spacing; jitter: the spread of the spacings around it "
+         "(std and 99th percentile of the deviation; spacings over 1.5 median are gaps).",
+         "Noise: RMS of ingested − filtered pose in the stillest 2 s of the run.")
+
+
+def body_table(doc: Mapping[str, Any], source: str) -> Table:
+    """One row per body of a run."""
+    cols = (Column("body", "Body", fmt="text"), *QUALITY_COLUMNS)
+    rows = tuple((b, *_row(q)) for b, q in (doc.get("bodies") or {}).items())
+    return Table("quality", "Data quality per body", cols, rows,
+                 notes=(*NOTES, f"From {source}."))
+
+
+def campaign_table(qualities: Mapping[str, Mapping[str, Any]]) -> Table | None:
+    """One row per body of every motion run (manifest order); None without any."""
+    cols = (Column("run", "Run", fmt="text"), Column("body", "Body", fmt="text"),
+            *QUALITY_COLUMNS)
+    rows = tuple((run, b, *_row(q)) for run, doc in qualities.items()
+                 for b, q in (doc.get("bodies") or {}).items())
+    if not rows:
+        return None
+    return Table("quality", "Tracking data quality", cols, rows, notes=NOTES)
+
+
+def intervals_table(doc: Mapping[str, Any], source: str) -> Table | None:
+    """The lost intervals of every body (the longest ones), None when nothing was lost."""
+    cols = (Column("body", "Body", fmt="text"), Column("start", "From", "s", fmt="fixed",
+                                                       digits=3),
+            Column("end", "To", "s", fmt="fixed", digits=3),
+            Column("samples", "Samples", fmt="int"))
+    rows = tuple((b, iv["start_s"], iv["end_s"], iv["samples"])
+                 for b, q in (doc.get("bodies") or {}).items()
+                 for iv in q.get("lost_intervals") or ())
+    if not rows:
+        return None
+    return Table("lost-intervals", "Lost intervals (ingested samples without a valid pose)",
+                 cols, rows, notes=(f"The longest 20 per body; from {source}.",))
+
+
+def wrapped_deg(angle_rad: np.ndarray) -> np.ndarray:
+    """Angles in (-180, 180] deg; a NaN stays NaN."""
+    deg = np.degrees(np.asarray(angle_rad, float))
+    return -np.mod(-deg + 180.0, 360.0) + 180.0
+
+
+def plotted(table: pd.DataFrame, body: str, column: str, cols: int) -> tuple[np.ndarray,
+                                                                         np.ndarray]:
+    """(t, value) of one channel as drawn: m for positions, wrapped deg for angles,
+    decimated to its min/max envelope (:func:`pipeline.report.figures.envelope`)."""
+    t = table["t"].to_numpy(dtype=float)
+    v = table[f"{body}.{column}"].to_numpy(dtype=float)
+    if column in figures.ANGLES:
+        v = figures.wrap_with_breaks(np.degrees(v))
+    i = figures.envelope(v, cols)
+    return t[i], v[i]
+
+
+def trajectory_figure(raw: pd.DataFrame, filtered: pd.DataFrame, body: str,
+                      width: float = figures.FULL_WIDTH_IN, title: str | None = None) -> Figure:
+    """x, y, z (m) and roll, pitch, yaw (deg, wrapped) of one body over the run: the
+    ingested samples (light) under the filtered signal (dark)."""
+    with mpl.rc_context(figures._RC):
+        fig = Figure(figsize=(width, width * 0.48))
+        gs = fig.add_gridspec(2, 3, left=0.08, right=0.985, bottom=0.11, top=0.86,
+                              wspace=0.30, hspace=0.38)
+        first = None
+        for row, (names, unit) in enumerate(((figures.POSITIONS, "m"),
+                                             (figures.ANGLES, "deg"))):
+            for j, ch in enumerate(names):
+                ax = fig.add_subplot(gs[row, j], sharex=first)
+                first = first or ax
+                cols = figures.plot_columns(ax)
+                ax.plot(*plotted(raw, body, ch, cols), label="ingested", **RAW_STYLE)
+                ax.plot(*plotted(filtered, body, ch, cols), label="filtered",
+                        **FILTERED_STYLE)
+                ax.set_title(f"{ch} ({unit})", pad=2)
+                ax.yaxis.set_major_locator(MaxNLocator(5))
+                if row == 1:
+                    ax.set_xlabel("t (s)")
+                else:
+                    ax.tick_params(labelbottom=False)
+        assert first is not None
+        handles, labels = first.get_legend_handles_labels()
+        fig.legend(handles, labels, loc="upper right", ncols=2, frameon=False,
+                   bbox_to_anchor=(0.99, 0.995))
+        if title:
+            fig.suptitle(title, x=0.01, ha="left", y=0.985, fontsize=7.5)
+    return fig
+
+
+def plotted_table(raw: pd.DataFrame, filtered: pd.DataFrame, body: str, run_slug: str,
+                  width: float = figures.FULL_WIDTH_IN) -> Table:
+    """The figure's filtered series as drawn (its CSV beside it): t (s), x, y, z (m), roll,
+    pitch, yaw (deg, wrapped), at the figure's envelope of each channel."""
+    cols = max(1, figures.MAX_POINTS // 2)
+    t = filtered["t"].to_numpy(dtype=float)
+    keep = np.unique(np.concatenate([figures.envelope(
+        filtered[f"{body}.{c}"].to_numpy(dtype=float), cols)
+        for c in (*figures.POSITIONS, *figures.ANGLES)]))
+    columns = [Column("t", "t", "s", digits=7)]
+    columns += [Column(c, c, "m", digits=6) for c in figures.POSITIONS]
+    columns += [Column(c, c, "deg", digits=6) for c in figures.ANGLES]
+    values = [t[keep]]
+    values += [filtered[f"{body}.{c}"].to_numpy(dtype=float)[keep] for c in figures.POSITIONS]
+    values += [wrapped_deg(filtered[f"{body}.{c}"].to_numpy(dtype=float)[keep])
+               for c in figures.ANGLES]
+    rows = tuple(tuple(float(v[i]) for v in values) for i in range(keep.size))
+    return Table(f"trajectory-{run_slug}-{body}", f"Filtered pose of {body} as plotted",
+                 tuple(columns), rows, notes=("min/max envelope of each channel",))
