@@ -76,19 +76,33 @@ files = ["t.csv"]
 params = "v.toml"
 """
 
-# A stand-in for the CLI: `rules` is the real generator; `synth` copies a tiny campaign;
-# every other subcommand logs "CAMPAIGN COMMAND RUN" and writes its --out file.
+# A stand-in for the CLI: `rules` and `status` are the real ones; `synth` copies a tiny
+# campaign; every other subcommand logs "CAMPAIGN COMMAND RUN" and writes its --out file. A
+# run stage of RUN fails (status record "failed", exit 2, no output) while fail-RUN exists,
+# as the real stage does on a missing raw or parameter file; else it records "ok".
 FAKE = f"""#!/usr/bin/env bash
 here=$(dirname "$0")
 case "$1" in
-  rules) echo rules >> "$here/calls.log"; exec {sys.executable} -m pipeline.cli "$@";;
+  rules|status) echo $1 >> "$here/calls.log"; exec {sys.executable} -m pipeline.cli "$@";;
   synth) echo synth >> "$here/calls.log"; cp -r "$here/demo-template" "$2"; exit 0;;
 esac
 cmd=$1; camp=$(basename "$(dirname "$2")"); run=${{3:-}}; out=""
 case "$run" in --*) run="";; esac
 while [ $# -gt 0 ]; do [ "$1" = --out ] && out=$2; shift; done
 echo "$camp $cmd $run" >> "$here/calls.log"
-mkdir -p "$(dirname "$out")" && echo done > "$out"
+mkdir -p "$(dirname "$out")"
+case "$cmd" in
+  ingest-run|filter-run|quality-run|thrust-run|simulate-run|compare-run)
+    st="$(dirname "$out")/.status"; mkdir -p "$st"
+    rec="$st/$(basename "$out").json"
+    if [ -e "$here/fail-$run" ]; then
+      printf '{{"stage": "%s", "output": "%s", "outcome": "failed", "error": "%s"}}' \
+        "$cmd" "$out" "$run: $(cat "$here/fail-$run")" > "$rec"
+      rm -f "$out"; echo "error: $run: $(cat "$here/fail-$run")" >&2; exit 2
+    fi
+    printf '{{"stage": "%s", "output": "%s", "outcome": "ok"}}' "$cmd" "$out" > "$rec";;
+esac
+echo done > "$out"
 """
 
 
@@ -181,8 +195,8 @@ def test_touching_one_raw_file_rebuilds_exactly_its_run(project):
     touch_later(project / "raw/c1/hs2.bag")
     built(project)
     assert calls(project) == sorted([
-        "c1 ingest-run hs2", "c1 filter-run hs2", "c1 simulate-run hs2", "c1 compare-run hs2",
-        "c1 report-run hs2", *CAMPAIGN_PAGES])
+        "c1 ingest-run hs2", "c1 filter-run hs2", "c1 quality-run hs2", "c1 simulate-run hs2",
+        "c1 compare-run hs2", "c1 report-run hs2", *CAMPAIGN_PAGES])
 
 
 def test_thrust_log_rebuilds_the_fit_and_the_runs_that_use_it(project):
@@ -233,8 +247,8 @@ def test_editing_one_runs_cutoff_rebuilds_that_run_only(project):
     os.utime(manifest, (1e9, 1e9))
     built(project)
     assert calls(project) == sorted([
-        "c1 filter-run hs2", "c1 simulate-run hs2", "c1 compare-run hs2", "c1 report-run hs2",
-        *CAMPAIGN_PAGES])
+        "c1 filter-run hs2", "c1 quality-run hs2", "c1 simulate-run hs2", "c1 compare-run hs2",
+        "c1 report-run hs2", *CAMPAIGN_PAGES])
     stamp = project / "processed/c1/hs2/.settings/filter.json"
     assert '"mocap_cutoff_hz": 4.0' in stamp.read_text()
     assert '"mocap_cutoff_hz": 5.0' in (project / "processed/c1/hs1/.settings/filter.json"
@@ -274,29 +288,36 @@ def test_a_missing_raw_file_fails_its_run_and_the_others_build(project):
         scenario = "hs.toml"
         bodies = { A = "/A/pose", B = "/B/pose" }
         """))
-    r = make(project, "-k")
-    assert r.returncode != 0
+    (project / "fail-gone").write_text("missing.bag not found")  # what the real ingest says
+    r = make(project)
+    assert r.returncode == 2  # make's last step: a run failed
     assert ("error: raw/c1/missing.bag: file not found (named by runs.gone.files in "
             "raw/c1/campaign.toml)") in r.stderr
+    assert "failed: c1/gone (ingest-run): gone: missing.bag not found" in r.stderr
     got = calls(project)
-    for run in ("hs1", "hs2", "hd1"):
-        assert f"c1 report-run {run}" in got
-    assert not any("gone" in c for c in got)
-    assert "c1 summarize" not in got  # the campaign pages need every run
-    assert make(project).returncode != 0  # without -k too: never a silent success
+    for run in ("hs1", "hs2", "hd1", "gone"):
+        assert f"c1 report-run {run}" in got  # the failed run's page says what failed
+    assert "c1 summarize" in got and "c1 report-campaign" in got  # the rest is reported
+    assert "status" in got
+    assert make(project).returncode == 2  # again: never a silent success
     (project / "raw/c1/missing.bag").write_text("")  # the file arrives
+    (project / "fail-gone").unlink()
     built(project)
     assert "c1 report-run gone" in calls(project)
 
 
 def test_a_missing_scenario_parameter_file_names_the_scenario_key(project):
     (project / "raw/c1/sphere.toml").unlink()
-    r = make(project, "-k")
-    assert r.returncode != 0
+    for run in ("hs1", "hs2"):  # the real simulation fails on the missing file
+        (project / f"fail-{run}").write_text("sphere.toml not found")
+    r = make(project)
+    assert r.returncode == 2
     assert ("error: raw/c1/sphere.toml: file not found (named by modules.A.params in "
             "raw/c1/hs.toml)") in r.stderr
     assert "c1 report-run hd1" in calls(project)
     (project / "raw/c1/sphere.toml").write_text("mass = 14.0\n")
+    for run in ("hs1", "hs2"):
+        (project / f"fail-{run}").unlink()
     built(project)
 
 

@@ -177,8 +177,9 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
         if failure is not None:
             failures[run.name] = failure
             continue
-        if "quality" in outs:
-            q = Path(outs["quality"])
+        q = Path(outs.get("quality", ""))
+        if run.kind == "measurement" or ("quality" in outs and q.exists()):
+            # a model run's data quality is an addition: its comparison is what it shows
             qualities[run.name] = read_json(q)
             files.append(q)
         if run.kind == "thrust":

@@ -61,7 +61,7 @@ def test_rate_jitter_and_lost_intervals():
     fs, jitter_s = 100.0, 0.0004
     t = np.arange(0, 60, 1 / fs) + rng.normal(0, jitter_s, 6000)
     t.sort()
-    pos = rng.normal(0, 1e-4, (t.size, 3)) + [0.1, 0.2, 0.3]  # no exact repeats
+    pos = rng.normal(0, 1e-4, (t.size, 3)) + np.array([0.1, 0.2, 0.3])  # no exact repeats
     raw = _table(t, pos, np.zeros((t.size, 3)))
     lost = [(1000, 1010), (3000, 3050), (5000, 5003)]
     for a, b in lost:
@@ -103,8 +103,8 @@ def test_wrapped_range_is_the_arc_covered(center, width):
 def test_a_spinning_body_is_drawn_wrapped_and_a_rocking_one_unwrapped():
     t = np.linspace(0, 100, 5000)
     spin = np.angle(np.exp(1j * 2 * np.pi * 0.5 * t))  # 50 turns, as the model wraps it
-    s, m = readable_angles_deg(spin, spin)
+    s, _ = readable_angles_deg(spin, spin)
     assert np.nanmax(s) <= 180 and np.nanmin(s) >= -180 and np.isnan(s).sum() > 40
     rock = np.angle(np.exp(1j * (np.pi - 0.3 + 0.5 * np.sin(t))))  # crosses +-180
-    s, m = readable_angles_deg(rock, rock)
+    s, _ = readable_angles_deg(rock, rock)
     assert not np.isnan(s).any() and np.nanmax(s) - np.nanmin(s) < 60  # one piece
