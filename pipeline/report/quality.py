@@ -25,15 +25,15 @@ FILTERED_STYLE = {"color": "#1f4e9a", "lw": 1.0}
 
 QUALITY_COLUMNS = (
     Column("rate", "Rate", "Hz", digits=4),
-    Column("jitter", "Jitter (std)", "ms", digits=2),
-    Column("jitter_p99", "Jitter (p99)", "ms", digits=2),
-    Column("valid", "Valid samples", fmt="int"),
+    Column("jitter", "Jitter σ", "ms", digits=2),
+    Column("jitter_p99", "Jitter p99", "ms", digits=2),
+    Column("valid", "Valid", fmt="int"),
     Column("lost", "Lost", fmt="int"),
-    Column("lost_runs", "Lost intervals", fmt="int"),
-    Column("bridged", "Gaps bridged", fmt="int"),
-    Column("split", "Gaps split", fmt="int"),
-    Column("noise_mm", "Noise (position)", "mm", digits=2),
-    Column("noise_deg", "Noise (attitude)", "deg", digits=2),
+    Column("lost_runs", "Lost runs", fmt="int"),
+    Column("bridged", "Bridged", fmt="int"),
+    Column("split", "Split", fmt="int"),
+    Column("noise_mm", "Noise pos.", "mm", digits=2),
+    Column("noise_deg", "Noise att.", "deg", digits=2),
 )
 
 
@@ -46,7 +46,11 @@ def _row(q: Mapping[str, Any]) -> tuple[Any, ...]:
 
 NOTES = ("Rate: 1 / the median sample spacing; jitter: the spread of the spacings around it "
          "(std and 99th percentile of the deviation; spacings over 1.5 median are gaps).",
-         "Noise: RMS of ingested − filtered pose in the stillest 2 s of the run.")
+         "Valid: samples with a pose; lost: samples without one, in 'lost runs' intervals; "
+         "bridged / split: gaps the filter interpolated (up to max_gap_s) or split the "
+         "track at.",
+         "Noise: RMS of ingested − filtered position (pos.) and attitude angle (att.) in the "
+         "stillest 2 s of the run.")
 
 
 def body_table(doc: Mapping[str, Any], source: str) -> Table:

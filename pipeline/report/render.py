@@ -424,6 +424,10 @@ def runs_table(cdata: CampaignData) -> Table:
         setup = run.vehicle or (_show_path(run.scenario, c.root) if run.scenario else "")
         rows.append((run.name, run.kind, ", ".join(f.name for f in run.files), setup, mse,
                      joint, notes))
+    if not any(r.kind in ("hydrostatic", "hydrodynamic") for r in c.runs.values()):
+        keep = [i for i, col in enumerate(cols) if col.key not in ("mse", "joint")]
+        cols = tuple(cols[i] for i in keep)
+        rows = [tuple(row[i] for i in keep) for row in rows]
     return Table("runs", "Runs of the campaign", cols, tuple(rows))
 
 
@@ -549,6 +553,7 @@ def campaign_page(cdata: CampaignData, prov: ProvenanceView,
         thrust_table=t["thrust"], thrust_links=thrust_links, thrust_figures=thrust_figures,
         parameter_tables=parameter_tables(cdata),
         quality_table=t["quality"],
+        modelled=any(r.kind in ("hydrostatic", "hydrodynamic") for r in runs),
         failures=[(c.runs[n], st, f"runs/{c.runs[n].slug}.html")
                   for n, st in cdata.failures.items()],
         run_pages=[Link(r.name, f"runs/{r.slug}.html", r.kind) for r in runs],
