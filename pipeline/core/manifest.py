@@ -274,6 +274,8 @@ class Run:
         fit: thrust-curve fit settings of a thrust run (campaign default merged with the
             run's overrides).
         csv: column mapping and units for plain-CSV motion capture (see docs/formats.md).
+        frozen_repeats: held-sample policy, ``"drop"`` or ``"keep"`` for every body, or
+            body -> policy; None: the default of the source kind (pipeline/ingest/held.py).
         notes: free text for the report.
         origins: stage -> setting name -> :class:`Origin` (see :meth:`Campaign.origins`).
     """
@@ -295,6 +297,7 @@ class Run:
     filter: FilterSettings = field(default_factory=FilterSettings)
     fit: ThrustFitSettings = field(default_factory=ThrustFitSettings)
     csv: Mapping[str, Any] = field(default_factory=dict)
+    frozen_repeats: str | Mapping[str, str] | None = None
     notes: str = ""
     origins: Mapping[str, Mapping[str, Origin]] = field(default_factory=dict, repr=False,
                                                          compare=False)
@@ -595,7 +598,33 @@ def _schedule(t: _Table | None) -> Parsed:
 
 
 RUN_ORIGIN_KEYS = ("kind", "files", "scenario", "time_source", "release_time_s", "onset_time_s",
-                   "pwm_topic", "pwm_channels", "vehicle", "bodies", "thrust_fits", "csv")
+                   "pwm_topic", "pwm_channels", "vehicle", "bodies", "thrust_fits", "csv", "frozen_repeats")
+
+
+# --- held samples (frozen repeats): runs.X.frozen_repeats -------------------------------
+FROZEN_POLICIES = ("drop", "keep")
+"""``frozen_repeats`` values: drop exact repeats as held samples, or keep them."""
+
+
+def _frozen_repeats(t: _Table, bodies: Mapping[str, str]) -> str | dict[str, str] | None:
+    """``runs.X.frozen_repeats``: one policy, or a table body -> policy (run's bodies only)."""
+    value = t.get("frozen_repeats", (str, dict), None)
+    if value is None:
+        return None
+    allowed = ", ".join(FROZEN_POLICIES)
+    if isinstance(value, str):
+        if value not in FROZEN_POLICIES:
+            raise t.fail("frozen_repeats", f"must be one of {allowed} (or a table body -> "
+                                           f"policy), got {value!r}")
+        return value
+    for name, policy in value.items():
+        if policy not in FROZEN_POLICIES:
+            raise t.fail(f"frozen_repeats.{name}", f"must be one of {allowed}, got {policy!r}")
+        if bodies and name not in bodies:
+            raise t.fail(f"frozen_repeats.{name}",
+                         f"not one of the run's bodies ({', '.join(bodies)})")
+    return dict(value)
+# --- end of held samples ----------------------------------------------------------------
 
 
 def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
@@ -642,6 +671,7 @@ def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
         filter=filt,
         fit=fit,
         csv=dict(t.get("csv", dict, {})),
+        frozen_repeats=_frozen_repeats(t, bodies),
         notes=t.get("notes", str, ""),
         origins={
             "run": {k: Origin(t.manifest, t.key(k), t.data[k])

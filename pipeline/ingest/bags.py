@@ -33,6 +33,7 @@ from pipeline.core.threads import ordered_map
 from .bag_bulk import BagCorrupt, Piece
 from .bag_decode import CorruptMessages, LayoutUnsupported, RawBatch, Strings, Text, decode_batch
 from .bag_open import Bag
+from .held import HeldRule, held_rule
 from .pose import BodyTrack, drop_unordered, pose_table, track_from_stamps
 
 TIME_SOURCES = ("header", "record")
@@ -286,12 +287,17 @@ def read_poses(
     bodies: Mapping[str, str],
     time_source: str = "header",
     min_repeats: int = 3,
+    frozen: str | Mapping[str, str] | None = None,
+    frozen_where: str = "frozen_repeats",
 ) -> pd.DataFrame:
     """Pose table of the bodies ``bodies`` (name -> topic, or ``TOPIC#child_frame`` for TF).
 
     ``time_source`` "header" uses the messages' header stamps, "record" the bag's record
     times. Frozen repeats (``min_repeats`` or more bit-identical copies of a pose) are
-    marked invalid. Metadata: source, storage, time_source, absolute_start (s since the
+    dropped as held samples or kept by each body's policy: ``frozen`` (one policy, or body
+    -> policy, named ``frozen_where`` in the metadata), else the default of the topic's
+    message type (:mod:`pipeline.ingest.held`: drop for PoseStamped and TransformStamped,
+    keep for Odometry, tf and PoseWithCovarianceStamped). Metadata: source, storage, time_source, absolute_start (s since the
     epoch) and absolute_start_ns, per body its topic, type, frame ids, decoder and counts,
     and static_transforms (from /tf_static topics).
     """
@@ -356,8 +362,10 @@ def read_poses(
         raise IngestError(path, "the selected topics hold no messages")
     start_ns = int(min(int(v.min()) for v in nonempty))
     track = partial(_body_track, start_ns=start_ns, min_repeats=min_repeats)
+    rules = {name: held_rule(frozen, name, msgtypes[name], frozen_where) for name in specs}
     # each body's samples are its own: the tracks take them over, side by side
-    tracks = list(ordered_map(track, [(name, samples[name], stamps[name]) for name in specs]))
+    tracks = list(ordered_map(track, [(name, samples[name], stamps[name], rules[name])
+                                      for name in specs]))
     bodies_meta: dict[str, dict[str, Any]] = {}
     for name, (topic, child) in specs.items():
         bodies_meta[name] = {
@@ -381,16 +389,18 @@ def read_poses(
 
 
 def _body_track(
-    body: tuple[str, _Samples, np.ndarray], start_ns: int, min_repeats: int
+    body: tuple[str, _Samples, np.ndarray, HeldRule], start_ns: int, min_repeats: int
 ) -> BodyTrack:
-    """The track of one body from its samples (name, samples, stamps ns), in arrival order."""
-    name, s, stamps = body
+    """The track of one body from its samples (name, samples, stamps ns, held-sample rule),
+    in arrival order."""
+    name, s, stamps, rule = body
     order = np.argsort(s.record_ns, kind="stable")  # arrival order
     if np.all(order[1:] > order[:-1]):
         order = slice(None)
     return track_from_stamps(
         name, stamps[order], s.position[order], s.quaternion[order], start_ns, min_repeats,
         copy=False,  # the samples are this body's own
+        held=rule,
     )  # fmt: skip
 
 

@@ -22,7 +22,7 @@ unknown bodies or channels and bad values are errors naming the key.
 
 Time: t = time - first time, in s; ``absolute_start`` is the first time in s (meaningful
 when the column holds epoch time). Lost samples (blank, NaN, or an all-zero pose) are
-invalid; frozen repeats are detected as for bags.
+invalid; frozen repeats are dropped as held samples (``runs.X.frozen_repeats``: drop | keep).
 """
 
 from __future__ import annotations
@@ -137,14 +137,18 @@ class CsvPoseSpec:
                 "min_repeats": self.min_repeats, "columns": dict(self.columns)}
 
 
-def read_csv_pose(path: str | Path, spec: CsvPoseSpec) -> pd.DataFrame:
-    """Read a plain-CSV mocap file into the pose table.
+def read_csv_pose(path: str | Path, spec: CsvPoseSpec,
+                  frozen: str | Mapping[str, str] | None = None,
+                  frozen_where: str = "frozen_repeats") -> pd.DataFrame:
+    """Read a plain-CSV mocap file into the pose table (``frozen``: the held-sample policy,
+    :func:`pipeline.ingest.held.held_rule`; default for CSV: drop).
 
     Raises:
         IngestError: unreadable or empty file, missing columns, non-numeric cells, no valid
             samples.
     """
     from model.rotation import quat_from_rpy
+    from pipeline.ingest.held import held_rule
     from pipeline.ingest.loadcell import (
         numeric_column,
         read_csv_frame,
@@ -179,7 +183,9 @@ def read_csv_pose(path: str | Path, spec: CsvPoseSpec) -> pd.DataFrame:
         lost = np.all(pos == 0, axis=1) & zero_rot
         pos[lost] = np.nan
         quat[lost] = np.nan
-        tracks.append(track_from_stamps(body, stamps_ns, pos, quat, 0, spec.min_repeats))
+        rule = held_rule(frozen, body, "csv", frozen_where)
+        tracks.append(track_from_stamps(body, stamps_ns, pos, quat, 0, spec.min_repeats,
+                                        held=rule))
         if not tracks[-1].valid.any():
             raise IngestError(p, f"body {body} has no valid samples (all blank, NaN or zeros) "
                                  "in its columns")

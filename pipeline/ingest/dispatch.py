@@ -61,7 +61,9 @@ def is_bag(path: str | Path) -> bool:
 
 def read_mocap(path: str | Path, bodies: Mapping[str, str], time_source: str = "header",
                csv: Mapping[str, Any] | None = None, *, csv_where: str = "csv",
-               manifest: str | Path = "manifest") -> pd.DataFrame:
+               manifest: str | Path = "manifest",
+               frozen: str | Mapping[str, str] | None = None,
+               frozen_where: str = "frozen_repeats") -> pd.DataFrame:
     """The pose table of a mocap file, whatever its format.
 
     Args:
@@ -71,27 +73,30 @@ def read_mocap(path: str | Path, bodies: Mapping[str, str], time_source: str = "
         time_source: bags only, ``"header"`` or ``"record"``.
         csv: the ``[runs.X.csv]`` table for .csv files (default ``time_column = "t"``).
         csv_where, manifest: where ``csv`` came from, for its errors.
+        frozen, frozen_where: the held-sample policy (one, or body -> policy; None: by
+            source kind, pipeline/ingest/held.py) and how it is named in the metadata.
     """
     p = Path(path)
     if not p.exists():
         raise IngestError(p, "file not found")
     fmt = mocap_format(p)
+    held = {"frozen": frozen, "frozen_where": frozen_where}
     if fmt not in ("ros1", "ros2") and time_source != "header":
         raise IngestError(p, f"time_source {time_source!r} applies to bags only; a {fmt} file "
                              "has one time column")
     if fmt in ("ros1", "ros2"):
         from pipeline.ingest.bags import read_poses
 
-        return read_poses(p, dict(bodies), time_source=time_source)
+        return read_poses(p, dict(bodies), time_source=time_source, **held)
     if fmt == "qtm":
         from pipeline.ingest.qtm import read_qtm
 
-        return read_qtm(p, dict(bodies) or None)
+        return read_qtm(p, dict(bodies) or None, **held)
     from pipeline.ingest.csvpose import CsvPoseSpec, read_csv_pose
 
     spec = CsvPoseSpec.from_mapping(dict(csv or {"time_column": "t"}), bodies, csv_where,
                                     manifest)
-    return read_csv_pose(p, spec)
+    return read_csv_pose(p, spec, **held)
 
 
 def run_file(run: Any, stream: str, manifest: str | Path) -> Path:
@@ -180,12 +185,16 @@ def ingest_run(campaign: Any, run_name: str, stream: str) -> RunIngest:
     params: dict[str, Any] = {"run": run.name, "stream": stream, "file": str(path)}
     if stream == "mocap":
         table = read_mocap(path, run.bodies, run.time_source, run.csv or None,
-                           csv_where=f"runs.{run.name}.csv", manifest=manifest)
+                           csv_where=f"runs.{run.name}.csv", manifest=manifest,
+                           frozen=run.frozen_repeats,
+                           frozen_where=f"runs.{run.name}.frozen_repeats")
         meta = dict(table.attrs.get("metadata", {}))
         params.update({"bodies": dict(run.bodies), "time_source": run.time_source,
                        "format": mocap_format(path)})
         if run.csv:
             params["csv"] = dict(run.csv)
+        if run.frozen_repeats is not None:
+            params["frozen_repeats"] = run.frozen_repeats
     elif stream == "pwm":
         table, meta = _pwm_table(run, path, manifest)
         params.update({"pwm_topic": run.pwm_topic, "pwm_channels": list(run.pwm_channels),

@@ -8,7 +8,9 @@ outer-joins the tracks into the pose table of DESIGN.md::
 
 :func:`track_from_stamps` is the common path from raw stamped samples (integer ns, in
 arrival order) to a track: duplicate and out-of-order stamps dropped and counted, frozen
-repeats marked invalid, quaternions normalised and made sign-continuous.
+repeats found and, where the body's :class:`pipeline.ingest.held.HeldRule` drops them, marked
+invalid and counted as ``held`` (not ``lost``), quaternions normalised and made
+sign-continuous. Each body's native rate (1 / median step of its valid samples) is recorded.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import pandas as pd
 from model.rotation import continuous_sign, rpy_from_quat, rpy_into
 from pipeline.core.posetable import BODY_COLUMNS, detect_frozen_repeats, finite_rows
 from pipeline.core.threads import ordered_map
+from pipeline.ingest.held import HeldRule
 
 UNIT_TOL = 1e-9
 """Quaternions within this of unit norm are kept bit-exact, others are normalised."""
@@ -38,11 +41,15 @@ class BodyTrack:
         t: (n,) float64 s from the run's start, strictly increasing.
         position: (n, 3) m; NaN where ``valid`` is False.
         quaternion: (n, 4) [w, x, y, z], unit, sign-continuous; NaN where ``valid`` is False.
-        valid: (n,) bool, False for lost frames and frozen repeats.
-        frozen: (n,) bool, the invalid samples that are frozen repeats (None: none).
+        valid: (n,) bool, False for lost frames and held samples (frozen repeats dropped).
+        frozen: (n,) bool, the invalid samples that are held (frozen repeats dropped; None:
+            none).
         duplicates: samples dropped before this track was built because their stamp
             repeated the previous one.
         out_of_order: samples dropped because their stamp went backwards.
+        held_rule: the body's frozen-repeat policy and its reason.
+        repeats_found: frozen repeats found (dropped as held or kept by the policy).
+        min_repeats: the detection threshold (0: off).
     """
 
     name: str
@@ -53,6 +60,9 @@ class BodyTrack:
     frozen: np.ndarray | None = field(default=None, compare=False)
     duplicates: int = 0
     out_of_order: int = 0
+    held_rule: HeldRule = field(default_factory=HeldRule, compare=False)
+    repeats_found: int | None = None
+    min_repeats: int = 3
 
     def __post_init__(self) -> None:
         n = self.t.shape[0] if self.t.ndim == 1 else -1
@@ -79,17 +89,32 @@ class BodyTrack:
 
     @property
     def counts(self) -> dict[str, int]:
-        """Sample counts recorded in the pose table's metadata."""
-        frozen = int(self.frozen.sum()) if self.frozen is not None else 0
+        """Sample counts (and the held-sample rule, the native rate) recorded in the pose
+        table's metadata: ``held`` samples repeat the last update and are not ``lost``."""
+        held = int(self.frozen.sum()) if self.frozen is not None else 0
         invalid = int((~self.valid).sum())
+        found = held if self.repeats_found is None else int(self.repeats_found)
         return {
             "samples": int(self.t.shape[0]),
             "valid": int(self.t.shape[0]) - invalid,
-            "lost": invalid - frozen,
-            "frozen": frozen,
+            "lost": invalid - held,
+            "held": held,
             "duplicates_dropped": int(self.duplicates),
             "out_of_order_dropped": int(self.out_of_order),
+            "frozen_repeats": {"policy": self.held_rule.policy, "reason": self.held_rule.reason,
+                               "min_repeats": int(self.min_repeats), "found": found,
+                               "dropped_as_held": held, "kept": found - held},
+            "rate_hz": native_rate_hz(self.t[self.valid]),
         }
+
+
+def native_rate_hz(t: np.ndarray) -> float | None:
+    """A body's native rate, Hz: 1 / median step of its (valid) stamps ``t``, s; None with
+    fewer than two."""
+    if t.shape[0] < 2:
+        return None
+    step = float(np.median(np.diff(t)))
+    return 1.0 / step if step > 0 else None
 
 
 def drop_unordered(stamps: np.ndarray) -> tuple[np.ndarray, int, int]:
@@ -116,6 +141,7 @@ def track_from_stamps(
     start_ns: int,
     min_repeats: int = 3,
     copy: bool = True,
+    held: HeldRule | None = None,
 ) -> BodyTrack:
     """Build a track from raw samples in arrival order.
 
@@ -127,6 +153,8 @@ def track_from_stamps(
             ``UNIT_TOL`` are normalised, zero or non-finite rows count as lost.
         start_ns: the run's absolute start, ns; t = (stamp - start_ns) / 1e9 s.
         min_repeats: see :func:`detect_frozen_repeats`; 0 turns the detection off.
+        held: the body's policy (default: drop the repeats as held samples); ``keep``
+            still finds and counts them, but leaves them in the signal.
         copy: False lets the track take float64 C-contiguous ``position`` and
             ``quaternion`` as they are and modify them (the caller's own fresh arrays).
     """
@@ -140,9 +168,13 @@ def track_from_stamps(
         stamps = stamps_ns
         pos = np.array(position, dtype=np.float64, copy=True if copy else None, order="C")
         quat = np.array(quaternion, dtype=np.float64, copy=True if copy else None, order="C")
+    held = held or HeldRule()
     if min_repeats:
         frozen = detect_frozen_repeats(pos, quat, min_repeats)
     else:
+        frozen = np.zeros(stamps.shape[0], dtype=bool)
+    found = int(frozen.sum())
+    if not held.drop:
         frozen = np.zeros(stamps.shape[0], dtype=bool)
     norm = np.sqrt(np.einsum("ij,ij->i", quat, quat))
     valid = finite_rows(pos) & np.isfinite(norm) & (norm > 0)
@@ -156,7 +188,7 @@ def track_from_stamps(
         quat[~valid] = np.nan
     quat = continuous_sign(quat, inplace=True, finite=valid)  # valid rows: the finite
     t = (stamps - np.int64(start_ns)).astype(np.float64) / 1e9
-    return BodyTrack(name, t, pos, quat, valid, frozen, dups, ooo)
+    return BodyTrack(name, t, pos, quat, valid, frozen, dups, ooo, held, found, min_repeats)
 
 
 def _nominal_period(tracks: Sequence[BodyTrack]) -> float:
@@ -236,6 +268,20 @@ def _fill_body(block: np.ndarray, body: tuple[int, BodyTrack, np.ndarray]) -> No
         block[c0 : c0 + len(BODY_COLUMNS), row[~tr.valid]] = np.nan
 
 
+def time_column_note(tracks: Sequence[BodyTrack]) -> dict[str, Any]:
+    """What the table's one ``t`` column is: the union of the bodies' stamps (stamps closer
+    than a quarter of the fastest body's period share a row), with the fastest body's rate
+    and the bodies slower than it (their rows between samples are NaN until filtered)."""
+    rates = {tr.name: native_rate_hz(tr.t) for tr in tracks}
+    known = {k: v for k, v in rates.items() if v}
+    fastest = max(known, key=known.__getitem__) if known else None
+    slower = sorted(k for k, v in known.items()
+                    if fastest and v < known[fastest] * (1 - 1e-3))
+    return {"rows": "union of the bodies' stamps", "fastest_body": fastest,
+            "fastest_rate_hz": known.get(fastest) if fastest else None,
+            "slower_bodies": slower}
+
+
 def pose_table(
     tracks: Sequence[BodyTrack], metadata: Mapping[str, Any], tolerance: float | None = None
 ) -> pd.DataFrame:
@@ -244,8 +290,10 @@ def pose_table(
     Stamps of different bodies closer than ``tolerance`` (s; default a quarter of the
     smallest nominal period) share a row whose ``t`` is the earliest of them; a body
     without a valid sample in a row is NaN there. ``df.attrs["metadata"]`` is ``metadata``
-    plus ``bodies`` (per-body counts: samples, valid, lost, frozen, duplicates_dropped,
-    out_of_order_dropped, merged with any per-body entries already in ``metadata``).
+    plus ``bodies`` (per body: samples, valid, lost, held, duplicates_dropped,
+    out_of_order_dropped, frozen_repeats (policy, reason, counts) and rate_hz (native),
+    merged with any per-body entries already in ``metadata``) and ``time_column`` (what the
+    one ``t`` column holds when the bodies' rates differ).
     Readers put ``absolute_start`` (s since the epoch) and ``time_source`` in ``metadata``.
     """
     names = [tr.name for tr in tracks]
@@ -258,6 +306,7 @@ def pose_table(
     for tr in tracks:
         bodies_meta.setdefault(tr.name, {}).update(tr.counts)
     meta["bodies"] = bodies_meta
+    meta["time_column"] = time_column_note(tracks)
     if not tracks or sum(tr.t.shape[0] for tr in tracks) == 0:
         df = pd.DataFrame({c: np.zeros(0) for c in columns})
         df.attrs["metadata"] = meta

@@ -252,6 +252,8 @@ def read_qtm(
     bodies: Mapping[str, str] | None = None,
     rotation: str = "auto",
     min_repeats: int = 3,
+    frozen: str | Mapping[str, str] | None = None,
+    frozen_where: str = "frozen_repeats",
 ) -> pd.DataFrame:
     """Read a QTM 6DOF TSV export into the pose table.
 
@@ -261,11 +263,14 @@ def read_qtm(
             under its own name.
         rotation: ``"auto"`` (matrix if exported, else Euler), ``"matrix"`` or ``"euler"``.
         min_repeats: frozen-repeat threshold (see ``detect_frozen_repeats``).
+        frozen, frozen_where: held-sample policy (:func:`pipeline.ingest.held.held_rule`;
+            default for a QTM export: drop, the rows QTM writes again at its fixed rate).
 
     Raises:
         IngestError: empty or malformed file (naming the line), unknown body, bad values.
     """
     from model.rotation import quat_from_matrix
+    from pipeline.ingest.held import held_rule
     from pipeline.ingest.pose import pose_table, track_from_stamps
 
     p = Path(path)
@@ -343,7 +348,8 @@ def read_qtm(
         pos = pos.copy()
         pos[lost] = np.nan
         quat[lost] = np.nan
-        tracks.append(track_from_stamps(name, stamps_ns, pos, quat, 0, min_repeats))
+        rule = held_rule(frozen, name, "qtm", frozen_where)
+        tracks.append(track_from_stamps(name, stamps_ns, pos, quat, 0, min_repeats, held=rule))
         residual = values[:, block["Residual"]] if "Residual" in block else None
         res_ok = residual[~lost & np.isfinite(residual)] if residual is not None else None
         bodies_meta[name] = {

@@ -113,7 +113,7 @@ def test_duplicates_out_of_order_and_frozen(tmp_path: Path, kind: str) -> None:
     assert counts["duplicates_dropped"] == 1
     assert counts["out_of_order_dropped"] == 2
     assert counts["samples"] == n - 3
-    assert counts["frozen"] == 4
+    assert counts["held"] == 4
     assert counts["lost"] == 0
     assert counts["valid"] == n - 3 - 4
     assert np.all(np.diff(df["t"].to_numpy()) > 0)
@@ -129,9 +129,9 @@ def test_min_repeats(tmp_path: Path) -> None:
     pos[5:7] = pos[4]  # two copies: below the default of 3
     s = PoseStream("/p", T0 + np.arange(n) * PERIOD, pos, np.tile([1.0, 0, 0, 0], (n, 1)))
     path = write_bag(tmp_path / "f.bag", "ros1", [s])
-    assert read_poses(path, {"P": "/p"}).attrs["metadata"]["bodies"]["P"]["frozen"] == 0
+    assert read_poses(path, {"P": "/p"}).attrs["metadata"]["bodies"]["P"]["held"] == 0
     assert (
-        read_poses(path, {"P": "/p"}, min_repeats=2).attrs["metadata"]["bodies"]["P"]["frozen"] == 2
+        read_poses(path, {"P": "/p"}, min_repeats=2).attrs["metadata"]["bodies"]["P"]["held"] == 2
     )
 
 

@@ -131,8 +131,15 @@ def test_track_from_stamps() -> None:
     assert tr.valid.tolist() == [True, True, False, True]
     np.testing.assert_array_equal(tr.quaternion[0], [1.0, 0.0, 0.0, 0.0])
     assert np.isnan(tr.position[2]).all()
-    assert tr.counts == {"samples": 4, "valid": 3, "lost": 1, "frozen": 0,
-                         "duplicates_dropped": 1, "out_of_order_dropped": 1}  # fmt: skip
+    counts = tr.counts
+    assert {k: counts[k] for k in ("samples", "valid", "lost", "held", "duplicates_dropped",
+                                   "out_of_order_dropped")} == {
+        "samples": 4, "valid": 3, "lost": 1, "held": 0, "duplicates_dropped": 1,
+        "out_of_order_dropped": 1}  # fmt: skip
+    assert counts["frozen_repeats"] == {"policy": "drop", "reason": "default for motion capture",
+                                        "min_repeats": 3, "found": 0, "dropped_as_held": 0,
+                                        "kept": 0}
+    assert counts["rate_hz"] == pytest.approx(1 / 0.015)  # median of 10 ms and 20 ms steps
 
 
 def track(name: str, t: list[float], x: list[float] | None = None) -> BodyTrack:
@@ -222,7 +229,7 @@ def test_track_without_copy_equals_copy() -> None:
     for a, b in [(ref.position, got.position), (ref.quaternion, got.quaternion)]:
         assert np.array_equal(a, b, equal_nan=True)
     assert np.array_equal(ref.valid, got.valid) and ref.counts == got.counts
-    assert ref.counts["frozen"] == 5 and ref.counts["lost"] == 2
+    assert ref.counts["held"] == 5 and ref.counts["lost"] == 2
 
 
 def test_table_euler_in_chunks_equals_formula() -> None:

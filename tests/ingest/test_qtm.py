@@ -151,7 +151,7 @@ def test_lost_frames_nan_and_zeros_and_frozen(tmp_path):
     assert table.loc[150:159, "A.x"].isna().all() and table["A.x"].notna().sum() == 300 - 13
     assert table.loc[149, "A.x"] == pytest.approx(pa[149, 0] / 1000)  # the measured original
     counts = table.attrs["metadata"]["bodies"]["A"]
-    assert (counts["lost"], counts["frozen"]) == (3, 10)
+    assert (counts["lost"], counts["held"]) == (3, 10)
 
 
 def test_frame_column_only_uses_frequency(tmp_path):
