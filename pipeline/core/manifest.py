@@ -598,7 +598,8 @@ def _schedule(t: _Table | None) -> Parsed:
 
 
 RUN_ORIGIN_KEYS = ("kind", "files", "scenario", "time_source", "release_time_s", "onset_time_s",
-                   "pwm_topic", "pwm_channels", "vehicle", "bodies", "thrust_fits", "csv", "frozen_repeats")
+                   "pwm_topic", "pwm_channels", "vehicle", "bodies", "thrust_fits", "csv",
+                   "frozen_repeats")
 
 
 # --- held samples (frozen repeats): runs.X.frozen_repeats -------------------------------
