@@ -298,8 +298,8 @@ def read_poses(
     -> policy, named ``frozen_where`` in the metadata), else the default of the topic's
     message type (:mod:`pipeline.ingest.held`: drop for PoseStamped and TransformStamped,
     keep for Odometry, tf and PoseWithCovarianceStamped). Metadata: source, storage,
-    time_source, absolute_start (s since the epoch) and absolute_start_ns, per body its topic, type, frame ids, decoder and counts,
-    and static_transforms (from /tf_static topics).
+    time_source, absolute_start (s since the epoch) and absolute_start_ns, per body its
+    topic, type, frame ids, decoder and counts, and static_transforms (from /tf_static topics).
     """
     path = Path(path)
     _check_time_source(path, time_source)
