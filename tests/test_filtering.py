@@ -257,11 +257,11 @@ def test_zeros_and_frozen_repeats_are_gaps():
     q[1500:1520] = q[1499]
     out = filter_pose_table(pose_frame(t, {"A": (pos, q)}), FilterParams("mocap", 5.0))
     rep = out.attrs["metadata"]["filter"]["groups"]["A"]
-    assert rep["invalid_by_cause"] == {"nan": 0, "zeros": 10, "frozen": 20}
+    assert rep["invalid_by_cause"] == {"nan": 0, "zeros": 10, "held": 20}
     assert rep["interpolated_gaps"] == 2
     off = filter_pose_table(pose_frame(t, {"A": (pos, q)}),
                             FilterParams("mocap", 5.0, frozen_min_repeats=0))
-    assert off.attrs["metadata"]["filter"]["groups"]["A"]["invalid_by_cause"]["frozen"] == 0
+    assert off.attrs["metadata"]["filter"]["groups"]["A"]["invalid_by_cause"]["held"] == 0
 
 
 def test_duplicates_and_out_of_order_are_dropped_and_counted():
@@ -391,10 +391,11 @@ def test_loadcell_filtering_holds_pwm_and_sums_cells():
 def test_cutoff_above_nyquist_names_the_numbers():
     t, pos, q = ramp_table(500)
     with pytest.raises(FilterError) as info:
-        filter_pose_table(pose_frame(t, {"A": (pos, q)}), FilterParams("mocap", 200.0))
+        filter_pose_table(pose_frame(t, {"A": (pos, q)}),
+                          FilterParams("mocap", 200.0, cutoff_per_body=False))
     assert (info.value.path, info.value.key) == (None, "cutoff_hz")
-    assert info.value.message == ("above the Nyquist frequency (125 Hz) of the 250 Hz stream; "
-                                  "choose less than 125")
+    assert info.value.message == ("body A: above the Nyquist frequency (125 Hz) of the 250 Hz "
+                                  "stream; choose less than 125")
 
 
 @pytest.mark.parametrize("kwargs, message", [

@@ -30,6 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="output rate, Hz (default nominal)")
     p.add_argument("--edge", choices=("report", "trim"),
                    help="edge transients: report the settled interval (default) or trim them")
+    p.add_argument("--quiet", action="store_true",
+                   help="no summary line on success (also under make -s)")
     p.set_defaults(func=run_filter)
     r = sub.add_parser(
         "filter-run", help="filter one stream of a manifest run (called by make)",
@@ -41,6 +43,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--stream", choices=("mocap", "loadcell"), required=True)
     r.add_argument("--in", dest="input", type=Path, required=True, help="the ingested table")
     r.add_argument("--out", type=Path, required=True, help="the filtered table")
+    r.add_argument("--quiet", action="store_true",
+                   help="no summary line on success (also under make -s)")
     r.set_defaults(func=run_filter_run)
 
 
@@ -58,11 +62,15 @@ def _option_origins(args: argparse.Namespace) -> dict:
     return {k: Origin(args.input, OPTIONS[k], v) for k, v in given.items() if v is not None}
 
 
-def _write(out: Path, table, inputs: tuple[str, ...], params, extra: dict) -> None:
+def _write(out: Path, table, inputs: tuple[str, ...], params, extra: dict,
+           quiet: bool = False) -> None:
+    from pipeline.commands.quiet import filter_summary, say
     from pipeline.core.io import Provenance, write_table
 
+    meta = table.attrs.get("metadata", {})
     write_table(out, table, Provenance("filter", inputs, {**extra, **params.as_dict()}),
-                metadata=table.attrs.get("metadata", {}))
+                metadata=meta)
+    say(filter_summary(out, table, meta.get("filter", {}), meta), quiet)
 
 
 def run_filter(args: argparse.Namespace) -> int:
@@ -78,9 +86,9 @@ def run_filter(args: argparse.Namespace) -> int:
         params = FilterParams.from_settings(
             FilterSettings(), stream, cutoff_hz=args.cutoff, order=args.order,
             mean_window=args.mean_window, max_gap_s=args.max_gap, resample_hz=args.resample,
-            edge=args.edge)
+            edge=args.edge, cutoff_per_body=args.cutoff is None)  # an explicit cutoff: strict
         out = filter_table(table, params)
-    _write(args.out, out, (str(args.input),), params, {})
+    _write(args.out, out, (str(args.input),), params, {}, args.quiet)
     return 0
 
 
@@ -98,9 +106,12 @@ def run_filter_run(args: argparse.Namespace) -> int:
         raise FilterError(campaign.manifest, f"runs.{run.name}: a {run.kind} run has a "
                                              f"{want} stream, not {args.stream}")
     table = read_table(args.input)
-    with located(args.input, param_origins(campaign.origins(run.name, "filter"), args.stream)):
-        params = FilterParams.from_settings(run.filter, args.stream)
+    origins = param_origins(campaign.origins(run.name, "filter"), args.stream)
+    own = origins.get("cutoff_hz")  # a cutoff set for the run itself stays strict
+    strict = own is not None and own.key.startswith("runs.")
+    with located(args.input, origins):
+        params = FilterParams.from_settings(run.filter, args.stream, cutoff_per_body=not strict)
         out = filter_table(table, params)
     _write(args.out, out, (str(args.input), str(campaign.manifest)), params,
-           {"run": run.name})
+           {"run": run.name}, args.quiet)
     return 0

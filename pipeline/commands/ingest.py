@@ -7,6 +7,8 @@ from pathlib import Path
 
 from pipeline.core.errors import IngestError
 
+QUIET_HELP = "no summary line on success (also under make -s)"
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -30,7 +32,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="bags: header stamps (default) or record times")
     m.add_argument("--csv", action="append", default=[], metavar="KEY=VALUE",
                    help="CSV mapping key (repeat), e.g. time_column=time or columns.A.x=px")
+    m.add_argument("--frozen-repeats", action="append", default=[], metavar="POLICY",
+                   help="drop (held samples) or keep exact repeats of a pose, for every body "
+                        "or NAME=POLICY (repeat); default by source: drop for mocap poses "
+                        "and exports, keep for Odometry, tf and PoseWithCovarianceStamped")
     m.add_argument("--out", type=Path, required=True, help="OUT.parquet or OUT.csv")
+    m.add_argument("--quiet", action="store_true", help=QUIET_HELP)
     m.set_defaults(func=run_mocap)
     lc = kinds.add_parser(
         "loadcell", help="load-cell CSV log",
@@ -55,6 +62,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="tare over the first S seconds (default: detect the neutral start)")
     lc.add_argument("--rating-kg", type=float, help="the cells' rated capacity, kg")
     lc.add_argument("--resolution-n", type=float, help="the cells' resolution, N")
+    lc.add_argument("--quiet", action="store_true", help=QUIET_HELP)
     lc.set_defaults(func=run_loadcell)
     r = sub.add_parser(
         "ingest-run", help="ingest one stream of a manifest run (called by make)",
@@ -65,6 +73,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("run", help="the run name")
     r.add_argument("--stream", choices=("mocap", "pwm", "loadcell"), required=True)
     r.add_argument("--out", type=Path, required=True, help="FILE.parquet or FILE.csv")
+    r.add_argument("--quiet", action="store_true", help=QUIET_HELP)
     r.set_defaults(func=run_ingest_run)
 
 
@@ -97,7 +106,7 @@ def _csv_table(pairs: dict[str, str]) -> dict[str, object]:
 
 
 def run_mocap(args: argparse.Namespace) -> int:
-    from pipeline.core.io import Provenance, check_out, write_table
+    from pipeline.core.io import Provenance, check_out
     from pipeline.ingest.dispatch import mocap_format, read_mocap
 
     check_out(args.out, [args.file])
@@ -109,14 +118,45 @@ def run_mocap(args: argparse.Namespace) -> int:
         raise IngestError(args.file, "name the bodies with --body NAME=TOPIC (or NAME=PREFIX "
                                      "for CSV)")
     csv = _csv_table(_pairs(args.csv, "--csv", args.file)) if args.csv else None
+    frozen = _frozen_option(args.frozen_repeats, args.file)
     table = read_mocap(args.file, bodies, args.time_source, csv, csv_where="--csv",
-                       manifest=args.file)
+                       manifest=args.file, frozen=frozen, frozen_where="--frozen-repeats")
     params = {"format": fmt, "bodies": bodies, "time_source": args.time_source}
     if csv:
         params["csv"] = csv
-    write_table(args.out, table, Provenance("ingest", (str(args.file),), params),
-                metadata=table.attrs.get("metadata", {}))
+    if frozen is not None:
+        params["frozen_repeats"] = frozen
+    _write(args.out, table, Provenance("ingest", (str(args.file),), params),
+           table.attrs.get("metadata", {}), args.quiet)
     return 0
+
+
+def _frozen_option(values: list[str], where: Path) -> str | dict[str, str] | None:
+    """``--frozen-repeats drop|keep`` (every body) or ``NAME=drop|keep`` (repeat)."""
+    from pipeline.core.manifest import FROZEN_POLICIES
+
+    if not values:
+        return None
+    allowed = ", ".join(FROZEN_POLICIES)
+    if len(values) == 1 and "=" not in values[0]:
+        if values[0] not in FROZEN_POLICIES:
+            raise IngestError(where, f"--frozen-repeats {values[0]!r}: use one of {allowed} "
+                                     "(or NAME=POLICY)")
+        return values[0]
+    pairs = _pairs(values, "--frozen-repeats", where)
+    for name, policy in pairs.items():
+        if policy not in FROZEN_POLICIES:
+            raise IngestError(where, f"--frozen-repeats {name}={policy}: use one of {allowed}")
+    return pairs
+
+
+def _write(out: Path, table, provenance, metadata: dict, quiet: bool) -> None:
+    """Write the table atomically, then its one summary line on stderr (unless quiet)."""
+    from pipeline.commands.quiet import ingest_summary, say
+    from pipeline.core.io import write_table
+
+    write_table(out, table, provenance, metadata=metadata)
+    say(ingest_summary(out, table, metadata), quiet)
 
 
 def _loadcell_calibration(args: argparse.Namespace):
@@ -155,20 +195,20 @@ def _loadcell_calibration(args: argparse.Namespace):
 def run_loadcell(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
-    from pipeline.core.io import Provenance, check_out, write_table
+    from pipeline.core.io import Provenance, check_out
     from pipeline.ingest.loadcell import read_loadcell
 
     check_out(args.out, [args.file])
     cal = _loadcell_calibration(args)
     table = read_loadcell(args.file, cal)
-    write_table(args.out, table, Provenance("ingest", (str(args.file),),
-                                            {"stream": "loadcell", "loadcell": asdict(cal)}),
-                metadata=table.attrs.get("metadata", {}))
+    _write(args.out, table, Provenance("ingest", (str(args.file),),
+                                       {"stream": "loadcell", "loadcell": asdict(cal)}),
+           table.attrs.get("metadata", {}), args.quiet)
     return 0
 
 
 def run_ingest_run(args: argparse.Namespace) -> int:
-    from pipeline.core.io import Provenance, write_table
+    from pipeline.core.io import Provenance
     from pipeline.core.manifest import load_campaign
     from pipeline.ingest.dispatch import ingest_run
 
@@ -178,6 +218,6 @@ def run_ingest_run(args: argparse.Namespace) -> int:
 
     check_out(args.out, [Path(f) for f in run.files] + [campaign.manifest])
     result = ingest_run(campaign, args.run, args.stream)
-    write_table(args.out, result.table, Provenance("ingest", result.inputs, result.parameters),
-                metadata=result.metadata)
+    _write(args.out, result.table, Provenance("ingest", result.inputs, result.parameters),
+           result.metadata, args.quiet)
     return 0

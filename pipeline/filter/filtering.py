@@ -12,24 +12,31 @@ What the stage does, in order, for one table:
 2. **Invalid samples** become gaps. Motion capture, per body: any NaN, a position of exactly
    (0, 0, 0) or a quaternion of exactly zero (lost frames written as zeros), and frozen
    repeats of the last pose (:func:`frozen_repeats`, the channels-first twin of
-   :func:`pipeline.core.posetable.detect_frozen_repeats`). Load
+   :func:`pipeline.core.posetable.detect_frozen_repeats`), counted as *held* samples, except
+   for a body whose ingest metadata keeps its repeats (``frozen_repeats.policy = "keep"``:
+   Odometry, tf, or the manifest's choice; pipeline/ingest/held.py). Load
    cells: any NaN in a cell (zeros are real readings there).
 3. **Uniform time base** at the stream's nominal rate (1/median step, rounded to a whole
-   Hz when within 0.1 %), from the first kept stamp to the last; the filters run there. With
+   Hz when within 0.1 %; for a pose table the fastest body's), from the first kept stamp
+   to the last; the filters run there. Each body's own rate is in the report (``rate_hz``). With
    ``resample_hz`` the filtered segments are then interpolated linearly onto that rate
    (filtering first, so that downsampling does not alias; the cutoff must be below half of
    both rates).
 4. **Gaps.** The missing time of a gap between two valid samples is
    ``t_next - t_prev - 1/f_group`` (f_group: the channel group's own nominal rate). Gaps
-   with missing time <= ``max_gap_s`` are interpolated linearly; longer gaps split the
-   record into *segments* that are filtered separately and listed in the report; the grid
-   rows inside a long gap are NaN.
+   with missing time <= max(``max_gap_s``, 2/f_group) (the group's ``bridge_limit_s``: a
+   slow body is bridged over two of its own periods, not more) are interpolated linearly;
+   longer gaps split the record into *segments* that are filtered separately and listed in
+   the report; the grid rows inside a long gap are NaN.
 5. **Quaternions** are made sign-continuous before interpolation and filtering and
    re-normalised after; roll, pitch, yaw (ZYX) are recomputed from the filtered quaternion.
 6. **Filters**, per segment: Butterworth low-pass of ``order`` applied forward and backward
    as second-order sections (zero phase; the pair is -6 dB at the cutoff), with odd
    extension over three settling lengths at both ends, then a centred moving mean of
-   ``mean_window`` samples.
+   ``mean_window`` samples. A body too slow to carry the cutoff (cutoff >= f_group / 2) is
+   filtered at ``LOWERED_CUTOFF_FRACTION`` x f_group instead, with a ``cutoff_note`` in its
+   report, when ``cutoff_per_body`` (a campaign-wide or default cutoff); a cutoff set for
+   the run itself or on the command line stays an error.
 7. **Edges.** The filters' start-up transients reach ``settle_samples`` into each segment
    from either end: the half-width of the forward-backward impulse response holding 99 % of
    its absolute sum, plus half the mean window. ``edge = "report"`` (the default) keeps those
@@ -48,7 +55,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -67,6 +74,8 @@ CHECKED = ("cutoff_hz", "order", "mean_window", "max_gap_s", "resample_hz")  # m
 SETTLE_FRACTION = 0.99
 PAD_SETTLE_FACTOR = 3  # odd-extension length at each segment end, in settling lengths
 MAX_LISTED = 100  # gap and segment lists are cut at this length (counts stay exact)
+LOWERED_CUTOFF_FRACTION = 0.4  # x a slow body's rate (0.8 of its Nyquist frequency)
+BRIDGE_PERIODS = 2  # a gap of up to this many of the group's own periods is bridged
 
 
 def butter_lowpass(x: np.ndarray, fs: float, cutoff_hz: float, order: int = 6,
@@ -137,7 +146,11 @@ class FilterParams:
         resample_hz: uniform output rate, Hz; None: the stream's nominal rate.
         edge: ``"report"`` (keep edge samples, report the settled interval) or ``"trim"``.
         frozen_min_repeats: motion capture: a pose followed by this many (or more) exact
-            copies has its copies marked as frozen repeats (0 = do not detect).
+            copies has its copies marked as held samples (0 = do not detect; a body whose
+            ingest metadata keeps its repeats is not searched).
+        cutoff_per_body: True (a campaign-wide or default cutoff): a body slower than
+            2 x ``cutoff_hz`` is filtered at ``LOWERED_CUTOFF_FRACTION`` x its rate, with a
+            note; False (a cutoff set for the run or on the command line): an error.
     """
 
     stream: str
@@ -148,6 +161,7 @@ class FilterParams:
     resample_hz: float | None = None
     edge: str = "report"
     frozen_min_repeats: int = 3
+    cutoff_per_body: bool = True
 
     def __post_init__(self) -> None:
         if self.stream not in STREAMS:
@@ -344,7 +358,8 @@ def _filter_group(t: np.ndarray, x: np.ndarray, valid: np.ndarray, tb: TimeBase,
     Returns:
         (c, len(tb.grid_out)) filtered samples (NaN outside segments) and the group's report.
     """
-    fs, grid, settle = tb.fs_work, tb.grid_work, tb.settle
+    fs, grid = tb.fs_work, tb.grid_work
+    settle = settle_samples(params, fs)  # the group's own cutoff (lowered for a slow body)
     settle_s = settle / fs
     out = np.full((x.shape[0], len(tb.grid_out)), np.nan)
     if valid.all():
@@ -359,7 +374,8 @@ def _filter_group(t: np.ndarray, x: np.ndarray, valid: np.ndarray, tb: TimeBase,
         group_rate = nominal_rate(tv)
     period = 1.0 / (group_rate or fs)
     missing = np.diff(tv) - period
-    long_gap = missing > params.max_gap_s + 1e-9
+    bridge_limit_s = max(params.max_gap_s, BRIDGE_PERIODS * period)
+    long_gap = missing > bridge_limit_s + 1e-9
     short_gap = (missing > 0.5 * period) & ~long_gap
     cut = np.flatnonzero(long_gap)
     seg_first = np.concatenate([[0], cut + 1])
@@ -403,6 +419,10 @@ def _filter_group(t: np.ndarray, x: np.ndarray, valid: np.ndarray, tb: TimeBase,
     lg = np.flatnonzero(long_gap)
     sg = np.flatnonzero(short_gap)
     report = {
+        "rate_hz": float(1.0 / period),
+        "bridge_limit_s": float(bridge_limit_s),
+        "cutoff_hz": float(params.cutoff_hz),
+        "settle_samples": int(settle),
         "valid_samples": int(valid.sum()),
         "invalid_samples": int((~valid).sum()),
         "segments": len(segments),
@@ -456,8 +476,18 @@ class TimeBase:
         return self.fs_out == self.fs_work
 
 
-def _time_base(params: FilterParams, t: np.ndarray, stamp_sets: Sequence[np.ndarray]
-               ) -> TimeBase:
+def check_output_rate(cutoff_hz: float, fs_out: float) -> None:
+    """FilterError on ``resample_hz`` when the output rate ``fs_out`` (Hz) cannot carry the
+    cutoff ``cutoff_hz`` (Hz): interpolating the filtered signal onto it would alias."""
+    if not cutoff_hz < fs_out / 2.0:
+        raise FilterError(None, f"the {fs_out:g} Hz output rate has a Nyquist frequency "
+                                f"({fs_out / 2:g} Hz) below the cutoff "
+                                f"({cutoff_hz:g} Hz); choose more than "
+                                f"{2 * cutoff_hz:g}", key="resample_hz")
+
+
+def _time_base(params: FilterParams, t: np.ndarray, stamp_sets: Sequence[np.ndarray],
+               check_cutoff: bool = True) -> TimeBase:
     group_rates = tuple(nominal_rate(ts) if len(ts) > 1 and np.any(np.diff(ts) > 0) else None
                         for ts in stamp_sets)
     rates = [r for r in group_rates if r is not None]
@@ -465,17 +495,45 @@ def _time_base(params: FilterParams, t: np.ndarray, stamp_sets: Sequence[np.ndar
         raise FilterError(None, "cannot find the sample rate: fewer than two valid samples")
     fs = max(rates)
     fs_out = float(params.resample_hz) if params.resample_hz else fs
-    if not params.cutoff_hz < fs / 2.0:
-        raise FilterError(None, nyquist_message(params.cutoff_hz, fs), key="cutoff_hz")
-    if not params.cutoff_hz < fs_out / 2.0:
-        raise FilterError(None, f"the {fs_out:g} Hz output rate has a Nyquist frequency "
-                                f"({fs_out / 2:g} Hz) below the cutoff "
-                                f"({params.cutoff_hz:g} Hz); choose more than "
-                                f"{2 * params.cutoff_hz:g}", key="resample_hz")
+    if check_cutoff:
+        if not params.cutoff_hz < fs / 2.0:
+            raise FilterError(None, nyquist_message(params.cutoff_hz, fs), key="cutoff_hz")
+        check_output_rate(params.cutoff_hz, fs_out)
     t0, t1 = float(t[0]), float(t[-1])
     grid = uniform_grid(t0, t1, fs)
     return TimeBase(fs, grid, fs_out, grid if fs_out == fs else uniform_grid(t0, t1, fs_out),
-                    settle_samples(params, fs), group_rates)
+                    settle_samples(params, fs) if 0 < params.cutoff_hz < fs / 2 else 0,
+                    group_rates)
+
+
+def group_cutoff(params: FilterParams, name: str, rate_hz: float | None
+                 ) -> tuple[FilterParams, str | None]:
+    """The parameters of one body at its native rate ``rate_hz`` (Hz) and a note when its
+    cutoff was lowered: a body that cannot carry ``cutoff_hz`` (>= half its rate) is filtered
+    at ``LOWERED_CUTOFF_FRACTION`` x its rate when ``params.cutoff_per_body``, else it is a
+    FilterError on ``cutoff_hz``."""
+    if rate_hz is None or params.cutoff_hz < rate_hz / 2.0:
+        return params, None
+    if not params.cutoff_per_body or not params.cutoff_hz > 0:
+        raise FilterError(None, f"body {name}: {nyquist_message(params.cutoff_hz, rate_hz)}",
+                          key="cutoff_hz")
+    lowered = float(LOWERED_CUTOFF_FRACTION * rate_hz)
+    note = (f"the campaign-wide cutoff {params.cutoff_hz:g} Hz is at or above the Nyquist "
+            f"frequency ({rate_hz / 2:.4g} Hz) of this {rate_hz:.4g} Hz body; filtered at "
+            f"{lowered:.4g} Hz ({LOWERED_CUTOFF_FRACTION:g} x its rate) instead")
+    return replace(params, cutoff_hz=lowered), note
+
+
+def grid_source(params: FilterParams, names: Sequence[str],
+                rates: Sequence[float | None]) -> str:
+    """Where the output grid's rate comes from, said in words for the report."""
+    if params.resample_hz:
+        return f"resample_hz ({params.resample_hz:g} Hz)"
+    known = [(r, n) for r, n in zip(rates, names, strict=True) if r is not None]
+    if len(known) == 1 or len({round(r, 9) for r, _ in known}) == 1:
+        return "the stream's nominal rate" if len(known) == 1 else \
+            "the bodies' common nominal rate"
+    return f"the fastest body's nominal rate ({max(known)[1]})"
 
 
 def _numeric(table: pd.DataFrame, columns: Sequence[str], keep: np.ndarray) -> np.ndarray:
@@ -532,6 +590,14 @@ def _without_attrs(table: pd.DataFrame) -> tuple[dict[str, Any], pd.DataFrame]:
     return meta, view
 
 
+def kept_repeats(metadata: Mapping[str, Any], body: str) -> bool:
+    """True when the ingest kept the body's frozen repeats as measurements (its metadata's
+    ``bodies.NAME.frozen_repeats.policy`` is ``"keep"``): the filter does not drop them."""
+    entry = dict(metadata.get("bodies", {}) or {}).get(body, {}) or {}
+    rule = entry.get("frozen_repeats") if isinstance(entry, Mapping) else None
+    return isinstance(rule, Mapping) and rule.get("policy") == "keep"
+
+
 def pose_bodies(table: pd.DataFrame) -> list[str]:
     """The body names of a pose table (each ``NAME.qw`` column), in column order."""
     return [c[:-3] for c in table.columns if isinstance(c, str) and c.endswith(".qw")]
@@ -552,7 +618,8 @@ def frozen_repeats(x: np.ndarray, min_repeats: int) -> np.ndarray:
 
 
 def invalid_pose_samples(x: np.ndarray, frozen_min_repeats: int) -> dict[str, np.ndarray]:
-    """Masks of invalid motion-capture samples by cause: ``nan``, ``zeros``, ``frozen``.
+    """Masks of invalid motion-capture samples by cause: ``nan``, ``zeros``, ``held``
+    (frozen repeats).
 
     Args:
         x: (7, n) channels first: x, y, z, qw, qx, qy, qz.
@@ -571,7 +638,7 @@ def invalid_pose_samples(x: np.ndarray, frozen_min_repeats: int) -> dict[str, np
         else:
             idx = np.flatnonzero(ok)
             frozen[idx] = frozen_repeats(x[:, idx], frozen_min_repeats)
-    return {"nan": nan, "zeros": zeros, "frozen": frozen}
+    return {"nan": nan, "zeros": zeros, "held": frozen}
 
 
 # --- stage functions -------------------------------------------------------------------
@@ -595,11 +662,12 @@ def filter_pose_table(table: pd.DataFrame, params: FilterParams,
     if not names:
         raise FilterError(None, "no bodies (no NAME.qw columns); is this a pose table?")
     t, tc = _clean_stamps(table)
+    kept = {n for n in names if kept_repeats(meta_in, n)}
 
     def samples(name: str) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         x = _numeric(table, [f"{name}.{c}" for c in POSE_CHANNELS], tc.keep)
-        causes = invalid_pose_samples(x, params.frozen_min_repeats)
-        valid = ~(causes["nan"] | causes["zeros"] | causes["frozen"])
+        causes = invalid_pose_samples(x, 0 if name in kept else params.frozen_min_repeats)
+        valid = ~(causes["nan"] | causes["zeros"] | causes["held"])
         if not valid.any():
             raise FilterError(None, f"body {name} has no valid samples (all NaN, zeros or "
                                      "frozen repeats); check the body's topic or column mapping")
@@ -607,13 +675,19 @@ def filter_pose_table(table: pd.DataFrame, params: FilterParams,
 
     # the bodies side by side (scipy's filters and numpy's loops release the GIL)
     data = dict(zip(names, ordered_map(samples, names), strict=True))
-    tb = _time_base(params, t, [t[v] for _, v, _ in data.values()])
+    tb = _time_base(params, t, [t[v] for _, v, _ in data.values()], check_cutoff=False)
+    own = [group_cutoff(params, n, r) for n, r in zip(names, tb.group_rates, strict=True)]
+    check_output_rate(max(p.cutoff_hz for p, _ in own), tb.fs_out)
 
     def filtered(k: int) -> tuple[np.ndarray, dict[str, Any], np.ndarray]:
         x, valid, causes = data[names[k]]
-        y, rep = _filter_group(t, x, valid, tb, params, quaternion=slice(3, 7),
+        group_params, note = own[k]
+        y, rep = _filter_group(t, x, valid, tb, group_params, quaternion=slice(3, 7),
                                group_rate=tb.group_rates[k])
         rep["invalid_by_cause"] = {c: int(v.sum()) for c, v in causes.items()}
+        rep["frozen_repeats"] = "kept (ingest policy)" if names[k] in kept else "dropped as held"
+        if note:
+            rep["cutoff_note"] = note
         return y, rep, rpy_from_quat(y[3:].T, unit=True)  # NaN rows stay NaN
 
     columns: dict[str, np.ndarray] = {"t": tb.grid_out}
@@ -627,6 +701,9 @@ def filter_pose_table(table: pd.DataFrame, params: FilterParams,
             columns[f"{name}.{c}"] = np.ascontiguousarray(euler[:, i])
     out = _trim_rows(pd.DataFrame(columns), params)
     report = _report_head(params, tb, tc, len(table), len(out))
+    report["grid"] = {"rate_hz": tb.fs_out, "source": grid_source(params, names, tb.group_rates),
+                      "upsampled_bodies": [n for n, r in zip(names, tb.group_rates, strict=True)
+                                           if r is not None and r < tb.fs_out * (1 - 1e-3)]}
     report["groups"] = groups
     out.attrs["metadata"] = {**meta_in, "filter": report}
     return out
