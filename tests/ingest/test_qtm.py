@@ -151,7 +151,16 @@ def test_lost_frames_nan_and_zeros_and_frozen(tmp_path):
     assert table.loc[150:159, "A.x"].isna().all() and table["A.x"].notna().sum() == 300 - 13
     assert table.loc[149, "A.x"] == pytest.approx(pa[149, 0] / 1000)  # the measured original
     counts = table.attrs["metadata"]["bodies"]["A"]
-    assert (counts["lost"], counts["held"]) == (3, 10)
+    assert (counts["lost"], counts["held"]) == (3, 10)  # held rows: not a lost track
+    assert counts["frozen_repeats"] == {"policy": "drop", "reason": "default for qtm",
+                                        "min_repeats": 3, "found": 10, "dropped_as_held": 10,
+                                        "kept": 0}
+    assert counts["rate_hz"] == pytest.approx(100.0)
+    kept = read_qtm(f, frozen="keep", frozen_where="runs.X.frozen_repeats")
+    info = kept.attrs["metadata"]["bodies"]["A"]
+    assert (info["lost"], info["held"], info["frozen_repeats"]["kept"]) == (3, 0, 10)
+    assert info["frozen_repeats"]["reason"] == "runs.X.frozen_repeats"
+    assert kept.loc[150:159, "A.x"].to_numpy() == pytest.approx(pa[149, 0] / 1000)
 
 
 def test_frame_column_only_uses_frequency(tmp_path):
