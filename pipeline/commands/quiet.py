@@ -48,7 +48,7 @@ def ingest_summary(out: object, table: Any, metadata: Mapping[str, Any]) -> str:
             dt = np.diff(tv)
             gaps = int(np.sum(dt > 1.5 * np.median(dt))) if len(dt) else 0
         rule = info.get("frozen_repeats") or {}
-        kept = f", repeats kept {rule.get('kept', 0)}" if rule.get("policy") == "keep" else ""
+        kept = f", repeats kept {rule['kept']}" if rule.get("kept") else ""
         parts.append(f"{name} {_rate(info.get('rate_hz'))}, lost {info.get('lost', 0)}, "
                      f"held {info.get('held', 0)}{kept}, gaps {gaps}")
     head = f"ingest {out}: {len(table)} rows"
