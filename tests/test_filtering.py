@@ -394,8 +394,8 @@ def test_cutoff_above_nyquist_names_the_numbers():
         filter_pose_table(pose_frame(t, {"A": (pos, q)}),
                           FilterParams("mocap", 200.0, cutoff_per_body=False))
     assert (info.value.path, info.value.key) == (None, "cutoff_hz")
-    assert info.value.message == ("body A: above the Nyquist frequency (125 Hz) of the 250 Hz "
-                                  "stream; choose less than 125")
+    assert info.value.message == ("above the Nyquist frequency (125 Hz) of the 250 Hz stream; "
+                                  "choose less than 125")
 
 
 @pytest.mark.parametrize("kwargs, message", [

@@ -107,7 +107,12 @@ def test_amcl_alone(tmp_path: Path) -> None:
     with pytest.raises(FilterError) as info:
         filter_pose_table(table, FilterParams("mocap", 5.0, cutoff_per_body=False))
     assert info.value.key == "cutoff_hz"
-    assert info.value.message.startswith("body amcl: above the Nyquist frequency (0.833333 Hz)")
+    assert info.value.message.startswith("above the Nyquist frequency (0.833333 Hz)")
+    both = read_poses(robot_bag(tmp_path / "b"), {"odom": "/odom", "amcl": "/amcl_pose"})
+    with pytest.raises(FilterError) as info:
+        filter_pose_table(both, FilterParams("mocap", 5.0, cutoff_per_body=False))
+    assert info.value.message.startswith("body amcl (1.66667 Hz, slower than the 27.7778 Hz "
+                                         "grid): above the Nyquist frequency (0.833333 Hz)")
 
 
 MANIFEST = """
@@ -144,7 +149,7 @@ def test_filter_run_cutoff_origin(tmp_path: Path, capsys, monkeypatch, campaign:
     assert got == status and len(err) == 1
     if status:
         assert err[0].startswith(f"error: {manifest}: runs.drive.filter.mocap_cutoff_hz = 5.0: "
-                                 "body amcl: above the Nyquist frequency")
+                                 "above the Nyquist frequency (0.833333 Hz) of the 1.66667 Hz")
         assert not filtered.exists()
     else:
         assert err[0].startswith(f"filter {filtered}: ")

@@ -506,16 +506,20 @@ def _time_base(params: FilterParams, t: np.ndarray, stamp_sets: Sequence[np.ndar
                     group_rates)
 
 
-def group_cutoff(params: FilterParams, name: str, rate_hz: float | None
-                 ) -> tuple[FilterParams, str | None]:
+def group_cutoff(params: FilterParams, name: str, rate_hz: float | None,
+                 grid_hz: float | None = None) -> tuple[FilterParams, str | None]:
     """The parameters of one body at its native rate ``rate_hz`` (Hz) and a note when its
     cutoff was lowered: a body that cannot carry ``cutoff_hz`` (>= half its rate) is filtered
     at ``LOWERED_CUTOFF_FRACTION`` x its rate when ``params.cutoff_per_body``, else it is a
-    FilterError on ``cutoff_hz``."""
+    FilterError on ``cutoff_hz`` (naming the body when it is slower than the grid,
+    ``grid_hz``)."""
     if rate_hz is None or params.cutoff_hz < rate_hz / 2.0:
         return params, None
     if not params.cutoff_per_body or not params.cutoff_hz > 0:
-        raise FilterError(None, f"body {name}: {nyquist_message(params.cutoff_hz, rate_hz)}",
+        slower = grid_hz is not None and rate_hz < grid_hz * (1 - 1e-3)
+        who = f"body {name} ({rate_hz:g} Hz, slower than the {grid_hz:g} Hz grid): " \
+            if slower else ""
+        raise FilterError(None, who + nyquist_message(params.cutoff_hz, rate_hz),
                           key="cutoff_hz")
     lowered = float(LOWERED_CUTOFF_FRACTION * rate_hz)
     note = (f"the campaign-wide cutoff {params.cutoff_hz:g} Hz is at or above the Nyquist "
@@ -676,7 +680,8 @@ def filter_pose_table(table: pd.DataFrame, params: FilterParams,
     # the bodies side by side (scipy's filters and numpy's loops release the GIL)
     data = dict(zip(names, ordered_map(samples, names), strict=True))
     tb = _time_base(params, t, [t[v] for _, v, _ in data.values()], check_cutoff=False)
-    own = [group_cutoff(params, n, r) for n, r in zip(names, tb.group_rates, strict=True)]
+    own = [group_cutoff(params, n, r, tb.fs_work)
+           for n, r in zip(names, tb.group_rates, strict=True)]
     check_output_rate(max(p.cutoff_hz for p, _ in own), tb.fs_out)
 
     def filtered(k: int) -> tuple[np.ndarray, dict[str, Any], np.ndarray]:
