@@ -594,12 +594,25 @@ def _without_attrs(table: pd.DataFrame) -> tuple[dict[str, Any], pd.DataFrame]:
     return meta, view
 
 
-def kept_repeats(metadata: Mapping[str, Any], body: str) -> bool:
-    """True when the ingest kept the body's frozen repeats as measurements (its metadata's
-    ``bodies.NAME.frozen_repeats.policy`` is ``"keep"``): the filter does not drop them."""
+def body_min_repeats(metadata: Mapping[str, Any], body: str, default: int) -> int:
+    """The frozen-repeat threshold the filter uses for ``body``: 0 when the ingest kept its
+    repeats as measurements (``bodies.NAME.frozen_repeats.policy = "keep"``), the ingest's
+    own threshold when it dropped them, ``default`` for a table without that record."""
+    rule = repeat_rule(metadata, body)
+    if rule is None:
+        return default
+    if rule.get("policy") == "keep":
+        return 0
+    found = rule.get("min_repeats")
+    return found if isinstance(found, int) and not isinstance(found, bool) and found >= 0 \
+        else default
+
+
+def repeat_rule(metadata: Mapping[str, Any], body: str) -> Mapping[str, Any] | None:
+    """The ingest's ``bodies.NAME.frozen_repeats`` record of ``body`` (None: none)."""
     entry = dict(metadata.get("bodies", {}) or {}).get(body, {}) or {}
     rule = entry.get("frozen_repeats") if isinstance(entry, Mapping) else None
-    return isinstance(rule, Mapping) and rule.get("policy") == "keep"
+    return rule if isinstance(rule, Mapping) else None
 
 
 def pose_bodies(table: pd.DataFrame) -> list[str]:
@@ -666,11 +679,12 @@ def filter_pose_table(table: pd.DataFrame, params: FilterParams,
     if not names:
         raise FilterError(None, "no bodies (no NAME.qw columns); is this a pose table?")
     t, tc = _clean_stamps(table)
-    kept = {n for n in names if kept_repeats(meta_in, n)}
+    repeats = {n: body_min_repeats(meta_in, n, params.frozen_min_repeats) for n in names}
+    kept = {n for n in names if (repeat_rule(meta_in, n) or {}).get("policy") == "keep"}
 
     def samples(name: str) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         x = _numeric(table, [f"{name}.{c}" for c in POSE_CHANNELS], tc.keep)
-        causes = invalid_pose_samples(x, 0 if name in kept else params.frozen_min_repeats)
+        causes = invalid_pose_samples(x, repeats[name])
         valid = ~(causes["nan"] | causes["zeros"] | causes["held"])
         if not valid.any():
             raise FilterError(None, f"body {name} has no valid samples (all NaN, zeros or "

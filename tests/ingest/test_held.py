@@ -132,3 +132,27 @@ def test_manifest_key_errors(tmp_path: Path, line: str, message: str) -> None:
     (tmp_path / "campaign.toml").write_text(MANIFEST.format(line=line))
     with pytest.raises(ManifestError, match=message.replace("(", r"\(").replace(")", r"\)")):
         load_campaign(tmp_path)
+
+
+def test_filter_follows_the_ingest_threshold() -> None:
+    """The filter searches with the ingest's own threshold (here 5) and not at all where
+    the ingest kept the repeats; a table without that record gets the filter's (3)."""
+    import pandas as pd
+
+    n = 400
+    t = np.arange(n) * 0.01
+    x = 0.1 * t
+    x[200:204] = x[199]  # four copies: held at a threshold of 3 (or 2), not at 5
+    table = pd.DataFrame({"t": t, "A.x": x, "A.y": 0.0, "A.z": 0.0, "A.qw": 1.0, "A.qx": 0.0,
+                          "A.qy": 0.0, "A.qz": 0.0})
+
+    def held(rule: dict | None) -> int:
+        table.attrs["metadata"] = {} if rule is None else {"bodies": {"A": {
+            "frozen_repeats": rule}}}
+        out = filter_pose_table(table, FilterParams("mocap", 5.0))
+        return out.attrs["metadata"]["filter"]["groups"]["A"]["invalid_by_cause"]["held"]
+
+    assert held(None) == 4
+    assert held({"policy": "drop", "min_repeats": 5}) == 0
+    assert held({"policy": "drop", "min_repeats": 2}) == 4
+    assert held({"policy": "keep", "min_repeats": 3}) == 0
