@@ -156,3 +156,30 @@ def test_filter_follows_the_ingest_threshold() -> None:
     assert held({"policy": "drop", "min_repeats": 5}) == 0
     assert held({"policy": "drop", "min_repeats": 2}) == 4
     assert held({"policy": "keep", "min_repeats": 3}) == 0
+
+
+@pytest.mark.parametrize(("line", "held", "reason"), [
+    ("", 6, "default for csv"),
+    ('frozen_repeats = "keep"', 0, "runs.rest.frozen_repeats"),
+    ('frozen_repeats = { B = "keep" }', 6, "default for csv"),
+    ('frozen_repeats = { A = "keep" }', 0, "runs.rest.frozen_repeats.A"),
+])
+def test_ingest_run_takes_the_manifest_key(tmp_path: Path, monkeypatch, line: str, held: int,
+                                           reason: str) -> None:
+    from pipeline.cli import main
+    from pipeline.core.io import read_table
+
+    monkeypatch.setenv("MAKEFLAGS", "s")
+    rows = ["t,a.x,a.y,a.z,a.qw,a.qx,a.qy,a.qz,b.x,b.y,b.z,b.qw,b.qx,b.qy,b.qz"]
+    for i in range(100):
+        x = 0.01 * min(i, 40) if i < 47 else 0.01 * i  # rows 41..46 repeat row 40
+        rows.append(f"{i / 100:.2f},{x},0,0,1,0,0,0,{i / 50},1,0,1,0,0,0")
+    (tmp_path / "rest.csv").write_text("\n".join(rows) + "\n")
+    (tmp_path / "s.toml").write_text("")
+    (tmp_path / "campaign.toml").write_text(MANIFEST.format(line=line))
+    out = tmp_path / "mocap.parquet"
+    assert main(["ingest-run", str(tmp_path / "campaign.toml"), "rest", "--stream", "mocap",
+                 "--out", str(out)]) == 0
+    info = read_table(out).attrs["metadata"]["bodies"]["A"]
+    assert (info["held"], info["lost"], info["frozen_repeats"]["found"]) == (held, 0, 6)
+    assert info["frozen_repeats"]["reason"] == reason
