@@ -392,7 +392,7 @@ def test_cutoff_above_nyquist_names_the_numbers():
     t, pos, q = ramp_table(500)
     with pytest.raises(FilterError) as info:
         filter_pose_table(pose_frame(t, {"A": (pos, q)}),
-                          FilterParams("mocap", 200.0, cutoff_per_body=False))
+                          FilterParams("mocap", 200.0, cutoff_origin="run"))
     assert (info.value.path, info.value.key) == (None, "cutoff_hz")
     assert info.value.message == ("above the Nyquist frequency (125 Hz) of the 250 Hz stream; "
                                   "choose less than 125")

@@ -83,7 +83,7 @@ def test_odom_and_amcl_in_one_table(tmp_path: Path) -> None:
     assert gap["start"] == pytest.approx(39.6) and gap["end"] == pytest.approx(43.2)
     inside = out["t"].between(39.7, 43.1)
     assert out.loc[inside, "amcl.x"].isna().all() and out.loc[inside, "odom.x"].notna().all()
-    # the campaign-wide 5 Hz cutoff is above its 0.83 Hz Nyquist: lowered, with a note
+    # the default 5 Hz cutoff is above its 0.83 Hz Nyquist: lowered, with a note
     assert amcl["cutoff_hz"] == pytest.approx(LOWERED_CUTOFF_FRACTION / 0.6)
     assert "0.8333 Hz" in amcl["cutoff_note"] and "0.6667 Hz" in amcl["cutoff_note"]
     assert odom["cutoff_hz"] == 5.0 and "cutoff_note" not in odom
@@ -105,14 +105,19 @@ def test_amcl_alone(tmp_path: Path) -> None:
     assert rep["grid"]["source"] == "the stream's nominal rate"
     assert rep["groups"]["amcl"]["cutoff_hz"] == pytest.approx(0.4 / 0.6)
     with pytest.raises(FilterError) as info:
-        filter_pose_table(table, FilterParams("mocap", 5.0, cutoff_per_body=False))
+        filter_pose_table(table, FilterParams("mocap", 5.0, cutoff_origin="run"))
     assert info.value.key == "cutoff_hz"
     assert info.value.message.startswith("above the Nyquist frequency (0.833333 Hz)")
+    with pytest.raises(FilterError):  # a campaign-wide cutoff its only body cannot carry
+        filter_pose_table(table, FilterParams("mocap", 5.0, cutoff_origin="campaign"))
     both = read_poses(robot_bag(tmp_path / "b"), {"odom": "/odom", "amcl": "/amcl_pose"})
     with pytest.raises(FilterError) as info:
-        filter_pose_table(both, FilterParams("mocap", 5.0, cutoff_per_body=False))
+        filter_pose_table(both, FilterParams("mocap", 5.0, cutoff_origin="run"))
     assert info.value.message.startswith("body amcl (1.66667 Hz, slower than the 27.7778 Hz "
                                          "grid): above the Nyquist frequency (0.833333 Hz)")
+    campaign = filter_pose_table(both, FilterParams("mocap", 5.0, cutoff_origin="campaign"))
+    note = campaign.attrs["metadata"]["filter"]["groups"]["amcl"]["cutoff_note"]
+    assert note.startswith("the campaign-wide cutoff 5 Hz is at or above the Nyquist")
 
 
 MANIFEST = """
@@ -121,23 +126,30 @@ MANIFEST = """
 kind = "hydrostatic"
 files = ["robot"]
 scenario = "s.toml"
-bodies = {{ amcl = "/amcl_pose" }}
+bodies = {bodies}
 {run}
 """
+ALONE = '{ amcl = "/amcl_pose" }'
+BOTH = '{ odom = "/odom", amcl = "/amcl_pose" }'
+CAMPAIGN = "[filter]\nmocap_cutoff_hz = 5.0"
+RUN = "[runs.drive.filter]\nmocap_cutoff_hz = 5.0"
+NYQUIST = "above the Nyquist frequency (0.833333 Hz) of the 1.66667 Hz stream"
 
 
-@pytest.mark.parametrize(("campaign", "run", "status"), [
-    ("", "", 0),  # the built-in default cutoff: lowered
-    ("[filter]\nmocap_cutoff_hz = 5.0", "", 0),  # campaign-wide: lowered
-    ("", "[runs.drive.filter]\nmocap_cutoff_hz = 5.0", 2),  # the run's own: an error
+@pytest.mark.parametrize(("bodies", "campaign", "run", "error"), [
+    (ALONE, "", "", None),  # the built-in default cutoff: lowered for any body
+    (BOTH, CAMPAIGN, "", None),  # campaign-wide: lowered for the body slower than the grid
+    (ALONE, CAMPAIGN, "", f"filter.mocap_cutoff_hz = 5.0: {NYQUIST}"),  # ... not the fastest
+    (BOTH, "", RUN, "runs.drive.filter.mocap_cutoff_hz = 5.0: body amcl (1.66667 Hz, slower "
+                    f"than the 27.7778 Hz grid): {NYQUIST}"),  # the run's own: an error
 ])
-def test_filter_run_cutoff_origin(tmp_path: Path, capsys, monkeypatch, campaign: str, run: str,
-                                  status: int) -> None:
+def test_filter_run_cutoff_origin(tmp_path: Path, capsys, monkeypatch, bodies: str,
+                                  campaign: str, run: str, error: str | None) -> None:
     monkeypatch.delenv("MAKEFLAGS", raising=False)
-    robot_bag(tmp_path, with_odom=False)
+    robot_bag(tmp_path, with_odom=bodies == BOTH)
     (tmp_path / "s.toml").write_text("")
     manifest = tmp_path / "campaign.toml"
-    manifest.write_text(MANIFEST.format(campaign=campaign, run=run))
+    manifest.write_text(MANIFEST.format(campaign=campaign, run=run, bodies=bodies))
     raw, filtered = tmp_path / "mocap.parquet", tmp_path / "filtered.parquet"
     assert main(["ingest-run", str(manifest), "drive", "--stream", "mocap",
                  "--out", str(raw)]) == 0
@@ -146,12 +158,11 @@ def test_filter_run_cutoff_origin(tmp_path: Path, capsys, monkeypatch, campaign:
     got = main(["filter-run", str(manifest), "drive", "--stream", "mocap", "--in", str(raw),
                 "--out", str(filtered)])
     err = capsys.readouterr().err.strip().splitlines()
-    assert got == status and len(err) == 1
-    if status:
-        assert err[0].startswith(f"error: {manifest}: runs.drive.filter.mocap_cutoff_hz = 5.0: "
-                                 "above the Nyquist frequency (0.833333 Hz) of the 1.66667 Hz")
+    assert len(err) == 1
+    if error:
+        assert got == 2 and err[0].startswith(f"error: {manifest}: {error}")
         assert not filtered.exists()
     else:
-        assert err[0].startswith(f"filter {filtered}: ")
+        assert got == 0 and err[0].startswith(f"filter {filtered}: ")
         assert "amcl 1.667 Hz, lost 0, held 0, gaps 1 split / 0 bridged, 2 segments, " \
                "cutoff lowered to 0.6667 Hz" in err[0]

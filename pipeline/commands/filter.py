@@ -86,7 +86,7 @@ def run_filter(args: argparse.Namespace) -> int:
         params = FilterParams.from_settings(
             FilterSettings(), stream, cutoff_hz=args.cutoff, order=args.order,
             mean_window=args.mean_window, max_gap_s=args.max_gap, resample_hz=args.resample,
-            edge=args.edge, cutoff_per_body=args.cutoff is None)  # an explicit cutoff: strict
+            edge=args.edge, cutoff_origin="default" if args.cutoff is None else "run")
         out = filter_table(table, params)
     _write(args.out, out, (str(args.input),), params, {}, args.quiet)
     return 0
@@ -107,10 +107,10 @@ def run_filter_run(args: argparse.Namespace) -> int:
                                              f"{want} stream, not {args.stream}")
     table = read_table(args.input)
     origins = param_origins(campaign.origins(run.name, "filter"), args.stream)
-    own = origins.get("cutoff_hz")  # a cutoff set for the run itself stays strict
-    strict = own is not None and own.key.startswith("runs.")
+    own = origins.get("cutoff_hz")  # who set it: what a body too slow for it gets
+    scope = "default" if own is None else "run" if own.key.startswith("runs.") else "campaign"
     with located(args.input, origins):
-        params = FilterParams.from_settings(run.filter, args.stream, cutoff_per_body=not strict)
+        params = FilterParams.from_settings(run.filter, args.stream, cutoff_origin=scope)
         out = filter_table(table, params)
     _write(args.out, out, (str(args.input), str(campaign.manifest)), params,
            {"run": run.name}, args.quiet)

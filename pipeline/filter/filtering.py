@@ -35,8 +35,9 @@ What the stage does, in order, for one table:
    extension over three settling lengths at both ends, then a centred moving mean of
    ``mean_window`` samples. A body too slow to carry the cutoff (cutoff >= f_group / 2) is
    filtered at ``LOWERED_CUTOFF_FRACTION`` x f_group instead, with a ``cutoff_note`` in its
-   report, when ``cutoff_per_body`` (a campaign-wide or default cutoff); a cutoff set for
-   the run itself or on the command line stays an error.
+   report, as ``cutoff_origin`` allows: the built-in default cutoff is lowered for any such
+   body, a campaign-wide one for a body slower than the grid (the fastest body failing it is
+   an error), a cutoff set for the run itself or on the command line never.
 7. **Edges.** The filters' start-up transients reach ``settle_samples`` into each segment
    from either end: the half-width of the forward-backward impulse response holding 99 % of
    its absolute sum, plus half the mean window. ``edge = "report"`` (the default) keeps those
@@ -70,6 +71,7 @@ from pipeline.core.threads import ordered_map
 
 STREAMS = ("mocap", "loadcell")
 EDGE_MODES = ("report", "trim")
+CUTOFF_ORIGINS = ("default", "campaign", "run")  # who set the cutoff (FilterParams)
 CHECKED = ("cutoff_hz", "order", "mean_window", "max_gap_s", "resample_hz")  # manifest rules
 SETTLE_FRACTION = 0.99
 PAD_SETTLE_FACTOR = 3  # odd-extension length at each segment end, in settling lengths
@@ -148,9 +150,11 @@ class FilterParams:
         frozen_min_repeats: motion capture: a pose followed by this many (or more) exact
             copies has its copies marked as held samples (0 = do not detect; a body whose
             ingest metadata keeps its repeats is not searched).
-        cutoff_per_body: True (a campaign-wide or default cutoff): a body slower than
-            2 x ``cutoff_hz`` is filtered at ``LOWERED_CUTOFF_FRACTION`` x its rate, with a
-            note; False (a cutoff set for the run or on the command line): an error.
+        cutoff_origin: who chose ``cutoff_hz``, and so what happens to a body slower than
+            2 x ``cutoff_hz``: ``"default"`` (built in): filtered at
+            ``LOWERED_CUTOFF_FRACTION`` x its rate, with a note; ``"campaign"`` (the
+            manifest's ``[filter]``): the same for a body slower than the grid, an error for
+            the fastest; ``"run"`` (the run's own table, a command-line option): an error.
     """
 
     stream: str
@@ -161,7 +165,7 @@ class FilterParams:
     resample_hz: float | None = None
     edge: str = "report"
     frozen_min_repeats: int = 3
-    cutoff_per_body: bool = True
+    cutoff_origin: str = "default"
 
     def __post_init__(self) -> None:
         if self.stream not in STREAMS:
@@ -171,6 +175,9 @@ class FilterParams:
         if self.edge not in EDGE_MODES:
             raise FilterError(None, f"must be one of {', '.join(EDGE_MODES)}, got {self.edge!r}",
                               key="edge")
+        if self.cutoff_origin not in CUTOFF_ORIGINS:
+            raise FilterError(None, f"must be one of {', '.join(CUTOFF_ORIGINS)}, got "
+                                    f"{self.cutoff_origin!r}", key="cutoff_origin")
         if self.frozen_min_repeats < 0:
             raise FilterError(None, f"must be >= 0 (0 = off), got {self.frozen_min_repeats}",
                               key="frozen_min_repeats")
@@ -510,19 +517,21 @@ def group_cutoff(params: FilterParams, name: str, rate_hz: float | None,
                  grid_hz: float | None = None) -> tuple[FilterParams, str | None]:
     """The parameters of one body at its native rate ``rate_hz`` (Hz) and a note when its
     cutoff was lowered: a body that cannot carry ``cutoff_hz`` (>= half its rate) is filtered
-    at ``LOWERED_CUTOFF_FRACTION`` x its rate when ``params.cutoff_per_body``, else it is a
-    FilterError on ``cutoff_hz`` (naming the body when it is slower than the grid,
-    ``grid_hz``)."""
+    at ``LOWERED_CUTOFF_FRACTION`` x its rate where ``params.cutoff_origin`` allows it (see
+    :class:`FilterParams`; ``grid_hz``: the fastest body's rate), else it is a FilterError on
+    ``cutoff_hz`` (naming the body when it is slower than the grid)."""
     if rate_hz is None or params.cutoff_hz < rate_hz / 2.0:
         return params, None
-    if not params.cutoff_per_body or not params.cutoff_hz > 0:
-        slower = grid_hz is not None and rate_hz < grid_hz * (1 - 1e-3)
+    slower = grid_hz is not None and rate_hz < grid_hz * (1 - 1e-3)
+    lower = params.cutoff_origin == "default" or (params.cutoff_origin == "campaign" and slower)
+    if not lower or not params.cutoff_hz > 0:
         who = f"body {name} ({rate_hz:g} Hz, slower than the {grid_hz:g} Hz grid): " \
             if slower else ""
         raise FilterError(None, who + nyquist_message(params.cutoff_hz, rate_hz),
                           key="cutoff_hz")
     lowered = float(LOWERED_CUTOFF_FRACTION * rate_hz)
-    note = (f"the campaign-wide cutoff {params.cutoff_hz:g} Hz is at or above the Nyquist "
+    whose = "campaign-wide" if params.cutoff_origin == "campaign" else "default"
+    note = (f"the {whose} cutoff {params.cutoff_hz:g} Hz is at or above the Nyquist "
             f"frequency ({rate_hz / 2:.4g} Hz) of this {rate_hz:.4g} Hz body; filtered at "
             f"{lowered:.4g} Hz ({LOWERED_CUTOFF_FRACTION:g} x its rate) instead")
     return replace(params, cutoff_hz=lowered), note
