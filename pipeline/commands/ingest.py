@@ -114,9 +114,15 @@ def run_mocap(args: argparse.Namespace) -> int:
     if not args.file.exists():
         raise IngestError(args.file, "file not found")
     fmt = mocap_format(args.file)
-    if fmt in ("ros1", "ros2", "csv") and not bodies:
-        raise IngestError(args.file, "name the bodies with --body NAME=TOPIC (or NAME=PREFIX "
-                                     "for CSV)")
+    if fmt in ("ros1", "ros2") and not bodies:
+        from pipeline.ingest.bags import list_topics
+
+        have = ", ".join(f"{t} ({m})" for t, m in list_topics(args.file).items()) or "none"
+        raise IngestError(args.file, f"name the bodies with --body NAME=TOPIC; topics it has: "
+                                     f"{have}")
+    if fmt == "csv" and not bodies:
+        raise IngestError(args.file, "name the bodies with --body NAME=PREFIX (the CSV's "
+                                     "column prefix, e.g. --body A=rov for rov.x, rov.y, ...)")
     csv = _csv_table(_pairs(args.csv, "--csv", args.file)) if args.csv else None
     frozen = _frozen_option(args.frozen_repeats, args.file)
     table = read_mocap(args.file, bodies, args.time_source, csv, csv_where="--csv",

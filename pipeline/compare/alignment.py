@@ -142,7 +142,8 @@ def _difference(a: RigidTransform, b: RigidTransform) -> Difference:
                       float(np.linalg.norm(b.translation - a.translation)))
 
 
-def alignment_record(method: str, rotation: str, um: FrameEstimate, um_tr: RigidTransform,
+def alignment_record(method: str, rotation: str, um: FrameEstimate | None,
+                     um_tr: RigidTransform,
                      applied: RigidTransform, initial_rms: float,
                      assumed: Assumed) -> FrameAlignment:
     """The frame alignment applied (``method``) with its cross-check."""
@@ -151,6 +152,8 @@ def alignment_record(method: str, rotation: str, um: FrameEstimate, um_tr: Rigid
         est = FrameEstimate("initial-pose", INITIAL_DESCRIPTION, TransformRecord.of(applied),
                             initial_rms, (0.0, 0.0),
                             residual="RMS distance of the bodies at the event, m")
+        if um is None:  # the cross-check could not be computed
+            return FrameAlignment(est, assumed.tilt_method, tilt)
         return FrameAlignment(est, assumed.tilt_method, tilt, um, _difference(applied, um_tr))
     if assumed.initial is None:
         return FrameAlignment(um, assumed.tilt_method, tilt)

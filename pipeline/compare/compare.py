@@ -302,18 +302,32 @@ def compare(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str], ki
     t_event = event.t_event
     method, rotation = resolve_methods(kind, opts.alignment, opts.rotation, assumed)
     idx, tau, win = compared_samples(sim, measured, t_event, opts.window)
-    um_tr, um_rms, awin, n_pairs = frame_alignment(sim, measured, bodies, t_event,
-                                                   opts.align_window or win, rotation,
-                                                   assumed.tilt, src)
-    um = FrameEstimate(f"umeyama-{rotation}", UMEYAMA_DESCRIPTION + (
-        "; rotation restricted to the simulation's tilt times a yaw" if rotation == "yaw"
-        else ""), TransformRecord.of(um_tr), um_rms, awin, n_pairs)
-    tr, initial_rms = um_tr, um_rms
+    cross_check_note = ""
+    try:
+        um_tr, um_rms, awin, n_pairs = frame_alignment(sim, measured, bodies, t_event,
+                                                       opts.align_window or win, rotation,
+                                                       assumed.tilt, src)
+    except CompareError as err:
+        if method != "initial":
+            raise
+        # the initial-pose alignment needs no trajectory fit: its cross-check is a note
+        um_tr = None
+        cross_check_note = (f"the Umeyama cross-check of the initial-pose alignment was not "
+                            f"possible: {err.message}")
+    tr = um_tr
     if method == "initial":
         assert assumed.initial is not None
         tr = assumed.initial
         initial_rms = initial_residual(sim, measured, bodies, t_event, tr)
-    fa = alignment_record(method, rotation, um, um_tr, tr, initial_rms, assumed)
+    if um_tr is None:
+        fa = alignment_record(method, rotation, None, tr, tr, initial_rms, assumed)
+    else:
+        um = FrameEstimate(f"umeyama-{rotation}", UMEYAMA_DESCRIPTION + (
+            "; rotation restricted to the simulation's tilt times a yaw" if rotation == "yaw"
+            else ""), TransformRecord.of(um_tr), um_rms, awin, n_pairs)
+        if method != "initial":
+            initial_rms = um_rms
+        fa = alignment_record(method, rotation, um, um_tr, tr, initial_rms, assumed)
     meas_model, sim_model = model_frame_poses(sim, measured, bodies, idx, tau, tr)
     # Euler angles once per body: (measured, simulated)
     euler = {b: (rpy_from_quat(meas_model[b][1]), rpy_from_quat(sim_model[b][1]))
@@ -329,4 +343,5 @@ def compare(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str], ki
                     "measured samples; the simulation is evaluated at t - t_event (cubic "
                     "spline)")
     return Comparison(run, kind, tuple(bodies), window, event, fa, channels, mse, checks,
-                      warnings_of(event, decay, checks, fa), decay)
+                      (*warnings_of(event, decay, checks, fa),
+                       *((cross_check_note,) if cross_check_note else ())), decay)

@@ -80,7 +80,8 @@ class CsvPoseSpec:
         unknown = sorted(set(table) - set(KEYS))
         if unknown:
             raise ManifestError(manifest, f"unknown key {where}.{unknown[0]}; the csv keys "
-                                          f"are {', '.join(KEYS)} (see pipeline/ingest/csvpose.py)")
+                                          f"are {', '.join(KEYS)} (docs/formats.md, "
+                                          "plain-CSV motion capture)")
         if "time_column" not in table:
             raise ManifestError(manifest, f"missing key {where}.time_column")
 
@@ -139,7 +140,9 @@ class CsvPoseSpec:
 
 def read_csv_pose(path: str | Path, spec: CsvPoseSpec,
                   frozen: str | Mapping[str, str] | None = None,
-                  frozen_where: str = "frozen_repeats") -> pd.DataFrame:
+                  frozen_where: str = "frozen_repeats",
+                  columns_hint: str = "map them in the manifest's [runs.NAME.csv.columns] "
+                  "(keys: docs/formats.md, plain-CSV motion capture)") -> pd.DataFrame:
     """Read a plain-CSV mocap file into the pose table (``frozen``: the held-sample policy,
     :func:`pipeline.ingest.held.held_rule`; default for CSV: drop).
 
@@ -159,8 +162,7 @@ def read_csv_pose(path: str | Path, spec: CsvPoseSpec,
 
     p = Path(path)
     df = read_csv_frame(p, sep=spec.delimiter)
-    require_columns(df, [spec.time_column, *spec.columns.values()], p,
-                    "fix the run's [runs.X.csv] columns in the manifest")
+    require_columns(df, [spec.time_column, *spec.columns.values()], p, columns_hint)
     t_raw = time_column(df, spec.time_column, p)
     t_s = t_raw * TIME_UNITS[spec.time_unit]
     stamps_ns = np.round((t_s - t_s[0]) * 1e9).astype(np.int64)

@@ -96,7 +96,10 @@ def read_mocap(path: str | Path, bodies: Mapping[str, str], time_source: str = "
 
     spec = CsvPoseSpec.from_mapping(dict(csv or {"time_column": "t"}), bodies, csv_where,
                                     manifest)
-    return read_csv_pose(p, spec, **held)
+    hint = ("name them with --body NAME=PREFIX or --csv columns.NAME.x=COLUMN"
+            if csv_where.startswith("--") else f"map them in the manifest's [{csv_where}.columns]")
+    return read_csv_pose(p, spec, **held,
+                         columns_hint=f"{hint} (keys: docs/formats.md, plain-CSV motion capture)")
 
 
 def run_file(run: Any, stream: str, manifest: str | Path) -> Path:

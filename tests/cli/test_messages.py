@@ -1,0 +1,47 @@
+"""Messages that match the case (#17 item 6): the command line's advice names options, the
+manifest's names keys, and both point at docs/formats.md for the keys."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pipeline.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+BAG = ROOT / "tests/data/vicon_transformstamped.bag"
+
+
+def _error(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return err[0]
+
+
+def test_a_bag_without_bodies_lists_its_topics(tmp_path, capsys):
+    assert main(["ingest", "mocap", str(BAG), "--out", str(tmp_path / "m.parquet")]) == 2
+    line = _error(capsys)
+    assert "--body NAME=TOPIC" in line
+    assert "/vicon/t265_tracker/t265_tracker (geometry_msgs/msg/TransformStamped)" in line
+    assert "/camera/odom/sample (nav_msgs/msg/Odometry)" in line
+    assert not (tmp_path / "m.parquet").exists()
+
+
+def test_csv_columns_missing_on_the_command_line_name_options(tmp_path, capsys):
+    csv = tmp_path / "pose.csv"
+    csv.write_text("time,x,y\n0,1,2\n0.1,1,2\n")
+    assert main(["ingest", "mocap", str(csv), "--body", "A=rov", "--csv", "time_column=time",
+                 "--out", str(tmp_path / "m.parquet")]) == 2
+    line = _error(capsys)
+    assert "--body NAME=PREFIX or --csv columns.NAME.x=COLUMN" in line
+    assert "docs/formats.md" in line and "manifest" not in line and ".py" not in line
+
+
+def test_csv_columns_missing_from_a_manifest_name_its_key(tmp_path, capsys):
+    (tmp_path / "pose.csv").write_text("time,x,y\n0,1,2\n0.1,1,2\n")
+    (tmp_path / "campaign.toml").write_text(
+        '[runs.r]\nkind = "measurement"\nfiles = ["pose.csv"]\nbodies = { A = "rov" }\n'
+        '[runs.r.csv]\ntime_column = "time"\n')
+    assert main(["ingest-run", str(tmp_path / "campaign.toml"), "r", "--stream", "mocap",
+                 "--out", str(tmp_path / "m.parquet")]) == 2
+    line = _error(capsys)
+    assert "[runs.r.csv.columns]" in line and "docs/formats.md" in line
