@@ -9,7 +9,6 @@ links, so a page is one self-contained file that opens from file:// with no netw
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import hashlib
 import json
@@ -23,7 +22,8 @@ from urllib.parse import quote
 import jinja2
 
 from pipeline.core.manifest import Campaign, Run
-from pipeline.report import figures, joint_loads, latex, tables
+from pipeline.report import figures, joint_loads, tables
+from pipeline.report import paper_tables as paper_tables_tex
 from pipeline.report.inputs import CampaignData, RunData
 from pipeline.report.tables import Column, Table
 from pipeline.report.workers import fork_map
@@ -523,59 +523,39 @@ class Export:
         return hashlib.sha256(self.data).hexdigest()
 
 
-THRUST_LATEX_COLUMNS = ("vehicle", "K_L", "K_L_se", "K_Q", "K_Q_se", "R2", "rmse")
-#: The design-load table in one 3.5 in column: the runs and times are in its CSV.
-JOINT_LATEX_COLUMNS = ("scenario", "joint", "peak_F", "peak_M")
-
-
-def _column_design_loads(table: Table) -> Table:
-    """The design loads for one column: scenario file stems, a note without the times."""
-    key = [c.key for c in table.columns].index("scenario")
-    rows = tuple((*r[:key], Path(str(r[key])).stem, *r[key + 1:]) for r in table.rows)
-    return dataclasses.replace(table, rows=rows, notes=(
-        "Largest force and moment magnitudes over the simulated runs of each scenario: the "
-        "wrench the joint exerts on module A at the joint point, in A's body frame.",))
-
-
 def paper_tables(cdata: CampaignData) -> list[Export]:
-    """The booktabs tables (and their CSV) for the paper."""
+    """The booktabs tables (laid out by :mod:`pipeline.report.paper_tables` for a 3.5 in
+    column or the 7.16 in text width) and the CSV of each table."""
     t = campaign_tables(cdata)
+    params = parameter_tables(cdata)
+    tex = {e.name: e for e in paper_tables_tex.exports(t, params)}
     out: list[Export] = []
 
     def add(name: str, text: str, desc: str) -> None:
         out.append(Export(name, text.encode("utf-8"), "table", desc,
                           tuple(str(p) for p in cdata.files)))
 
+    def add_tex(name: str) -> None:
+        add(name, tex[name].text, tex[name].description)
+
     if t["mse"] is not None:
-        add("table_mse.tex", latex.booktabs(t["mse_wide"], "tab:mse", wide=False,
-                                            caption="Mean square error between simulation and "
-                                            "data"), "Table II layout: runs as columns")
-        add("table_mse_runs.tex", latex.booktabs(t["mse"], "tab:mse-runs", wide=True),
-            "MSE per run with position and angle MSE, mean and spread")
+        add_tex("table_mse.tex")
+        add_tex("table_mse_runs.tex")
         add("table_mse.csv", t["mse"].to_csv(), "MSE table as CSV")
     if t["mse_hydrodynamic"] is not None:
-        add("table_mse_hydrodynamic.tex", latex.booktabs(t["mse_hydrodynamic"],
-                                                         "tab:mse-hydrodynamic"),
-            "MSE of the thrust steps, m^2")
+        add_tex("table_mse_hydrodynamic.tex")
         add("table_mse_hydrodynamic.csv", t["mse_hydrodynamic"].to_csv(),
             "MSE of the thrust steps as CSV")
     if t["thrust"] is not None:
-        add("table_thrust.tex", latex.booktabs(t["thrust"], "tab:thrust",
-                                               columns=THRUST_LATEX_COLUMNS,
-                                               caption="Least-squares fit of the thrust data "
-                                               "to eq. (34)"), "Table IV layout per vehicle")
-        add("table_thrust_full.tex", latex.booktabs(t["thrust"], "tab:thrust-full", wide=True),
-            "Thrust fits with 95 % intervals and model choice")
+        add_tex("table_thrust.tex")
+        add_tex("table_thrust_full.tex")
         add("table_thrust.csv", t["thrust"].to_csv(), "Thrust fits as CSV")
     if t["joint_loads"] is not None:
-        add("table_joint_loads.tex", latex.booktabs(_column_design_loads(t["joint_loads"]),
-                                                    "tab:joint-loads",
-                                                    columns=JOINT_LATEX_COLUMNS),
-            "Peak joint loads per scenario (design loads), N and N m, column width")
+        add_tex("table_joint_loads.tex")
         add("table_joint_loads.csv", t["joint_loads"].to_csv(),
             "Peak joint loads per scenario with the runs and times setting them, as CSV")
-    for table in parameter_tables(cdata):
-        add(f"table_{table.id}.tex", latex.booktabs(table, f"tab:{table.id}"), table.title)
+    for table in params:
+        add_tex(f"table_{table.id}.tex")
         add(f"table_{table.id}.csv", table.to_csv(), f"{table.title} as CSV")
     return out
 
