@@ -104,6 +104,23 @@ def auto_scale(values: Sequence[float]) -> int | None:
     return None
 
 
+def best_scale(values: Sequence[float], digits: int = 3) -> int | None:
+    """The power of ten, a multiple of three (as the SI prefixes), that sets ``values`` (one
+    quantity over several columns) in the fewest characters at ``digits`` significant
+    digits; None when plain digits are as short."""
+    xs = [v for v in values if v is not None and math.isfinite(v) and v != 0]
+    if not xs:
+        return None
+
+    def cost(e: int) -> tuple[int, int]:
+        shown = [_si_number(v / 10.0 ** e, digits) for v in xs]
+        return (sum(len(t) + (9 if "e" in t else 0) for t in shown), abs(e))
+
+    top = 3 * math.floor(math.log10(max(abs(v) for v in xs)) / 3)
+    best = min([0, *range(top - 3, top + 1, 3)], key=cost)
+    return best or None
+
+
 def _digits_of(text: str) -> tuple[int, int, int]:
     """Integer digits, decimals and exponent digits of a plain number string."""
     mant, _, exp = text.partition("e")
@@ -211,8 +228,8 @@ def _set_column(table: Table, spec: TexColumn) -> _Set:
     width_num = ints + decs + (1 if decs else 0) + (errd + 2 if errd else 0) + (
         exps + 5 if exps else 0) + (1 if neg else 0)
     width = max([width_num, len(_visible(header)), len(_visible(unit))])
-    return _Set(f"S[table-format={fmt}]", "{" + header + "}", "{" + unit + "}" if unit else "",
-                cells, width)
+    return _Set(f"S[table-format={fmt},group-digits=none]", "{" + header + "}",
+                "{" + unit + "}" if unit else "", cells, width)
 
 
 def _visible(tex: str) -> str:

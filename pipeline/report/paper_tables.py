@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from pipeline.report import latex
-from pipeline.report.latex import TexColumn, auto_scale, escape, unit_tex
+from pipeline.report.latex import TexColumn, best_scale, escape, unit_tex
 from pipeline.report.tables import Table, latex_symbol
 
 #: Thrust models by name (pipeline.thrust) -> the paper's equation.
@@ -40,9 +40,7 @@ def mse_wide(wide: Table, unit: str) -> str:
     """Table II's layout (runs as columns), the MSE in one power of ten given in the caption."""
     numeric = [c.key for c in wide.columns if c.numeric]
     values = _numbers(wide, numeric)
-    scale = auto_scale(values)
-    if scale is None and values and max(abs(v) for v in values) < 1e-2:
-        scale = -3
+    scale = best_scale(values, 3)
     # this campaign to two significant digits, the paper's values as it gives them
     ours = tuple(None if v is None else float(f"{v:.2g}") for v in wide.rows[0][1:])
     rows = (("This work", *ours), ("Paper", *wide.rows[1][1:]))
@@ -52,8 +50,8 @@ def mse_wide(wide: Table, unit: str) -> str:
     power = f"$10^{{{scale}}}$\\," if scale else ""
     caption = ("Mean square error between simulation and data "
                f"({power}{unit_tex(unit)})")
-    notes = [escape(n) for n in wide.notes] + [
-        r"$\mu$: mean, $\sigma$: spread (std, $n-1$)."]
+    notes = [escape(wide.notes[0]), r"$\mu$, $\sigma$: mean and spread (std, $n-1$); the "
+             "paper's over its five runs."]
     return latex.booktabs(table, "tab:mse", None, cols, caption_tex=caption, notes=notes)
 
 
@@ -73,8 +71,15 @@ def mse_runs(table: Table, label: str, hydrodynamic: bool = False) -> str:
     """The MSE per run with the position and angle MSE (and the paper's values)."""
     keys = [c.key for c in table.columns]
     t = _runs_without_kind(table)
-    cols = [TexColumn("run", header="Run"), TexColumn("mse", digits=3),
-            TexColumn("position_mse", digits=3), TexColumn("angle_mse", digits=3)]
+    # the columns of one unit share one power of ten
+    by_unit: dict[str, list[str]] = {}
+    for c in table.columns:
+        if c.key in ("mse", "position_mse", "angle_mse", "paper"):
+            by_unit.setdefault(c.unit, []).append(c.key)
+    scale = {k: best_scale(_numbers(table, ks), 3) for ks in by_unit.values() for k in ks}
+    cols = [TexColumn("run", header="Run"), TexColumn("mse", digits=3, scale=scale["mse"]),
+            TexColumn("position_mse", digits=3, scale=scale["position_mse"]),
+            TexColumn("angle_mse", digits=3, scale=scale["angle_mse"])]
     notes = [escape(n) for n in table.notes]
     same = all(r[keys.index("mse")] == r[keys.index("position_mse")] for r in table.rows)
     if hydrodynamic and same:  # the thrust steps' metric is the position MSE
@@ -83,7 +88,7 @@ def mse_runs(table: Table, label: str, hydrodynamic: bool = False) -> str:
                      r"Euler angles ($e_\Theta$).")
         notes = [n for n in notes if not n.startswith("MSE: the metric")]
     if "paper" in keys:
-        cols.append(TexColumn("paper", digits=3))
+        cols.append(TexColumn("paper", digits=3, scale=scale["paper"]))
     return latex.booktabs(t, label, None, cols, notes=notes)
 
 
