@@ -18,10 +18,10 @@ ifeq ($(filter -j%,$(MAKEFLAGS))$(findstring j,$(firstword -$(MAKEFLAGS))),)
 MAKEFLAGS += -j$(shell nproc 2>/dev/null || echo 1)
 endif
 .DELETE_ON_ERROR:
-.PHONY: all setup test lint bench browser clean help demo FORCE
+.PHONY: all setup test lint bench browser latex clean help demo FORCE
 
 # Goals that need no campaign rules (and so never trigger demo generation).
-NO_RULES_GOALS := setup test lint bench browser clean help demo
+NO_RULES_GOALS := setup test lint bench browser latex clean help demo
 ifneq ($(filter-out $(NO_RULES_GOALS),$(or $(MAKECMDGOALS),all)),)
 NEED_RULES := yes
 endif
@@ -84,7 +84,7 @@ demo: | $(VENV_STAMP) ## generate the synthetic demo campaign raw/demo if missin
 
 FORCE:
 
-test: $(VENV_STAMP) browser ## ruff, then the test suite
+test: $(VENV_STAMP) browser latex ## ruff, then the test suite
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/python -m pytest
 
@@ -95,6 +95,14 @@ browser: ## Debian's chromium for the browser tests (installed when missing and 
 	@command -v chromium >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && \
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
 	  || echo "note: chromium not installed; browser tests will be skipped"; }
+
+# pdflatex with booktabs and siunitx for the paper-export compile test (tests/report/
+# test_latex_compile.py): 44 packages, 180 MB from the Debian mirror, about 4 min here.
+latex: ## Debian's texlive-latex-recommended and texlive-science (installed when missing and we are root)
+	@{ command -v pdflatex >/dev/null 2>&1 && kpsewhich siunitx.sty booktabs.sty >/dev/null 2>&1; } || \
+	  { [ "$$(id -u)" = 0 ] && (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y \
+	  -qq texlive-latex-recommended texlive-science >/dev/null) \
+	  || echo "note: pdflatex/siunitx not installed; the LaTeX compile test will be skipped"; }
 
 bench: $(VENV_STAMP) ## side-by-side speed comparisons (prints ratio tables)
 	$(VENV)/bin/python -m pip install --quiet -e '.[bench]'

@@ -18,7 +18,7 @@ import pytest
 
 from pipeline.core.io import Provenance
 from pipeline.core.manifest import load_campaign
-from pipeline.report import latex
+from pipeline.report import paper_tables
 from pipeline.report.inputs import load_campaign_data, load_run
 from pipeline.report.render import (
     campaign_page,
@@ -87,10 +87,10 @@ def test_run_tables_match_the_golden_file(labweek):
 
 
 def test_latex_tables_match_the_golden_file(cdata):
-    t = campaign_tables(cdata)
-    text = "\n".join([latex.booktabs(t["mse_wide"], "tab:mse"),
-                      latex.booktabs(t["thrust"], "tab:thrust"),
-                      *(latex.booktabs(p) for p in parameter_tables(cdata))])
+    # the paper exports as laid out for the paper (pipeline.report.paper_tables)
+    exports = paper_tables.exports(campaign_tables(cdata), parameter_tables(cdata))
+    # (the joint loads are the model's numbers: test_report_joint_loads.py)
+    text = "\n".join(e.text for e in exports if e.name != "table_joint_loads.tex")
     _golden("tables.tex", text)
 
 

@@ -269,7 +269,10 @@ def test_latex_escapes_free_text_and_sets_numbers_in_math():
     assert tex.count(r"\toprule") == tex.count(r"\bottomrule") == 1
     assert tex.count(r"\midrule") == 2                       # header and the summary row
     assert r"\textless{}script\textgreater{}alert(1)\textless{}/script\textgreater{}" in tex
-    assert r"$1.5\times10^{-5}$" in tex
+    # a siunitx S column: 1.5e-5 and 2 span five decades, so each cell keeps its exponent
+    assert r"S[table-format=1.1e-1,group-digits=none]" in tex
+    assert r"alert(1)\textless{}/script\textgreater{} & 1.5e-5 \\" in tex
+    assert r"mean & 2 \\" in tex and "Run & {V} \\\\\n & {m} \\\\" in tex  # units row
     assert "\\caption{Runs \\& \\textless{}fits\\textgreater{}}" in tex
     body = tex.split(r"\midrule")[1]
     assert re.search(r"\\\\\s*$", body.strip().splitlines()[-1])
