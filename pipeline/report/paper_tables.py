@@ -213,7 +213,8 @@ def exports(tables: Mapping[str, Table | None], parameter_tables: Sequence[Table
     out: list[TexExport] = []
     if tables.get("mse") is not None and tables.get("mse_wide") is not None:
         mse = tables["mse"]
-        out.append(TexExport("table_mse.tex", mse_wide(tables["mse_wide"], mse.columns[2].unit),
+        unit = next(c.unit for c in mse.columns if c.key == "mse")
+        out.append(TexExport("table_mse.tex", mse_wide(tables["mse_wide"], unit),
                              "Table II layout: runs as columns"))
         out.append(TexExport("table_mse_runs.tex", mse_runs(mse, "tab:mse-runs"),
                              "MSE per run with position and angle MSE, mean and spread"))
