@@ -252,11 +252,12 @@ def _options(fit: ThrustFitSettings, neutral: float, is_log: bool) -> Any:
 def _fit_series(series: Any, fit: ThrustFitSettings, neutral: float, source: str
                 ) -> tuple[Any, Any, dict[str, Any]]:
     from pipeline.thrust.fit import fit_calibration
-    from pipeline.thrust.plateaus import detect_plateaus
+    from pipeline.thrust.plateaus import detect_plateaus, tare_reference
 
     settings = _settings(fit, series.settle_s)
     plateaus = detect_plateaus(series.t, series.pwm, series.force, settings, source)
-    cal = fit_calibration(plateaus.points(), _options(fit, neutral, True), source)
+    cal = fit_calibration(plateaus.points(), _options(fit, neutral, True), source,
+                          tare_reference(plateaus, series.metadata))
     params = {"plateaus": vars(settings), "fit": _fit_params(cal.options),
               "filter_settle_s": series.settle_s}
     return cal, plateaus, params

@@ -7,7 +7,9 @@ or null), ``plateaus``, ``residuals``, ``hysteresis``, ``alternatives``, ``prefe
 Additions beyond the minimal contract: ``deadband_form``, ``deadband_range``, ``offset``
 (the fitted residual tare, N, not part of the curve), ``chi2_red``, ``dof``,
 ``covariance`` (for the 95 % band), ``levels`` (plateaus grouped by PWM), ``points``,
-``uncertainty`` (how the standard errors were obtained) and ``notes``.
+``uncertainty`` (how the standard errors were obtained), ``tare`` (the zero reference of a
+load-cell log and its part in the fit: ``role`` plateau / observation / exact, ``se_n``, the
+segment, the overlapping plateaus; null for a table of points) and ``notes``.
 """
 
 from __future__ import annotations
@@ -17,8 +19,23 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.thrust.fit import CLASSIC, QUADRATIC, Calibration, CurveFit, LinearFit
+from pipeline.thrust.fit import (
+    CLASSIC,
+    QUADRATIC,
+    TARE_LABEL,
+    Calibration,
+    CurveFit,
+    LinearFit,
+)
 from pipeline.thrust.plateaus import PlateauSet, group_levels, hysteresis
+
+TARE_MODEL = {
+    "plateau": "plateau means y_i = f(n_i) + b + e_i, b = -(the tare's error); the plateaus "
+               "overlapping the tare segment observe b with their own errors",
+    "observation": "plateau means y_i = f(n_i) + b + e_i and the tare 0 = b + e_t, "
+                   "var(e_t) = se_n^2 (the shared tare error, GLS with D + se_n^2 1 1^T)",
+    "exact": "no offset fitted: the tare taken as exact (its error not propagated)",
+}
 
 MODEL_TEXT = {
     "shifted": "f = K_L m + K_Q |m| m, m = sign(n) max(|n| - deadband, 0), n = PWM - neutral",
@@ -59,7 +76,22 @@ def _side(side: CurveFit) -> dict[str, Any]:
 def _residuals(side: CurveFit) -> list[dict[str, Any]]:
     return [{"pwm": float(p), "residual": float(r), "point": int(lab), "curve": side.side}
             for p, r, lab in zip(side.points.pwm, side.quadratic.residuals, side.points.labels,
-                                 strict=True)]
+                                 strict=True) if lab != TARE_LABEL]
+
+
+def _tare(cal: Calibration) -> dict[str, Any] | None:
+    """The tare block: the zero reference of a load-cell log and its part in the fit."""
+    if cal.tare is None:
+        return None
+    ref = cal.tare.reference
+    residual = None
+    if cal.tare.role == "observation":
+        labels = list(cal.forward.points.labels)
+        residual = float(cal.forward.quadratic.residuals[labels.index(TARE_LABEL)])
+    return {"role": cal.tare.role, "se_n": ref.se_n, "t_start": ref.t_start,
+            "t_end": ref.t_end, "samples": ref.samples, "plateaus": list(cal.tare.plateaus),
+            "residual": residual, "noise_plateau": ref.noise_plateau, "se_method": ref.method,
+            "model": TARE_MODEL[cal.tare.role]}
 
 
 def fit_document(
@@ -111,6 +143,7 @@ def fit_document(
             "method": "F-test of one common curve against separate forward/reverse K_L, K_Q"},
         "reverse": None if cal.reverse is None else _side(cal.reverse),
         "points": int(cal.used.sum()),
+        "tare": _tare(cal),
         "alternatives": _alternatives(fwd),
         "preferred": fwd.preferred,
     }

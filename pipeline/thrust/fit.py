@@ -21,6 +21,46 @@ scale comes from the scatter about the fit. This keeps the intervals honest when
 plateau standard errors are only known up to a factor (autocorrelated, filtered samples)
 and when the model itself is imperfect (a chart that is not exactly eq. 34). The 95 %
 intervals use Student's t with dof = points - parameters.
+
+Tare (issue #15): a load-cell log is tared by subtracting the mean of its no-thrust
+segment, T_hat = T + e_t, from every sample. A plateau mean is then
+y_i = f(n_i) + e_i - e_t, with e_i its own error (var s_i^2, the autocorrelation-corrected
+se of :mod:`pipeline.thrust.plateaus`) and e_t the tare's error, shared by every plateau:
+Cov(y) = D + s_t^2 1 1^T. Two exact ways to fit that, and how they are used here:
+
+1. The offset as the tare's error: b = -e_t is a parameter, y_i = f(n_i) + b + e_i with
+   independent e_i. The estimate's error (A^T W A)^-1 A^T W e depends on the e_i only,
+   whatever b is, so its covariance (A^T W A)^-1 is exact: the shared error is not
+   "ignored", it is b. The information about b comes from the zero-force plateaus: a
+   plateau at neutral has y_0 = b + e_0. Its error is its own e_0 (var s_0^2), *not*
+   e_0 - e_t, and is independent of the other plateaus' e_i (disjoint windows, more than
+   the filter's length apart), even when its window lies inside the tare segment and e_0
+   is nearly e_t: e_t is in b, not in the residual. So the tare plateau as a zero-force
+   point of variance s_0^2 beside a fitted offset is correct, and is not the tare counted
+   twice. (Its tared mean scatters far less than s_0, by sqrt(s_0^2 - s_t^2), because it
+   nearly equals the tare; that is the scatter of y_0 about 0, not about b.)
+2. The tare as an observation of b: 0 = b + e_t, a point at neutral with force 0 and
+   variance s_t^2 (equivalently, GLS without b and Cov = D + s_t^2 1 1^T: for
+   V = D + c 1 1^T, eliminating b gives the same K_L, K_Q and covariance). It adds what
+   the tare knows about b, and is the zero reference when no plateau lies at neutral
+   (a tare shorter than a plateau, a range cut). It must not be added beside a plateau
+   that overlaps the tare segment: both would be means of the same samples, two
+   observations of b with correlated errors counted as independent.
+
+So :func:`fit_calibration` with a :class:`~pipeline.thrust.plateaus.TareReference` fits b
+(the default for logs) and adds the tare as observation 2 only when no fitted plateau
+overlaps the tare segment (``Calibration.tare.role``: ``"plateau"`` or
+``"observation"``). Without b (``offset = False``) the tare is taken as exact, as before.
+s_t^2 = sigma_lr^2 / N_t (the tare is a plain mean of N_t raw samples; the filter keeps
+the long-run variance sigma_lr^2), from the plateau se's noise model, so the chi2 / dof
+scaling of the covariance applies to it like to the plateaus (one common factor, not a
+second one), and it adds one point and one degree of freedom to Student's t.
+
+Measured (benchmarks/bench_thrust_coverage.py, logs of tests/thrust/tare_synth.py; see
+benchmarks/README.md): the coverage of the 95 % intervals on tare-first logs was within
+binomial noise of 95 % before this change too (the 89 % of issue #15 came from 79 seeds; the
+oracle fit with the true plateau variances covers no better). The change matters where
+the tare is no plateau: there b was free and K_L's interval was about twice as wide.
 """
 
 from __future__ import annotations
@@ -32,10 +72,12 @@ import numpy as np
 
 from pipeline.core.errors import ThrustFitError
 from pipeline.core.manifest import fit_value_problems
+from pipeline.thrust.plateaus import TareReference
 from pipeline.thrust.points import ThrustPoints
 
 QUADRATIC = "K_L n + K_Q |n| n"
 CLASSIC = "K |n| n"
+TARE_LABEL = -1  #: the label of the tare's observation of the offset among the fit points
 
 
 @dataclass(frozen=True)
@@ -310,6 +352,39 @@ class CurveFit:
         return QUADRATIC if self.quadratic.aic <= self.classic.aic else CLASSIC
 
 
+@dataclass(frozen=True)
+class TareUse:
+    """The tare's part in a fit (see "Tare" in the module docstring).
+
+    Attributes:
+        reference: the tare segment and its standard error.
+        role: ``"plateau"`` (fitted plateaus overlapping the tare segment observe the
+            offset; the tare is not added), ``"observation"`` (the tare added as the point
+            offset = 0 +- se_t, label :data:`TARE_LABEL`) or ``"exact"`` (no offset fitted,
+            or unweighted: the tare taken as exact).
+        plateaus: indices of the fitted plateaus overlapping the tare segment.
+    """
+
+    reference: TareReference
+    role: str
+    plateaus: tuple[int, ...]
+
+
+def with_tare(points: ThrustPoints, options: FitOptions, tare: TareReference | None
+              ) -> tuple[ThrustPoints, TareUse | None]:
+    """The fit points with the tare's observation of the offset added where it belongs."""
+    if tare is None:
+        return points, None
+    inside = tuple(int(lab) for lab in points.labels if lab in tare.plateaus)
+    if not (options.offset and options.weighted and points.se is not None):
+        return points, TareUse(tare, "exact", inside)
+    if inside:
+        return points, TareUse(tare, "plateau", inside)
+    added = ThrustPoints(np.r_[points.pwm, options.neutral_pwm_us], np.r_[points.force, 0.0],
+                         np.r_[points.se, tare.se_n], (*points.labels, TARE_LABEL))
+    return added, TareUse(tare, "observation", ())
+
+
 @dataclass(frozen=True, eq=False)
 class Calibration:
     """A thruster calibration: the fitted curve(s) and how they were obtained.
@@ -324,6 +399,8 @@ class Calibration:
         used: mask of the points inside the PWM range.
         reverse_test: the one-curve-or-two F-test (None when not both directions have
             enough levels).
+        tare: how the tare of a load-cell log entered the fit (None: no tare known, e.g.
+            a table of points); see "Tare" in the module docstring.
     """
 
     options: FitOptions
@@ -334,6 +411,7 @@ class Calibration:
     points: ThrustPoints
     used: np.ndarray = field(repr=False)
     reverse_test: ReverseTest | None = None
+    tare: TareUse | None = None
 
     def thrust(self, pwm: np.ndarray) -> np.ndarray:
         """The fitted curve (no offset), N, at PWM commands (us)."""
@@ -395,8 +473,12 @@ def _fit_side(side: str, pts: ThrustPoints, opts: FitOptions, deadband: float,
 
 
 def fit_calibration(points: ThrustPoints, options: FitOptions,
-                    source: str | None = None) -> Calibration:
+                    source: str | None = None, tare: TareReference | None = None
+                    ) -> Calibration:
     """Fit eq. 34 and the classic law to the points (see the module docstring).
+
+    ``tare``: the zero reference of a load-cell log
+    (:func:`pipeline.thrust.plateaus.tare_reference`); see :func:`with_tare`.
 
     Raises:
         ThrustFitError: too few points or levels in the range, or an unidentifiable fit.
@@ -417,17 +499,18 @@ def fit_calibration(points: ThrustPoints, options: FitOptions,
         raise ThrustFitError(source, f"no points inside --range {options.pwm_range_us[0]:g}:"
                                      f"{options.pwm_range_us[1]:g} us (points span "
                                      f"{points.pwm.min():g}..{points.pwm.max():g} us)")
+    pts, tare_use = with_tare(pts, options, tare)
     test = reverse_test(pts, options, deadband, source)
     separate = options.reverse == "separate" or (
         options.reverse == "auto" and test is not None and test.p < options.reverse_alpha)
     if not separate:
         return Calibration(options, deadband, estimate, _fit_side("both", pts, options,
                                                                    deadband, source),
-                           None, points, used, test)
+                           None, points, used, test, tare_use)
     m = effective_n(pts.pwm, options.neutral_pwm_us, deadband, options.deadband_form)
     fwd = _fit_side("forward", pts.select(m >= 0), options, deadband, source)
     rev = _fit_side("reverse", pts.select(m <= 0), options, deadband, source)
-    return Calibration(options, deadband, estimate, fwd, rev, points, used, test)
+    return Calibration(options, deadband, estimate, fwd, rev, points, used, test, tare_use)
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,9 @@ On generated logs (tests/thrust/test_thrust_coverage.py) this gives chi^2_red ~ 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -458,3 +460,57 @@ def _groups(plateaus: tuple[Plateau, ...], tol_us: float) -> list[list[Plateau]]
         else:
             groups.append([p])
     return groups
+
+
+@dataclass(frozen=True)
+class TareReference:
+    """The no-thrust segment a load-cell log was tared on: the fit's zero reference.
+
+    Attributes:
+        t_start: first tare sample, s.
+        t_end: last tare sample, s.
+        samples: raw samples averaged into the tare.
+        se_n: standard error of the tare (the mean subtracted from every sample), N.
+        plateaus: indices of the plateaus whose kept window overlaps the tare segment
+            (their means observe the offset; the tare is then not added as well).
+        noise_plateau: index of the plateau whose noise gave ``se_n``.
+        method: how ``se_n`` was found.
+    """
+
+    t_start: float
+    t_end: float
+    samples: int
+    se_n: float
+    plateaus: tuple[int, ...]
+    noise_plateau: int
+    method: str
+
+
+def tare_reference(plateaus: PlateauSet, metadata: Mapping[str, Any] | None
+                   ) -> TareReference | None:
+    """The tare of a load-cell record (``metadata["tare"]``, written by the ingest stage)
+    as the fit's zero reference; None when no tare is recorded.
+
+    The tare is the plain mean of the N_t raw samples of the no-thrust segment, so
+    se_t^2 = sigma_lr^2 / N_t with sigma_lr^2 the long-run (zero-frequency) variance of the
+    zero-thrust noise. The filter has unit gain at zero frequency, so sigma_lr^2 is the same
+    before and after it, and a plateau's se_p^2 = s^2 tau / (N_p - tau) estimates
+    sigma_lr^2 / N_p: se_t = se_p sqrt(N_p / N_t), p the plateau of the smallest |force|
+    (its noise is the nearest to the no-thrust noise; a + b f^2 of the variance model).
+    """
+    tare = metadata.get("tare") if isinstance(metadata, Mapping) else None
+    if not isinstance(tare, Mapping) or not plateaus.plateaus:
+        return None
+    try:
+        t0, t1 = float(tare["t_start"]), float(tare["t_end"])
+        count = int(tare.get("samples") or round((t1 - t0) * plateaus.sample_rate_hz) + 1)
+    except (KeyError, TypeError, ValueError):
+        return None
+    if not (math.isfinite(t0) and math.isfinite(t1)) or count < 1:
+        return None
+    inside = tuple(p.index for p in plateaus.plateaus if p.t_start <= t1 and p.t_end >= t0)
+    ref = min(plateaus.plateaus, key=lambda p: abs(p.mean))
+    se = ref.se * math.sqrt(ref.samples / count)
+    return TareReference(t_start=t0, t_end=t1, samples=count, se_n=float(se), plateaus=inside,
+                         noise_plateau=ref.index,
+                         method="se_p sqrt(N_p / N_tare), p the plateau of the smallest |force|")
