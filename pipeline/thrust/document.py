@@ -34,7 +34,10 @@ TARE_MODEL = {
                "overlapping the tare segment observe b with their own errors",
     "observation": "plateau means y_i = f(n_i) + b + e_i and the tare 0 = b + e_t, "
                    "var(e_t) = se_n^2 (the shared tare error, GLS with D + se_n^2 1 1^T)",
-    "exact": "no offset fitted: the tare taken as exact (its error not propagated)",
+    "shared": "no offset fitted: plateau means y_i = f(n_i) + e_i - e_t, GLS with "
+              "Cov = D + se_n^2 1 1^T; the plateaus overlapping the tare segment are not "
+              "fitted (their tared mean is the tare itself)",
+    "exact": "unweighted: the tare taken as exact (its error not propagated)",
 }
 
 MODEL_TEXT = {

@@ -50,7 +50,12 @@ Cov(y) = D + s_t^2 1 1^T. Two exact ways to fit that, and how they are used here
 So :func:`fit_calibration` with a :class:`~pipeline.thrust.plateaus.TareReference` fits b
 (the default for logs) and adds the tare as observation 2 only when no fitted plateau
 overlaps the tare segment (``Calibration.tare.role``: ``"plateau"`` or
-``"observation"``). Without b (``offset = False``) the tare is taken as exact, as before.
+``"observation"``). Without b (``offset = False``, role ``"shared"``) the plateaus
+overlapping the tare are left out (their tared mean is the tare minus itself, ~0 by
+construction, not a measurement of zero thrust) and the others are fitted by GLS with
+D + s_t^2 1 1^T. Before, such a fit took the tare as exact and the tare plateau as an
+independent zero point: its intervals covered in 71 % (K_L) and 82 % (K_Q) of 200
+tare-first logs.
 s_t^2 = sigma_lr^2 / N_t (the tare is a plain mean of N_t raw samples; the filter keeps
 the long-run variance sigma_lr^2), from the plateau se's noise model, so the chi2 / dof
 scaling of the covariance applies to it like to the plateaus (one common factor, not a
@@ -173,8 +178,13 @@ class LinearFit:
 
 
 def weighted_lstsq(design: np.ndarray, y: np.ndarray, weights: np.ndarray,
-                   names: tuple[str, ...], source: str | None = None) -> LinearFit:
+                   names: tuple[str, ...], source: str | None = None,
+                   shared_var: float = 0.0) -> LinearFit:
     """Solve min sum w (y - A x)^2 and give scaled standard errors and 95 % intervals.
+
+    With ``shared_var`` = c > 0 the errors share one common term (the tare's error): the
+    fit is generalised least squares with Cov(y) = diag(1/w) + c 1 1^T, whitened by its
+    Cholesky factor L (min |L^-1 (y - A x)|^2); chi2 is r^T Cov^-1 r.
 
     Raises:
         ThrustFitError: when the design is rank deficient or leaves no degree of freedom.
@@ -184,9 +194,14 @@ def weighted_lstsq(design: np.ndarray, y: np.ndarray, weights: np.ndarray,
     if m <= p:
         raise ThrustFitError(source, f"{m} point(s) for {p} parameter(s); the fit needs at "
                                      f"least {p + 1} points (add PWM levels or widen --range)")
-    sw = np.sqrt(weights)
-    aw = a * sw[:, None]
-    yw = y * sw
+    if shared_var > 0:
+        chol = np.linalg.cholesky(np.diag(1.0 / np.asarray(weights, dtype=float)) + shared_var)
+        aw = np.linalg.solve(chol, a)
+        yw = np.linalg.solve(chol, np.asarray(y, dtype=float))
+    else:
+        sw = np.sqrt(weights)
+        aw = a * sw[:, None]
+        yw = y * sw
     # column scaling keeps the normal matrix well conditioned (n ~ 1e2, n^2 ~ 1e4)
     scale = np.linalg.norm(aw, axis=0)
     if np.any(scale == 0):
@@ -201,7 +216,8 @@ def weighted_lstsq(design: np.ndarray, y: np.ndarray, weights: np.ndarray,
     xs = np.linalg.solve(r, q.T @ yw)
     x = xs / scale
     resid = y - a @ x
-    chi2 = float(np.sum(weights * resid**2))
+    chi2 = (float(np.sum((yw - aw @ x) ** 2)) if shared_var > 0
+            else float(np.sum(weights * resid**2)))
     dof = m - p
     chi2_red = chi2 / dof
     rinv = np.linalg.inv(r)
@@ -360,8 +376,9 @@ class TareUse:
         reference: the tare segment and its standard error.
         role: ``"plateau"`` (fitted plateaus overlapping the tare segment observe the
             offset; the tare is not added), ``"observation"`` (the tare added as the point
-            offset = 0 +- se_t, label :data:`TARE_LABEL`) or ``"exact"`` (no offset fitted,
-            or unweighted: the tare taken as exact).
+            offset = 0 +- se_t, label :data:`TARE_LABEL`), ``"shared"`` (no offset fitted:
+            the plateaus overlapping the tare are left out, the others fitted by GLS with
+            Cov = D + se_t^2 1 1^T) or ``"exact"`` (unweighted: the tare taken as exact).
         plateaus: indices of the fitted plateaus overlapping the tare segment.
     """
 
@@ -376,8 +393,11 @@ def with_tare(points: ThrustPoints, options: FitOptions, tare: TareReference | N
     if tare is None:
         return points, None
     inside = tuple(int(lab) for lab in points.labels if lab in tare.plateaus)
-    if not (options.offset and options.weighted and points.se is not None):
+    if not (options.weighted and points.se is not None):
         return points, TareUse(tare, "exact", inside)
+    if not options.offset:
+        keep = ~np.isin(np.asarray(points.labels), np.asarray(inside, dtype=int))
+        return points.select(keep), TareUse(tare, "shared", inside)
     if inside:
         return points, TareUse(tare, "plateau", inside)
     added = ThrustPoints(np.r_[points.pwm, options.neutral_pwm_us], np.r_[points.force, 0.0],
@@ -459,7 +479,7 @@ def _weights(pts: ThrustPoints, opts: FitOptions, source: str) -> tuple[np.ndarr
 
 
 def _fit_side(side: str, pts: ThrustPoints, opts: FitOptions, deadband: float,
-              source: str) -> CurveFit:
+              source: str, shared_var: float = 0.0) -> CurveFit:
     _check_levels(side, pts, opts, source)
     w, weighted = _weights(pts, opts, source)
     fits = {}
@@ -467,7 +487,8 @@ def _fit_side(side: str, pts: ThrustPoints, opts: FitOptions, deadband: float,
         a, names = design_matrix(pts.pwm, opts.neutral_pwm_us, deadband, opts.deadband_form,
                                  model, opts.offset)
         where = f"{source} ({side} curve, {model})"
-        fits[model] = weighted_lstsq(a, pts.force, w, names, where)
+        fits[model] = weighted_lstsq(a, pts.force, w, names, where,
+                                     shared_var if weighted else 0.0)
     return CurveFit(side=side, points=pts, quadratic=fits[QUADRATIC], classic=fits[CLASSIC],
                     weighted=weighted)
 
@@ -500,16 +521,19 @@ def fit_calibration(points: ThrustPoints, options: FitOptions,
                                      f"{options.pwm_range_us[1]:g} us (points span "
                                      f"{points.pwm.min():g}..{points.pwm.max():g} us)")
     pts, tare_use = with_tare(pts, options, tare)
-    test = reverse_test(pts, options, deadband, source)
+    if tare_use is not None and tare_use.role == "shared":
+        used &= ~np.isin(np.asarray(points.labels), np.asarray(tare_use.plateaus, dtype=int))
+    shared = tare.se_n ** 2 if tare_use is not None and tare_use.role == "shared" else 0.0
+    test = reverse_test(pts, options, deadband, source, shared)
     separate = options.reverse == "separate" or (
         options.reverse == "auto" and test is not None and test.p < options.reverse_alpha)
     if not separate:
         return Calibration(options, deadband, estimate, _fit_side("both", pts, options,
-                                                                   deadband, source),
+                                                                   deadband, source, shared),
                            None, points, used, test, tare_use)
     m = effective_n(pts.pwm, options.neutral_pwm_us, deadband, options.deadband_form)
-    fwd = _fit_side("forward", pts.select(m >= 0), options, deadband, source)
-    rev = _fit_side("reverse", pts.select(m <= 0), options, deadband, source)
+    fwd = _fit_side("forward", pts.select(m >= 0), options, deadband, source, shared)
+    rev = _fit_side("reverse", pts.select(m <= 0), options, deadband, source, shared)
     return Calibration(options, deadband, estimate, fwd, rev, points, used, test, tare_use)
 
 
@@ -536,14 +560,15 @@ class ReverseTest:
 
 
 def reverse_test(pts: ThrustPoints, opts: FitOptions, deadband: float,
-                 source: str | None = None) -> ReverseTest | None:
+                 source: str | None = None, shared_var: float = 0.0) -> ReverseTest | None:
     """:class:`ReverseTest` of the points, or None when either direction has fewer than
     2 distinct levels outside the deadband (or no degree of freedom is left)."""
     m = effective_n(pts.pwm, opts.neutral_pwm_us, deadband, opts.deadband_form)
     for side in (m > 0, m < 0):
         if np.unique(np.round(pts.pwm[side], 1)).size < 2:
             return None
-    w, _ = _weights(pts, opts, source)
+    w, weighted = _weights(pts, opts, source)
+    shared_var = shared_var if weighted else 0.0
     ones = [np.ones_like(m)] if opts.offset else []
     joint = np.column_stack([m, np.abs(m) * m, *ones])
     mp, mn = np.maximum(m, 0.0), np.minimum(m, 0.0)
@@ -554,8 +579,8 @@ def reverse_test(pts: ThrustPoints, opts: FitOptions, deadband: float,
     extra = ("offset",) if opts.offset else ()
     names_j = ("K_L", "K_Q", *extra)
     names_s = ("K_L_forward", "K_Q_forward", "K_L_reverse", "K_Q_reverse", *extra)
-    cj = weighted_lstsq(joint, pts.force, w, names_j, source).chi2
-    cs = weighted_lstsq(sep, pts.force, w, names_s, source).chi2
+    cj = weighted_lstsq(joint, pts.force, w, names_j, source, shared_var).chi2
+    cs = weighted_lstsq(sep, pts.force, w, names_s, source, shared_var).chi2
     f = ((cj - cs) / 2.0) / (cs / dof) if cs > 0 else math.inf
     from scipy import stats
 
