@@ -13,11 +13,14 @@ the same logs:
 - ``gls_shared``: the tare plateau left out, the tare as the observation of the offset
   (GLS with D + se_t^2 1 1^T, the variant of the reverted attempt);
 - ``free_offset``: the tare plateau left out, the offset free (the reverted attempt);
+- ``none_before`` / ``none_after``: without the offset (``offset = "none"``): the tare
+  taken as exact beside the tare plateau as an independent zero point (before) and the
+  tare's error shared by the plateaus, GLS with D + se_t^2 1 1^T (after);
 - ``oracle``: the true plateau variances sigma^2 / N (white noise, unit-gain filter), no
   chi2 scaling, normal quantile: what the plateau means allow at best.
 
 Run: ``.venv/bin/python benchmarks/bench_thrust_coverage.py [--logs N]`` (N per shape,
-default 50: 300 logs). Prints coverage and the mean 95 % width of K_L per shape and
+default 100: 600 logs, ~6 min). Prints coverage and the mean 95 % width of K_L per shape and
 overall; writes benchmarks/results/thrust_coverage.json.
 """
 
@@ -35,7 +38,8 @@ HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results" / "thrust_coverage.json"
 sys.path.insert(0, str(HERE.parent / "tests" / "thrust"))  # the generator beside the tests
 
-METHODS = ("before", "after", "gls_shared", "free_offset", "oracle")
+METHODS = ("before", "after", "gls_shared", "free_offset", "none_before", "none_after",
+           "oracle")
 
 
 def _oracle(pts, sig2: float, samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -80,6 +84,9 @@ def fits(shape: str, seed: int) -> dict[str, tuple[np.ndarray, np.ndarray, np.nd
     free = tare.__class__(**{**vars(tare), "plateaus": ()})
     put("gls_shared", fit_calibration(rest, opts, None, free).forward.quadratic)
     put("free_offset", fit_calibration(rest, opts).forward.quadratic)
+    put("none_before", fit_calibration(pts, FitOptions(offset=False)).forward.quadratic)
+    put("none_after", fit_calibration(pts, FitOptions(offset=False), None,
+                                      tare).forward.quadratic)
     sig2 = len(SHARES) * (NOISE_N**2 + QUANTUM_N**2 / 12.0)
     x, se = _oracle(pts, sig2, np.array([p.samples for p in plateaus.plateaus], dtype=float))
     z = float(stats.norm.ppf(0.975))
@@ -91,7 +98,7 @@ def main() -> None:
     from tare_synth import K_L, K_Q, SHAPES
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--logs", type=int, default=50, help="logs per shape")
+    ap.add_argument("--logs", type=int, default=100, help="logs per shape")
     args = ap.parse_args()
     true = np.array([K_L, K_Q])
     t0 = time.perf_counter()

@@ -61,11 +61,18 @@ the long-run variance sigma_lr^2), from the plateau se's noise model, so the chi
 scaling of the covariance applies to it like to the plateaus (one common factor, not a
 second one), and it adds one point and one degree of freedom to Student's t.
 
-Measured (benchmarks/bench_thrust_coverage.py, logs of tests/thrust/tare_synth.py; see
-benchmarks/README.md): the coverage of the 95 % intervals on tare-first logs was within
-binomial noise of 95 % before this change too (the 89 % of issue #15 came from 79 seeds; the
-oracle fit with the true plateau variances covers no better). The change matters where
-the tare is no plateau: there b was free and K_L's interval was about twice as wide.
+Measured (benchmarks/bench_thrust_coverage.py, 600 logs of six shapes from
+tests/thrust/tare_synth.py; benchmarks/README.md): with b fitted the coverage of the 95 %
+intervals was 95.5 / 95.2 % (K_L / K_Q) before this change and is 95.2 / 95.2 % after; the
+tare-first shape alone drew 91 / 92 % of 100 logs, the same structure with other seeds
+(drift, partial tare, down staircase) 96-97 %, and 92.5 / 94 % of another 200 seeds where
+the oracle fit (true plateau variances, normal quantile) had 94 / 94.5 %: the low
+tare-first figures (also issue #15's 89 % of 79 seeds) are draws, not the covariance. The
+plateau se of :mod:`pipeline.thrust.plateaus` is 0.96 +- 0.11 of the true one (batch means
+of 10 batches: 0.78, biased low by the filter's correlation), and chi2_red averages
+0.9-1.1, so the chi2 / dof scaling does not double the variance. What changes: a short tare
+(no plateau) now observes b, K_L's interval 12 % narrower at 94-96 % coverage, and the fit
+without b covers 92-97 % instead of 71 % (K_L) / 82 % (K_Q).
 """
 
 from __future__ import annotations

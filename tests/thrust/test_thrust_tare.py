@@ -55,7 +55,7 @@ def test_intervals_cover_with_and_without_the_offset(logs) -> None:
     P(X <= 19 | 24, 0.95) = 0.7 %; taking the tare as exact beside the tare plateau as an
     independent zero point (the old no-offset fit) covered 71 % of K_L on 200 logs."""
     hits = {"offset": np.zeros(2), "shared": np.zeros(2), "tare exact": np.zeros(2)}
-    for shape, items in logs.items():
+    for items in logs.values():
         for plateaus, tare in items:
             pts = plateaus.points()
             hits["offset"] += _covered(fit_calibration(pts, FitOptions(offset=True), None,
