@@ -54,8 +54,8 @@ overlaps the tare segment (``Calibration.tare.role``: ``"plateau"`` or
 overlapping the tare are left out (their tared mean is the tare minus itself, ~0 by
 construction, not a measurement of zero thrust) and the others are fitted by GLS with
 D + s_t^2 1 1^T. Before, such a fit took the tare as exact and the tare plateau as an
-independent zero point: its intervals covered in 71 % (K_L) and 82 % (K_Q) of 200
-tare-first logs.
+independent zero point: its intervals covered in 65.5 % (K_L) and 81.3 % (K_Q) of the
+benchmark's 600 logs (95.2 / 95.0 % now).
 s_t^2 = sigma_lr^2 / N_t (the tare is a plain mean of N_t raw samples; the filter keeps
 the long-run variance sigma_lr^2), from the plateau se's noise model, so the chi2 / dof
 scaling of the covariance applies to it like to the plateaus (one common factor, not a
@@ -72,7 +72,7 @@ plateau se of :mod:`pipeline.thrust.plateaus` is 0.96 +- 0.11 of the true one (b
 of 10 batches: 0.78, biased low by the filter's correlation), and chi2_red averages
 0.9-1.1, so the chi2 / dof scaling does not double the variance. What changes: a short tare
 (no plateau) now observes b, K_L's interval 12 % narrower at 94-96 % coverage, and the fit
-without b covers 92-97 % instead of 71 % (K_L) / 82 % (K_Q).
+without b covers 95.2 / 95.0 % instead of 65.5 / 81.3 %.
 """
 
 from __future__ import annotations

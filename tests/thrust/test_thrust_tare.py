@@ -53,7 +53,8 @@ def _covered(cal) -> np.ndarray:
 def test_intervals_cover_with_and_without_the_offset(logs) -> None:
     """24 logs, 2 fits each: with the right covariance each interval covers with p = 0.95,
     P(X <= 19 | 24, 0.95) = 0.7 %; taking the tare as exact beside the tare plateau as an
-    independent zero point (the old no-offset fit) covered 71 % of K_L on 200 logs."""
+    independent zero point (the old no-offset fit) covered 65.5 % of K_L on the 600 logs of
+    benchmarks/bench_thrust_coverage.py (12 of these 24)."""
     hits = {"offset": np.zeros(2), "shared": np.zeros(2), "tare exact": np.zeros(2)}
     for items in logs.values():
         for plateaus, tare in items:
