@@ -122,6 +122,9 @@ def test_raw_log_end_to_end_with_figure(cli, tmp_path: Path) -> None:
     assert doc["K_L_ci95"][0] < doc["K_L"] < doc["K_L_ci95"][1]
     assert doc["weighted"] is True and doc["offset"] is not None
     assert len(doc["plateaus"]) == len(RIG.levels)
+    # the first plateau (1500 us) is the tare segment: it observes the offset (issue #15)
+    assert doc["tare"]["role"] == "plateau" and doc["tare"]["plateaus"] == [0]
+    assert 0 < doc["tare"]["se_n"] < doc["plateaus"][0]["se"] * 1.5
     assert {"pwm", "mean", "std", "se", "samples", "t_start", "t_end", "direction"} <= set(
         doc["plateaus"][0])
     assert doc["provenance"]["parameters"]["filter"]["mean_window"] == 500
@@ -172,6 +175,7 @@ def test_thrust_run_from_the_manifest(cli, tmp_path: Path, schedule: bool) -> No
     assert doc["K_L"] == pytest.approx(RIG.K_L, rel=0.1)
     assert doc["K_Q"] == pytest.approx(RIG.K_Q, rel=0.1)
     assert [p["pwm"] for p in doc["plateaus"]] == list(RIG.levels)
+    assert doc["tare"]["role"] == "plateau"  # the filtered table keeps the ingest's tare
     assert ("schedule" in doc["notes"][0]) is schedule
     inputs = [Path(i["path"]).name for i in doc["provenance"]["inputs"]]
     assert inputs == ["loadcell_filtered.parquet", "campaign.toml"]
