@@ -64,10 +64,11 @@ second one), and it adds one point and one degree of freedom to Student's t.
 Measured (benchmarks/bench_thrust_coverage.py, 600 logs of six shapes from
 tests/thrust/tare_synth.py; benchmarks/README.md): with b fitted the coverage of the 95 %
 intervals was 95.5 / 95.2 % (K_L / K_Q) before this change and is 95.2 / 95.2 % after; the
-tare-first shape alone drew 91 / 92 % of 100 logs, the same structure with other seeds
-(drift, partial tare, down staircase) 96-97 %, and 92.5 / 94 % of another 200 seeds where
-the oracle fit (true plateau variances, normal quantile) had 94 / 94.5 %: the low
-tare-first figures (also issue #15's 89 % of 79 seeds) are draws, not the covariance. The
+tare-first shape alone drew 91 / 92 % of 100 logs (92.5 / 94 % of seeds 0-199, where the
+oracle fit with the true plateau variances and the normal quantile had 94 / 94.5 % on the
+same logs), the same structure with other seeds (drift, partial tare, down staircase)
+95-97 %: the low tare-first figures (also issue #15's 89 % of 79 seeds) are draws, not the
+covariance (binomial sd 2.2 % at 100 logs). The
 plateau se of :mod:`pipeline.thrust.plateaus` is 0.96 +- 0.11 of the true one (batch means
 of 10 batches: 0.78, biased low by the filter's correlation), and chi2_red averages
 0.9-1.1, so the chi2 / dof scaling does not double the variance. What changes: a short tare
