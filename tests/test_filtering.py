@@ -372,7 +372,7 @@ def test_loadcell_filtering_holds_pwm_and_sums_cells():
         df[f"cell_{k + 1}"] = true / 3 + 0.05 * rng.standard_normal(n)
     df["thrust"] = df[["cell_1", "cell_2", "cell_3"]].sum(axis=1)
     p = FilterParams.from_settings(FilterSettings(), "loadcell")
-    assert (p.cutoff_hz, p.mean_window) == (2.0, 500)
+    assert (p.cutoff_hz, p.mean_window_s) == (2.0, 2.5)  # the paper's 500 samples at 200 Hz
     out = filter_loadcell_table(df, p)
     assert list(out.columns) == ["t", "pwm", "cell_1", "cell_2", "cell_3", "thrust"]
     np.testing.assert_array_equal(out["pwm"], pwm)
@@ -382,6 +382,7 @@ def test_loadcell_filtering_holds_pwm_and_sums_cells():
     assert plateau.mean() == pytest.approx(1.2, abs=0.01)
     assert plateau.std() < 0.01 < df.loc[(df.t > 25) & (df.t < 38), "thrust"].std()
     assert out.attrs["metadata"]["filter"]["edge"]["settle_samples"] > 249
+    assert out.attrs["metadata"]["filter"]["parameters"]["mean_window"] == 500
     assert guess_stream(df) == "loadcell" and guess_stream(out) == "loadcell"
 
 
@@ -415,8 +416,8 @@ def test_bad_parameters(kwargs, message):
 
 
 @pytest.mark.parametrize("name, value", [
-    ("mocap_cutoff_hz", 0.0), ("loadcell_cutoff_hz", -2.0), ("order", 13), ("mean_window", 0),
-    ("mocap_mean_window", 0), ("max_gap_s", 0.0), ("resample_hz", -1.0)])
+    ("mocap_cutoff_hz", 0.0), ("loadcell_cutoff_hz", -2.0), ("order", 13),
+    ("mean_window_s", 0.0), ("mean_window_s", -2.5), ("mocap_mean_window", 0), ("max_gap_s", 0.0), ("resample_hz", -1.0)])
 def test_manifest_and_stage_refuse_the_same_values(name, value):
     """One set of rules: a value FilterSettings refuses, FilterParams refuses (same words)."""
     from pipeline.core.errors import ManifestError
@@ -425,7 +426,7 @@ def test_manifest_and_stage_refuse_the_same_values(name, value):
 
     with pytest.raises(ManifestError) as manifest:
         FilterSettings(**{name: value})
-    stream = "loadcell" if name in ("loadcell_cutoff_hz", "mean_window") else "mocap"
+    stream = "loadcell" if name in ("loadcell_cutoff_hz", "mean_window_s") else "mocap"
     field = next(k for k, v in setting_names(stream).items() if v == name)
     with pytest.raises(FilterError) as stage:
         FilterParams.from_settings(FilterSettings(), stream, **{field: value})

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 
 from pipeline.core.errors import FilterError
@@ -23,7 +24,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cutoff-hz", "--cutoff", dest="cutoff", type=float, metavar="HZ",
                    help="Butterworth cutoff, Hz")
     p.add_argument("--order", type=int, help="Butterworth order (default 6)")
-    p.add_argument("--mean-window", type=int, metavar="N", help="moving-mean window, samples")
+    p.add_argument("--mean-window-s", dest="mean_window_s", type=float, metavar="S",
+                   help="moving-mean window of a load-cell stream, s (default 2.5: the "
+                        "paper's 500 samples at 200 Hz); in samples: the window times the "
+                        "stream's rate")
+    p.add_argument("--mean-window", type=int, metavar="N",
+                   help="moving-mean window, samples (motion capture; for a load-cell stream "
+                        "the old spelling of --mean-window-s, counted in samples)")
     p.add_argument("--max-gap-s", "--max-gap", dest="max_gap", type=float, metavar="S",
                    help="longest gap interpolated, s (> 0)")
     p.add_argument("--resample-hz", "--resample", dest="resample", type=float, metavar="HZ",
@@ -45,7 +52,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 OPTIONS = {"cutoff_hz": "--cutoff-hz", "order": "--order", "mean_window": "--mean-window",
-           "max_gap_s": "--max-gap-s", "resample_hz": "--resample-hz", "edge": "--edge"}
+           "mean_window_s": "--mean-window-s", "max_gap_s": "--max-gap-s",
+           "resample_hz": "--resample-hz", "edge": "--edge"}
 
 
 def _option_origins(args: argparse.Namespace) -> dict:
@@ -54,14 +62,18 @@ def _option_origins(args: argparse.Namespace) -> dict:
     from pipeline.core.errors import Origin
 
     given = {"cutoff_hz": args.cutoff, "order": args.order, "mean_window": args.mean_window,
-             "max_gap_s": args.max_gap, "resample_hz": args.resample, "edge": args.edge}
+             "mean_window_s": args.mean_window_s, "max_gap_s": args.max_gap,
+             "resample_hz": args.resample, "edge": args.edge}
     return {k: Origin(args.input, OPTIONS[k], v) for k, v in given.items() if v is not None}
 
 
 def _write(out: Path, table, inputs: tuple[str, ...], params, extra: dict) -> None:
     from pipeline.core.io import Provenance, write_table
 
-    write_table(out, table, Provenance("filter", inputs, {**extra, **params.as_dict()}),
+    # the parameters as applied (a window in seconds resolved to samples at the stream's rate)
+    applied = (table.attrs.get("metadata") or {}).get("filter", {}).get("parameters")
+    write_table(out, table, Provenance("filter", inputs, {**extra, **(applied or
+                                                                      params.as_dict())}),
                 metadata=table.attrs.get("metadata", {}))
 
 
@@ -75,10 +87,19 @@ def run_filter(args: argparse.Namespace) -> int:
     table = read_table(args.input)
     stream = args.stream or guess_stream(table)
     with located(args.input, _option_origins(args)):
+        if args.mean_window is not None and args.mean_window_s is not None:
+            raise FilterError(None, "give the window once: --mean-window-s (s) or the old "
+                                    "--mean-window (samples)", key="mean_window_s")
+        if args.mean_window_s is not None and stream != "loadcell":
+            raise FilterError(None, "applies to load-cell streams; give motion capture's "
+                                    "window in samples with --mean-window",
+                              key="mean_window_s")
         params = FilterParams.from_settings(
             FilterSettings(), stream, cutoff_hz=args.cutoff, order=args.order,
-            mean_window=args.mean_window, max_gap_s=args.max_gap, resample_hz=args.resample,
-            edge=args.edge)
+            mean_window=args.mean_window, mean_window_s=args.mean_window_s,
+            max_gap_s=args.max_gap, resample_hz=args.resample, edge=args.edge)
+        if args.mean_window is not None and stream == "loadcell":  # samples, as given
+            params = replace(params, mean_window_s=None)
         out = filter_table(table, params)
     _write(args.out, out, (str(args.input),), params, {})
     return 0

@@ -2,9 +2,19 @@
 
 ``thrust LOG_OR_TABLE --out fit.json`` fits one input: a filtered load-cell table (the
 filter stage's output), an ingested but unfiltered one, a raw load-cell CSV log (ingested
-and filtered here with the pipeline's stages), or a table of (PWM, thrust) points such
-as a manufacturer's chart. ``thrust-run MANIFEST RUN --in LOADCELL_FILTERED --out FIT``
-is what make calls per thrust run. Both write the thrust-fit JSON of docs/formats.md.
+and filtered here with the pipeline's stages), a table of (PWM, thrust) points such
+as a manufacturer's chart, or a Tyto Robotics / RCbenchmark thrust-stand export
+(:mod:`pipeline.ingest.thruststand`). The command is in microseconds unless
+``--command-unit`` states counts (with ``--command-full-scale``), percent or rpm; the fit
+document states the unit beside every command value (``command``).
+
+A CSV without a time column is a table of points when each command appears once; when
+commands repeat it is a log without time stamps and is refused unless ``--sample-rate-hz``
+gives its rate (then a log) or ``--kind table`` asks for every row as a point (then the fit
+document carries a warning: transients are fitted too).
+
+``thrust-run MANIFEST RUN --in LOADCELL_FILTERED --out FIT`` is what make calls per thrust
+run. Both write the thrust-fit JSON of docs/formats.md.
 """
 
 from __future__ import annotations
@@ -14,7 +24,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from pipeline.core.command import COMMAND_UNITS, CommandUnit
 from pipeline.core.errors import PipelineError, ThrustFitError
+from pipeline.core.forceunits import FORCE_UNITS
 from pipeline.core.manifest import (
     DEADBAND_FORMS,
     OFFSET_MODES,
@@ -22,7 +34,7 @@ from pipeline.core.manifest import (
     ThrustFitSettings,
 )
 
-KINDS = ("auto", "filtered", "loadcell", "log", "table")
+KINDS = ("auto", "filtered", "loadcell", "log", "table", "stand")
 
 
 def _range(text: str) -> tuple[float, float]:
@@ -89,6 +101,9 @@ OPTIONS = {
     "cutoff_hz": ("--cutoff-hz", "cutoff"),
     "order": ("--order", "order"),
     "mean_window": ("--mean-window", "mean_window"),
+    "mean_window_s": ("--mean-window-s", "mean_window_s"),
+    "command_unit": ("--command-unit", "command_unit"),
+    "command_full_scale": ("--command-full-scale", "command_full_scale"),
     "scale": ("--cell-scale", "cell_scale"),
     "offset_counts": ("--cell-offset", "cell_offset"),
 }
@@ -111,8 +126,10 @@ def _add_fit_options(p: argparse.ArgumentParser, neutral_default: str, defaults:
     """The fit options; each left out takes its value from ``defaults`` (the built-in
     settings, or the run's ``[fit]`` in the manifest)."""
     g = p.add_argument_group("fit", f"options left out take {defaults}")
-    g.add_argument("--neutral-pwm-us", "--neutral", dest="neutral", type=float, default=None,
-                   help=f"neutral PWM, us (default: {neutral_default})")
+    g.add_argument("--neutral-pwm-us", "--neutral", "--neutral-command", dest="neutral",
+                   type=float, default=None,
+                   help=f"neutral command (zero thrust), in the command unit: us unless "
+                        f"--command-unit says otherwise (default: {neutral_default})")
     g.add_argument("--pwm-range-us", "--range", dest="pwm_range", metavar="LO:HI",
                    help="fit only the points with LO <= PWM <= HI, us (default: all)")
     g.add_argument("--separate-reverse", dest="reverse", action="store_const", default=None,
@@ -140,7 +157,8 @@ def _add_fit_options(p: argparse.ArgumentParser, neutral_default: str, defaults:
                    help="shortest PWM plateau, s (default: 5)")
     g.add_argument("--pwm-tolerance-us", "--pwm-tolerance", dest="pwm_tolerance", type=float,
                    default=None,
-                   help="PWM jitter within one plateau, us (default: 2)")
+                   help="command jitter within one plateau, in the command unit (default: "
+                        "2 us, 2 counts, 0.2 %%, 50 rpm)")
     g.add_argument("--vehicle", help="vehicle name recorded in the fit")
     g.add_argument("--figure", type=Path, metavar="FIG.svg|pdf|png",
                    help="also draw the fit (points, curve with 95 %% band, residuals)")
@@ -188,9 +206,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--force-column", help="force column of a table (default: the one named "
                                           "like force/thrust), or the single force channel of "
                                           "a log without cell columns")
-    g.add_argument("--force-unit", choices=("N", "kgf", "gf"),
-                   help="unit of the force column (default: as its name states; N for logs)")
+    g.add_argument("--force-unit", choices=tuple(FORCE_UNITS),
+                   help="unit of the force column (default: as its name states, e.g. "
+                        "'Thrust (kgf)', 'weight[g]', 'thrust_N'; N for the cell_k and thrust "
+                        "columns of logs)")
     g.add_argument("--time-column", default="t", help="time column of a log, s (default: t)")
+    g.add_argument("--sample-rate-hz", dest="sample_rate", type=float, default=None,
+                   metavar="HZ", help="a log without a time column: its rate, Hz (t = i / rate)")
+    g = p.add_argument_group("command unit (docs/formats.md)")
+    g.add_argument("--command-unit", choices=COMMAND_UNITS, default=None,
+                   help="unit of the command column: us (ESC pulse width, default), counts "
+                        "(raw, with --command-full-scale), percent (duty cycle) or rpm")
+    g.add_argument("--command-full-scale", type=float, default=None, metavar="COUNTS",
+                   help="the largest count of a raw command (65535 for 16 bits)")
     g.add_argument("--cells", help="comma-separated cell columns of a raw log "
                                    "(default: cell_1, cell_2, ...)")
     g.add_argument("--cell-scale", metavar="N_PER_COUNT[,...]",
@@ -201,7 +229,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--cutoff-hz", "--cutoff", dest="cutoff", type=float, default=2.0,
                    help="Butterworth cutoff, Hz")
     g.add_argument("--order", type=int, default=6, help="Butterworth order")
-    g.add_argument("--mean-window", type=int, default=500, help="moving-mean window, samples")
+    g.add_argument("--mean-window-s", dest="mean_window_s", type=float, default=None,
+                   metavar="S", help="moving-mean window, s (default 2.5: the paper's 500 "
+                                     "samples at 200 Hz); in samples: the window times the "
+                                     "log's rate")
+    g.add_argument("--mean-window", type=int, default=None, metavar="N",
+                   help="the old spelling, in samples (500 at 200 Hz is 2.5 s)")
     _add_fit_options(p, "the table's metadata, else 1500", "the built-in defaults")
     p.set_defaults(func=run_thrust)
 
@@ -253,12 +286,16 @@ def _fit_series(series: Any, fit: ThrustFitSettings, neutral: float, source: str
                 ) -> tuple[Any, Any, dict[str, Any]]:
     from pipeline.thrust.fit import fit_calibration
     from pipeline.thrust.plateaus import detect_plateaus
+    from pipeline.thrust.series import check_mean_window
 
     settings = _settings(fit, series.settle_s)
+    window = check_mean_window(series, fit.min_dwell_s, fit.pwm_tolerance_us, source)
     plateaus = detect_plateaus(series.t, series.pwm, series.force, settings, source)
     cal = fit_calibration(plateaus.points(), _options(fit, neutral, True), source)
     params = {"plateaus": vars(settings), "fit": _fit_params(cal.options),
               "filter_settle_s": series.settle_s}
+    if window is not None:
+        params["mean_window"] = window
     return cal, plateaus, params
 
 
@@ -290,6 +327,7 @@ def _detect_kind(path: Path, args: argparse.Namespace) -> tuple[str, Any]:
     import pandas as pd
 
     from pipeline.core.io import read_table
+    from pipeline.ingest.thruststand import is_stand_export
 
     if not path.exists():
         raise ThrustFitError(path, "file not found")
@@ -300,15 +338,19 @@ def _detect_kind(path: Path, args: argparse.Namespace) -> tuple[str, Any]:
             df = read_table(path)
         except (ValueError, pd.errors.ParserError) as err:
             raise ThrustFitError(path, f"not a readable CSV file ({err})") from err
-        df.columns = [str(c).strip() for c in df.columns]
+        df.columns = [str(c).replace("\ufeff", "").strip() for c in df.columns]
+        df = df.loc[:, [c for c in df.columns if (c and not c.startswith("Unnamed:"))
+                        or df[c].notna().any()]]
     else:
         raise ThrustFitError(path, "expected a .csv or .parquet file")
     if df.empty:
         raise ThrustFitError(path, "no data rows")
     if args.kind != "auto":
         return args.kind, df
+    if is_stand_export(df.columns):
+        return "stand", df
     if args.time_column not in df.columns:
-        return "table", df
+        return ("log" if args.sample_rate is not None else "table"), df
     stage = (df.attrs.get("provenance") or {}).get("stage")
     meta = df.attrs.get("metadata") or {}
     if stage == "filter" or "filter" in meta:
@@ -325,75 +367,217 @@ def run_thrust(args: argparse.Namespace) -> int:
         return _run_thrust(args)
 
 
+def _command(args: argparse.Namespace, meta: dict[str, Any]) -> CommandUnit:
+    """The command unit from the options, else the table's metadata, else us."""
+    from pipeline.thrust.series import command_from_metadata
+
+    if args.command_unit is None and args.command_full_scale is None:
+        return command_from_metadata(meta)
+    try:
+        return CommandUnit(args.command_unit or "us", args.command_full_scale)
+    except PipelineError as err:
+        raise ThrustFitError(None, err.message, key=err.key) from err
+
+
+def _repeats_warning(pts: Any, df: Any, args: argparse.Namespace, source: str) -> str | None:
+    """A table whose commands repeat is a log without time: refused in auto mode, fitted
+    point by point with a warning under ``--kind table``."""
+    import numpy as np
+
+    n, levels = len(pts), len(np.unique(pts.pwm))
+    if n <= levels:
+        return None
+    what = (f"{n} rows hold only {levels} distinct command values: a log without time "
+            f"stamps, not a table of points")
+    if args.kind == "auto":
+        raise ThrustFitError(source, f"no time column {args.time_column!r} and {what}; give "
+                                     f"the time column (--time-column) or the log's rate "
+                                     f"(--sample-rate-hz), or --kind table to fit every row "
+                                     f"as a point (transients included)")
+    return (f"fitted point by point: {what}; no time column, so no plateau detection, "
+            f"filter or settling trim: transients are fitted too and the intervals ignore "
+            f"their correlation")
+
+
+def _neutral(args: argparse.Namespace, meta: dict[str, Any], command: CommandUnit,
+             kind: str) -> float:
+    if args.neutral is not None:
+        return args.neutral
+    if "neutral_pwm" in meta:
+        return float(meta["neutral_pwm"])
+    if kind == "stand" and command.unit == "us":
+        from pipeline.ingest.thruststand import STAND_NEUTRAL_US
+
+        return STAND_NEUTRAL_US
+    return command.neutral
+
+
 def _run_thrust(args: argparse.Namespace) -> int:
+    from pipeline.core.errors import IngestError
     from pipeline.core.io import sha256_file
     from pipeline.core.manifest import LoadCellCalibration
     from pipeline.filter.filtering import FilterParams
     from pipeline.thrust.document import fit_document
     from pipeline.thrust.fit import fit_calibration
-    from pipeline.thrust.points import points_from_table
+    from pipeline.thrust.points import ThrustPoints, points_from_table, unit_from_name
     from pipeline.thrust.series import cell_columns, series_from_log, series_from_table
 
     path: Path = args.input
     source = str(path)
-    fit = _fit(args, ThrustFitSettings())
     kind, df = _detect_kind(path, args)
     meta = df.attrs.get("metadata") or {}
-    neutral = args.neutral if args.neutral is not None else float(meta.get("neutral_pwm", 1500.0))
-    extra: dict[str, Any] = {"input_kind": kind}
+    command = _command(args, meta)
+    fit = _fit(args, ThrustFitSettings())
+    if args.pwm_tolerance is None:
+        fit = replace(fit, pwm_tolerance_us=command.tolerance)
+    neutral = _neutral(args, meta, command, kind)
+    extra: dict[str, Any] = {"input_kind": kind, "command": command.as_dict(neutral)}
+    notes: list[str] = []
+    if kind == "stand":
+        from pipeline.ingest.thruststand import STAND_NEUTRAL_US, read_stand_export
+
+        if command.unit != "us":
+            raise ThrustFitError(None, "a Tyto / RCbenchmark export's ESC signal is in us",
+                                 key="command_unit")
+        try:
+            stand = read_stand_export(df, path)
+        except IngestError as err:
+            raise ThrustFitError(path, err.message) from err
+        notes += list(stand.notes)
+        if args.neutral is None:
+            notes.append(f"neutral {STAND_NEUTRAL_US:g} us: the zero throttle of a one-way "
+                         f"hobby ESC; give --neutral-pwm-us for another")
+        extra["columns"] = stand.columns
+        if stand.kind == "points":
+            pts = ThrustPoints(stand.table["pwm"].to_numpy(), stand.table["thrust"].to_numpy())
+            command.check(pts.pwm, source)
+            cal = fit_calibration(pts, _options(fit, neutral, False), source)
+            doc = fit_document(cal, vehicle=args.vehicle, source=source,
+                               source_sha256=sha256_file(path), notes=tuple(notes),
+                               extra=extra)
+            _write(args, doc, [source], {"kind": "stand", "columns": stand.columns,
+                                         "fit": _fit_params(cal.options)})
+            return 0
+        df = stand.table  # a time series: one force channel in N
+        kind_log = LoadCellCalibration(cells=("thrust",), units="N", time_column="t",
+                                       pwm_column="pwm", neutral_pwm_us=neutral)
     if kind == "table":
         pts, cols = points_from_table(df, pwm_column=args.pwm_column,
                                       force_column=args.force_column,
-                                      force_unit=args.force_unit, source=source)
+                                      force_unit=args.force_unit, source=source,
+                                      command=command)
+        warning = _repeats_warning(pts, df, args, source)
         cal = fit_calibration(pts, _options(fit, neutral, False), source)
         extra["columns"] = cols
+        if warning:
+            extra["warnings"] = [warning]
         doc = fit_document(cal, vehicle=args.vehicle, source=source,
                            source_sha256=sha256_file(path), extra=extra)
         params = {"kind": kind, "columns": cols, "fit": _fit_params(cal.options)}
         _write(args, doc, [source], params)
         return 0
-    if args.force_unit not in (None, "N"):
-        raise ThrustFitError(source, "load-cell records are in N; --force-unit applies to "
-                                     "tables of points")
-    filt = FilterParams(stream="loadcell", cutoff_hz=args.cutoff, order=args.order,
-                        mean_window=args.mean_window)
+    if args.mean_window is not None and args.mean_window_s is not None:
+        raise ThrustFitError(None, "give the window once: --mean-window-s (s) or the old "
+                                   "--mean-window (samples)", key="mean_window_s")
+    window_s = (None if args.mean_window is not None else
+                args.mean_window_s if args.mean_window_s is not None else 2.5)
+    try:
+        filt = FilterParams(stream="loadcell", cutoff_hz=args.cutoff, order=args.order,
+                            mean_window=args.mean_window or 1, mean_window_s=window_s)
+    except PipelineError as err:
+        raise ThrustFitError(None, err.message, key=err.key) from err
+    units_given = args.force_unit
     if kind == "filtered":
+        if units_given not in (None, "N"):
+            raise ThrustFitError(source, "a filtered load-cell table is in N; --force-unit "
+                                         "applies to raw logs and tables of points")
         series = series_from_table(df, source=source, neutral_pwm_us=neutral,
                                    thrust_column=args.force_column or "thrust",
-                                   pwm_column=args.pwm_column or "pwm")
+                                   pwm_column=args.pwm_column or "pwm", command=command)
     elif kind == "loadcell":
+        if units_given not in (None, "N"):
+            raise ThrustFitError(source, "an ingested load-cell table is in N; --force-unit "
+                                         "applies to raw logs and tables of points")
         cells = [c for c in df.columns if str(c).startswith("cell_")]
         cal_ = LoadCellCalibration(cells=tuple(cells), units="N", time_column="t",
-                                   pwm_column=args.pwm_column or "pwm", neutral_pwm_us=neutral)
+                                   pwm_column=args.pwm_column or "pwm", neutral_pwm_us=neutral,
+                                   command_unit=command.unit,
+                                   command_full_scale=command.full_scale,
+                                   neutral_command=neutral)
         series = series_from_log(df, source=source, calibration=cal_, filter_params=filt,
                                  pwm_tolerance_us=fit.pwm_tolerance_us)
     else:
-        cells = ([c.strip() for c in args.cells.split(",") if c.strip()] if args.cells
-                 else cell_columns(df.columns))
-        if not cells:
-            force = args.force_column or ("thrust" if "thrust" in df.columns else None)
-            if force is None:
-                raise ThrustFitError(source, "no cell_1..cell_k columns and no thrust column; "
-                                             "name them with --cells or --force-column")
-            cells = [force]
-        scale = _per_cell(args.cell_scale, len(cells), "scale")
-        offset = _per_cell(args.cell_offset, len(cells), "offset_counts")
-        if offset and not scale:
-            raise ThrustFitError(None, "applies to raw counts; give --cell-scale too",
-                                 key="offset_counts")
-        cal_ = LoadCellCalibration(cells=tuple(cells), units="counts" if scale else "N",
-                                   scale=scale, offset=offset, time_column=args.time_column,
-                                   pwm_column=args.pwm_column or "pwm", neutral_pwm_us=neutral)
+        if kind == "stand":
+            cal_ = kind_log
+        else:
+            cal_ = _log_calibration(args, df, source, neutral, command, unit_from_name,
+                                    cell_columns)
         series = series_from_log(df, source=source, calibration=cal_, filter_params=filt,
                                  pwm_tolerance_us=fit.pwm_tolerance_us)
     cal, plateaus, params = _fit_series(series, fit, neutral, source)
     params = {"kind": kind, **params}
-    if kind != "filtered":
-        params["filter"] = filt.as_dict()
+    if kind != "filtered":  # as applied: the window in seconds resolved at the log's rate
+        params["filter"] = (((series.metadata or {}).get("filter") or {}).get("parameters")
+                            or filt.as_dict())
     doc = fit_document(cal, plateaus=plateaus, vehicle=args.vehicle, source=source,
-                       source_sha256=sha256_file(path), notes=series.notes, extra=extra)
+                       source_sha256=sha256_file(path), notes=(*series.notes, *notes),
+                       extra=extra)
     _write(args, doc, [source], params)
     return 0
+
+
+def _log_calibration(args: argparse.Namespace, df: Any, source: str, neutral: float,
+                     command: CommandUnit, unit_from_name: Any, cell_columns: Any) -> Any:
+    """The rig of a raw log from the options and the column names."""
+    import re
+
+    from pipeline.core.manifest import LoadCellCalibration
+
+    if args.cells:
+        cells = [c.strip() for c in args.cells.split(",") if c.strip()]
+    else:
+        cells = cell_columns(df.columns)
+    if not cells:
+        force = args.force_column
+        if force is None:
+            named = [c for c in map(str, df.columns)
+                     if re.search(r"(?i)thrust|force|weight|load", c)]
+            force = named[0] if len(named) == 1 else None
+        if force is None:
+            raise ThrustFitError(source, "no cell_1..cell_k columns and no single thrust, "
+                                         "force or weight column; name them with --cells or "
+                                         "--force-column")
+        cells = [force]
+    scale = _per_cell(args.cell_scale, len(cells), "scale")
+    offset = _per_cell(args.cell_offset, len(cells), "offset_counts")
+    if offset and not scale:
+        raise ThrustFitError(None, "applies to raw counts; give --cell-scale too",
+                             key="offset_counts")
+    stated = {unit_from_name(c) for c in cells}
+    if scale:
+        units = "counts"
+    elif args.force_unit is not None:
+        units = args.force_unit
+    elif len(stated) == 1 and None not in stated:
+        units = stated.pop()  # as the names state (weight[g] -> gf)
+    elif stated - {None}:
+        raise ThrustFitError(source, f"the cells {', '.join(cells)} state different units "
+                                     f"or none; give --force-unit")
+    else:
+        units = "N"
+    time_column = args.time_column if args.time_column in df.columns else None
+    if time_column is None and args.sample_rate is None:
+        raise ThrustFitError(source, f"no time column {args.time_column!r}; give it with "
+                                     f"--time-column, or the log's rate with --sample-rate-hz")
+    try:
+        return LoadCellCalibration(
+            cells=tuple(cells), units=units, scale=scale, offset=offset,
+            time_column=time_column, sample_rate_hz=args.sample_rate or 200.0,
+            pwm_column=args.pwm_column or "pwm", neutral_pwm_us=neutral,
+            command_unit=command.unit, command_full_scale=command.full_scale,
+            neutral_command=neutral)
+    except PipelineError as err:
+        raise ThrustFitError(None, err.message, key=err.key) from err
 
 
 def _run_origins(campaign: Any, run: Any, args: argparse.Namespace) -> dict[str, Any]:
@@ -408,6 +592,11 @@ def _run_origins(campaign: Any, run: Any, args: argparse.Namespace) -> dict[str,
     loadcell = campaign.origins(run.name, "loadcell")
     if args.neutral is None and "neutral_pwm_us" in loadcell:
         out["neutral_pwm_us"] = loadcell["neutral_pwm_us"]
+    if args.neutral is None and "neutral_command" in loadcell:
+        out["neutral_pwm_us"] = loadcell["neutral_command"]
+    filt = campaign.origins(run.name, "filter")
+    if "mean_window_s" in filt:
+        out["mean_window_s"] = filt["mean_window_s"]
     return out
 
 
@@ -432,17 +621,25 @@ def _run_thrust_run(args: argparse.Namespace, campaign: Any, run: Any) -> int:
 
     source = str(args.input)
     df = read_table(args.input)
-    neutral = args.neutral if args.neutral is not None else run.loadcell.neutral_pwm_us
-    series = series_from_table(df, source=source, neutral_pwm_us=neutral, schedule=run.pwm_schedule)
+    command = run.loadcell.command
+    neutral = args.neutral if args.neutral is not None else run.loadcell.neutral
+    series = series_from_table(df, source=source, neutral_pwm_us=neutral, schedule=run.pwm_schedule,
+                               command=command)
     if series.settle_s == 0.0:  # no filter report in the table: the run's filter settings
         f = run.filter
+        window = max(1, round(f.mean_window_s * series.sample_rate_hz))
         series = replace(series, settle_s=step_settle_s(
-            series.sample_rate_hz, f.loadcell_cutoff_hz, f.order, f.mean_window))
-    cal, plateaus, params = _fit_series(series, _fit(args, run.fit), neutral, source)
+            series.sample_rate_hz, f.loadcell_cutoff_hz, f.order, window))
+    fit = _fit(args, run.fit)
+    if (args.pwm_tolerance is None and command.unit != "us"
+            and "pwm_tolerance_us" not in campaign.origins(run.name, "fit")):
+        fit = replace(fit, pwm_tolerance_us=command.tolerance)
+    cal, plateaus, params = _fit_series(series, fit, neutral, source)
     meta = series.metadata or {}
     extra = {"input_kind": "filtered",
              "loadcell": {k: meta.get(k) for k in ("rating_kg", "resolution_n", "neutral_pwm")
-                          if k in meta}}
+                          if k in meta},
+             "command": command.as_dict(neutral)}
     doc = fit_document(cal, plateaus=plateaus, run=run.name, vehicle=args.vehicle or run.vehicle,
                        source=source, source_sha256=sha256_file(args.input), notes=series.notes,
                        extra=extra)

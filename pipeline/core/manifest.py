@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from pipeline.core.command import CommandUnit
 from pipeline.core.errors import ManifestError, Origin, PipelineError
 
 RUN_KINDS = ("hydrostatic", "hydrodynamic", "thrust")
@@ -29,19 +30,22 @@ RENAMED_KEYS = {
     ("fit", "pwm_range"): "pwm_range_us",
     ("run", "release_time"): "release_time_s",
     ("run", "onset_time"): "onset_time_s",
+    ("filter", "mean_window"): "mean_window_s",  # samples -> seconds (2.5 s = 500 at 200 Hz)
 }
 MANIFEST_NAME = "campaign.toml"
 
 
 @dataclass(frozen=True)
 class FilterSettings:
-    """Filter settings (paper section VI-C: 6th-order Butterworth, mean filter of 500).
+    """Filter settings (paper section VI-C: 6th-order Butterworth, mean filter of 500
+    samples at 200 Hz = 2.5 s).
 
     Attributes:
         order: Butterworth order (applied zero-phase as second-order sections).
         mocap_cutoff_hz: low-pass cutoff for motion-capture streams, Hz.
         loadcell_cutoff_hz: low-pass cutoff for load-cell streams, Hz.
-        mean_window: moving-mean window, samples (load-cell streams).
+        mean_window_s: moving-mean window of load-cell streams, s (samples: the window
+            times the stream's rate, rounded).
         mocap_mean_window: moving-mean window for motion capture, samples (1 = off).
         max_gap_s: gaps shorter than this are interpolated; longer ones split the record, s.
         resample_hz: uniform output rate, Hz; None keeps the stream's nominal rate.
@@ -50,7 +54,7 @@ class FilterSettings:
     order: int = 6
     mocap_cutoff_hz: float = 5.0
     loadcell_cutoff_hz: float = 2.0
-    mean_window: int = 500
+    mean_window_s: float = 2.5
     mocap_mean_window: int = 1
     max_gap_s: float = 0.2
     resample_hz: float | None = None
@@ -63,7 +67,8 @@ def filter_value_problems(values: Mapping[str, Any]) -> dict[str, str]:
     """Setting name -> what is wrong with its value, for the filter settings of the
     manifest (:class:`FilterSettings`) and of the stage
     (:class:`pipeline.filter.filtering.FilterParams`): one set of rules, by name
-    (``order``, ``*cutoff_hz``, ``*mean_window``, ``max_gap_s``, ``resample_hz``); other
+    (``order``, ``*cutoff_hz``, ``*mean_window``, ``mean_window_s``, ``max_gap_s``,
+    ``resample_hz``); other
     names are not checked here."""
     out = {}
     for name, v in values.items():
@@ -73,6 +78,8 @@ def filter_value_problems(values: Mapping[str, Any]) -> dict[str, str]:
             out[name] = f"must be positive, got {v:g} Hz"
         elif name.endswith("mean_window") and not v >= 1:
             out[name] = f"must be at least 1 sample, got {v}"
+        elif name.endswith("mean_window_s") and v is not None and not v > 0:
+            out[name] = f"must be positive (the moving-mean window), got {v:g} s"
         elif name == "max_gap_s" and not v > 0:
             out[name] = f"must be positive (the longest gap interpolated), got {v:g} s"
         elif name == "resample_hz" and v is not None and not v > 0:
@@ -85,6 +92,9 @@ def check_filter_values(values: Mapping[str, Any], error: type[PipelineError]) -
     :func:`filter_value_problems`)."""
     for name, message in filter_value_problems(values).items():
         raise error(None, message, key=name)
+
+
+CELL_UNITS = ("N", "counts", "kgf", "gf", "lbf", "ozf")  # load-cell channel units
 
 
 @dataclass(frozen=True)
@@ -101,8 +111,16 @@ class LoadCellCalibration:
         pwm_column: name of the PWM command column (us), or None (then a schedule is needed).
         rating_kg: each cell's rated capacity, kg.
         resolution_n: each cell's resolution after scaling, N.
-        neutral_pwm_us: PWM of zero thrust, us.
+        neutral_pwm_us: PWM of zero thrust, us (``command_unit = "us"``).
         tare_s: length of the no-thrust segment at the start used to tare, s.
+        command_unit: unit of the command column (:mod:`pipeline.core.command`): ``us``,
+            ``counts``, ``percent`` or ``rpm``.
+        command_full_scale: the largest count, for ``command_unit = "counts"`` (65535: 16 bits).
+        neutral_command: command of zero thrust in ``command_unit`` (None: ``neutral_pwm_us``
+            for us, else the unit's neutral, 0).
+
+    ``units`` may also be a force unit (``kgf``, ``gf``, ``lbf``, ``ozf``): the cells are
+    forces in that unit, converted to N (kgf, gf with g = 9.80665 m/s^2).
     """
 
     cells: tuple[str, ...] = ("cell_1", "cell_2", "cell_3")
@@ -116,13 +134,17 @@ class LoadCellCalibration:
     resolution_n: float | None = None
     neutral_pwm_us: float = 1500.0
     tare_s: float | None = None
+    command_unit: str = "us"
+    command_full_scale: float | None = None
+    neutral_command: float | None = None
 
     def __post_init__(self) -> None:
         def bad(key: str, message: str) -> ManifestError:
             return ManifestError(None, message, key=key)
 
-        if self.units not in ("counts", "N"):
-            raise bad("units", f"must be 'counts' or 'N', got {self.units!r}")
+        if self.units not in CELL_UNITS:
+            raise bad("units", f"must be one of {', '.join(CELL_UNITS)}, got {self.units!r}")
+        CommandUnit(self.command_unit, self.command_full_scale)  # checks both keys
         k = len(self.cells)
         for name in ("scale", "offset"):
             values = getattr(self, name)
@@ -134,6 +156,18 @@ class LoadCellCalibration:
             raise bad("sample_rate_hz", f"must be positive, got {self.sample_rate_hz:g} Hz")
         if self.tare_s is not None and not self.tare_s > 0:
             raise bad("tare_s", f"must be positive, got {self.tare_s:g} s")
+
+    @property
+    def command(self) -> CommandUnit:
+        """The command unit (:class:`pipeline.core.command.CommandUnit`)."""
+        return CommandUnit(self.command_unit, self.command_full_scale)
+
+    @property
+    def neutral(self) -> float:
+        """The command of zero thrust, in ``command_unit``."""
+        if self.neutral_command is not None:
+            return self.neutral_command
+        return self.neutral_pwm_us if self.command_unit == "us" else self.command.neutral
 
 
 @dataclass(frozen=True)
@@ -507,7 +541,7 @@ def _filter_settings(t: _Table | None, base: Parsed) -> Parsed:
         "order": t.get("order", int, settings.order),
         "mocap_cutoff_hz": t.get("mocap_cutoff_hz", float, settings.mocap_cutoff_hz),
         "loadcell_cutoff_hz": t.get("loadcell_cutoff_hz", float, settings.loadcell_cutoff_hz),
-        "mean_window": t.get("mean_window", int, settings.mean_window),
+        "mean_window_s": t.get("mean_window_s", float, settings.mean_window_s),
         "mocap_mean_window": t.get("mocap_mean_window", int, settings.mocap_mean_window),
         "max_gap_s": t.get("max_gap_s", float, settings.max_gap_s),
         "resample_hz": t.get("resample_hz", float, settings.resample_hz),
@@ -535,7 +569,14 @@ def _loadcell(t: _Table | None, base: Parsed) -> Parsed:
         "resolution_n": t.get("resolution_n", float, cal.resolution_n),
         "neutral_pwm_us": t.get("neutral_pwm_us", float, cal.neutral_pwm_us),
         "tare_s": t.get("tare_s", float, cal.tare_s),
+        # command units (docs/formats.md, "Thrust commands and force units")
+        "command_unit": t.get("command_unit", str, cal.command_unit),
+        "command_full_scale": t.get("command_full_scale", float, cal.command_full_scale),
+        "neutral_command": t.get("neutral_command", float, cal.neutral_command),
     }
+    if values["command_unit"] != "us" and "neutral_pwm_us" in t.data:
+        raise t.fail("neutral_pwm_us", f"is in us; with command_unit = "
+                                       f"{values['command_unit']!r} give neutral_command")
     t.finish()
     origins = {**origins, **t.origins}
     return _settings(t, lambda: replace(cal, **values), origins), origins

@@ -29,7 +29,9 @@ What the stage does, in order, for one table:
 6. **Filters**, per segment: Butterworth low-pass of ``order`` applied forward and backward
    as second-order sections (zero phase; the pair is -6 dB at the cutoff), with odd
    extension over three settling lengths at both ends, then a centred moving mean of
-   ``mean_window`` samples.
+   ``mean_window`` samples (load cells: ``mean_window_s`` seconds, the window in samples
+   being ``round(mean_window_s * rate)`` at the stream's nominal rate, recorded in the
+   report; the paper's 500 samples at 200 Hz are 2.5 s).
 7. **Edges.** The filters' start-up transients reach ``settle_samples`` into each segment
    from either end: the half-width of the forward-backward impulse response holding 99 % of
    its absolute sum, plus half the mean window. ``edge = "report"`` (the default) keeps those
@@ -48,7 +50,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -63,7 +65,8 @@ from pipeline.core.threads import ordered_map
 
 STREAMS = ("mocap", "loadcell")
 EDGE_MODES = ("report", "trim")
-CHECKED = ("cutoff_hz", "order", "mean_window", "max_gap_s", "resample_hz")  # manifest rules
+CHECKED = ("cutoff_hz", "order", "mean_window", "mean_window_s", "max_gap_s",
+           "resample_hz")  # manifest rules
 SETTLE_FRACTION = 0.99
 PAD_SETTLE_FACTOR = 3  # odd-extension length at each segment end, in settling lengths
 MAX_LISTED = 100  # gap and segment lists are cut at this length (counts stay exact)
@@ -132,6 +135,9 @@ class FilterParams:
         cutoff_hz: Butterworth -3 dB cutoff of one pass, Hz.
         order: Butterworth order of one pass (1..12).
         mean_window: moving-mean window, samples (1 = off).
+        mean_window_s: moving-mean window, s; when set it replaces ``mean_window`` by
+            ``round(mean_window_s * rate)`` samples at the stream's nominal rate
+            (:func:`resolve_mean_window`).
         max_gap_s: longest missing time that is interpolated, s (> 0); longer gaps split
             the record.
         resample_hz: uniform output rate, Hz; None: the stream's nominal rate.
@@ -148,6 +154,7 @@ class FilterParams:
     resample_hz: float | None = None
     edge: str = "report"
     frozen_min_repeats: int = 3
+    mean_window_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.stream not in STREAMS:
@@ -184,7 +191,8 @@ def setting_names(stream: str) -> dict[str, str]:
     mocap = stream == "mocap"
     return {"cutoff_hz": "mocap_cutoff_hz" if mocap else "loadcell_cutoff_hz",
             "order": "order",
-            "mean_window": "mocap_mean_window" if mocap else "mean_window",
+            **({"mean_window": "mocap_mean_window"} if mocap
+               else {"mean_window_s": "mean_window_s"}),
             "max_gap_s": "max_gap_s",
             "resample_hz": "resample_hz"}
 
@@ -194,6 +202,20 @@ def param_origins(origins: Mapping[str, Origin], stream: str) -> dict[str, Origi
     (:meth:`pipeline.core.manifest.Campaign.origins`) by :class:`FilterParams` field, for
     :func:`pipeline.core.errors.located`."""
     return {k: origins[name] for k, name in setting_names(stream).items() if name in origins}
+
+
+def resolve_mean_window(params: FilterParams, fs: float) -> FilterParams:
+    """``params`` with ``mean_window`` in samples from ``mean_window_s`` at the rate ``fs``, Hz
+    (unchanged when ``mean_window_s`` is None); FilterError (key ``mean_window_s``) when the
+    window is shorter than one sample, with the computed values."""
+    if params.mean_window_s is None:
+        return params
+    n = round(params.mean_window_s * fs)
+    if n < 1:
+        raise FilterError(None, f"{params.mean_window_s:g} s is {params.mean_window_s * fs:.3g} "
+                                f"samples at the {fs:g} Hz stream; give at least one sample "
+                                f"({1.0 / fs:g} s)", key="mean_window_s")
+    return replace(params, mean_window=n)
 
 
 def nyquist_message(cutoff_hz: float, fs: float) -> str:
@@ -663,6 +685,8 @@ def filter_loadcell_table(table: pd.DataFrame, params: FilterParams) -> pd.DataF
     if dead:
         raise FilterError(None, f"channel(s) {', '.join(dead)} have no finite samples")
     valid = np.isfinite(x).all(axis=0)
+    if valid.sum() > 1 and np.any(np.diff(t[valid]) > 0):
+        params = resolve_mean_window(params, nominal_rate(t[valid]))
     tb = _time_base(params, t, [t[valid]])
     grid = tb.grid_out
     y, rep = _filter_group(t, x, valid, tb, params, group_rate=tb.group_rates[0])

@@ -4,20 +4,24 @@ The log is a CSV file with a header line. Its columns (named by the manifest's
 ``[loadcell]`` table, :class:`pipeline.core.manifest.LoadCellCalibration`):
 
 - time, s (``time_column``), or none: then ``t = i / sample_rate_hz``;
-- the PWM command, us (``pwm_column``), or none: then the run's ``[runs.X.pwm_schedule]``
-  gives it (:func:`pwm_from_schedule`);
-- k cell channels (``cells``), in raw counts (``units = "counts"``) or N.
+- the thrust command (``pwm_column``) in ``command_unit`` (us by default; raw counts of
+  ``command_full_scale``, duty cycle percent or rpm: :mod:`pipeline.core.command`), or none:
+  then the run's ``[runs.X.pwm_schedule]`` gives it (:func:`pwm_from_schedule`);
+- k cell channels (``cells``), in raw counts (``units = "counts"``), N, or a force unit
+  (``kgf``, ``gf``, ``lbf``, ``ozf``: converted to N).
 
 Calibration, per cell i: ``F_i = (raw_i - offset_i) * scale_i`` for counts,
-``F_i = raw_i - offset_i`` for N. Tare: the mean of each cell over the no-thrust segment,
-``tare_i``, is subtracted: ``cell_i = F_i - tare_i``. The segment is the first ``tare_s``
-seconds when given (its PWM must be neutral), otherwise detected as the initial samples at
-neutral PWM (|pwm - neutral_pwm_us| <= 0.5 us) before the first step. ``thrust = sum_i cell_i``.
+``F_i = (raw_i - offset_i) * u`` otherwise (u: N per unit, 1 for N). Tare: the mean of each
+cell over the no-thrust segment, ``tare_i``, is subtracted: ``cell_i = F_i - tare_i``. The
+segment is the first ``tare_s`` seconds when given (its command must be neutral), otherwise
+detected as the initial samples at the neutral command (within the unit's neutral
+tolerance: 0.5 us, 0.5 counts, 0.05 %, 0.5 rpm) before the first step.
+``thrust = sum_i cell_i``.
 
-Output columns: ``t`` (s from the first sample), ``pwm`` (us), ``cell_1 .. cell_k`` (N,
-tared), ``thrust`` (N, tared sum). ``attrs["metadata"]`` records the calibration, the cells'
-rating and resolution, the neutral PWM, the tare segment and values, and how time and PWM
-were obtained.
+Output columns: ``t`` (s from the first sample), ``pwm`` (the command, in the unit the
+metadata's ``command`` states), ``cell_1 .. cell_k`` (N, tared), ``thrust`` (N, tared sum).
+``attrs["metadata"]`` records the calibration, the cells' rating and resolution, the command
+unit and neutral, the tare segment and values, and how time and command were obtained.
 """
 
 from __future__ import annotations
@@ -30,10 +34,13 @@ import numpy as np
 import pandas as pd
 
 from pipeline.core.errors import IngestError
+from pipeline.core.forceunits import FORCE_UNITS
 from pipeline.core.manifest import LoadCellCalibration, PwmSchedule
 
 STANDARD_GRAVITY = 9.80665  # m/s^2, kg -> N for the cells' rating
 NEUTRAL_TOLERANCE_US = 0.5
+#: N per unit of a cell channel (``units``); counts are scaled by ``scale`` instead
+CELL_UNIT_N = FORCE_UNITS
 
 
 def pwm_from_schedule(t: np.ndarray, schedule: PwmSchedule, neutral_pwm_us: float
@@ -110,9 +117,13 @@ def require_columns(df: pd.DataFrame, columns: Sequence[str], path: str | Path,
 
 
 def tare_segment(t: np.ndarray, pwm: np.ndarray, neutral_pwm_us: float,
-                 tare_s: float | None, path: str | Path) -> tuple[np.ndarray, str]:
-    """Mask of the no-thrust samples used to tare, and how it was found."""
-    neutral = np.abs(pwm - neutral_pwm_us) <= NEUTRAL_TOLERANCE_US
+                 tare_s: float | None, path: str | Path, *,
+                 tolerance: float = NEUTRAL_TOLERANCE_US, symbol: str = "us"
+                 ) -> tuple[np.ndarray, str]:
+    """Mask of the no-thrust samples used to tare, and how it was found (the command and
+    its neutral in the unit ``symbol``, within ``tolerance`` of neutral)."""
+    neutral = np.abs(pwm - neutral_pwm_us) <= tolerance
+    word = "pwm" if symbol == "us" else "command"
     if tare_s is not None:  # > 0: LoadCellCalibration checks it
         mask = t < tare_s
         if not mask.any():
@@ -121,12 +132,13 @@ def tare_segment(t: np.ndarray, pwm: np.ndarray, neutral_pwm_us: float,
         if off.any():
             i = int(np.flatnonzero(off)[0])
             raise IngestError(path, f"tare_s={tare_s:g} s reaches into commanded thrust "
-                                    f"(pwm {pwm[i]:g} us at t={t[i]:g} s); shorten tare_s")
+                                    f"({word} {pwm[i]:g} {symbol} at t={t[i]:g} s); shorten "
+                                    "tare_s")
         return mask, "tare_s"
     if not neutral[0]:
-        raise IngestError(path, f"the log starts at pwm {pwm[0]:g} us, not at neutral "
-                                f"{neutral_pwm_us:g} us: no no-thrust segment to tare from; "
-                                "record one or set tare_s")
+        raise IngestError(path, f"the log starts at {word} {pwm[0]:g} {symbol}, not at "
+                                f"neutral {neutral_pwm_us:g} {symbol}: no no-thrust segment "
+                                "to tare from; record one or set tare_s")
     first_step = np.flatnonzero(~neutral)
     end = int(first_step[0]) if len(first_step) else len(t)
     mask = np.zeros(len(t), dtype=bool)
@@ -141,7 +153,7 @@ def loadcell_table(t: np.ndarray, pwm: np.ndarray, raw: np.ndarray,
 
     Args:
         t: (n,) s from the log's start.
-        pwm: (n,) us.
+        pwm: (n,) the command, in ``cal.command_unit``.
         raw: (k, n) cell readings in ``cal.units``.
         cal: the rig calibration.
         path: the log, for error messages.
@@ -152,12 +164,15 @@ def loadcell_table(t: np.ndarray, pwm: np.ndarray, raw: np.ndarray,
     if cal.units == "counts":
         forces = (raw - offset) * np.asarray(cal.scale, dtype=float)[:, None]
     else:
-        forces = raw - offset
+        forces = (raw - offset) * CELL_UNIT_N[cal.units]
     dead = [cal.cells[i] for i in range(k) if not np.isfinite(forces[i]).any()]
     if dead:
         raise IngestError(path, f"cell column(s) {', '.join(dead)} hold no numbers (all "
                                 "blank or NaN); check the [loadcell] cells")
-    mask, source = tare_segment(t, pwm, cal.neutral_pwm_us, cal.tare_s, path)
+    command = cal.command
+    command.check(pwm, path, error=IngestError)
+    mask, source = tare_segment(t, pwm, cal.neutral, cal.tare_s, path,
+                                tolerance=command.neutral_tolerance, symbol=command.symbol)
     with np.errstate(invalid="ignore"):
         tare = np.nanmean(np.where(mask[None, :], forces, np.nan), axis=1)
     if not np.all(np.isfinite(tare)):
@@ -189,7 +204,8 @@ def loadcell_table(t: np.ndarray, pwm: np.ndarray, raw: np.ndarray,
         "resolution_n": cal.resolution_n,
         "count_resolution_n": list(cal.scale) if cal.units == "counts" else None,
         "over_rating_samples": over,
-        "neutral_pwm": cal.neutral_pwm_us,
+        "neutral_pwm": cal.neutral,
+        "command": command.as_dict(cal.neutral),
         "tare": {"source": source, "tare_s": cal.tare_s, "t_start": float(t[idx[0]]),
                  "t_end": float(t[idx[-1]]), "samples": len(idx),
                  "values_n": tare.tolist()},
@@ -228,7 +244,7 @@ def read_loadcell(path: str | Path, cal: LoadCellCalibration,
         pwm = numeric_column(df, cal.pwm_column, p, allow_blank=False)
         meta["pwm"] = {"source": "column", "column": cal.pwm_column}
     elif schedule is not None:
-        pwm = pwm_from_schedule(t, schedule, cal.neutral_pwm_us)
+        pwm = pwm_from_schedule(t, schedule, cal.neutral)
         meta["pwm"] = {"source": "schedule", "start_s": schedule.start_s,
                        "levels_us": list(schedule.levels_pwm_us), "dwell_s": schedule.dwell_s}
     else:

@@ -545,7 +545,7 @@ def _manifest(name: str, seed: int, config: SynthConfig, lab: Lab, rig: dict[str
         "order = 6",
         "mocap_cutoff_hz = 5.0",
         "loadcell_cutoff_hz = 2.0",
-        "mean_window = 500",
+        "mean_window_s = 2.5  # s: the paper's 500 samples at 200 Hz",
         "mocap_mean_window = 1",
         "max_gap_s = 0.2",
         "",

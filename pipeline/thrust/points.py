@@ -1,8 +1,10 @@
 """(PWM, thrust) points: the input of the fit, from plateaus or from a table.
 
 A manufacturer's chart (e.g. BlueRobotics' T200 performance CSV) or any table of
-measured points is read here from a DataFrame: the PWM and force columns are chosen by
-name and the force is converted to newtons (kgf and gf with g = 9.80665 m/s^2).
+measured points is read here from a DataFrame: the command and force columns are chosen by
+name and the force is converted to newtons (the units of
+:mod:`pipeline.core.forceunits`: N, kgf, gf, lbf, ozf with g = 9.80665 m/s^2). The command is
+in microseconds unless a :class:`pipeline.core.command.CommandUnit` states another unit.
 """
 
 from __future__ import annotations
@@ -14,11 +16,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from pipeline.core.command import CommandUnit
 from pipeline.core.errors import ThrustFitError
+from pipeline.core.forceunits import FORCE_UNITS, G0, force_unit_from_name
 
-G0 = 9.80665  #: standard gravity, m/s^2 (kgf -> N)
-FORCE_UNITS: dict[str, float] = {"N": 1.0, "kgf": G0, "gf": G0 / 1000.0}
-PWM_PLAUSIBLE_US = (800.0, 2200.0)  #: hobby-ESC PWM commands outside this are not PWM
+__all__ = ["FORCE_UNITS", "G0", "PWM_PLAUSIBLE_US", "ThrustPoints", "check_pwm_plausible",
+           "points_from_table", "unit_from_name"]
+PWM_PLAUSIBLE_US = CommandUnit("us").plausible  #: hobby-ESC PWM commands outside are not PWM
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,15 +74,9 @@ class ThrustPoints:
 
 
 def unit_from_name(column: str) -> str | None:
-    """The force unit a column name states (``Force (Kg f)`` -> ``kgf``), or None."""
-    s = column.lower().replace(" ", "")
-    if re.search(r"kgf|kg_f|\(kg\)", s):
-        return "kgf"
-    if re.search(r"\(gf\)|\(g\)|\bgf\b|_gf$|\(grams?\)", s):
-        return "gf"
-    if re.search(r"\(n\)|_n$|\[n\]", s):
-        return "N"
-    return None
+    """The force unit a column name states (``Force (Kg f)`` -> ``kgf``, ``weight[g]`` ->
+    ``gf``), or None (:func:`pipeline.core.forceunits.force_unit_from_name`)."""
+    return force_unit_from_name(column)
 
 
 def _pick(columns: Sequence[str], wanted: str | None, patterns: Sequence[str], what: str,
@@ -102,15 +100,18 @@ def points_from_table(
     force_column: str | None = None,
     force_unit: str | None = None,
     source: str = "table",
+    command: CommandUnit | None = None,
 ) -> tuple[ThrustPoints, dict[str, str]]:
-    """Read (PWM, thrust) points from a table, force converted to N.
+    """Read (command, thrust) points from a table, force converted to N.
 
     Args:
         table: one row per point.
-        pwm_column: PWM column (us); default: the one column whose name contains "pwm".
+        pwm_column: command column; default: the one column whose name contains "pwm".
         force_column: force column; default: the one column named like force/thrust.
-        force_unit: ``N``, ``kgf`` or ``gf``; default: stated by the column name.
+        force_unit: ``N``, ``kgf``, ``gf``, ``lbf`` or ``ozf``; default: stated by the
+            column name.
         source: file name for error messages.
+        command: the command's unit (default us).
 
     Returns:
         the points (no standard errors) and the columns/unit used.
@@ -120,7 +121,8 @@ def points_from_table(
     fcol = _pick(cols, force_column, [r"force", r"thrust"], "force", source, "--force-column")
     unit = force_unit or unit_from_name(fcol)
     if unit is None:
-        raise ThrustFitError(source, f"the unit of column {fcol!r} is not stated; give "
+        raise ThrustFitError(source, f"the unit of column {fcol!r} is not stated in its name "
+                                     f"(e.g. 'Thrust (kgf)', 'weight[g]', 'thrust_N'); give "
                                      f"--force-unit ({', '.join(FORCE_UNITS)})")
     if unit not in FORCE_UNITS:
         raise ThrustFitError(source, f"unknown force unit {unit!r}; use one of "
@@ -134,16 +136,14 @@ def points_from_table(
         bad = int(np.flatnonzero(~ok)[0]) + 2
         raise ThrustFitError(source, f"row {bad} (line {bad} of a CSV): non-numeric or empty "
                                      f"{pcol!r}/{fcol!r}; fix or remove it")
-    check_pwm_plausible(pwm, source)
+    (command or CommandUnit()).check(pwm, source)
     return (ThrustPoints(pwm, force * FORCE_UNITS[unit]),
             {"pwm_column": pcol, "force_column": fcol, "force_unit": unit})
 
 
-def check_pwm_plausible(pwm: np.ndarray, source: str) -> None:
-    """Raise ThrustFitError unless every finite PWM value is within 800..2200 us."""
-    lo, hi = PWM_PLAUSIBLE_US
-    finite = pwm[np.isfinite(pwm)]
-    if finite.size and (finite.min() < lo or finite.max() > hi):
-        raise ThrustFitError(source, f"PWM ranges {finite.min():g}..{finite.max():g} us, outside "
-                                     f"any plausible command ({lo:g}..{hi:g} us); is the PWM "
-                                     f"column right and in microseconds?")
+def check_pwm_plausible(pwm: np.ndarray, source: str,
+                        command: CommandUnit | None = None) -> None:
+    """Raise ThrustFitError unless every finite command is plausible in its unit (us:
+    800..2200 us; :class:`pipeline.core.command.CommandUnit`)."""
+    (command or CommandUnit()).check(pwm, source, what="PWM" if command is None or
+                                     command.unit == "us" else "the command")

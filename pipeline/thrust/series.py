@@ -10,23 +10,27 @@ Two routes:
   :func:`pipeline.ingest.loadcell.loadcell_table` (calibration, tare on the initial
   neutral segment, sum) and :func:`pipeline.filter.filtering.filter_loadcell_table` (uniform
   time base, short gaps bridged, long gaps split, 6th-order zero-phase Butterworth then
-  the moving mean of 500 samples); their errors become :class:`ThrustFitError`.
+  the moving mean of ``mean_window_s`` seconds, 2.5 s by default: the paper's 500 samples
+  at 200 Hz); their errors become :class:`ThrustFitError`.
 
-Both check what the fit needs first: time strictly increasing, PWM plausible (800..2200
-us), cells with numbers. When the record has no PWM channel the command comes from the
-manifest's schedule.
+Both check what the fit needs first: time strictly increasing, the command plausible in
+its unit (us: 800..2200 us; counts, percent, rpm: :mod:`pipeline.core.command`), cells with
+numbers. When the record has no command channel the command comes from the manifest's
+schedule. :func:`check_mean_window` then refuses a mean filter longer than the shortest
+plateau of the command.
 """
 
 from __future__ import annotations
 
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from pipeline.core.command import CommandUnit
 from pipeline.core.errors import FilterError, IngestError, ThrustFitError
 from pipeline.core.manifest import LoadCellCalibration, PwmSchedule
 from pipeline.filter.filtering import butter_lowpass, moving_mean
@@ -73,6 +77,7 @@ class ForceSeries:
         settle_s: the filter's step-response half-width, s (0 when unknown).
         metadata: the table's metadata (calibration, tare, filter report).
         notes: what was done, for the provenance.
+        command: the unit of ``pwm`` (us unless stated).
     """
 
     t: np.ndarray
@@ -82,6 +87,7 @@ class ForceSeries:
     settle_s: float = 0.0
     metadata: Mapping[str, Any] | None = None
     notes: tuple[str, ...] = ()
+    command: CommandUnit = field(default_factory=CommandUnit)
 
 
 def _numeric(df: pd.DataFrame, column: str, source: str) -> np.ndarray:
@@ -107,15 +113,17 @@ def check_time(t: np.ndarray, source: str) -> None:
 
 
 def _pwm(df: pd.DataFrame, t: np.ndarray, pwm_column: str | None,
-         schedule: PwmSchedule | None, neutral_pwm_us: float, source: str
-         ) -> tuple[np.ndarray, str]:
+         schedule: PwmSchedule | None, neutral_pwm_us: float, source: str,
+         command: CommandUnit | None = None) -> tuple[np.ndarray, str]:
     from pipeline.ingest.loadcell import pwm_from_schedule
 
+    command = command or CommandUnit()
     if pwm_column is not None and pwm_column in df.columns:
         pwm = _numeric(df, pwm_column, source)
         if np.isfinite(pwm).any():
-            check_pwm_plausible(pwm, source)
-            return pwm, f"PWM from column {pwm_column!r}"
+            check_pwm_plausible(pwm, source, command)
+            what = "PWM" if command.unit == "us" else f"command in {command.describe()}"
+            return pwm, f"{what} from column {pwm_column!r}"
         if schedule is None:
             raise ThrustFitError(source, f"column {pwm_column!r} has no PWM values; fix it or "
                                          f"give a pwm_schedule in the manifest")
@@ -123,7 +131,7 @@ def _pwm(df: pd.DataFrame, t: np.ndarray, pwm_column: str | None,
         raise ThrustFitError(source, f"no PWM column {pwm_column!r} and no pwm_schedule; give "
                                      f"--pwm-column or a [runs.X.pwm_schedule] in the manifest")
     pwm = pwm_from_schedule(t - t[0], schedule, neutral_pwm_us)
-    check_pwm_plausible(pwm, source)
+    check_pwm_plausible(pwm, source, command)
     return pwm, (f"PWM from the manifest schedule (start {schedule.start_s:g} s, "
                  f"{len(schedule.levels_pwm_us)} levels, dwell {schedule.dwell_s:g} s)")
 
@@ -145,7 +153,8 @@ def _check_force(df: pd.DataFrame, columns: list[str], source: str) -> None:
 def series_from_table(df: pd.DataFrame, *, source: str, neutral_pwm_us: float = 1500.0,
                       thrust_column: str = "thrust", pwm_column: str | None = "pwm",
                       schedule: PwmSchedule | None = None,
-                      settle_s: float | None = None) -> ForceSeries:
+                      settle_s: float | None = None,
+                      command: CommandUnit | None = None) -> ForceSeries:
     """A series from an already filtered load-cell table (see the module docstring).
 
     Args:
@@ -158,18 +167,86 @@ def series_from_table(df: pd.DataFrame, *, source: str, neutral_pwm_us: float = 
         schedule: PWM schedule when the table has no PWM values.
         settle_s: step-response half-width of the applied filter, s (None: from the
             metadata's filter report, else 0).
+        command: the command's unit (None: the metadata's ``command``, else us).
     """
     meta = dict(df.attrs.get("metadata") or {})
+    command = command or command_from_metadata(meta)
     df = df.copy(deep=False)
     df.attrs = {}  # pandas deep-copies attrs on every column access
     t = _numeric(df, "t", source)
     check_time(t, source)
     _check_force(df, [thrust_column], source)
     force = _numeric(df, thrust_column, source)
-    pwm, note = _pwm(df, t, pwm_column, schedule, neutral_pwm_us, source)
+    pwm, note = _pwm(df, t, pwm_column, schedule, neutral_pwm_us, source, command)
     fs = 1.0 / float(np.median(np.diff(t)))
     settle = settle_from_metadata(meta, fs) if settle_s is None else settle_s
-    return ForceSeries(t, pwm, force, fs, settle, meta, (note, "filtered upstream"))
+    return ForceSeries(t, pwm, force, fs, settle, meta, (note, "filtered upstream"), command)
+
+
+def command_from_metadata(meta: Mapping[str, Any]) -> CommandUnit:
+    """The command unit a load-cell table's metadata records (``command``), else us."""
+    c = meta.get("command") if meta else None
+    if isinstance(c, Mapping) and c.get("unit"):
+        return CommandUnit(str(c["unit"]), c.get("full_scale"))
+    return CommandUnit()
+
+
+def mean_window_s(metadata: Mapping[str, Any] | None) -> tuple[float, int, float] | None:
+    """(window s, window samples, rate Hz) of the moving mean recorded in a filtered
+    table's metadata, or None when no filter report is recorded."""
+    rep = (metadata or {}).get("filter") if metadata else None
+    if not isinstance(rep, Mapping):
+        return None
+    params = rep.get("parameters") or {}
+    fs = rep.get("filter_fs_hz") or rep.get("fs_hz")
+    try:
+        n = int(params.get("mean_window", 1))
+        fs = float(fs)
+    except (TypeError, ValueError):
+        return None
+    return (n / fs, n, fs) if fs > 0 else None
+
+
+def command_dwells(t: np.ndarray, pwm: np.ndarray, tol: float) -> list[tuple[float, float]]:
+    """(command, dwell s) of each run of a constant command (within ``tol``), in order."""
+    ok = np.isfinite(pwm)
+    if not ok.any():
+        return []
+    tt, pp = t[ok], pwm[ok]
+    cut = np.flatnonzero(np.abs(np.diff(pp)) > tol) + 1
+    starts = np.r_[0, cut]
+    ends = np.r_[cut, len(pp)]
+    dt = float(np.median(np.diff(tt))) if len(tt) > 1 else 0.0
+    return [(float(pp[a]), float(tt[b - 1] - tt[a] + dt)) for a, b in zip(starts, ends,
+                                                                         strict=True)]
+
+
+def check_mean_window(series: ForceSeries, min_dwell_s: float, tol: float, source: str
+                      ) -> dict[str, float] | None:
+    """Refuse a moving mean longer than the shortest command plateau (of at least
+    ``min_dwell_s``): it would average neighbouring levels. Returns the window and the
+    shortest dwell (for the provenance), or None when the filter is not recorded.
+
+    Raises:
+        ThrustFitError: key ``mean_window_s``, with the window (s and samples at the rate)
+            and the shortest plateau (s, its command).
+    """
+    win = mean_window_s(series.metadata)
+    if win is None:
+        return None
+    window_s, n, fs = win
+    plateaus = [(c, d) for c, d in command_dwells(series.t, series.pwm, tol) if d >= min_dwell_s]
+    if not plateaus:
+        return {"mean_window_s": window_s, "mean_window_samples": n, "filter_fs_hz": fs}
+    cmd, dwell = min(plateaus, key=lambda p: p[1])
+    if window_s > dwell:
+        raise ThrustFitError(
+            source, f"the mean filter spans {window_s:g} s ({n} samples at {fs:g} Hz), longer "
+                    f"than the shortest command plateau ({dwell:g} s at {cmd:g} "
+                    f"{series.command.symbol}): it would average neighbouring levels; shorten "
+                    f"it below {dwell:g} s", key="mean_window_s")
+    return {"mean_window_s": window_s, "mean_window_samples": n, "filter_fs_hz": fs,
+            "shortest_plateau_s": dwell}
 
 
 def series_from_log(df: pd.DataFrame, *, source: str, calibration: LoadCellCalibration,
@@ -199,7 +276,7 @@ def series_from_log(df: pd.DataFrame, *, source: str, calibration: LoadCellCalib
         raise ThrustFitError(source, f"no cell column(s) {', '.join(missing)} (columns: "
                                      f"{', '.join(map(str, df.columns))}); name them with --cells")
     _check_force(df, list(cal.cells), source)
-    pwm, note = _pwm(df, t, cal.pwm_column, schedule, cal.neutral_pwm_us, source)
+    pwm, note = _pwm(df, t, cal.pwm_column, schedule, cal.neutral, source, cal.command)
     check_pwm_steps(pwm, pwm_tolerance_us, source)
     raw = np.vstack([_numeric(df, c, source) for c in cal.cells])
     try:
@@ -213,9 +290,10 @@ def series_from_log(df: pd.DataFrame, *, source: str, calibration: LoadCellCalib
     out.attrs = {}  # pandas deep-copies attrs on every column access
     tt = out["t"].to_numpy(float)
     fs = 1.0 / float(np.median(np.diff(tt)))
+    applied = (meta.get("filter") or {}).get("parameters") or {}
     settle = step_settle_s(fs, filter_params.cutoff_hz, filter_params.order,
-                           filter_params.mean_window)
+                           int(applied.get("mean_window", filter_params.mean_window)))
     return ForceSeries(tt, out["pwm"].to_numpy(float), out["thrust"].to_numpy(float), fs,
                        settle, meta,
                        (note, "ingested and filtered by pipeline.ingest.loadcell and "
-                              "pipeline.filter.filtering"))
+                              "pipeline.filter.filtering"), cal.command)

@@ -21,7 +21,7 @@ params = "v.toml"
 [filter]
 mocap_cutoff_hz = 5.0
 loadcell_cutoff_hz = 2.0
-mean_window = 100
+mean_window_s = 0.5
 max_gap_s = 0.2
 
 [loadcell]
@@ -62,7 +62,7 @@ vehicle = "std"
 files = ["thrust.csv"]
 
 [runs.thrust.filter]
-mean_window = 50
+mean_window_s = 0.25
 """
 
 
