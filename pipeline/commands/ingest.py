@@ -5,7 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from pipeline.core.command import COMMAND_UNITS
 from pipeline.core.errors import IngestError
+from pipeline.core.forceunits import force_unit_from_name
+from pipeline.core.manifest import CELL_UNITS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -40,7 +43,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     lc.add_argument("file", type=Path, help="the CSV log")
     lc.add_argument("--out", type=Path, required=True, help="OUT.parquet or OUT.csv")
     lc.add_argument("--cells", nargs="+", metavar="COLUMN", help="the cell columns")
-    lc.add_argument("--units", choices=("counts", "N"), help="cell units (default N)")
+    lc.add_argument("--units", choices=CELL_UNITS,
+                    help="cell units: counts (with --scale), N, or a force unit kgf, gf, lbf, "
+                         "ozf (default: as every cell's name states, e.g. 'weight[g]' -> gf; "
+                         "else N)")
     lc.add_argument("--scale", nargs="+", type=float, metavar="N_PER_COUNT",
                     help="N per count, one per cell (units counts)")
     lc.add_argument("--offset", nargs="+", type=float, help="subtracted before scaling, per cell")
@@ -48,9 +54,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                     metavar="HZ",
                     help="time from the sample rate (no time column unless --time-column)")
     lc.add_argument("--time-column", help="time column, s (default t)")
-    lc.add_argument("--pwm-column", help="PWM column, us (default pwm)")
+    lc.add_argument("--pwm-column", help="command column (default pwm), in --command-unit")
     lc.add_argument("--neutral-pwm-us", "--neutral-pwm", dest="neutral_pwm", type=float,
                     metavar="US", help="neutral PWM, us (1500)")
+    lc.add_argument("--command-unit", choices=COMMAND_UNITS,
+                    help="unit of the command column: us (default), counts (with "
+                         "--command-full-scale), percent (duty cycle) or rpm")
+    lc.add_argument("--command-full-scale", type=float, metavar="COUNTS",
+                    help="the largest count of a raw command (65535 for 16 bits)")
+    lc.add_argument("--neutral-command", type=float, metavar="VALUE",
+                    help="command of zero thrust in --command-unit (default: 1500 us, else 0)")
     lc.add_argument("--tare-s", type=float, metavar="S",
                     help="tare over the first S seconds (default: detect the neutral start)")
     lc.add_argument("--rating-kg", type=float, help="the cells' rated capacity, kg")
@@ -129,12 +142,21 @@ def _loadcell_calibration(args: argparse.Namespace):
     time_column = args.time_column if args.time_column else (
         None if args.sample_rate is not None else base.time_column)
     option = {"cells": "--cells", "units": "--units", "scale": "--scale",
-              "offset": "--offset", "sample_rate_hz": "--sample-rate-hz", "tare_s": "--tare-s"}
+              "offset": "--offset", "sample_rate_hz": "--sample-rate-hz", "tare_s": "--tare-s",
+              "command_unit": "--command-unit", "command_full_scale": "--command-full-scale",
+              "neutral_command": "--neutral-command"}
+    units = args.units
+    if units is None and args.cells and not args.scale:  # as the names state, never guessed
+        stated = {force_unit_from_name(c) for c in args.cells}
+        units = stated.pop() if len(stated) == 1 and None not in stated else None
+    if (args.command_unit not in (None, "us") and args.neutral_pwm is not None):
+        raise IngestError(args.file, f"--neutral-pwm-us is in us; with --command-unit "
+                                     f"{args.command_unit} give --neutral-command")
     try:  # LoadCellCalibration checks its values (the manifest's rules)
         return replace(
             base,
             cells=tuple(args.cells) if args.cells else base.cells,
-            units=args.units or base.units,
+            units=units or base.units,
             scale=tuple(args.scale) if args.scale else base.scale,
             offset=tuple(args.offset) if args.offset else base.offset,
             sample_rate_hz=(args.sample_rate if args.sample_rate is not None
@@ -146,6 +168,9 @@ def _loadcell_calibration(args: argparse.Namespace):
             tare_s=args.tare_s,
             rating_kg=args.rating_kg,
             resolution_n=args.resolution_n,
+            command_unit=args.command_unit or base.command_unit,
+            command_full_scale=args.command_full_scale,
+            neutral_command=args.neutral_command,
         )
     except ManifestError as err:
         flag = option.get(err.key or "", "the calibration options")

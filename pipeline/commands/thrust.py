@@ -363,7 +363,10 @@ def _detect_kind(path: Path, args: argparse.Namespace) -> tuple[str, Any]:
 def run_thrust(args: argparse.Namespace) -> int:
     from pipeline.core.errors import located
 
-    with located(args.input, _option_origins(args, args.input)):  # errors name no file
+    origins = _option_origins(args, args.input)
+    if "mean_window" in origins:  # the old spelling, in samples
+        origins["mean_window_s"] = origins["mean_window"]
+    with located(args.input, origins):  # errors name no file
         return _run_thrust(args)
 
 

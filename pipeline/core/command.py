@@ -102,13 +102,14 @@ class CommandUnit:
                 "neutral": self.neutral if neutral is None else float(neutral),
                 "plausible": list(self.plausible), "K_L_unit": lin, "K_Q_unit": quad}
 
-    def check(self, values: object, source: object, what: str = "command",
+    def check(self, values: object, source: object, what: str | None = None,
               error: type[PipelineError] | None = None) -> None:
         """Raise (ThrustFitError by default) unless every finite value is plausible."""
         import numpy as np
 
         from pipeline.core.errors import ThrustFitError
 
+        what = what or ("PWM" if self.unit == "us" else "the command")
         lo, hi = self.plausible
         v = np.asarray(values, dtype=float)
         finite = v[np.isfinite(v)]

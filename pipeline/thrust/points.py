@@ -118,7 +118,8 @@ def points_from_table(
     """
     cols = [str(c) for c in table.columns]
     pcol = _pick(cols, pwm_column, [r"pwm"], "PWM", source, "--pwm-column")
-    fcol = _pick(cols, force_column, [r"force", r"thrust"], "force", source, "--force-column")
+    fcol = _pick(cols, force_column, [r"force", r"thrust", r"weight"], "force", source,
+                 "--force-column")
     unit = force_unit or unit_from_name(fcol)
     if unit is None:
         raise ThrustFitError(source, f"the unit of column {fcol!r} is not stated in its name "
@@ -145,5 +146,4 @@ def check_pwm_plausible(pwm: np.ndarray, source: str,
                         command: CommandUnit | None = None) -> None:
     """Raise ThrustFitError unless every finite command is plausible in its unit (us:
     800..2200 us; :class:`pipeline.core.command.CommandUnit`)."""
-    (command or CommandUnit()).check(pwm, source, what="PWM" if command is None or
-                                     command.unit == "us" else "the command")
+    (command or CommandUnit()).check(pwm, source)
