@@ -7,6 +7,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from pipeline.compare.paper import PAPER_TABLE_IV
+from pipeline.core.command import coefficient_units
 from pipeline.core.errors import ReportError
 from pipeline.report.table import Column, Table
 
@@ -46,16 +47,22 @@ def thrust_fit_table(fits: Mapping[str, Mapping[str, Any]],
         paper: add the paper's Table IV as a reference row.
     """
     where = where or {}
+    # the command unit of the fits (docs/formats.md): K_L in N/<unit>, K_Q in N/<unit>^2
+    units = {str((doc.get("command") or {}).get("unit") or "us") for doc in fits.values()} or {"us"}
+    unit = units.pop() if len(units) == 1 else None
+    lin, quad = coefficient_units(unit) if unit else ("N/unit", "N/unit^2")
+    tex = {"us": r"\si{\micro s}", "percent": r"\%"}.get(unit or "", unit or "unit")
+    paper = paper and unit == "us"  # the paper's K_L, K_Q are per microsecond
     cols = (
         Column("vehicle", "Vehicle", fmt="text"),
         Column("run", "Run", fmt="text"),
-        Column("K_L", "K_L", "N/us", latex=r"$K_L$ (N/\si{\micro s})"),
-        Column("K_L_se", "SE(K_L)", "N/us", digits=2, latex=r"SE"),
-        Column("K_L_ci95", "K_L 95 % CI", "N/us", fmt="interval", digits=4,
+        Column("K_L", "K_L", lin, latex=rf"$K_L$ (N/{tex})"),
+        Column("K_L_se", "SE(K_L)", lin, digits=2, latex=r"SE"),
+        Column("K_L_ci95", "K_L 95 % CI", lin, fmt="interval", digits=4,
                latex=r"95\,\% CI"),
-        Column("K_Q", "K_Q", "N/us^2", latex=r"$K_Q$ (N/\si{\micro s}$^2$)"),
-        Column("K_Q_se", "SE(K_Q)", "N/us^2", digits=2, latex=r"SE"),
-        Column("K_Q_ci95", "K_Q 95 % CI", "N/us^2", fmt="interval", digits=4,
+        Column("K_Q", "K_Q", quad, latex=rf"$K_Q$ (N/{tex}$^2$)"),
+        Column("K_Q_se", "SE(K_Q)", quad, digits=2, latex=r"SE"),
+        Column("K_Q_ci95", "K_Q 95 % CI", quad, fmt="interval", digits=4,
                latex=r"95\,\% CI"),
         Column("R2", "R²", fmt="fixed", digits=4, latex=r"$R^2$"),
         Column("rmse", "RMSE", "N", digits=3),
@@ -89,7 +96,13 @@ def thrust_fit_table(fits: Mapping[str, Mapping[str, Any]],
         rows.append(("paper (Table IV)", "", PAPER_TABLE_IV["K_L"], None, None,
                      PAPER_TABLE_IV["K_Q"], None, None, PAPER_TABLE_IV["R2"], None, None,
                      "K_L n + K_Q |n| n"))
-    notes = ("f = K_L n + K_Q |n| n with n = PWM − neutral (paper eq. 34); CI: 95 % interval.",)
+    notes: tuple[str, ...] = (
+        "f = K_L n + K_Q |n| n with n = PWM − neutral (paper eq. 34); CI: 95 % interval.",)
+    if unit != "us":
+        notes += (f"Commands in {unit or 'different units per run'} (the runs' command_unit): "
+                  f"K_L in {lin}, K_Q in {quad}; the paper's values (N/us) are not shown.",)
+    for run, doc in sorted(fits.items()):
+        notes += tuple(f"{run}: {w}" for w in doc.get("warnings") or () if isinstance(w, str))
     return Table("thrust_fits", "Thrust fits per vehicle (cf. Table IV)", cols, tuple(rows),
                  notes, frozenset(emphasis))
 

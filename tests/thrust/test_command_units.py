@@ -211,3 +211,25 @@ def test_window_in_seconds_equals_the_same_window_in_samples():
     pd.testing.assert_frame_equal(by_s, by_n)
     assert by_s.attrs["metadata"]["filter"]["parameters"]["mean_window"] == 500
     assert by_s.attrs["metadata"]["filter"]["parameters"]["mean_window_s"] == 2.5
+
+
+# --- the report states the unit ------------------------------------------------------------
+
+
+def test_report_table_labels_the_coefficients_with_the_command_unit(cli, tmp_path: Path):
+    from pipeline.report.thrust_tables import thrust_fit_table
+
+    out = tmp_path / "f.json"
+    assert cli("thrust", FILE, "--out", out, "--sample-rate-hz", "10", *CF) == (0, "")
+    counts = json.loads(out.read_text())
+    table = thrust_fit_table({"cf": counts})
+    units = {c.key: c.unit for c in table.columns}
+    assert (units["K_L"], units["K_Q_ci95"]) == ("N/counts", "N/counts^2")
+    assert [r[1] for r in table.rows] == ["cf"]  # the paper's N/us row is left out
+    assert any("K_L in N/counts" in n for n in table.notes)
+    us = {**counts, "command": {"unit": "us"}}
+    table = thrust_fit_table({"a": us})
+    assert {c.key: c.unit for c in table.columns}["K_L"] == "N/us"
+    assert table.rows[-1][0] == "paper (Table IV)"
+    warned = {**us, "warnings": ["fitted point by point: x"]}
+    assert "a: fitted point by point: x" in thrust_fit_table({"a": warned}).notes
