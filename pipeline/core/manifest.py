@@ -574,6 +574,12 @@ def _loadcell(t: _Table | None, base: Parsed) -> Parsed:
         "command_full_scale": t.get("command_full_scale", float, cal.command_full_scale),
         "neutral_command": t.get("neutral_command", float, cal.neutral_command),
     }
+    if "units" not in t.data and "cells" in t.data:  # the unit the cells' names state
+        from pipeline.core.forceunits import force_unit_from_name
+
+        stated = {force_unit_from_name(c) for c in values["cells"]}
+        if len(stated) == 1 and None not in stated:
+            values["units"] = stated.pop()
     if values["command_unit"] != "us" and "neutral_pwm_us" in t.data:
         raise t.fail("neutral_pwm_us", f"is in us; with command_unit = "
                                        f"{values['command_unit']!r} give neutral_command")

@@ -24,8 +24,8 @@ loadcell_cutoff_hz = 2.0
 {filter}
 
 [loadcell]
-cells = ["weight[g]"]
-units = "gf"
+cells = ["weight[g]"]           # grams: the name states it (units = "gf")
+
 time_column = false
 sample_rate_hz = 10.0
 pwm_column = "pwm"
