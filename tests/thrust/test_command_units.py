@@ -10,8 +10,10 @@ import numpy as np
 import pandas as pd
 import pytest
 from crazyflie_data import FILE, K_L, K_Q, LEVELS, crazyflie_log, thrust_n
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from pipeline.core.command import CommandUnit, coefficient_units
+from pipeline.core.command import SYMBOLS, CommandUnit, coefficient_units
 from pipeline.core.errors import ManifestError, ThrustFitError
 from pipeline.core.forceunits import FORCE_UNITS, G0, force_unit_from_name
 from pipeline.thrust.points import points_from_table
@@ -233,3 +235,55 @@ def test_report_table_labels_the_coefficients_with_the_command_unit(cli, tmp_pat
     assert table.rows[-1][0] == "paper (Table IV)"
     warned = {**us, "warnings": ["fitted point by point: x"]}
     assert "a: fitted point by point: x" in thrust_fit_table({"a": warned}).notes
+
+
+@pytest.mark.parametrize(("unit", "levels", "k_l", "k_q", "extra"), [
+    ("us", (1540.0, 1580.0, 1620.0, 1660.0, 1700.0), 0.03, 2.5e-4, ()),
+    ("percent", (10.0, 25.0, 40.0, 55.0, 70.0), 0.05, 1.2e-3, ("--command-unit", "percent")),
+    ("rpm", (4000.0, 8000.0, 12000.0, 16000.0), 1e-5, 3e-8, ("--command-unit", "rpm")),
+    ("counts", (20.0, 60.0, 100.0, 140.0, 180.0), 2e-3, 1e-4,
+     ("--command-unit", "counts", "--command-full-scale", "255")),
+])
+def test_log_in_each_unit_recovers_its_curve(cli, tmp_path: Path, unit, levels, k_l, k_q,
+                                             extra):
+    """A 50 Hz log in each unit, tare first at the unit's neutral: the fitted curve holds
+    the truth within 4 standard errors and the document states the unit."""
+    neutral = CommandUnit(unit, 255.0 if unit == "counts" else None).neutral
+    rate, dwell = 50.0, 12.0
+    cmd = np.repeat([neutral, *levels], int(dwell * rate))
+    n = cmd - neutral
+    rng = np.random.default_rng(11)
+    force = k_l * n + k_q * np.abs(n) * n
+    scale = float(np.max(force))
+    log = tmp_path / "log.csv"
+    pd.DataFrame({"t": np.arange(cmd.size) / rate, "pwm": cmd,
+                  "cell_1": force + 0.3 + 0.01 * scale * rng.standard_normal(cmd.size)}
+                 ).to_csv(log, index=False)
+    out = tmp_path / "f.json"
+    assert cli("thrust", log, "--out", out, *extra) == (0, "")
+    doc = json.loads(out.read_text())
+    assert doc["command"]["unit"] == unit and doc["neutral_pwm"] == neutral
+    assert doc["command"]["K_Q_unit"] == f"N/{SYMBOLS[unit]}^2"
+    for name, truth in (("K_L", k_l), ("K_Q", k_q)):
+        assert abs(doc[name] - truth) < 4 * doc[f"{name}_se"], (name, doc[name], truth)
+
+
+_WORD = st.text(alphabet=st.sampled_from("abcdefhijklmopqrstuvwxyzABCDEFHIJKLMOPQRSTUVWXYZ"),
+                min_size=3, max_size=12).filter(
+    lambda w: w.lower().replace(" ", "") not in _UNIT_WORDS)
+_UNIT_WORDS = {"kgf", "gf", "lbf", "ozf", "grams", "gram", "pounds", "pound", "ounce",
+               "ounces", "newton", "newtons", "kilogram", "kilograms", "lbs"}
+
+
+@given(word=_WORD, unit=st.sampled_from(sorted(FORCE_UNITS)),
+       style=st.sampled_from(["{w} ({u})", "{w} [{u}]", "{w}[{u}]", "{w}_{u}", "{w} {u}"]))
+@settings(max_examples=200, deadline=None)
+def test_a_stated_unit_is_read_in_every_spelling(word, unit, style):
+    assert force_unit_from_name(style.format(w=word, u=unit)) == unit
+
+
+@given(word=_WORD)
+@settings(max_examples=200, deadline=None)
+def test_a_name_without_a_unit_gives_none(word):
+    assert force_unit_from_name(word) is None
+    assert force_unit_from_name(f"{word}_{word}") is None
