@@ -7,7 +7,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from pipeline.compare.paper import PAPER_TABLE_IV
-from pipeline.core.command import coefficient_units
+from pipeline.core.command import SYMBOLS, coefficient_units
 from pipeline.core.errors import ReportError
 from pipeline.report.table import Column, Table
 
@@ -35,6 +35,12 @@ def _pair(doc: Mapping[str, Any], key: str) -> tuple[float, float] | None:
 def _opt(doc: Mapping[str, Any], key: str) -> float | None:
     v = doc.get(key)
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+
+def command_symbol(fit: Mapping[str, Any]) -> str:
+    """The unit of a fit's command values as written beside them (``us`` when unstated)."""
+    unit = str((fit.get("command") or {}).get("unit") or "us")
+    return SYMBOLS.get(unit, unit)
 
 
 def thrust_fit_table(fits: Mapping[str, Mapping[str, Any]],
@@ -119,9 +125,10 @@ def plateau_table(fit: Mapping[str, Any], source: str) -> Table:
                 by_point[r["point"]] = r.get("residual")
             if isinstance(r.get("pwm"), (int, float)):
                 by_pwm.setdefault(float(r["pwm"]), r.get("residual"))
+    sym = command_symbol(fit)
     cols = (
-        Column("pwm", "PWM", "us", fmt="fixed", digits=1),
-        Column("n", "n = PWM − neutral", "us", fmt="fixed", digits=1),
+        Column("pwm", "PWM", sym, fmt="fixed", digits=1),
+        Column("n", "n = PWM − neutral", sym, fmt="fixed", digits=1),
         Column("mean", "Mean thrust", "N"),
         Column("std", "Std", "N", digits=3),
         Column("se", "SE", "N", digits=3),
@@ -169,7 +176,8 @@ def hysteresis_table(fit: Mapping[str, Any]) -> Table | None:
     hyst = fit.get("hysteresis")
     if not isinstance(hyst, list) or not hyst:
         return None
-    cols = (Column("pwm", "PWM", "us", fmt="fixed", digits=1), Column("up", "Up", "N"),
+    cols = (Column("pwm", "PWM", command_symbol(fit), fmt="fixed", digits=1),
+            Column("up", "Up", "N"),
             Column("down", "Down", "N"), Column("difference", "Difference", "N", digits=3))
     rows = tuple((_opt(h, "pwm"), _opt(h, "up"), _opt(h, "down"), _opt(h, "difference"))
                  for h in hyst if isinstance(h, Mapping))

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from pipeline.core.command import SYMBOLS
 from pipeline.thrust.document import curve_from_document
 from pipeline.thrust.fit import effective_n
 
@@ -87,6 +88,10 @@ def thrust_figure(
     else:
         ax, axr = fig.add_subplot(1, 1, 1), None
     colors = [f"C{i % 10}" for i in range(len(items))]
+    units = {str((doc.get("command") or {}).get("unit") or "us") for _, doc in items}
+    xlabel = ("PWM (µs)" if units == {"us"} else
+              f"command ({SYMBOLS.get(next(iter(units)), 'unit')})" if len(units) == 1 else
+              "command (units differ)")
     for (label, doc), color in zip(items, colors, strict=True):
         plateaus = {int(p["index"]): p for p in doc.get("plateaus", [])}
         res = doc.get("residuals", [])
@@ -119,11 +124,11 @@ def thrust_figure(
     if axr is not None:
         axr.axhline(0.0, color="0.3", lw=0.8)
         axr.set_ylabel("residual (N)")
-        axr.set_xlabel("PWM (µs)")
+        axr.set_xlabel(xlabel)
         axr.grid(True, alpha=0.3)
         ax.tick_params(labelbottom=False)
     else:
-        ax.set_xlabel("PWM (µs)")
+        ax.set_xlabel(xlabel)
     return fig
 
 

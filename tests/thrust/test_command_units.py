@@ -287,3 +287,17 @@ def test_a_stated_unit_is_read_in_every_spelling(word, unit, style):
 def test_a_name_without_a_unit_gives_none(word):
     assert force_unit_from_name(word) is None
     assert force_unit_from_name(f"{word}_{word}") is None
+
+
+def test_figure_and_plateau_table_state_the_unit(cli, tmp_path: Path):
+    from pipeline.report.thrust_tables import plateau_table
+    from pipeline.thrust.figure import thrust_figure
+
+    out = tmp_path / "f.json"
+    assert cli("thrust", FILE, "--out", out, "--sample-rate-hz", "10", *CF) == (0, "")
+    doc = json.loads(out.read_text())
+    fig = thrust_figure({"cf": doc})
+    assert fig.axes[-1].get_xlabel() == "command (counts)"
+    assert {c.key: c.unit for c in plateau_table(doc, "f.json").columns}["pwm"] == "counts"
+    us = {**doc, "command": {"unit": "us"}}
+    assert thrust_figure({"a": us}).axes[-1].get_xlabel() == "PWM (µs)"
