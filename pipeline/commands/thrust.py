@@ -339,8 +339,9 @@ def _detect_kind(path: Path, args: argparse.Namespace) -> tuple[str, Any]:
         except (ValueError, pd.errors.ParserError) as err:
             raise ThrustFitError(path, f"not a readable CSV file ({err})") from err
         df.columns = [str(c).replace("\ufeff", "").strip() for c in df.columns]
-        df = df.loc[:, [c for c in df.columns if (c and not c.startswith("Unnamed:"))
-                        or df[c].notna().any()]]
+        keep = [i for i, c in enumerate(df.columns) if (c and not c.startswith("Unnamed:"))
+                or df.iloc[:, i].notna().any()]  # the empty column of a trailing comma
+        df = df.iloc[:, keep]
     else:
         raise ThrustFitError(path, "expected a .csv or .parquet file")
     if df.empty:
@@ -382,16 +383,23 @@ def _command(args: argparse.Namespace, meta: dict[str, Any]) -> CommandUnit:
         raise ThrustFitError(None, err.message, key=err.key) from err
 
 
+LOG_RUN_ROWS = 5  # rows per command (median run) from which a table is a log without time
+
+
 def _repeats_warning(pts: Any, df: Any, args: argparse.Namespace, source: str) -> str | None:
-    """A table whose commands repeat is a log without time: refused in auto mode, fitted
-    point by point with a warning under ``--kind table``."""
+    """A table whose commands are held for several rows in a row (median run >=
+    ``LOG_RUN_ROWS``) is a log without time: refused in auto mode, fitted point by point with
+    a warning under ``--kind table``. A chart (one row per command) or a few replicates per
+    command are points."""
     import numpy as np
 
-    n, levels = len(pts), len(np.unique(pts.pwm))
-    if n <= levels:
+    runs = np.diff(np.flatnonzero(np.r_[True, np.diff(pts.pwm) != 0, True]))
+    if not len(runs) or float(np.median(runs)) < LOG_RUN_ROWS:
         return None
-    what = (f"{n} rows hold only {levels} distinct command values: a log without time "
-            f"stamps, not a table of points")
+    n, levels = len(pts), len(np.unique(pts.pwm))
+    what = (f"{n} rows hold only {levels} distinct command values, each held for "
+            f"{float(np.median(runs)):g} rows (median): a log without time stamps, not a "
+            f"table of points")
     if args.kind == "auto":
         raise ThrustFitError(source, f"no time column {args.time_column!r} and {what}; give "
                                      f"the time column (--time-column) or the log's rate "

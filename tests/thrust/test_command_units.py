@@ -120,7 +120,8 @@ def test_crazyflie_log_in_us_is_refused_with_the_unit_hint(cli, tmp_path: Path):
 def test_crazyflie_log_without_time_is_refused_not_fitted_point_by_point(cli, tmp_path: Path):
     status, err = cli("thrust", FILE, "--out", tmp_path / "f.json", *CF)
     assert status == 2 and len(err.strip().splitlines()) == 1
-    assert "no time column 't' and 1000 rows hold only 10 distinct command values" in err
+    assert ("no time column 't' and 1000 rows hold only 10 distinct command values, each "
+            "held for 100 rows (median)") in err
     assert "--sample-rate-hz" in err and "--kind table" in err
     assert not (tmp_path / "f.json").exists()
 
@@ -301,3 +302,16 @@ def test_figure_and_plateau_table_state_the_unit(cli, tmp_path: Path):
     assert {c.key: c.unit for c in plateau_table(doc, "f.json").columns}["pwm"] == "counts"
     us = {**doc, "command": {"unit": "us"}}
     assert thrust_figure({"a": us}).axes[-1].get_xlabel() == "PWM (µs)"
+
+
+def test_a_table_with_a_few_replicates_per_command_is_points(cli, tmp_path: Path):
+    pwm = np.repeat([1550.0, 1600.0, 1650.0, 1700.0], 3)  # three trials per level
+    n = pwm - 1500.0
+    table = tmp_path / "chart.csv"
+    pd.DataFrame({"PWM (us)": pwm, "Thrust (kgf)": (0.03 * n + 2.5e-4 * n * n) / G0}
+                 ).to_csv(table, index=False)
+    out = tmp_path / "f.json"
+    assert cli("thrust", table, "--out", out) == (0, "")
+    doc = json.loads(out.read_text())
+    assert doc["input_kind"] == "table" and "warnings" not in doc
+    assert doc["K_Q"] == pytest.approx(2.5e-4, rel=1e-6)
