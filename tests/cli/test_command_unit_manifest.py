@@ -94,6 +94,8 @@ def test_bad_command_settings_are_one_line_naming_the_key(tmp_path: Path, capsys
     status, fit = _build(_campaign(tmp_path, loadcell, filt))
     err = capsys.readouterr().err
     assert status == 2
-    lines = err.strip().splitlines()
+    # the stages that succeeded say so in one summary line each; the failure is one line
+    lines = [x for x in err.strip().splitlines() if x.startswith("error:")]
     assert len(lines) == 1 and message in lines[0], err
+    assert all(x.startswith(("error:", "ingest ", "filter ")) for x in err.strip().splitlines())
     assert not fit.exists()
