@@ -88,7 +88,8 @@ def test_touching_one_raw_file_rebuilds_only_that_run(project):
         if words and words[0].endswith("/reconflab"):
             runs.add(f"{words[1]} {words[3] if words[1].endswith('-run') else ''}")
     assert runs == {
-        "ingest-run hydrostatic_3", "filter-run hydrostatic_3", "simulate-run hydrostatic_3",
+        "ingest-run hydrostatic_3", "filter-run hydrostatic_3", "quality-run hydrostatic_3",
+        "simulate-run hydrostatic_3",
         "compare-run hydrostatic_3", "report-run hydrostatic_3", "summarize ",
         "report-campaign ", "report-paper ",
     }

@@ -157,7 +157,7 @@ def test_ingest_loadcell_reads_counts_and_grams(cli, tmp_path: Path):
     out = tmp_path / "lc.parquet"
     status, err = cli("ingest", "loadcell", FILE, "--out", out, "--cells", "weight[g]",
                       "--sample-rate-hz", "10", "--pwm-column", "pwm", *CF)
-    assert (status, err) == (0, "")
+    assert status == 0 and err.startswith(f"ingest {out}: ") and err.count("\n") == 1
     from pipeline.core.io import read_table
 
     table = read_table(out)
