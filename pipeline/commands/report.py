@@ -110,16 +110,19 @@ def run_page(args: argparse.Namespace) -> int:
 def campaign_page(args: argparse.Namespace) -> int:
     from pipeline.core.io import write_text
     from pipeline.core.manifest import load_campaign
-    from pipeline.report.inputs import load_campaign_data
+    from pipeline.report.inputs import load_campaign_data, load_run
     from pipeline.report.render import campaign_page as render
 
     _check_out(args.out, ".html")
     campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure
     cdata = load_campaign_data(campaign, args.processed)
+    runs = [load_run(campaign, r, args.processed) for r in campaign.runs.values()
+            if r.kind in ("hydrostatic", "hydrodynamic") and r.name not in cdata.failures]
     command = _command(args)
-    prov = _provenance("report-campaign", list(cdata.files),
+    inputs = [*cdata.files, *(p for r in runs for p in r.files.values())]
+    prov = _provenance("report-campaign", list(dict.fromkeys(inputs)),
                        {"processed": str(args.processed), "command": command})
-    html = render(cdata, _view(prov, command))
+    html = render(cdata, _view(prov, command), run_data=runs)
     write_text(args.out, html, prov)
     return 0
 

@@ -21,10 +21,12 @@ from urllib.parse import quote
 
 import jinja2
 
+from pipeline.compare.paper import PAPER_TABLE_II
 from pipeline.core.manifest import Campaign, Run
-from pipeline.report import figures, joint_loads, quality, tables
+from pipeline.report import figures, glance, joint_loads, quality, tables
 from pipeline.report import paper_tables as paper_tables_tex
 from pipeline.report.inputs import CampaignData, RunData
+from pipeline.report.table import format_value, pretty_unit
 from pipeline.report.tables import Column, Table
 from pipeline.report.workers import fork_map
 
@@ -515,9 +517,75 @@ def vehicle_fits(cdata: CampaignData) -> dict[str, Mapping[str, Any]]:
     return out
 
 
+@dataclass(frozen=True)
+class Glance:
+    """The campaign page's opening figures: one small multiple per compared run (linked to
+    its page), the primary-MSE charts and the free-decay chart."""
+
+    runs: tuple[tuple[FigureView, str], ...] = ()
+    charts: tuple[FigureView, ...] = ()
+
+
+def glance_view(data: RunData) -> FigureView:
+    """The small multiple of one compared run (:func:`pipeline.report.glance.small_multiple`)."""
+    assert data.comparison is not None and data.sim is not None and data.measured is not None
+    comp = data.comparison.to_document()
+    src = str(data.files.get("comparison", "comparison.json"))
+    aligned = figures.align_measured(data.measured, list(data.comparison.bodies), comp, src)
+    window = figures.compared_window(comp, data.sim["t"].to_numpy(float))
+    series = glance.primary_series(aligned, data.sim, data.comparison, window)
+    name, kind = data.run.name, data.run.kind
+    what = ("path seen from above, x against y (m)" if kind == "hydrodynamic"
+            else "decaying Euler angle of each module against time (deg)")
+    mse = (f"{format_value(data.comparison.mse.primary, Column('m', 'm'))} "
+           f"{pretty_unit(data.comparison.mse.primary_unit)}")
+    return figure_view(glance.small_multiple(name, kind, series), f"fig-glance-{data.run.slug}",
+                       f"Run {name} ({kind}), {what}: measured (solid) and simulated "
+                       f"(dashed); primary MSE {mse}",
+                       f"{kind.capitalize()}: {what}. Primary MSE {mse}.", "small",
+                       data=glance.small_multiple_table(name, series),
+                       data_name=f"{data.run.slug}-glance.csv")
+
+
+def glance_charts(cdata: CampaignData) -> list[FigureView]:
+    """The MSE charts (free decays beside the paper's Table II; thrust steps) and the
+    free-decay chart."""
+    out = []
+    for kind, what in (("hydrostatic", "free decays"), ("hydrodynamic", "thrust steps")):
+        chart = glance.mse_chart(cdata.comparisons, PAPER_TABLE_II, kind)
+        if chart is not None:
+            fig, table = chart
+            beside = (" beside the paper's Table II values (hatched grey)"
+                      if kind == "hydrostatic" else "")
+            out.append(figure_view(fig, f"fig-glance-mse-{kind}",
+                                   f"Bar chart of the primary MSE of the {what}",
+                                   f"Primary MSE of each of the {what}{beside}.", "chart",
+                                   data=table, data_name=f"glance-mse-{kind}.csv"))
+    decay = glance.decay_chart(cdata.comparisons)
+    if decay is not None:
+        fig, table = decay
+        out.append(figure_view(fig, "fig-glance-decay",
+                               "Dot chart of free-decay period and log decrement",
+                               "Free-decay period (s) and logarithmic decrement of each "
+                               "decaying channel: measured (filled) against simulated (open).",
+                               "chart", data=table, data_name="glance-decay.csv"))
+    return out
+
+
+def campaign_glance(cdata: CampaignData, runs: Sequence[RunData]) -> Glance:
+    """The opening figures, each built in a worker process of its own."""
+    compared = [r for r in runs if r.comparison is not None and r.sim is not None]
+    views = fork_map(_call, [*(functools.partial(glance_view, r) for r in compared),
+                             functools.partial(glance_charts, cdata)])
+    return Glance(tuple((v, f"runs/{r.run.slug}.html") for v, r in
+                        zip(views[:-1], compared, strict=True)), tuple(views[-1]))
+
+
 def campaign_page(cdata: CampaignData, prov: ProvenanceView,
-                  paper_href: str | None = "paper/MANIFEST.json") -> str:
-    """The campaign index page."""
+                  paper_href: str | None = "paper/MANIFEST.json",
+                  run_data: Sequence[RunData] = ()) -> str:
+    """The campaign index page (``run_data``: the compared runs' data, for the opening
+    small multiples)."""
     c = cdata.campaign
     t = campaign_tables(cdata)
     runs = list(c.runs.values())
@@ -553,6 +621,7 @@ def campaign_page(cdata: CampaignData, prov: ProvenanceView,
         thrust_table=t["thrust"], thrust_links=thrust_links, thrust_figures=thrust_figures,
         parameter_tables=parameter_tables(cdata),
         quality_table=t["quality"],
+        glance=campaign_glance(cdata, run_data),
         modelled=any(r.kind in ("hydrostatic", "hydrodynamic") for r in runs),
         failures=[(c.runs[n], st, f"runs/{c.runs[n].slug}.html")
                   for n, st in cdata.failures.items()],

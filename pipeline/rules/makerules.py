@@ -486,7 +486,7 @@ class _Generator:
         self.rule(summary, [*summary_deps, whole], "summary",
                   f"summarize {mq} --processed {_q(processed)} --out {_q(summary)}")
         index = f"{rdir}/index.html"
-        self.rule(index, [summary, *sims, *qualities, *pages], "report",
+        self.rule(index, [summary, *paper_deps, *qualities, *pages], "report",
                   f"report-campaign {mq} --processed {_q(processed)} --out {_q(index)}")
         paper = f"{rdir}/paper/MANIFEST.json"
         self.rule(paper, [summary, *summary_deps, *paper_deps, *pages], "report",
