@@ -37,8 +37,8 @@ POSITIONS = ("x", "y", "z")
 ANGLES = ("roll", "pitch", "yaw")
 #: Smallest y span of a panel (m, deg): rounding noise is not drawn as a signal.
 MIN_SPAN = {"m": 1e-3, "deg": 0.1}
-MEASURED_STYLE = {"color": "#1f4e9a", "lw": 1.0}
-SIM_STYLE = {"color": "#c0392b", "lw": 1.0, "ls": "--"}
+MEASURED_STYLE = {"color": "#0072B2", "lw": 1.0}  # Okabe-Ito blue
+SIM_STYLE = {"color": "#D55E00", "lw": 1.0, "ls": "--"}  # Okabe-Ito vermillion
 
 _RC = {
     "font.size": 7.0,

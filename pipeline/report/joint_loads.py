@@ -29,8 +29,9 @@ LOADS = (*FORCES, *MOMENTS)
 #: Series of one joint: t (s), the force components and |F| (N), the moment's and |M| (N m).
 SERIES = ("t", *FORCES, "F", *MOMENTS, "M")
 UNITS = {"t": "s", **{c: "N" for c in (*FORCES, "F")}, **{c: "N m" for c in (*MOMENTS, "M")}}
-COLORS = {"fx": "#1f77b4", "fy": "#2ca02c", "fz": "#d62728", "mx": "#1f77b4",
-          "my": "#2ca02c", "mz": "#d62728"}
+# Okabe-Ito blue, orange, reddish purple: distinct for colour-blind readers
+COLORS = {"fx": "#0072B2", "fy": "#E69F00", "fz": "#CC79A7", "mx": "#0072B2",
+          "my": "#E69F00", "mz": "#CC79A7"}
 
 
 @dataclass(frozen=True)

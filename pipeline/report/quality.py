@@ -21,7 +21,7 @@ from pipeline.report import figures
 from pipeline.report.table import Column, Table
 
 RAW_STYLE = {"color": "#9aa7b8", "lw": 0.6}
-FILTERED_STYLE = {"color": "#1f4e9a", "lw": 1.0}
+FILTERED_STYLE = {"color": "#0072B2", "lw": 1.0}  # Okabe-Ito blue
 
 QUALITY_COLUMNS = (
     Column("rate", "Rate", "Hz", digits=4),

@@ -18,6 +18,9 @@ from matplotlib.figure import Figure
 from pipeline.thrust.document import curve_from_document
 from pipeline.thrust.fit import effective_n
 
+#: Okabe & Ito's colour-blind-safe palette, one colour per curve.
+PALETTE = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000")
+
 
 def _band(doc: Mapping[str, Any], branch: Mapping[str, Any], pwm: np.ndarray) -> np.ndarray | None:
     """Half-width of the 95 % confidence band of the curve of ``branch`` at ``pwm``, N."""
@@ -86,7 +89,7 @@ def thrust_figure(
         axr = fig.add_subplot(gs[1], sharex=ax)
     else:
         ax, axr = fig.add_subplot(1, 1, 1), None
-    colors = [f"C{i % 10}" for i in range(len(items))]
+    colors = [PALETTE[i % len(PALETTE)] for i in range(len(items))]
     for (label, doc), color in zip(items, colors, strict=True):
         plateaus = {int(p["index"]): p for p in doc.get("plateaus", [])}
         res = doc.get("residuals", [])
