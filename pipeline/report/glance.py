@@ -41,7 +41,14 @@ def _small_figure(width: float = SMALL_WIDTH_IN) -> tuple[Figure, Any]:
 def primary_series(aligned: pd.DataFrame, sim: pd.DataFrame, comparison: Comparison,
                    window: tuple[float, float]) -> dict[str, tuple[np.ndarray, np.ndarray,
                                                                    np.ndarray, np.ndarray]]:
-    """Per primary channel (``A.roll``, ``A.x``, ...): (t measured, measured, t simulated,
+    """The comparison's primary channels (:func:`channel_series`)."""
+    return channel_series(aligned, sim, comparison.mse.primary_channels, window)
+
+
+def channel_series(aligned: pd.DataFrame, sim: pd.DataFrame, channels: Sequence[str],
+                   window: tuple[float, float]) -> dict[str, tuple[np.ndarray, np.ndarray,
+                                                                   np.ndarray, np.ndarray]]:
+    """Per channel (``A.roll``, ``A.x``, ...): (t measured, measured, t simulated,
     simulated) over the compared window, in sim time (s); angles in deg (readable: unwrapped
     while within a turn), positions in m."""
     lo, hi = window
@@ -49,7 +56,7 @@ def primary_series(aligned: pd.DataFrame, sim: pd.DataFrame, comparison: Compari
     ts = sim["t"].to_numpy(float)
     km, ks = (tm >= lo) & (tm <= hi), (ts >= lo) & (ts <= hi)
     out = {}
-    for ch in comparison.mse.primary_channels:
+    for ch in channels:
         m = aligned[ch].to_numpy(float)[km]
         s = sim[ch].to_numpy(float)[ks]
         if ch.split(".", 1)[1] in figures.ANGLES:
@@ -94,6 +101,13 @@ def small_multiple(run: str, kind: str, series: Mapping[str, tuple[np.ndarray, .
 
 def small_multiple_table(run: str, series: Mapping[str, tuple[np.ndarray, ...]]) -> Table:
     """The small multiple's data: per channel the measured and simulated samples drawn."""
+    return series_table(f"glance-{run}", f"Run {run}: primary channels as drawn", series)
+
+
+def series_table(table_id: str, title: str,
+                 series: Mapping[str, tuple[np.ndarray, ...]]) -> Table:
+    """Measured and simulated series as drawn (min/max envelope), one row per sample:
+    channel (with its unit), source, t (s), value."""
     cols = (Column("channel", "Channel", fmt="text"), Column("source", "Source", fmt="text"),
             Column("t", "t", "s", digits=7), Column("value", "Value", fmt="sig", digits=7))
     rows = []
@@ -102,7 +116,7 @@ def small_multiple_table(run: str, series: Mapping[str, tuple[np.ndarray, ...]])
         for label, t, v in (("measured", tm, m), ("simulated", ts, s)):
             for k in figures.envelope(v, figures.MAX_POINTS // 4):
                 rows.append((f"{ch} ({unit})", label, float(t[k]), float(v[k])))
-    return Table(f"glance-{run}", f"Run {run}: primary channels as drawn", cols, tuple(rows),
+    return Table(table_id, title, cols, tuple(rows),
                  notes=("sim time (s); angles in deg, positions in m; min/max envelope",))
 
 

@@ -23,7 +23,7 @@ import jinja2
 
 from pipeline.compare.paper import PAPER_TABLE_II
 from pipeline.core.manifest import Campaign, Run
-from pipeline.report import figures, glance, joint_loads, quality, tables
+from pipeline.report import figures, glance, joint_loads, quality, tables, thrust_tables
 from pipeline.report import paper_tables as paper_tables_tex
 from pipeline.report.inputs import CampaignData, RunData
 from pipeline.report.table import format_value, pretty_unit
@@ -204,6 +204,20 @@ def overlay_figure(data: RunData, body: str, width: float = figures.FULL_WIDTH_I
                                   reuse=reuse)
 
 
+def overlay_table(data: RunData, body: str) -> Table:
+    """The overlay's data: measured and simulated x, y, z (m) and roll, pitch, yaw (deg) of
+    one module over the compared window, as drawn."""
+    assert data.comparison is not None and data.sim is not None and data.measured is not None
+    comp = data.comparison.to_document()
+    src = str(data.files.get("comparison", "comparison.json"))
+    aligned = figures.align_measured(data.measured, [body], comp, src)
+    window = figures.compared_window(comp, data.sim["t"].to_numpy(float))
+    channels = [f"{body}.{c}" for c in (*figures.POSITIONS, *figures.ANGLES)]
+    return glance.series_table(f"overlay-{data.run.slug}-{body}",
+                               f"Module {body}: measured and simulated, as drawn",
+                               glance.channel_series(aligned, data.sim, channels, window))
+
+
 def overlay_figures(data: RunData, width: float = figures.FULL_WIDTH_IN) -> list[tuple[str, Any]]:
     """(body, Figure) of every module of a compared run (Figs. 5 and 6)."""
     return [(b, overlay_figure(data, b, width)) for b in overlay_bodies(data)]
@@ -298,7 +312,9 @@ def run_sections(data: RunData) -> list[Section]:
         fig = thrust_curve_figure({label: data.fit}, figures.COLUMN_WIDTH_IN, src)
         view = figure_view(fig, "fig-thrust", f"Thrust against PWM for {label}",
                            "Plateau means with 95 % error bars, the fitted curve of eq. 34 "
-                           "with its 95 % band, and the residuals (cf. Fig. 7).", "narrow")
+                           "with its 95 % band, and the residuals (cf. Fig. 7).", "narrow",
+                           data=thrust_tables.figure_table({label: data.fit}),
+                           data_name=f"{data.run.slug}-thrust.csv")
         fit_tables = [tables.thrust_fit_table({data.run.name: data.fit}, {data.run.name: src}),
                       tables.plateau_table(data.fit, src)]
         extra = [t for t in (tables.alternatives_table(data.fit),
@@ -319,7 +335,9 @@ def run_sections(data: RunData) -> list[Section]:
             f"Measured and simulated trajectory of module {body}",
             f"Module {body}: positions (m) and Euler angles (deg, ZYX) of the measurement "
             "(solid, after the time and frame alignment) and the simulation (dashed); "
-            "the small panels are the residuals, measured − simulated.")
+            "the small panels are the residuals, measured − simulated.",
+            data=overlay_table(data, body),
+            data_name=f"{data.run.slug}-{body}-overlay.csv")
 
     # one module per worker process (matplotlib draws under the GIL)
     views = fork_map(view, overlay_bodies(data))
@@ -607,7 +625,9 @@ def campaign_page(cdata: CampaignData, prov: ProvenanceView,
         thrust_figures.append(figure_view(
             fig, "fig-thrust", "Thrust against PWM for every vehicle",
             "Thrust characteristic per vehicle: plateau means with 95 % error bars, fitted "
-            "curves of eq. 34 with their 95 % bands, residuals (cf. Fig. 7).", "narrow"))
+            "curves of eq. 34 with their 95 % bands, residuals (cf. Fig. 7).", "narrow",
+            data=thrust_tables.figure_table(vehicle_fits(cdata)),
+            data_name=f"{c.root.name}-thrust.csv"))
     kinds: dict[str, int] = {}
     for r in runs:
         kinds[r.kind] = kinds.get(r.kind, 0) + 1

@@ -113,6 +113,23 @@ def thrust_fit_table(fits: Mapping[str, Mapping[str, Any]],
                  notes, frozenset(emphasis))
 
 
+def figure_table(fits: Mapping[str, Mapping[str, Any]], table_id: str = "thrust-figure"
+                 ) -> Table:
+    """The thrust figure's data (its CSV): plateau means with their 95 % half-widths and
+    the fitted curves with their bands, per label, in the command's unit and N."""
+    from pipeline.thrust.figure import figure_data
+
+    symbol = next((command_symbol(f) for f in fits.values()), "us")
+    cols = (Column("label", "Fit", fmt="text"), Column("kind", "Drawn as", fmt="text"),
+            Column("command", "Command", symbol, digits=7),
+            Column("thrust", "Thrust", "N", digits=6),
+            Column("half95", "95 % half-width", "N", digits=4))
+    return Table(table_id, "Thrust against command, as drawn", cols,
+                 tuple(figure_data(fits)),
+                 notes=("plateau: mean of a plateau with its 95 % error bar; fit: the fitted "
+                        "curve (every 50th grid point of the drawn line) with its 95 % band",))
+
+
 def plateau_table(fit: Mapping[str, Any], source: str) -> Table:
     """The PWM plateaus of a thrust fit: mean, spread, standard error, samples, residual."""
     plateaus = fit.get("plateaus") or []

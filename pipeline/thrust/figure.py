@@ -59,6 +59,35 @@ def _branches(doc: Mapping[str, Any], lo: float, hi: float
     return out
 
 
+def figure_data(fits: Mapping[str, Mapping[str, Any]] | Sequence[tuple[str, Mapping[str, Any]]]
+                ) -> list[tuple[str, str, float, float, float | None]]:
+    """What :func:`thrust_figure` draws, as rows (label, ``plateau`` | ``fit`` |
+    ``reverse fit``, command, thrust N, 95 % half-width N or None): the plateau means with
+    their error bars, then each fitted curve on its grid with its band."""
+    items = list(fits.items()) if isinstance(fits, Mapping) else list(fits)
+    rows: list[tuple[str, str, float, float, float | None]] = []
+    for label, doc in items:
+        plateaus = {int(p["index"]): p for p in doc.get("plateaus", [])}
+        res = doc.get("residuals", [])
+        x = np.array([r["pwm"] for r in res], dtype=float)
+        r = np.array([r["residual"] for r in res], dtype=float)
+        se = np.array([(plateaus.get(int(q["point"])) or {}).get("se") or np.nan
+                       for q in res], dtype=float)
+        y = curve_from_document(doc, x) + r if x.size else x
+        rows += [(label, "plateau", float(a), float(b), float(1.96 * s) if np.isfinite(s)
+                  else None) for a, b, s in zip(x, y, se, strict=True)]
+        lo, hi = (float(x.min()), float(x.max())) if x.size else tuple(doc["pwm_range"])
+        for branch, grid in _branches(doc, lo, hi):
+            kind = "reverse fit" if branch is not doc else "fit"
+            f = curve_from_document(doc, grid, branch if doc.get("reverse") else None)
+            half = _band(doc, branch, grid)
+            step = max(1, grid.size // 50)
+            rows += [(label, kind, float(grid[i]), float(f[i]),
+                      float(half[i]) if half is not None else None)
+                     for i in range(0, grid.size, step)]
+    return rows
+
+
 def thrust_figure(
     fits: Mapping[str, Mapping[str, Any]] | Sequence[tuple[str, Mapping[str, Any]]],
     *,
