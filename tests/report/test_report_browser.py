@@ -124,7 +124,7 @@ def test_xss_run_name_is_text_and_runs_no_script(browser, built):
     assert v.page.title().startswith(XSS)
     assert "<script>alert(3)</script>" in v.page.inner_text("dd.notes")
     index = Visit(browser, built / "index.html")
-    link = index.page.get_by_role("link", name=XSS).first
+    link = index.page.get_by_role("link", name=XSS, exact=True).first
     assert link.inner_text() == XSS
     link.click()
     index.page.wait_for_load_state("load")
@@ -168,3 +168,53 @@ def test_paper_svg_opens_in_the_browser(browser, built):
     box = v.page.evaluate("() => { const b = document.documentElement.getBBox(); "
                           "return [b.width, b.height]; }")
     assert box[0] > 100 and box[1] > 100
+
+
+def _csv_of(v: Visit, selector: str) -> list[list[str]]:
+    import csv
+    import io
+
+    href = v.page.locator(selector).first.get_attribute("href")
+    return list(csv.reader(io.StringIO(unquote(href.split(",", 1)[1]))))
+
+
+def test_campaign_page_opens_with_figures_and_never_scrolls_sideways(browser, built, labweek):
+    v = Visit(browser, built / "index.html")
+    _check_clean(v)
+    v.page.set_viewport_size({"width": 1280, "height": 800})
+    width = v.page.evaluate("() => [document.documentElement.scrollWidth, window.innerWidth]")
+    assert width[0] == width[1] == 1280
+    wide = v.page.evaluate("""() => Array.from(document.querySelectorAll('.tablewrap, figure'))
+        .filter(e => e.scrollWidth > e.clientWidth + 1).map(e => e.id)""")
+    assert wide == []  # no table or figure scrolls inside its box either
+    # the figures come first: the glance section precedes every table
+    order = v.page.evaluate("""() => [document.querySelector('#sec-glance')
+        .compareDocumentPosition(document.querySelector('table.data'))]""")
+    assert order[0] & 4  # DOCUMENT_POSITION_FOLLOWING
+    compared = [n for n, c in labweek.comparisons.items()]
+    multiples = v.page.evaluate("""() => Array.from(document.querySelectorAll(
+        '.multiples figure')).map(f => [f.id, f.querySelector('a').getAttribute('href'),
+        f.querySelector('img').alt, f.querySelector('img').complete])""")
+    assert len(multiples) == len(compared)
+    for _fig_id, href, alt, complete in multiples:
+        assert href.startswith("runs/") and href.endswith(".html") and alt and complete
+        assert (built / href).exists()
+
+
+def test_glance_charts_hold_the_numbers_of_the_comparisons(browser, built, labweek):
+    v = Visit(browser, built / "index.html")
+    rows = _csv_of(v, "#fig-glance-mse-hydrostatic a.csv")
+    assert rows[0] == ["Run", "Source", "Primary MSE (rad²)"]
+    ours = {r[0]: float(r[2]) for r in rows[1:] if r[1] == "this campaign"}
+    expect = {n: c["mse"]["primary"] for n, c in labweek.comparisons.items()
+              if c["kind"] == "hydrostatic"}
+    assert ours == expect
+    paper = [float(r[2]) for r in rows[1:] if r[1] == "paper, Table II"]
+    assert paper == [0.002, 0.0042, 0.0038, 0.0154, 0.0064]
+    rows = _csv_of(v, "#fig-glance-decay a.csv")
+    for run, ch, pm, ps, lm, ls in (r[:6] for r in rows[1:]):
+        d = labweek.comparisons[run]["free_decay"][ch]
+        assert float(pm) == d["period_s"]["measured"]
+        assert float(ps) == d["period_s"]["simulated"]
+        assert float(lm) == d["log_decrement"]["measured"]
+        assert float(ls) == d["log_decrement"]["simulated"]

@@ -56,8 +56,15 @@ def prov(labweek):
 
 
 @pytest.fixture(scope="module")
-def index_html(cdata, prov):
-    return campaign_page(cdata, prov)
+def run_data(labweek):
+    c = load_campaign(labweek.manifest)
+    return [load_run(c, r, labweek.processed) for r in c.runs.values()
+            if r.kind in ("hydrostatic", "hydrodynamic")]
+
+
+@pytest.fixture(scope="module")
+def index_html(cdata, prov, run_data):
+    return campaign_page(cdata, prov, run_data=run_data)
 
 
 @pytest.fixture(scope="module")
@@ -94,8 +101,10 @@ def test_latex_tables_match_the_golden_file(cdata):
     _golden("tables.tex", text)
 
 
-def test_rendering_twice_gives_the_same_page(cdata, prov, index_html):
-    assert campaign_page(cdata, prov) == index_html
+def test_rendering_twice_gives_the_same_page(cdata, prov, run_data, index_html):
+    # the opening figures included: same inputs, same bytes
+    assert 'id="fig-glance-mse-hydrostatic"' in index_html
+    assert campaign_page(cdata, prov, run_data=run_data) == index_html
 
 
 def _texts(page: str) -> list[str]:
@@ -126,7 +135,11 @@ def test_manifest_text_is_escaped_on_the_run_page(xss_html):
 
 def test_every_table_has_a_csv_download_holding_its_numbers(index_html, labweek):
     links = re.findall(r'<a class="csv" download="([^"]+)" href="([^"]+)"', index_html)
-    assert len(links) == 10   # runs, vehicles, 2 MSE, MSE steps, joint loads, thrust, 3 params
+    tables = [t for t in links if not t[0].startswith("glance-")
+              and not t[0].endswith(("-glance.csv", "-thrust.csv"))]
+    assert len(tables) == 10   # runs, vehicles, 2 MSE, MSE steps, joint loads, thrust, 3 params
+    # and every figure has its data beside it
+    assert len(links) - len(tables) == index_html.count("<figure") > 0
     by_name = {name: unquote(html.unescape(href).split(",", 1)[1]) for name, href in links}
     rows = list(csv.reader(io.StringIO(by_name["labweek-mse.csv"])))
     assert rows[0][0] == "Run" and rows[0][2] == "MSE (primary) (rad²)"
