@@ -21,10 +21,12 @@ from urllib.parse import quote
 
 import jinja2
 
+from pipeline.compare.paper import PAPER_TABLE_II
 from pipeline.core.manifest import Campaign, Run
-from pipeline.report import figures, joint_loads, quality, tables
+from pipeline.report import figures, glance, joint_loads, quality, tables, thrust_tables
 from pipeline.report import paper_tables as paper_tables_tex
 from pipeline.report.inputs import CampaignData, RunData
+from pipeline.report.table import format_value, pretty_unit
 from pipeline.report.tables import Column, Table
 from pipeline.report.workers import fork_map
 
@@ -202,6 +204,20 @@ def overlay_figure(data: RunData, body: str, width: float = figures.FULL_WIDTH_I
                                   reuse=reuse)
 
 
+def overlay_table(data: RunData, body: str) -> Table:
+    """The overlay's data: measured and simulated x, y, z (m) and roll, pitch, yaw (deg) of
+    one module over the compared window, as drawn."""
+    assert data.comparison is not None and data.sim is not None and data.measured is not None
+    comp = data.comparison.to_document()
+    src = str(data.files.get("comparison", "comparison.json"))
+    aligned = figures.align_measured(data.measured, [body], comp, src)
+    window = figures.compared_window(comp, data.sim["t"].to_numpy(float))
+    channels = [f"{body}.{c}" for c in (*figures.POSITIONS, *figures.ANGLES)]
+    return glance.series_table(f"overlay-{data.run.slug}-{body}",
+                               f"Module {body}: measured and simulated, as drawn",
+                               glance.channel_series(aligned, data.sim, channels, window))
+
+
 def overlay_figures(data: RunData, width: float = figures.FULL_WIDTH_IN) -> list[tuple[str, Any]]:
     """(body, Figure) of every module of a compared run (Figs. 5 and 6)."""
     return [(b, overlay_figure(data, b, width)) for b in overlay_bodies(data)]
@@ -296,7 +312,9 @@ def run_sections(data: RunData) -> list[Section]:
         fig = thrust_curve_figure({label: data.fit}, figures.COLUMN_WIDTH_IN, src)
         view = figure_view(fig, "fig-thrust", f"Thrust against PWM for {label}",
                            "Plateau means with 95 % error bars, the fitted curve of eq. 34 "
-                           "with its 95 % band, and the residuals (cf. Fig. 7).", "narrow")
+                           "with its 95 % band, and the residuals (cf. Fig. 7).", "narrow",
+                           data=thrust_tables.figure_table({label: data.fit}),
+                           data_name=f"{data.run.slug}-thrust.csv")
         fit_tables = [tables.thrust_fit_table({data.run.name: data.fit}, {data.run.name: src}),
                       tables.plateau_table(data.fit, src)]
         extra = [t for t in (tables.alternatives_table(data.fit),
@@ -317,7 +335,9 @@ def run_sections(data: RunData) -> list[Section]:
             f"Measured and simulated trajectory of module {body}",
             f"Module {body}: positions (m) and Euler angles (deg, ZYX) of the measurement "
             "(solid, after the time and frame alignment) and the simulation (dashed); "
-            "the small panels are the residuals, measured − simulated.")
+            "the small panels are the residuals, measured − simulated.",
+            data=overlay_table(data, body),
+            data_name=f"{data.run.slug}-{body}-overlay.csv")
 
     # one module per worker process (matplotlib draws under the GIL)
     views = fork_map(view, overlay_bodies(data))
@@ -515,9 +535,75 @@ def vehicle_fits(cdata: CampaignData) -> dict[str, Mapping[str, Any]]:
     return out
 
 
+@dataclass(frozen=True)
+class Glance:
+    """The campaign page's opening figures: one small multiple per compared run (linked to
+    its page), the primary-MSE charts and the free-decay chart."""
+
+    runs: tuple[tuple[FigureView, str], ...] = ()
+    charts: tuple[FigureView, ...] = ()
+
+
+def glance_view(data: RunData) -> FigureView:
+    """The small multiple of one compared run (:func:`pipeline.report.glance.small_multiple`)."""
+    assert data.comparison is not None and data.sim is not None and data.measured is not None
+    comp = data.comparison.to_document()
+    src = str(data.files.get("comparison", "comparison.json"))
+    aligned = figures.align_measured(data.measured, list(data.comparison.bodies), comp, src)
+    window = figures.compared_window(comp, data.sim["t"].to_numpy(float))
+    series = glance.primary_series(aligned, data.sim, data.comparison, window)
+    name, kind = data.run.name, data.run.kind
+    what = ("path seen from above, x against y (m)" if kind == "hydrodynamic"
+            else "decaying Euler angle of each module against time (deg)")
+    mse = (f"{format_value(data.comparison.mse.primary, Column('m', 'm'))} "
+           f"{pretty_unit(data.comparison.mse.primary_unit)}")
+    return figure_view(glance.small_multiple(name, kind, series), f"fig-glance-{data.run.slug}",
+                       f"Run {name} ({kind}), {what}: measured (solid) and simulated "
+                       f"(dashed); primary MSE {mse}",
+                       f"{kind.capitalize()}: {what}. Primary MSE {mse}.", "small",
+                       data=glance.small_multiple_table(name, series),
+                       data_name=f"{data.run.slug}-glance.csv")
+
+
+def glance_charts(cdata: CampaignData) -> list[FigureView]:
+    """The MSE charts (free decays beside the paper's Table II; thrust steps) and the
+    free-decay chart."""
+    out = []
+    for kind, what in (("hydrostatic", "free decays"), ("hydrodynamic", "thrust steps")):
+        chart = glance.mse_chart(cdata.comparisons, PAPER_TABLE_II, kind)
+        if chart is not None:
+            fig, table = chart
+            beside = (" beside the paper's Table II values (hatched grey)"
+                      if kind == "hydrostatic" else "")
+            out.append(figure_view(fig, f"fig-glance-mse-{kind}",
+                                   f"Bar chart of the primary MSE of the {what}",
+                                   f"Primary MSE of each of the {what}{beside}.", "chart",
+                                   data=table, data_name=f"glance-mse-{kind}.csv"))
+    decay = glance.decay_chart(cdata.comparisons)
+    if decay is not None:
+        fig, table = decay
+        out.append(figure_view(fig, "fig-glance-decay",
+                               "Dot chart of free-decay period and log decrement",
+                               "Free-decay period (s) and logarithmic decrement of each "
+                               "decaying channel: measured (filled) against simulated (open).",
+                               "chart", data=table, data_name="glance-decay.csv"))
+    return out
+
+
+def campaign_glance(cdata: CampaignData, runs: Sequence[RunData]) -> Glance:
+    """The opening figures, each built in a worker process of its own."""
+    compared = [r for r in runs if r.comparison is not None and r.sim is not None]
+    views = fork_map(_call, [*(functools.partial(glance_view, r) for r in compared),
+                             functools.partial(glance_charts, cdata)])
+    return Glance(tuple((v, f"runs/{r.run.slug}.html") for v, r in
+                        zip(views[:-1], compared, strict=True)), tuple(views[-1]))
+
+
 def campaign_page(cdata: CampaignData, prov: ProvenanceView,
-                  paper_href: str | None = "paper/MANIFEST.json") -> str:
-    """The campaign index page."""
+                  paper_href: str | None = "paper/MANIFEST.json",
+                  run_data: Sequence[RunData] = ()) -> str:
+    """The campaign index page (``run_data``: the compared runs' data, for the opening
+    small multiples)."""
     c = cdata.campaign
     t = campaign_tables(cdata)
     runs = list(c.runs.values())
@@ -539,7 +625,9 @@ def campaign_page(cdata: CampaignData, prov: ProvenanceView,
         thrust_figures.append(figure_view(
             fig, "fig-thrust", "Thrust against PWM for every vehicle",
             "Thrust characteristic per vehicle: plateau means with 95 % error bars, fitted "
-            "curves of eq. 34 with their 95 % bands, residuals (cf. Fig. 7).", "narrow"))
+            "curves of eq. 34 with their 95 % bands, residuals (cf. Fig. 7).", "narrow",
+            data=thrust_tables.figure_table(vehicle_fits(cdata)),
+            data_name=f"{c.root.name}-thrust.csv"))
     kinds: dict[str, int] = {}
     for r in runs:
         kinds[r.kind] = kinds.get(r.kind, 0) + 1
@@ -553,6 +641,7 @@ def campaign_page(cdata: CampaignData, prov: ProvenanceView,
         thrust_table=t["thrust"], thrust_links=thrust_links, thrust_figures=thrust_figures,
         parameter_tables=parameter_tables(cdata),
         quality_table=t["quality"],
+        glance=campaign_glance(cdata, run_data),
         modelled=any(r.kind in ("hydrostatic", "hydrodynamic") for r in runs),
         failures=[(c.runs[n], st, f"runs/{c.runs[n].slug}.html")
                   for n, st in cdata.failures.items()],
