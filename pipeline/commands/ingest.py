@@ -17,11 +17,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     kinds = p.add_subparsers(dest="ingest_kind", metavar="KIND")
     kinds.required = True
     m = kinds.add_parser(
-        "mocap", help="motion capture: ROS1/ROS2 bag, .mcap, .db3, QTM .tsv or .csv",
+        "mocap", help="motion capture: ROS1/ROS2 bag, .mcap, .db3, QTM .tsv, Motive / Vicon / "
+        "EuRoC / plain .csv, TUM .txt",
         description="Read motion capture into the pose table. Bags need --body NAME=TOPIC "
         "(TOPIC#child_frame for tf); QTM exports take --body NAME=QTM_BODY (default: every "
         "body); CSV files take --body NAME=PREFIX and --csv KEY=VALUE (the [runs.X.csv] "
-        "keys of pipeline/ingest/csvpose.py, e.g. time_column=t position_unit=mm).",
+        "keys of pipeline/ingest/csvpose.py, e.g. time_column=t position_unit=mm). Motive and "
+        "Vicon exports take --body NAME=RIGID_BODY (default: every rigid body); TUM and "
+        "EuRoC files hold one body (--body NAME= names it). `reconflab inspect FILE` lists "
+        "what a file holds; docs/formats.md describes every format.",
     )
     m.add_argument("file", type=Path, help="the raw file (or ROS2 bag folder)")
     m.add_argument("--body", action="append", default=[], metavar="NAME=TOPIC",
@@ -30,6 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="bags: header stamps (default) or record times")
     m.add_argument("--csv", action="append", default=[], metavar="KEY=VALUE",
                    help="CSV mapping key (repeat), e.g. time_column=time or columns.A.x=px")
+    m.add_argument("--format", dest="mocap_format", metavar="FORMAT", default=None,
+                   help="the file's format (ros1, ros2, qtm, motive, vicon, vicon_euler_xyz, "
+                   "tum, euroc, csv); default: by its suffix and first line")
     m.add_argument("--out", type=Path, required=True, help="OUT.parquet or OUT.csv")
     m.set_defaults(func=run_mocap)
     lc = kinds.add_parser(
@@ -104,13 +111,13 @@ def run_mocap(args: argparse.Namespace) -> int:
     bodies = _pairs(args.body, "--body", args.file)
     if not args.file.exists():
         raise IngestError(args.file, "file not found")
-    fmt = mocap_format(args.file)
+    fmt = mocap_format(args.file, getattr(args, "mocap_format", None))
     if fmt in ("ros1", "ros2", "csv") and not bodies:
         raise IngestError(args.file, "name the bodies with --body NAME=TOPIC (or NAME=PREFIX "
-                                     "for CSV)")
+                                     f"for CSV); `reconflab inspect {args.file}` lists them")
     csv = _csv_table(_pairs(args.csv, "--csv", args.file)) if args.csv else None
     table = read_mocap(args.file, bodies, args.time_source, csv, csv_where="--csv",
-                       manifest=args.file)
+                       manifest=args.file, fmt=fmt)
     params = {"format": fmt, "bodies": bodies, "time_source": args.time_source}
     if csv:
         params["csv"] = csv

@@ -274,6 +274,8 @@ class Run:
         fit: thrust-curve fit settings of a thrust run (campaign default merged with the
             run's overrides).
         csv: column mapping and units for plain-CSV motion capture (see docs/formats.md).
+        format: the mocap file's format (``pipeline.ingest.dispatch.FORMATS``; None: by
+            the file's suffix and first line).
         notes: free text for the report.
         origins: stage -> setting name -> :class:`Origin` (see :meth:`Campaign.origins`).
     """
@@ -295,6 +297,7 @@ class Run:
     filter: FilterSettings = field(default_factory=FilterSettings)
     fit: ThrustFitSettings = field(default_factory=ThrustFitSettings)
     csv: Mapping[str, Any] = field(default_factory=dict)
+    format: str | None = None  # mocap format (readers branch); None: by the file
     notes: str = ""
     origins: Mapping[str, Mapping[str, Origin]] = field(default_factory=dict, repr=False,
                                                          compare=False)
@@ -595,7 +598,8 @@ def _schedule(t: _Table | None) -> Parsed:
 
 
 RUN_ORIGIN_KEYS = ("kind", "files", "scenario", "time_source", "release_time_s", "onset_time_s",
-                   "pwm_topic", "pwm_channels", "vehicle", "bodies", "thrust_fits", "csv")
+                   "pwm_topic", "pwm_channels", "vehicle", "bodies", "thrust_fits", "csv",
+                   "format")
 
 
 def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
@@ -642,6 +646,7 @@ def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
         filter=filt,
         fit=fit,
         csv=dict(t.get("csv", dict, {})),
+        format=t.get("format", str, None),
         notes=t.get("notes", str, ""),
         origins={
             "run": {k: Origin(t.manifest, t.key(k), t.data[k])

@@ -1,7 +1,11 @@
 """Pick the reader for a raw file, and the per-run ingest from the manifest.
 
 Formats by file (:func:`mocap_format`): a ROS1 ``.bag``; a ROS2 bag folder (holding
-``metadata.yaml``), ``.mcap`` or ``.db3`` file; a QTM 6D ``.tsv`` export; a plain ``.csv``.
+``metadata.yaml``), ``.mcap`` or ``.db3`` file; a QTM 6D ``.tsv`` export; a TUM trajectory
+``.txt`` / ``.tum``; a ``.csv`` by its first line: an OptiTrack Motive export (``Format
+Version,...``), a Vicon export (a section name such as ``Objects``), a EuRoC ground truth
+(``#timestamp...``), else a plain CSV. The run's ``format`` key (``--format`` on the
+command line) names the format instead (:data:`FORMATS`).
 
 Which file of a run feeds which stream (:func:`run_file`):
 
@@ -28,11 +32,20 @@ from pipeline.core.errors import IngestError, ManifestError
 
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
 STREAMS = ("mocap", "pwm", "loadcell")
+FORMATS = ("ros1", "ros2", "qtm", "motive", "vicon", "vicon_euler_xyz", "tum", "euroc", "csv")
+"""Motion-capture formats a run's ``format`` key may name (``vicon`` reads rotations as
+helical vectors, ``vicon_euler_xyz`` as Euler XYZ angles)."""
 
 
-def mocap_format(path: str | Path) -> str:
-    """``"ros1"``, ``"ros2"``, ``"qtm"`` or ``"csv"`` by the file's suffix (or a ROS2 folder)."""
+def mocap_format(path: str | Path, fmt: str | None = None) -> str:
+    """One of :data:`FORMATS`: ``fmt`` when given (checked), else by the file's suffix
+    (or a ROS2 folder) and, for ``.csv``, its first line."""
     p = Path(path)
+    if fmt is not None:
+        if fmt not in FORMATS:
+            raise IngestError(p, f"unknown format {fmt!r}; use one of {', '.join(FORMATS)} "
+                                 "(see docs/formats.md)")
+        return fmt
     if p.is_dir():
         if (p / "metadata.yaml").exists() or any(p.glob("*.db3")) or any(p.glob("*.mcap")):
             return "ros2"
@@ -45,10 +58,34 @@ def mocap_format(path: str | Path) -> str:
         return "ros2"
     if suffix == ".tsv":
         return "qtm"
+    if suffix in (".txt", ".tum"):
+        return "tum"
     if suffix == ".csv":
-        return "csv"
+        return _csv_format(p)
     raise IngestError(p, f"unknown motion-capture format {suffix or '(no suffix)'!r}; use a "
-                         "ROS1 .bag, a ROS2 bag folder, .mcap or .db3, a QTM .tsv or a .csv")
+                         "ROS1 .bag, a ROS2 bag folder, .mcap or .db3, a QTM .tsv, a TUM .txt "
+                         "or a .csv (Motive, Vicon, EuRoC or plain), or name it with format")
+
+
+def _csv_format(p: Path) -> str:
+    """``motive``, ``vicon``, ``euroc`` or ``csv`` by the first non-blank line."""
+    from pipeline.ingest.euroc import is_euroc
+    from pipeline.ingest.motive import is_motive
+    from pipeline.ingest.vicon import is_vicon
+
+    try:
+        with open(p, encoding="utf-8", errors="replace") as fh:
+            first = next((line for _, line in zip(range(50), fh, strict=False)
+                          if line.strip()), "")
+    except OSError:
+        return "csv"  # the reader reports it
+    if is_motive(first):
+        return "motive"
+    if is_vicon(first):
+        return "vicon"
+    if is_euroc(first):
+        return "euroc"
+    return "csv"
 
 
 def is_bag(path: str | Path) -> bool:
@@ -61,7 +98,7 @@ def is_bag(path: str | Path) -> bool:
 
 def read_mocap(path: str | Path, bodies: Mapping[str, str], time_source: str = "header",
                csv: Mapping[str, Any] | None = None, *, csv_where: str = "csv",
-               manifest: str | Path = "manifest") -> pd.DataFrame:
+               manifest: str | Path = "manifest", fmt: str | None = None) -> pd.DataFrame:
     """The pose table of a mocap file, whatever its format.
 
     Args:
@@ -71,11 +108,12 @@ def read_mocap(path: str | Path, bodies: Mapping[str, str], time_source: str = "
         time_source: bags only, ``"header"`` or ``"record"``.
         csv: the ``[runs.X.csv]`` table for .csv files (default ``time_column = "t"``).
         csv_where, manifest: where ``csv`` came from, for its errors.
+        fmt: the format (one of :data:`FORMATS`); None: by the file.
     """
     p = Path(path)
     if not p.exists():
         raise IngestError(p, "file not found")
-    fmt = mocap_format(p)
+    fmt = mocap_format(p, fmt)
     if fmt not in ("ros1", "ros2") and time_source != "header":
         raise IngestError(p, f"time_source {time_source!r} applies to bags only; a {fmt} file "
                              "has one time column")
@@ -87,6 +125,23 @@ def read_mocap(path: str | Path, bodies: Mapping[str, str], time_source: str = "
         from pipeline.ingest.qtm import read_qtm
 
         return read_qtm(p, dict(bodies) or None)
+    if fmt == "motive":
+        from pipeline.ingest.motive import read_motive
+
+        return read_motive(p, dict(bodies) or None)
+    if fmt in ("vicon", "vicon_euler_xyz"):
+        from pipeline.ingest.vicon import read_vicon
+
+        rotation = "helical" if fmt == "vicon" else "euler_xyz"
+        return read_vicon(p, dict(bodies) or None, rotation)
+    if fmt == "tum":
+        from pipeline.ingest.tum import read_tum
+
+        return read_tum(p, dict(bodies) or None)
+    if fmt == "euroc":
+        from pipeline.ingest.euroc import read_euroc
+
+        return read_euroc(p, dict(bodies) or None)
     from pipeline.ingest.csvpose import CsvPoseSpec, read_csv_pose
 
     spec = CsvPoseSpec.from_mapping(dict(csv or {"time_column": "t"}), bodies, csv_where,
@@ -179,11 +234,15 @@ def ingest_run(campaign: Any, run_name: str, stream: str) -> RunIngest:
     path = run_file(run, stream, manifest)
     params: dict[str, Any] = {"run": run.name, "stream": stream, "file": str(path)}
     if stream == "mocap":
+        fmt = getattr(run, "format", None)
+        if fmt is not None and fmt not in FORMATS:
+            raise ManifestError(manifest, f"runs.{run.name}.format: unknown format {fmt!r}; "
+                                          f"use one of {', '.join(FORMATS)} (see docs/formats.md)")
         table = read_mocap(path, run.bodies, run.time_source, run.csv or None,
-                           csv_where=f"runs.{run.name}.csv", manifest=manifest)
+                           csv_where=f"runs.{run.name}.csv", manifest=manifest, fmt=fmt)
         meta = dict(table.attrs.get("metadata", {}))
         params.update({"bodies": dict(run.bodies), "time_source": run.time_source,
-                       "format": mocap_format(path)})
+                       "format": mocap_format(path, fmt)})
         if run.csv:
             params["csv"] = dict(run.csv)
     elif stream == "pwm":
