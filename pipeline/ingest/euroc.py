@@ -3,7 +3,8 @@
 ``mav0/state_groundtruth_estimate0/data.csv`` (17 columns) or ``mav0/vicon0/data.csv``
 (8 columns)::
 
-    #timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], q_RS_z [], v_RS_R_x [m s^-1], ...
+    #timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [],
+        q_RS_z [], v_RS_R_x [m s^-1], ...                                  (one line)
     1403715524907143168,0.515356,1.996773,0.971104,0.161996,0.789985,-0.205376,0.554528,...
 
 Lines starting with ``#`` are comments (the header is one); at least 8 comma-separated

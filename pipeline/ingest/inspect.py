@@ -206,7 +206,7 @@ def _inspect_csv(path: Path) -> Inspection:
                else "euler_zyx" if all(f"{prefix}.{a}" in cols for a in ("roll", "pitch", "yaw"))
                else "no rotation columns")
         ok = np.isfinite(df[f"{prefix}.x"].to_numpy(dtype=float, na_value=np.nan))
-        streams.append(Stream(prefix, rot, int(len(df)), _rate(t) if t.size else None,
+        streams.append(Stream(prefix, rot, len(df), _rate(t) if t.size else None,
                               float(t[0]) if t.size else None, float(t[-1]) if t.size else None,
                               valid=int(ok.sum()), lost=int((~ok).sum()), frozen=0,
                               body=f"{body_name(prefix)}={prefix}"))
