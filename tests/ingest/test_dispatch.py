@@ -33,8 +33,8 @@ def test_format_of_folders_and_unknown(tmp_path):
     assert mocap_format(bag) == "ros2" and is_bag(bag)
     with pytest.raises(IngestError, match="a folder that is not a ROS2 bag"):
         mocap_format(tmp_path)
-    with pytest.raises(IngestError, match=r"unknown motion-capture format '\.txt'"):
-        mocap_format(tmp_path / "x.txt")
+    with pytest.raises(IngestError, match=r"unknown motion-capture format '\.dat'"):
+        mocap_format(tmp_path / "x.dat")
     assert not is_bag(tmp_path / "x.tsv")
 
 
