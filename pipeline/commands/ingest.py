@@ -76,6 +76,22 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 
+def quiet() -> bool:
+    """True under ``make -s`` (its flags, first word of MAKEFLAGS, hold ``s``)."""
+    import os
+
+    first = os.environ.get("MAKEFLAGS", "").split(" ", 1)[0]
+    return "=" not in first and "s" in first.lstrip("-")
+
+
+def report(out: Path, table, metadata) -> None:
+    """Print the one-line summary of an ingest (unless quiet)."""
+    from pipeline.ingest.summary import summary_line
+
+    if not quiet():
+        print(f"ingest: {out}: {summary_line(table, metadata)}")
+
+
 def _pairs(values: list[str], option: str, where: Path) -> dict[str, str]:
     out: dict[str, str] = {}
     for v in values:
@@ -123,6 +139,7 @@ def run_mocap(args: argparse.Namespace) -> int:
         params["csv"] = csv
     write_table(args.out, table, Provenance("ingest", (str(args.file),), params),
                 metadata=table.attrs.get("metadata", {}))
+    report(args.out, table, table.attrs.get("metadata", {}))
     return 0
 
 
@@ -171,6 +188,7 @@ def run_loadcell(args: argparse.Namespace) -> int:
     write_table(args.out, table, Provenance("ingest", (str(args.file),),
                                             {"stream": "loadcell", "loadcell": asdict(cal)}),
                 metadata=table.attrs.get("metadata", {}))
+    report(args.out, table, table.attrs.get("metadata", {}))
     return 0
 
 
@@ -187,4 +205,5 @@ def run_ingest_run(args: argparse.Namespace) -> int:
     result = ingest_run(campaign, args.run, args.stream)
     write_table(args.out, result.table, Provenance("ingest", result.inputs, result.parameters),
                 metadata=result.metadata)
+    report(args.out, result.table, result.metadata)
     return 0

@@ -15,9 +15,10 @@ blocks (marker ``X Y Z`` trajectories, angles) are skipped. Names may carry Trac
 ``Global Angle`` prefix (dropped) and a ``Subject:`` prefix (a body may be named by the part
 after the last ``:`` when that is unique). Units: ``mm`` or ``m`` for T, ``deg`` or ``rad`` for R.
 
-Rotation: three columns ``RX RY RZ`` are the helical (rotation) vector, axis times angle,
-Vicon's default for segment and object exports (``rotation = "helical"``), or Euler angles
-``rotation = "euler_xyz"`` (R = Rx(RX) Ry(RY) Rz(RZ), rotations about the rotated axes);
+Rotation: three columns ``RX RY RZ`` are the helical (rotation) vector, axis times angle
+(``rotation = "helical"``, as Vicon documents its segment and object exports; not checked
+on a real file), or Euler angles ``rotation = "euler_xyz"`` (R = Rx(RX) Ry(RY) Rz(RZ),
+rotations about the rotated axes) when the export was set to Euler;
 four columns ``RX RY RZ RW`` are a quaternion (scalar last). Both are body -> global.
 Time: t = (Frame - first Frame) / rate + Sub Frame / (rate * sub-frames per frame).
 

@@ -218,3 +218,33 @@ def test_inspect_bad_file_one_line(capsys, tmp_path: Path) -> None:
     f.write_bytes(b"not a bag at all")
     fails(capsys, ["inspect", str(f)], None, [f], str(f))
     fails(capsys, ["inspect", str(tmp_path / "missing.csv")], None, [], "file not found")
+
+
+# --- the summary line of an ingest ---------------------------------------------------
+
+
+def test_ingest_prints_one_summary_line(capsys, monkeypatch, tmp_path: Path) -> None:
+    monkeypatch.delenv("MAKEFLAGS", raising=False)
+    out = tmp_path / "v.parquet"
+    assert main(["ingest", "mocap", str(SAMPLES["vicon"][0]), "--out", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines == [f"ingest: {out}: 5 rows, 100 Hz; Box: valid 4, lost 1, frozen 0, gaps 1 "
+                     "(longest 0.02 s); Arm: valid 5, lost 0, frozen 0, gaps 0"]
+    # the real Motive excerpt: 6 frames before the lock, 9 held frames at the end
+    out2 = tmp_path / "m.parquet"
+    assert main(["ingest", "mocap", str(SAMPLES["motive"][0]), "--out", str(out2)]) == 0
+    line = capsys.readouterr().out.strip()
+    assert line.endswith("53 rows, 120 Hz; V4Glider: valid 38, lost 6, frozen 9, gaps 2 "
+                         "(longest 0.075 s)")
+
+
+@pytest.mark.parametrize(("flags", "quiet"), [("s", True), ("ks -j2", True), ("-s", True),
+                                               ("k -j2 --jobserver-auth=3,4", False),
+                                               ("", False), ("PROCESSED=out/s", False)])
+def test_summary_quiet_under_make_s(capsys, monkeypatch, tmp_path: Path, flags: str,
+                                    quiet: bool) -> None:
+    monkeypatch.setenv("MAKEFLAGS", flags)
+    out = tmp_path / "t.parquet"
+    assert main(["ingest", "mocap", str(SAMPLES["tum"][0]), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert (printed == "") == quiet, printed
