@@ -51,22 +51,30 @@ def numeric_block(path: Path, skiprows: int, ncols: int, section: str, *,
                   sep: str = ",", nrows: int | None = None, comment: str | None = None
                   ) -> np.ndarray:
     """The data lines after ``skiprows`` lines as an (n, ncols) float array; empty cells
-    are NaN. IngestError naming the line and column of the first non-numeric cell."""
+    are NaN. IngestError naming the line (and column) of the first line whose number of
+    fields differs from ``ncols`` (a truncated or malformed line) or non-numeric cell."""
+    _check_fields(path, skiprows, ncols, section, sep, nrows, comment)
     opts: dict[str, Any] = {"sep": sep, "header": None, "skiprows": skiprows, "nrows": nrows,
                             "names": range(ncols), "usecols": range(ncols),
                             "encoding": "utf-8-sig", "comment": comment,
                             "skip_blank_lines": True, "index_col": False}
     try:
         try:
-            return pd.read_csv(path, dtype=float, engine="c", **opts).to_numpy(dtype=float)
+            values = pd.read_csv(path, dtype=float, engine="c", **opts).to_numpy(dtype=float)
         except ValueError:
             text = pd.read_csv(path, dtype=str, keep_default_na=False, na_values=[""],
                                engine="c", **opts)
+        else:
+            text = None
     except pd.errors.EmptyDataError:
         raise IngestError(path, f"no data lines after the header; {see(section)}") from None
     except pd.errors.ParserError as err:
         first = str(err).strip().splitlines()[0]
         raise IngestError(path, f"malformed data ({first}); {see(section)}") from None
+    if text is None:
+        if values.shape[0] == 0:
+            raise IngestError(path, f"no data lines after the header; {see(section)}")
+        return values
     values = text.apply(pd.to_numeric, errors="coerce").to_numpy(dtype=float)
     nan_text = text.isin(["NaN", "nan", "NAN", "-nan", "-NaN"]).to_numpy()
     bad = np.isnan(values) & text.notna().to_numpy() & ~nan_text
@@ -76,6 +84,26 @@ def numeric_block(path: Path, skiprows: int, ncols: int, section: str, *,
         raise IngestError(path, f"line {line}, column {c + 1}: non-numeric value "
                                 f"{str(text.iat[r, c])[:40]!r}; {see(section)}")
     return values
+
+
+def _check_fields(path: Path, skiprows: int, ncols: int, section: str, sep: str,
+                  nrows: int | None, comment: str | None) -> None:
+    """Every data line has ``ncols`` fields (quotes are not used in these exports)."""
+    with open(path, encoding="utf-8-sig", errors="replace") as fh:
+        seen = 0
+        for i, line in enumerate(fh):
+            if i < skiprows:
+                continue
+            s = line.rstrip("\r\n")
+            if not s.strip() or (comment and s.lstrip().startswith(comment)):
+                continue
+            if nrows is not None and seen >= nrows:
+                break
+            seen += 1
+            n = s.count(sep) + 1
+            if n != ncols:
+                raise IngestError(path, f"line {i + 1}: {n} fields, the header has {ncols} "
+                                        f"(a truncated or malformed line); {see(section)}")
 
 
 def _data_line(path: Path, skiprows: int, row: int, comment: str | None) -> int:

@@ -212,4 +212,8 @@ def read_motive(path: str | Path, bodies: Mapping[str, str] | None = None,
                  "(Y up by default)",
         "bodies": bodies_meta,
     }
+    total = info.get("Total Exported Frames")
+    if total and total.isdigit() and int(total) != values.shape[0]:
+        meta["frames_note"] = (f"Total Exported Frames is {total}, the file has "
+                               f"{values.shape[0]} data lines")
     return pose_table(tracks, meta)

@@ -188,10 +188,14 @@ def test_motive_bodies_mapping_and_unknown() -> None:
      ("Rotation Type 'Helix'",)),
     (1, "Format Version,1.24,Rotation Type,XYZ,Length Units,Inches", ("Length Units 'Inches'",)),
     (7, "Frame,Time,X,Y,Z,W,X,Y,Z", ("no 'Time (Seconds)' column",)),
-    (14, "86,0.716667,-0.048393,oops,-0.007343,0.998723,1,2,3", ("line 14, column 4",
-                                                                 "'oops'")),
+    (14, None, ("line 14, column 4", "'oops'")),  # None: line 14, its 4th cell 'oops'
+    (14, "86,0.716667,-0.048393,0.012525", ("line 14: 4 fields, the header has 24",)),
 ])
-def test_motive_bad_header_one_line(tmp_path: Path, line: int, new: str, parts) -> None:
+def test_motive_bad_header_one_line(tmp_path: Path, line: int, new: str | None, parts) -> None:
+    if new is None:
+        cells = MOTIVE_Q.read_text().splitlines()[line - 1].split(",")
+        cells[3] = "oops"
+        new = ",".join(cells)
     f = edit(MOTIVE_Q, tmp_path / "bad.csv", line, new)
     raises_line(lambda: read_motive(f), str(f), "docs/formats.md", *parts)
 
@@ -330,3 +334,37 @@ def test_run_format_key_selects_the_reader(tmp_path: Path) -> None:
     run.format = "vicon2"
     with pytest.raises(ManifestError, match=r"runs\.r\.format: unknown format 'vicon2'"):
         ingest_run(_campaign(run, tmp_path / "campaign.toml"), "r", "mocap")
+
+
+# --- empty, truncated and binary files ----------------------------------------------------
+
+
+def _cut(src: Path, dst: Path, n_bytes: int) -> Path:
+    dst.write_bytes(src.read_bytes()[:n_bytes])
+    return dst
+
+
+@pytest.mark.parametrize(("reader", "src", "header_lines", "section"), [
+    (read_motive, MOTIVE_Q, 7, "OptiTrack Motive CSV"),
+    (read_vicon, VICON_T, 5, "Vicon CSV"),
+    (read_tum, TUM, 3, "TUM trajectory text"),
+    (read_euroc, EUROC, 1, "EuRoC ground-truth CSV"),
+])
+def test_hostile_files_one_line(tmp_path: Path, reader, src: Path, header_lines: int,
+                                section: str) -> None:
+    empty = tmp_path / f"empty{src.suffix}"
+    empty.write_bytes(b"")
+    raises_line(lambda: reader(empty), str(empty), f'"{section}"')
+    binary = tmp_path / f"bin{src.suffix}"
+    binary.write_bytes(b"\x00\xff\xfe\x01" * 64)
+    raises_line(lambda: reader(binary), str(binary), f'"{section}"')
+    lines = src.read_bytes().splitlines(keepends=True)
+    head_only = tmp_path / f"head{src.suffix}"
+    head_only.write_bytes(b"".join(lines[:header_lines]))
+    raises_line(lambda: reader(head_only), str(head_only), f'"{section}"')
+    # cut in the middle of the third data line
+    cut_at = sum(len(x) for x in lines[:header_lines + 2]) + len(lines[header_lines + 2]) // 2
+    cut = _cut(src, tmp_path / f"cut{src.suffix}", cut_at)
+    msg = raises_line(lambda: reader(cut), str(cut), f'"{section}"')
+    assert f"line {header_lines + 3}" in msg
+    raises_line(lambda: reader(tmp_path / f"missing{src.suffix}"), "file not found")
