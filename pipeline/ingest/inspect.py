@@ -59,8 +59,10 @@ class Inspection:
     format_given: bool = False
 
     def body_options(self) -> list[str]:
-        """The ``--body`` options of every pose stream."""
-        return [f"--body {s.body}" for s in self.streams if s.body is not None]
+        """The ``--body`` options of every pose stream (quoted for a POSIX shell)."""
+        import shlex
+
+        return [f"--body {shlex.quote(s.body)}" for s in self.streams if s.body is not None]
 
     def manifest_lines(self, run: str = "RUN") -> list[str]:
         """A ``[runs.RUN]`` table (TOML) reading this file's pose streams."""

@@ -5,6 +5,7 @@ file they describe."""
 
 from __future__ import annotations
 
+import shlex
 import shutil
 import sys
 import tomllib
@@ -14,7 +15,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "ingest"))
-from _campaign import START_NS, write_hydro_bag
+from _campaign import START_NS, write_hydro_bag, write_qtm
 
 from pipeline.cli import main
 from pipeline.core.io import read_table, sha256_file
@@ -136,7 +137,7 @@ def _inspect(capsys, path: Path, *extra: str) -> tuple[list[str], dict, list[str
     start = out.index("manifest:")
     toml = "\n".join(line[2:] for line in out[start + 1:])
     options = next((line for line in out if line.startswith("options: ")), "options: ")
-    return out, tomllib.loads(toml), options[len("options: "):].split()
+    return out, tomllib.loads(toml), shlex.split(options[len("options: "):])
 
 
 def _ingest_with(tmp_path: Path, path: Path, options: list[str]) -> Path:
@@ -189,6 +190,18 @@ def test_inspect_exports(capsys, tmp_path: Path, fmt: str) -> None:
     assert any(line.strip().startswith(f"{body}  ") and f"{rows} samples" in line
                for line in out)
     assert len(read_table(_ingest_with(tmp_path, path, options))) == rows
+
+
+def test_inspect_qtm_names_with_spaces(capsys, tmp_path: Path) -> None:
+    tsv = tmp_path / "run.tsv"
+    write_qtm(tsv)
+    out, manifest, options = _inspect(capsys, tsv)
+    assert out[0] == f"{tsv}: qtm, 1 bodies"
+    assert "options: --body 'Module A=Module A'" in out
+    assert manifest["runs"]["RUN"]["bodies"] == {"Module A": "Module A"}
+    assert options == ["--body", "Module A=Module A"]
+    assert "Module A  Rot[0..8]" in "\n".join(out)
+    assert len(read_table(_ingest_with(tmp_path, tsv, options))) == 400
 
 
 def test_inspect_motive_counts(capsys) -> None:
