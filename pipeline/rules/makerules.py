@@ -145,7 +145,7 @@ def stage_sources(stage: str, project_root: Path) -> list[str]:
 #: campaign's name into their output, so their stamps hold it too; a run page also shows the
 #: names of the runs before and after it.
 RUN_SETTINGS: dict[str, tuple[str, ...] | None] = {
-    "ingest-mocap": ("kind", "files", "bodies", "time_source", "csv"),
+    "ingest-mocap": ("kind", "files", "bodies", "time_source", "csv", "format"),
     "ingest-pwm": ("kind", "files", "bodies", "time_source", "pwm_topic", "pwm_channels"),
     "ingest-loadcell": ("kind", "files", "loadcell", "pwm_schedule"),
     "filter": ("kind", "filter"),
