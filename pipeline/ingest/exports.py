@@ -122,7 +122,7 @@ def _data_line(path: Path, skiprows: int, row: int, comment: str | None) -> int:
     return skiprows + row + 1  # pragma: no cover - the row exists
 
 
-def quat_xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
+def scalar_first(q: np.ndarray) -> np.ndarray:
     """Scalar-last quaternions (n, 4) -> scalar-first ``[w, x, y, z]``."""
     q = np.asarray(q, dtype=float)
     return np.ascontiguousarray(q[:, [3, 0, 1, 2]])
@@ -137,7 +137,7 @@ def quat_from_intrinsic_euler(order: str, angles_rad: np.ndarray) -> np.ndarray:
     out = np.full((a.shape[0], 4), np.nan)
     ok = np.all(np.isfinite(a), axis=1)
     if ok.any():
-        out[ok] = quat_xyzw_to_wxyz(Rotation.from_euler(order.upper(), a[ok]).as_quat())
+        out[ok] = scalar_first(Rotation.from_euler(order.upper(), a[ok]).as_quat())
     return out
 
 
@@ -149,7 +149,7 @@ def quat_from_rotvec(v_rad: np.ndarray) -> np.ndarray:
     out = np.full((v.shape[0], 4), np.nan)
     ok = np.all(np.isfinite(v), axis=1)
     if ok.any():
-        out[ok] = quat_xyzw_to_wxyz(Rotation.from_rotvec(v[ok]).as_quat())
+        out[ok] = scalar_first(Rotation.from_rotvec(v[ok]).as_quat())
     return out
 
 

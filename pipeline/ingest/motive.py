@@ -48,7 +48,7 @@ from pipeline.ingest.exports import (
     local_time_as_utc,
     numeric_block,
     quat_from_intrinsic_euler,
-    quat_xyzw_to_wxyz,
+    scalar_first,
     see,
 )
 
@@ -174,7 +174,7 @@ def read_motive(path: str | Path, bodies: Mapping[str, str] | None = None,
         pos = values[:, pcols] * scale
         rot = values[:, rcols]
         if rotation == "Quaternion":
-            quat = quat_xyzw_to_wxyz(rot)
+            quat = scalar_first(rot)
             identity = np.all(rot[:, :3] == 0, axis=1) & (np.abs(rot[:, 3]) == 1)
             source = "Rotation X, Y, Z, W (quaternion, scalar last)"
         else:

@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.core.errors import IngestError
-from pipeline.ingest.exports import check_body_name, quat_xyzw_to_wxyz, see
+from pipeline.ingest.exports import check_body_name, scalar_first, see
 
 SECTION = "TUM trajectory text"
 SUFFIXES = (".tum", ".txt")
@@ -98,7 +98,7 @@ def read_tum(path: str | Path, bodies: Mapping[str, str] | None = None,
         raise IngestError(p, f"line {lines[i]}: the timestamp is not finite; {see(SECTION)}")
     t0 = float(stamps[0])
     stamps_ns = np.round((stamps - t0) * 1e9).astype(np.int64)
-    track = track_from_stamps(name, stamps_ns, values[:, 1:4], quat_xyzw_to_wxyz(values[:, 4:8]),
+    track = track_from_stamps(name, stamps_ns, values[:, 1:4], scalar_first(values[:, 4:8]),
                               0, min_repeats)
     if not track.valid.any():
         raise IngestError(p, f"no valid pose (all NaN or zero quaternions); {see(SECTION)}")

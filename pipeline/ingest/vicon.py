@@ -43,7 +43,7 @@ from pipeline.ingest.exports import (
     numeric_block,
     quat_from_intrinsic_euler,
     quat_from_rotvec,
-    quat_xyzw_to_wxyz,
+    scalar_first,
     see,
 )
 
@@ -205,7 +205,7 @@ def read_vicon(path: str | Path, bodies: Mapping[str, str] | None = None,
         pos = values[:, [block[a][0] for a in ("TX", "TY", "TZ")]] * np.array(scales)
         if "RW" in block:
             rot = values[:, [block[a][0] for a in ("RX", "RY", "RZ", "RW")]]
-            quat = quat_xyzw_to_wxyz(rot)
+            quat = scalar_first(rot)
             source = "RX RY RZ RW (quaternion, scalar last)"
         else:
             unit = block["RX"][1]
