@@ -7,6 +7,8 @@ from pathlib import Path
 
 from pipeline.core.errors import IngestError
 
+QUIET_HELP = "no summary line on success (also under make -s)"
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -37,7 +39,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--format", dest="mocap_format", metavar="FORMAT", default=None,
                    help="the file's format (ros1, ros2, qtm, motive, vicon, vicon_euler_xyz, "
                    "tum, euroc, csv); default: by its suffix and first line")
+    m.add_argument("--frozen-repeats", action="append", default=[], metavar="POLICY",
+                   help="drop (held samples) or keep exact repeats of a pose, for every body "
+                        "or NAME=POLICY (repeat); default by source: drop for mocap poses "
+                        "and exports, keep for Odometry, tf and PoseWithCovarianceStamped")
     m.add_argument("--out", type=Path, required=True, help="OUT.parquet or OUT.csv")
+    m.add_argument("--quiet", action="store_true", help=QUIET_HELP)
     m.set_defaults(func=run_mocap)
     lc = kinds.add_parser(
         "loadcell", help="load-cell CSV log",
@@ -62,6 +69,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="tare over the first S seconds (default: detect the neutral start)")
     lc.add_argument("--rating-kg", type=float, help="the cells' rated capacity, kg")
     lc.add_argument("--resolution-n", type=float, help="the cells' resolution, N")
+    lc.add_argument("--quiet", action="store_true", help=QUIET_HELP)
     lc.set_defaults(func=run_loadcell)
     r = sub.add_parser(
         "ingest-run", help="ingest one stream of a manifest run (called by make)",
@@ -72,24 +80,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("run", help="the run name")
     r.add_argument("--stream", choices=("mocap", "pwm", "loadcell"), required=True)
     r.add_argument("--out", type=Path, required=True, help="FILE.parquet or FILE.csv")
+    r.add_argument("--quiet", action="store_true", help=QUIET_HELP)
     r.set_defaults(func=run_ingest_run)
 
-
-
-def quiet() -> bool:
-    """True under ``make -s`` (its flags, first word of MAKEFLAGS, hold ``s``)."""
-    import os
-
-    first = os.environ.get("MAKEFLAGS", "").split(" ", 1)[0]
-    return "=" not in first and "s" in first.lstrip("-")
-
-
-def report(out: Path, table, metadata) -> None:
-    """Print the one-line summary of an ingest (unless quiet)."""
-    from pipeline.ingest.summary import summary_line
-
-    if not quiet():
-        print(f"ingest: {out}: {summary_line(table, metadata)}")
 
 
 def _pairs(values: list[str], option: str, where: Path) -> dict[str, str]:
@@ -120,7 +113,7 @@ def _csv_table(pairs: dict[str, str]) -> dict[str, object]:
 
 
 def run_mocap(args: argparse.Namespace) -> int:
-    from pipeline.core.io import Provenance, check_out, write_table
+    from pipeline.core.io import Provenance, check_out
     from pipeline.ingest.dispatch import mocap_format, read_mocap
 
     check_out(args.out, [args.file])
@@ -128,19 +121,57 @@ def run_mocap(args: argparse.Namespace) -> int:
     if not args.file.exists():
         raise IngestError(args.file, "file not found")
     fmt = mocap_format(args.file, getattr(args, "mocap_format", None))
-    if fmt in ("ros1", "ros2", "csv") and not bodies:
-        raise IngestError(args.file, "name the bodies with --body NAME=TOPIC (or NAME=PREFIX "
-                                     f"for CSV); `reconflab inspect {args.file}` lists them")
+    if fmt in ("ros1", "ros2") and not bodies:
+        from pipeline.ingest.bags import list_topics
+
+        have = ", ".join(f"{t} ({m})" for t, m in list_topics(args.file).items()) or "none"
+        raise IngestError(args.file, f"name the bodies with --body NAME=TOPIC; topics it has: "
+                                     f"{have}")
+    if fmt == "csv" and not bodies:
+        raise IngestError(args.file, "name the bodies with --body NAME=PREFIX (the CSV's "
+                                     "column prefix, e.g. --body A=rov for rov.x, rov.y, ...; "
+                                     f"`reconflab inspect {args.file}` lists them)")
     csv = _csv_table(_pairs(args.csv, "--csv", args.file)) if args.csv else None
+    frozen = _frozen_option(args.frozen_repeats, args.file)
     table = read_mocap(args.file, bodies, args.time_source, csv, csv_where="--csv",
-                       manifest=args.file, fmt=fmt)
+                       manifest=args.file, frozen=frozen, frozen_where="--frozen-repeats",
+                       fmt=fmt)
     params = {"format": fmt, "bodies": bodies, "time_source": args.time_source}
     if csv:
         params["csv"] = csv
-    write_table(args.out, table, Provenance("ingest", (str(args.file),), params),
-                metadata=table.attrs.get("metadata", {}))
-    report(args.out, table, table.attrs.get("metadata", {}))
+    if frozen is not None:
+        params["frozen_repeats"] = frozen
+    _write(args.out, table, Provenance("ingest", (str(args.file),), params),
+           table.attrs.get("metadata", {}), args.quiet)
     return 0
+
+
+def _frozen_option(values: list[str], where: Path) -> str | dict[str, str] | None:
+    """``--frozen-repeats drop|keep`` (every body) or ``NAME=drop|keep`` (repeat)."""
+    from pipeline.core.manifest import FROZEN_POLICIES
+
+    if not values:
+        return None
+    allowed = ", ".join(FROZEN_POLICIES)
+    if len(values) == 1 and "=" not in values[0]:
+        if values[0] not in FROZEN_POLICIES:
+            raise IngestError(where, f"--frozen-repeats {values[0]!r}: use one of {allowed} "
+                                     "(or NAME=POLICY)")
+        return values[0]
+    pairs = _pairs(values, "--frozen-repeats", where)
+    for name, policy in pairs.items():
+        if policy not in FROZEN_POLICIES:
+            raise IngestError(where, f"--frozen-repeats {name}={policy}: use one of {allowed}")
+    return pairs
+
+
+def _write(out: Path, table, provenance, metadata: dict, quiet: bool) -> None:
+    """Write the table atomically, then its one summary line on stderr (unless quiet)."""
+    from pipeline.commands.quiet import ingest_summary, say
+    from pipeline.core.io import write_table
+
+    write_table(out, table, provenance, metadata=metadata)
+    say(ingest_summary(out, table, metadata), quiet)
 
 
 def _loadcell_calibration(args: argparse.Namespace):
@@ -179,31 +210,28 @@ def _loadcell_calibration(args: argparse.Namespace):
 def run_loadcell(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
-    from pipeline.core.io import Provenance, check_out, write_table
+    from pipeline.core.io import Provenance, check_out
     from pipeline.ingest.loadcell import read_loadcell
 
     check_out(args.out, [args.file])
     cal = _loadcell_calibration(args)
     table = read_loadcell(args.file, cal)
-    write_table(args.out, table, Provenance("ingest", (str(args.file),),
-                                            {"stream": "loadcell", "loadcell": asdict(cal)}),
-                metadata=table.attrs.get("metadata", {}))
-    report(args.out, table, table.attrs.get("metadata", {}))
+    _write(args.out, table, Provenance("ingest", (str(args.file),),
+                                       {"stream": "loadcell", "loadcell": asdict(cal)}),
+           table.attrs.get("metadata", {}), args.quiet)
     return 0
 
 
 def run_ingest_run(args: argparse.Namespace) -> int:
-    from pipeline.core.io import Provenance, write_table
-    from pipeline.core.manifest import load_campaign
+    from pipeline.core.io import Provenance
+    from pipeline.core.manifest import load_run_campaign
     from pipeline.ingest.dispatch import ingest_run
 
-    campaign = load_campaign(args.manifest)
-    run = campaign.run(args.run)
+    campaign, run = load_run_campaign(args.manifest, args.run)
     from pipeline.core.io import check_out
 
     check_out(args.out, [Path(f) for f in run.files] + [campaign.manifest])
     result = ingest_run(campaign, args.run, args.stream)
-    write_table(args.out, result.table, Provenance("ingest", result.inputs, result.parameters),
-                metadata=result.metadata)
-    report(args.out, result.table, result.metadata)
+    _write(args.out, result.table, Provenance("ingest", result.inputs, result.parameters),
+           result.metadata, args.quiet)
     return 0

@@ -11,7 +11,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "inspect", help="list the topics or bodies of a bag, an export or a CSV",
         description="List what a raw file holds before ingesting it: a bag's topics (type, "
         "count, rate, span), an export's bodies (QTM, Motive, Vicon, TUM, EuRoC: samples, "
-        "valid, lost, frozen, rate, span) or a CSV's columns, then the --body options and "
+        "valid, lost, held, rate, span) or a CSV's columns, then the --body options and "
         "the manifest lines (TOML) that read them (docs/formats.md).",
     )
     p.add_argument("file", type=Path, help="the raw file (or ROS2 bag folder)")

@@ -16,7 +16,9 @@ from typing import Any
 
 from pipeline.core.errors import ManifestError, Origin, PipelineError
 
-RUN_KINDS = ("hydrostatic", "hydrodynamic", "thrust")
+RUN_KINDS = ("hydrostatic", "hydrodynamic", "thrust", "measurement")
+"""Run kinds: a free decay, a thrust step (both simulated and compared), a load-cell thrust
+run, and a tracking run measured alone (ingested, filtered and checked; no model)."""
 ORIGIN_STAGES = ("run", "filter", "loadcell", "fit", "pwm_schedule")
 # (table, old key) -> new key, for the keys renamed before 1.0 (units in every name)
 RENAMED_KEYS = {
@@ -257,7 +259,7 @@ class Run:
 
     Attributes:
         name: the key under ``[runs]``; also the folder name under processed/.
-        kind: ``hydrostatic``, ``hydrodynamic`` or ``thrust``.
+        kind: ``hydrostatic``, ``hydrodynamic``, ``thrust`` or ``measurement``.
         files: the run's raw files, absolute.
         scenario: model scenario used as the template of the run's simulation.
         bodies: body name -> topic (bags), body name (QTM) or column prefix (CSV).
@@ -276,6 +278,8 @@ class Run:
         csv: column mapping and units for plain-CSV motion capture (see docs/formats.md).
         format: the mocap file's format (``pipeline.ingest.dispatch.FORMATS``; None: by
             the file's suffix and first line).
+        frozen_repeats: held-sample policy, ``"drop"`` or ``"keep"`` for every body, or
+            body -> policy; None: the default of the source kind (pipeline/ingest/held.py).
         notes: free text for the report.
         origins: stage -> setting name -> :class:`Origin` (see :meth:`Campaign.origins`).
     """
@@ -298,6 +302,7 @@ class Run:
     fit: ThrustFitSettings = field(default_factory=ThrustFitSettings)
     csv: Mapping[str, Any] = field(default_factory=dict)
     format: str | None = None  # mocap format (readers branch); None: by the file
+    frozen_repeats: str | Mapping[str, str] | None = None
     notes: str = ""
     origins: Mapping[str, Mapping[str, Origin]] = field(default_factory=dict, repr=False,
                                                          compare=False)
@@ -599,7 +604,33 @@ def _schedule(t: _Table | None) -> Parsed:
 
 RUN_ORIGIN_KEYS = ("kind", "files", "scenario", "time_source", "release_time_s", "onset_time_s",
                    "pwm_topic", "pwm_channels", "vehicle", "bodies", "thrust_fits", "csv",
-                   "format")
+                   "format", "frozen_repeats")
+
+
+# --- held samples (frozen repeats): runs.X.frozen_repeats -------------------------------
+FROZEN_POLICIES = ("drop", "keep")
+"""``frozen_repeats`` values: drop exact repeats as held samples, or keep them."""
+
+
+def _frozen_repeats(t: _Table, bodies: Mapping[str, str]) -> str | dict[str, str] | None:
+    """``runs.X.frozen_repeats``: one policy, or a table body -> policy (run's bodies only)."""
+    value = t.get("frozen_repeats", (str, dict), None)
+    if value is None:
+        return None
+    allowed = ", ".join(FROZEN_POLICIES)
+    if isinstance(value, str):
+        if value not in FROZEN_POLICIES:
+            raise t.fail("frozen_repeats", f"must be one of {allowed} (or a table body -> "
+                                           f"policy), got {value!r}")
+        return value
+    for name, policy in value.items():
+        if policy not in FROZEN_POLICIES:
+            raise t.fail(f"frozen_repeats.{name}", f"must be one of {allowed}, got {policy!r}")
+        if bodies and name not in bodies:
+            raise t.fail(f"frozen_repeats.{name}",
+                         f"not one of the run's bodies ({', '.join(bodies)})")
+    return dict(value)
+# --- end of held samples ----------------------------------------------------------------
 
 
 def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
@@ -647,6 +678,7 @@ def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
         fit=fit,
         csv=dict(t.get("csv", dict, {})),
         format=t.get("format", str, None),
+        frozen_repeats=_frozen_repeats(t, bodies),
         notes=t.get("notes", str, ""),
         origins={
             "run": {k: Origin(t.manifest, t.key(k), t.data[k])
@@ -661,6 +693,12 @@ def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
     if kind in ("hydrostatic", "hydrodynamic"):
         if run.scenario is None:
             raise t.fail("scenario", f"a {kind} run needs a scenario file to simulate")
+        if not run.bodies:
+            raise t.fail("bodies", "name the tracked bodies, e.g. bodies = { A = '/A/pose' }")
+    if kind == "measurement":
+        if run.scenario is not None:
+            raise t.fail("scenario", "a measurement run is not simulated; to compare it with "
+                                     "a model set kind = 'hydrostatic' or 'hydrodynamic'")
         if not run.bodies:
             raise t.fail("bodies", "name the tracked bodies, e.g. bodies = { A = '/A/pose' }")
     if kind == "thrust" and run.vehicle is None:
@@ -741,3 +779,23 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
         name=name, root=root, manifest=p, description=description, synthetic=synthetic,
         vehicles=vehicles, runs=runs,
     )
+
+
+def load_run_campaign(path: str | Path, run_name: str) -> tuple[Campaign, Run]:
+    """The campaign and one of its runs, for a command that works on that run alone.
+
+    A file named for another run that does not exist is that run's problem (its own stages
+    fail on it), not this one's: it is not an error here. A missing file of this run, or a
+    campaign-wide one (a vehicle's parameter file), is.
+
+    Raises:
+        ManifestError: as :func:`load_campaign`, for this run; no run ``run_name``.
+    """
+    missing: dict[Path, str] = {}
+    campaign = load_campaign(path, missing)
+    run = campaign.run(run_name)
+    own = f"runs.{run_name}."
+    for file, key in missing.items():
+        if key.startswith(own) or not key.startswith("runs."):
+            raise ManifestError(file, f"file not found (named by {key} in {campaign.manifest})")
+    return campaign, run

@@ -12,24 +12,32 @@ What the stage does, in order, for one table:
 2. **Invalid samples** become gaps. Motion capture, per body: any NaN, a position of exactly
    (0, 0, 0) or a quaternion of exactly zero (lost frames written as zeros), and frozen
    repeats of the last pose (:func:`frozen_repeats`, the channels-first twin of
-   :func:`pipeline.core.posetable.detect_frozen_repeats`). Load
+   :func:`pipeline.core.posetable.detect_frozen_repeats`), counted as *held* samples, except
+   for a body whose ingest metadata keeps its repeats (``frozen_repeats.policy = "keep"``:
+   Odometry, tf, or the manifest's choice; pipeline/ingest/held.py). Load
    cells: any NaN in a cell (zeros are real readings there).
 3. **Uniform time base** at the stream's nominal rate (1/median step, rounded to a whole
-   Hz when within 0.1 %), from the first kept stamp to the last; the filters run there. With
+   Hz when within 0.1 %; for a pose table the fastest body's), from the first kept stamp
+   to the last; the filters run there. Each body's own rate is in the report (``rate_hz``). With
    ``resample_hz`` the filtered segments are then interpolated linearly onto that rate
    (filtering first, so that downsampling does not alias; the cutoff must be below half of
    both rates).
 4. **Gaps.** The missing time of a gap between two valid samples is
    ``t_next - t_prev - 1/f_group`` (f_group: the channel group's own nominal rate). Gaps
-   with missing time <= ``max_gap_s`` are interpolated linearly; longer gaps split the
-   record into *segments* that are filtered separately and listed in the report; the grid
-   rows inside a long gap are NaN.
+   with missing time <= max(``max_gap_s``, 2/f_group) (the group's ``bridge_limit_s``: a
+   slow body is bridged over two of its own periods, not more) are interpolated linearly;
+   longer gaps split the record into *segments* that are filtered separately and listed in
+   the report; the grid rows inside a long gap are NaN.
 5. **Quaternions** are made sign-continuous before interpolation and filtering and
    re-normalised after; roll, pitch, yaw (ZYX) are recomputed from the filtered quaternion.
 6. **Filters**, per segment: Butterworth low-pass of ``order`` applied forward and backward
    as second-order sections (zero phase; the pair is -6 dB at the cutoff), with odd
    extension over three settling lengths at both ends, then a centred moving mean of
-   ``mean_window`` samples.
+   ``mean_window`` samples. A body too slow to carry the cutoff (cutoff >= f_group / 2) is
+   filtered at ``LOWERED_CUTOFF_FRACTION`` x f_group instead, with a ``cutoff_note`` in its
+   report, as ``cutoff_origin`` allows: the built-in default cutoff is lowered for any such
+   body, a campaign-wide one for a body slower than the grid (the fastest body failing it is
+   an error), a cutoff set for the run itself or on the command line never.
 7. **Edges.** The filters' start-up transients reach ``settle_samples`` into each segment
    from either end: the half-width of the forward-backward impulse response holding 99 % of
    its absolute sum, plus half the mean window. ``edge = "report"`` (the default) keeps those
@@ -48,7 +56,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -63,10 +71,13 @@ from pipeline.core.threads import ordered_map
 
 STREAMS = ("mocap", "loadcell")
 EDGE_MODES = ("report", "trim")
+CUTOFF_ORIGINS = ("default", "campaign", "run")  # who set the cutoff (FilterParams)
 CHECKED = ("cutoff_hz", "order", "mean_window", "max_gap_s", "resample_hz")  # manifest rules
 SETTLE_FRACTION = 0.99
 PAD_SETTLE_FACTOR = 3  # odd-extension length at each segment end, in settling lengths
 MAX_LISTED = 100  # gap and segment lists are cut at this length (counts stay exact)
+LOWERED_CUTOFF_FRACTION = 0.4  # x a slow body's rate (0.8 of its Nyquist frequency)
+BRIDGE_PERIODS = 2  # a gap of up to this many of the group's own periods is bridged
 
 
 def butter_lowpass(x: np.ndarray, fs: float, cutoff_hz: float, order: int = 6,
@@ -137,7 +148,13 @@ class FilterParams:
         resample_hz: uniform output rate, Hz; None: the stream's nominal rate.
         edge: ``"report"`` (keep edge samples, report the settled interval) or ``"trim"``.
         frozen_min_repeats: motion capture: a pose followed by this many (or more) exact
-            copies has its copies marked as frozen repeats (0 = do not detect).
+            copies has its copies marked as held samples (0 = do not detect; a body whose
+            ingest metadata keeps its repeats is not searched).
+        cutoff_origin: who chose ``cutoff_hz``, and so what happens to a body slower than
+            2 x ``cutoff_hz``: ``"default"`` (built in): filtered at
+            ``LOWERED_CUTOFF_FRACTION`` x its rate, with a note; ``"campaign"`` (the
+            manifest's ``[filter]``): the same for a body slower than the grid, an error for
+            the fastest; ``"run"`` (the run's own table, a command-line option): an error.
     """
 
     stream: str
@@ -148,6 +165,7 @@ class FilterParams:
     resample_hz: float | None = None
     edge: str = "report"
     frozen_min_repeats: int = 3
+    cutoff_origin: str = "default"
 
     def __post_init__(self) -> None:
         if self.stream not in STREAMS:
@@ -157,6 +175,9 @@ class FilterParams:
         if self.edge not in EDGE_MODES:
             raise FilterError(None, f"must be one of {', '.join(EDGE_MODES)}, got {self.edge!r}",
                               key="edge")
+        if self.cutoff_origin not in CUTOFF_ORIGINS:
+            raise FilterError(None, f"must be one of {', '.join(CUTOFF_ORIGINS)}, got "
+                                    f"{self.cutoff_origin!r}", key="cutoff_origin")
         if self.frozen_min_repeats < 0:
             raise FilterError(None, f"must be >= 0 (0 = off), got {self.frozen_min_repeats}",
                               key="frozen_min_repeats")
@@ -344,7 +365,8 @@ def _filter_group(t: np.ndarray, x: np.ndarray, valid: np.ndarray, tb: TimeBase,
     Returns:
         (c, len(tb.grid_out)) filtered samples (NaN outside segments) and the group's report.
     """
-    fs, grid, settle = tb.fs_work, tb.grid_work, tb.settle
+    fs, grid = tb.fs_work, tb.grid_work
+    settle = settle_samples(params, fs)  # the group's own cutoff (lowered for a slow body)
     settle_s = settle / fs
     out = np.full((x.shape[0], len(tb.grid_out)), np.nan)
     if valid.all():
@@ -359,7 +381,8 @@ def _filter_group(t: np.ndarray, x: np.ndarray, valid: np.ndarray, tb: TimeBase,
         group_rate = nominal_rate(tv)
     period = 1.0 / (group_rate or fs)
     missing = np.diff(tv) - period
-    long_gap = missing > params.max_gap_s + 1e-9
+    bridge_limit_s = max(params.max_gap_s, BRIDGE_PERIODS * period)
+    long_gap = missing > bridge_limit_s + 1e-9
     short_gap = (missing > 0.5 * period) & ~long_gap
     cut = np.flatnonzero(long_gap)
     seg_first = np.concatenate([[0], cut + 1])
@@ -403,6 +426,10 @@ def _filter_group(t: np.ndarray, x: np.ndarray, valid: np.ndarray, tb: TimeBase,
     lg = np.flatnonzero(long_gap)
     sg = np.flatnonzero(short_gap)
     report = {
+        "rate_hz": float(1.0 / period),
+        "bridge_limit_s": float(bridge_limit_s),
+        "cutoff_hz": float(params.cutoff_hz),
+        "settle_samples": int(settle),
         "valid_samples": int(valid.sum()),
         "invalid_samples": int((~valid).sum()),
         "segments": len(segments),
@@ -456,8 +483,18 @@ class TimeBase:
         return self.fs_out == self.fs_work
 
 
-def _time_base(params: FilterParams, t: np.ndarray, stamp_sets: Sequence[np.ndarray]
-               ) -> TimeBase:
+def check_output_rate(cutoff_hz: float, fs_out: float) -> None:
+    """FilterError on ``resample_hz`` when the output rate ``fs_out`` (Hz) cannot carry the
+    cutoff ``cutoff_hz`` (Hz): interpolating the filtered signal onto it would alias."""
+    if not cutoff_hz < fs_out / 2.0:
+        raise FilterError(None, f"the {fs_out:g} Hz output rate has a Nyquist frequency "
+                                f"({fs_out / 2:g} Hz) below the cutoff "
+                                f"({cutoff_hz:g} Hz); choose more than "
+                                f"{2 * cutoff_hz:g}", key="resample_hz")
+
+
+def _time_base(params: FilterParams, t: np.ndarray, stamp_sets: Sequence[np.ndarray],
+               check_cutoff: bool = True) -> TimeBase:
     group_rates = tuple(nominal_rate(ts) if len(ts) > 1 and np.any(np.diff(ts) > 0) else None
                         for ts in stamp_sets)
     rates = [r for r in group_rates if r is not None]
@@ -465,17 +502,51 @@ def _time_base(params: FilterParams, t: np.ndarray, stamp_sets: Sequence[np.ndar
         raise FilterError(None, "cannot find the sample rate: fewer than two valid samples")
     fs = max(rates)
     fs_out = float(params.resample_hz) if params.resample_hz else fs
-    if not params.cutoff_hz < fs / 2.0:
-        raise FilterError(None, nyquist_message(params.cutoff_hz, fs), key="cutoff_hz")
-    if not params.cutoff_hz < fs_out / 2.0:
-        raise FilterError(None, f"the {fs_out:g} Hz output rate has a Nyquist frequency "
-                                f"({fs_out / 2:g} Hz) below the cutoff "
-                                f"({params.cutoff_hz:g} Hz); choose more than "
-                                f"{2 * params.cutoff_hz:g}", key="resample_hz")
+    if check_cutoff:
+        if not params.cutoff_hz < fs / 2.0:
+            raise FilterError(None, nyquist_message(params.cutoff_hz, fs), key="cutoff_hz")
+        check_output_rate(params.cutoff_hz, fs_out)
     t0, t1 = float(t[0]), float(t[-1])
     grid = uniform_grid(t0, t1, fs)
     return TimeBase(fs, grid, fs_out, grid if fs_out == fs else uniform_grid(t0, t1, fs_out),
-                    settle_samples(params, fs), group_rates)
+                    settle_samples(params, fs) if 0 < params.cutoff_hz < fs / 2 else 0,
+                    group_rates)
+
+
+def group_cutoff(params: FilterParams, name: str, rate_hz: float | None,
+                 grid_hz: float | None = None) -> tuple[FilterParams, str | None]:
+    """The parameters of one body at its native rate ``rate_hz`` (Hz) and a note when its
+    cutoff was lowered: a body that cannot carry ``cutoff_hz`` (>= half its rate) is filtered
+    at ``LOWERED_CUTOFF_FRACTION`` x its rate where ``params.cutoff_origin`` allows it (see
+    :class:`FilterParams`; ``grid_hz``: the fastest body's rate), else it is a FilterError on
+    ``cutoff_hz`` (naming the body when it is slower than the grid)."""
+    if rate_hz is None or params.cutoff_hz < rate_hz / 2.0:
+        return params, None
+    slower = grid_hz is not None and rate_hz < grid_hz * (1 - 1e-3)
+    lower = params.cutoff_origin == "default" or (params.cutoff_origin == "campaign" and slower)
+    if not lower or not params.cutoff_hz > 0:
+        who = f"body {name} ({rate_hz:g} Hz, slower than the {grid_hz:g} Hz grid): " \
+            if slower else ""
+        raise FilterError(None, who + nyquist_message(params.cutoff_hz, rate_hz),
+                          key="cutoff_hz")
+    lowered = float(LOWERED_CUTOFF_FRACTION * rate_hz)
+    whose = "campaign-wide" if params.cutoff_origin == "campaign" else "default"
+    note = (f"the {whose} cutoff {params.cutoff_hz:g} Hz is at or above the Nyquist "
+            f"frequency ({rate_hz / 2:.4g} Hz) of this {rate_hz:.4g} Hz body; filtered at "
+            f"{lowered:.4g} Hz ({LOWERED_CUTOFF_FRACTION:g} x its rate) instead")
+    return replace(params, cutoff_hz=lowered), note
+
+
+def grid_source(params: FilterParams, names: Sequence[str],
+                rates: Sequence[float | None]) -> str:
+    """Where the output grid's rate comes from, said in words for the report."""
+    if params.resample_hz:
+        return f"resample_hz ({params.resample_hz:g} Hz)"
+    known = [(r, n) for r, n in zip(rates, names, strict=True) if r is not None]
+    if len(known) == 1 or len({round(r, 9) for r, _ in known}) == 1:
+        return "the stream's nominal rate" if len(known) == 1 else \
+            "the bodies' common nominal rate"
+    return f"the fastest body's nominal rate ({max(known)[1]})"
 
 
 def _numeric(table: pd.DataFrame, columns: Sequence[str], keep: np.ndarray) -> np.ndarray:
@@ -532,6 +603,27 @@ def _without_attrs(table: pd.DataFrame) -> tuple[dict[str, Any], pd.DataFrame]:
     return meta, view
 
 
+def body_min_repeats(metadata: Mapping[str, Any], body: str, default: int) -> int:
+    """The frozen-repeat threshold the filter uses for ``body``: 0 when the ingest kept its
+    repeats as measurements (``bodies.NAME.frozen_repeats.policy = "keep"``), the ingest's
+    own threshold when it dropped them, ``default`` for a table without that record."""
+    rule = repeat_rule(metadata, body)
+    if rule is None:
+        return default
+    if rule.get("policy") == "keep":
+        return 0
+    found = rule.get("min_repeats")
+    return found if isinstance(found, int) and not isinstance(found, bool) and found >= 0 \
+        else default
+
+
+def repeat_rule(metadata: Mapping[str, Any], body: str) -> Mapping[str, Any] | None:
+    """The ingest's ``bodies.NAME.frozen_repeats`` record of ``body`` (None: none)."""
+    entry = dict(metadata.get("bodies", {}) or {}).get(body, {}) or {}
+    rule = entry.get("frozen_repeats") if isinstance(entry, Mapping) else None
+    return rule if isinstance(rule, Mapping) else None
+
+
 def pose_bodies(table: pd.DataFrame) -> list[str]:
     """The body names of a pose table (each ``NAME.qw`` column), in column order."""
     return [c[:-3] for c in table.columns if isinstance(c, str) and c.endswith(".qw")]
@@ -552,7 +644,8 @@ def frozen_repeats(x: np.ndarray, min_repeats: int) -> np.ndarray:
 
 
 def invalid_pose_samples(x: np.ndarray, frozen_min_repeats: int) -> dict[str, np.ndarray]:
-    """Masks of invalid motion-capture samples by cause: ``nan``, ``zeros``, ``frozen``.
+    """Masks of invalid motion-capture samples by cause: ``nan``, ``zeros``, ``held``
+    (frozen repeats).
 
     Args:
         x: (7, n) channels first: x, y, z, qw, qx, qy, qz.
@@ -571,7 +664,7 @@ def invalid_pose_samples(x: np.ndarray, frozen_min_repeats: int) -> dict[str, np
         else:
             idx = np.flatnonzero(ok)
             frozen[idx] = frozen_repeats(x[:, idx], frozen_min_repeats)
-    return {"nan": nan, "zeros": zeros, "frozen": frozen}
+    return {"nan": nan, "zeros": zeros, "held": frozen}
 
 
 # --- stage functions -------------------------------------------------------------------
@@ -595,11 +688,13 @@ def filter_pose_table(table: pd.DataFrame, params: FilterParams,
     if not names:
         raise FilterError(None, "no bodies (no NAME.qw columns); is this a pose table?")
     t, tc = _clean_stamps(table)
+    repeats = {n: body_min_repeats(meta_in, n, params.frozen_min_repeats) for n in names}
+    kept = {n for n in names if (repeat_rule(meta_in, n) or {}).get("policy") == "keep"}
 
     def samples(name: str) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         x = _numeric(table, [f"{name}.{c}" for c in POSE_CHANNELS], tc.keep)
-        causes = invalid_pose_samples(x, params.frozen_min_repeats)
-        valid = ~(causes["nan"] | causes["zeros"] | causes["frozen"])
+        causes = invalid_pose_samples(x, repeats[name])
+        valid = ~(causes["nan"] | causes["zeros"] | causes["held"])
         if not valid.any():
             raise FilterError(None, f"body {name} has no valid samples (all NaN, zeros or "
                                      "frozen repeats); check the body's topic or column mapping")
@@ -607,13 +702,20 @@ def filter_pose_table(table: pd.DataFrame, params: FilterParams,
 
     # the bodies side by side (scipy's filters and numpy's loops release the GIL)
     data = dict(zip(names, ordered_map(samples, names), strict=True))
-    tb = _time_base(params, t, [t[v] for _, v, _ in data.values()])
+    tb = _time_base(params, t, [t[v] for _, v, _ in data.values()], check_cutoff=False)
+    own = [group_cutoff(params, n, r, tb.fs_work)
+           for n, r in zip(names, tb.group_rates, strict=True)]
+    check_output_rate(max(p.cutoff_hz for p, _ in own), tb.fs_out)
 
     def filtered(k: int) -> tuple[np.ndarray, dict[str, Any], np.ndarray]:
         x, valid, causes = data[names[k]]
-        y, rep = _filter_group(t, x, valid, tb, params, quaternion=slice(3, 7),
+        group_params, note = own[k]
+        y, rep = _filter_group(t, x, valid, tb, group_params, quaternion=slice(3, 7),
                                group_rate=tb.group_rates[k])
         rep["invalid_by_cause"] = {c: int(v.sum()) for c, v in causes.items()}
+        rep["frozen_repeats"] = "kept (ingest policy)" if names[k] in kept else "dropped as held"
+        if note:
+            rep["cutoff_note"] = note
         return y, rep, rpy_from_quat(y[3:].T, unit=True)  # NaN rows stay NaN
 
     columns: dict[str, np.ndarray] = {"t": tb.grid_out}
@@ -627,6 +729,9 @@ def filter_pose_table(table: pd.DataFrame, params: FilterParams,
             columns[f"{name}.{c}"] = np.ascontiguousarray(euler[:, i])
     out = _trim_rows(pd.DataFrame(columns), params)
     report = _report_head(params, tb, tc, len(table), len(out))
+    report["grid"] = {"rate_hz": tb.fs_out, "source": grid_source(params, names, tb.group_rates),
+                      "upsampled_bodies": [n for n, r in zip(names, tb.group_rates, strict=True)
+                                           if r is not None and r < tb.fs_out * (1 - 1e-3)]}
     report["groups"] = groups
     out.attrs["metadata"] = {**meta_in, "filter": report}
     return out

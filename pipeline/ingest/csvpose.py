@@ -22,7 +22,7 @@ unknown bodies or channels and bad values are errors naming the key.
 
 Time: t = time - first time, in s; ``absolute_start`` is the first time in s (meaningful
 when the column holds epoch time). Lost samples (blank, NaN, or an all-zero pose) are
-invalid; frozen repeats are detected as for bags.
+invalid; frozen repeats are dropped as held samples (``runs.X.frozen_repeats``: drop | keep).
 """
 
 from __future__ import annotations
@@ -80,7 +80,8 @@ class CsvPoseSpec:
         unknown = sorted(set(table) - set(KEYS))
         if unknown:
             raise ManifestError(manifest, f"unknown key {where}.{unknown[0]}; the csv keys "
-                                          f"are {', '.join(KEYS)} (see pipeline/ingest/csvpose.py)")
+                                          f"are {', '.join(KEYS)} (docs/formats.md, "
+                                          "plain-CSV motion capture)")
         if "time_column" not in table:
             raise ManifestError(manifest, f"missing key {where}.time_column")
 
@@ -137,14 +138,20 @@ class CsvPoseSpec:
                 "min_repeats": self.min_repeats, "columns": dict(self.columns)}
 
 
-def read_csv_pose(path: str | Path, spec: CsvPoseSpec) -> pd.DataFrame:
-    """Read a plain-CSV mocap file into the pose table.
+def read_csv_pose(path: str | Path, spec: CsvPoseSpec,
+                  frozen: str | Mapping[str, str] | None = None,
+                  frozen_where: str = "frozen_repeats",
+                  columns_hint: str = "map them in the manifest's [runs.NAME.csv.columns] "
+                  "(keys: docs/formats.md, plain-CSV motion capture)") -> pd.DataFrame:
+    """Read a plain-CSV mocap file into the pose table (``frozen``: the held-sample policy,
+    :func:`pipeline.ingest.held.held_rule`; default for CSV: drop).
 
     Raises:
         IngestError: unreadable or empty file, missing columns, non-numeric cells, no valid
             samples.
     """
     from model.rotation import quat_from_rpy
+    from pipeline.ingest.held import held_rule
     from pipeline.ingest.loadcell import (
         numeric_column,
         read_csv_frame,
@@ -155,8 +162,7 @@ def read_csv_pose(path: str | Path, spec: CsvPoseSpec) -> pd.DataFrame:
 
     p = Path(path)
     df = read_csv_frame(p, sep=spec.delimiter)
-    require_columns(df, [spec.time_column, *spec.columns.values()], p,
-                    "fix the run's [runs.X.csv] columns in the manifest")
+    require_columns(df, [spec.time_column, *spec.columns.values()], p, columns_hint)
     t_raw = time_column(df, spec.time_column, p)
     t_s = t_raw * TIME_UNITS[spec.time_unit]
     stamps_ns = np.round((t_s - t_s[0]) * 1e9).astype(np.int64)
@@ -179,7 +185,9 @@ def read_csv_pose(path: str | Path, spec: CsvPoseSpec) -> pd.DataFrame:
         lost = np.all(pos == 0, axis=1) & zero_rot
         pos[lost] = np.nan
         quat[lost] = np.nan
-        tracks.append(track_from_stamps(body, stamps_ns, pos, quat, 0, spec.min_repeats))
+        rule = held_rule(frozen, body, "csv", frozen_where)
+        tracks.append(track_from_stamps(body, stamps_ns, pos, quat, 0, spec.min_repeats,
+                                        held=rule))
         if not tracks[-1].valid.any():
             raise IngestError(p, f"body {body} has no valid samples (all blank, NaN or zeros) "
                                  "in its columns")

@@ -56,14 +56,16 @@ def _header(path: Path) -> tuple[list[str], int]:
     return [], 0
 
 
-def read_euroc(path: str | Path, bodies: Mapping[str, str] | None = None,
-               min_repeats: int = 3) -> pd.DataFrame:
+def read_euroc(path: str | Path, bodies: Mapping[str, str] | None = None, min_repeats: int = 3,
+               frozen: str | Mapping[str, str] | None = None,
+               frozen_where: str = "frozen_repeats") -> pd.DataFrame:
     """Read a EuRoC ground-truth CSV into the pose table (one body).
 
     Raises:
         IngestError: fewer than 8 columns, a trailing comma, quaternion columns in another
             order, non-numeric cells, no pose at all.
     """
+    from pipeline.ingest.held import held_rule
     from pipeline.ingest.pose import pose_table, track_from_stamps
 
     p = Path(path)
@@ -101,7 +103,8 @@ def read_euroc(path: str | Path, bodies: Mapping[str, str] | None = None,
     if stamps_ns.shape[0] != values.shape[0]:  # pragma: no cover - same lines read twice
         raise IngestError(p, "inconsistent data lines")
     t0 = int(stamps_ns[0])
-    track = track_from_stamps(name, stamps_ns, values[:, 1:4], values[:, 4:8], t0, min_repeats)
+    track = track_from_stamps(name, stamps_ns, values[:, 1:4], values[:, 4:8], t0, min_repeats,
+                               held=held_rule(frozen, name, "euroc", frozen_where))
     if not track.valid.any():
         raise IngestError(p, f"no valid pose (all NaN or zero quaternions); {see(SECTION)}")
     meta = {

@@ -2,8 +2,9 @@
 
 For a bag (ROS1, ROS2 sqlite3 / mcap): every topic with its message type, message count,
 rate and span of its record times (no message is decoded). For a QTM, Motive, Vicon, TUM
-or EuRoC export: every body with its samples, valid / lost / frozen counts, rate and time
-span (read with the format's reader). For a plain CSV: its columns, rows and the body
+or EuRoC export: every body with its samples, valid / lost / held counts (held: frozen
+repeats dropped), rate and time span (read with the format's reader). For a plain CSV: its
+columns, rows and the body
 prefixes found (``A.x ... A.qz``). Each ends with the ``--body`` options and the manifest
 lines (TOML) that select what was found.
 """
@@ -31,7 +32,7 @@ class Stream:
             (bags); None: fewer than two samples.
         start_s, end_s: first and last time, s (bags: record time since the epoch;
             exports: from the file's first sample).
-        valid, lost, frozen: sample counts (exports only).
+        valid, lost, held: sample counts (exports only; held: frozen repeats dropped).
         body: the ``NAME=SOURCE`` that selects it (None: not a pose stream).
     """
 
@@ -43,7 +44,7 @@ class Stream:
     end_s: float | None
     valid: int | None = None
     lost: int | None = None
-    frozen: int | None = None
+    held: int | None = None
     body: str | None = None
 
 
@@ -86,7 +87,7 @@ class Inspection:
                     else f"{s.end_s - s.start_s:.3f} s")
             extra = ""
             if s.valid is not None:
-                extra = f", valid {s.valid}, lost {s.lost}, frozen {s.frozen}"
+                extra = f", valid {s.valid}, lost {s.lost}, held {s.held}"
             out.append(f"  {s.name}  {s.kind}  {s.count} samples, {rate}, span {span}{extra}")
             if self.format in ("ros1", "ros2") and s.start_s is not None:
                 out.append(f"      record time {s.start_s:.6f} .. {s.end_s:.6f} s")
@@ -180,7 +181,7 @@ def _inspect_export(path: Path, fmt: str, given: bool) -> Inspection:
             name, str(info.get("rotation_source", "")), int(info.get("samples", len(t_all))),
             _rate(t_all), float(t[0]) if t.size else None, float(t[-1]) if t.size else None,
             valid=int(info.get("valid", ok.sum())), lost=int(info.get("lost", 0)),
-            frozen=int(info.get("frozen", 0)), body=f"{name}={source}"))
+            held=int(info.get("held", 0)), body=f"{name}={source}"))
     notes = []
     if meta.get("frequency_hz"):
         notes.append(f"header rate {meta['frequency_hz']:g} Hz")
@@ -210,7 +211,7 @@ def _inspect_csv(path: Path) -> Inspection:
         ok = np.isfinite(df[f"{prefix}.x"].to_numpy(dtype=float, na_value=np.nan))
         streams.append(Stream(prefix, rot, len(df), _rate(t) if t.size else None,
                               float(t[0]) if t.size else None, float(t[-1]) if t.size else None,
-                              valid=int(ok.sum()), lost=int((~ok).sum()), frozen=0,
+                              valid=int(ok.sum()), lost=int((~ok).sum()), held=0,
                               body=f"{body_name(prefix)}={prefix}"))
     notes = [f"{len(df)} rows; columns: {', '.join(cols[:30])}" + (" ..." if len(cols) > 30
                                                                   else "")]

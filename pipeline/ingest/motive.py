@@ -131,7 +131,8 @@ def _body_columns(path: Path, name: str, cols: Mapping[tuple[str, str], int],
 
 
 def read_motive(path: str | Path, bodies: Mapping[str, str] | None = None,
-                min_repeats: int = 3) -> pd.DataFrame:
+                min_repeats: int = 3, frozen: str | Mapping[str, str] | None = None,
+                frozen_where: str = "frozen_repeats") -> pd.DataFrame:
     """Read a Motive CSV export into the pose table.
 
     Args:
@@ -139,10 +140,13 @@ def read_motive(path: str | Path, bodies: Mapping[str, str] | None = None,
         bodies: pose-table body name -> Motive rigid-body name; default every rigid body
             under its own name.
         min_repeats: frozen-repeat threshold (0 = off).
+        frozen, frozen_where: held-sample policy (:func:`pipeline.ingest.held.held_rule`;
+            default for exports: drop) and how it is named.
 
     Raises:
         IngestError: not a Motive export, unknown settings, unknown body, bad cells.
     """
+    from pipeline.ingest.held import held_rule
     from pipeline.ingest.pose import pose_table, track_from_stamps
 
     p = Path(path)
@@ -186,7 +190,8 @@ def read_motive(path: str | Path, bodies: Mapping[str, str] | None = None,
         lost |= identity & np.all(pos == 0, axis=1)
         pos[lost] = np.nan
         quat[lost] = np.nan
-        tracks.append(track_from_stamps(name, stamps_ns, pos, quat, 0, min_repeats))
+        tracks.append(track_from_stamps(name, stamps_ns, pos, quat, 0, min_repeats,
+                                        held=held_rule(frozen, name, "motive", frozen_where)))
         bodies_meta[name] = {"motive_body": mname, "rotation_source": source}
     if not any(tr.valid.any() for tr in tracks):
         raise _fail(p, "no valid rigid-body samples for the selected bodies (all empty, "

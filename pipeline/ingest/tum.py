@@ -80,13 +80,15 @@ def _is_float(text: str) -> bool:
     return True
 
 
-def read_tum(path: str | Path, bodies: Mapping[str, str] | None = None,
-             min_repeats: int = 3) -> pd.DataFrame:
+def read_tum(path: str | Path, bodies: Mapping[str, str] | None = None, min_repeats: int = 3,
+             frozen: str | Mapping[str, str] | None = None,
+             frozen_where: str = "frozen_repeats") -> pd.DataFrame:
     """Read a TUM trajectory file into the pose table (one body).
 
     Raises:
         IngestError: a line without 8 numbers, a missing timestamp, no pose at all.
     """
+    from pipeline.ingest.held import held_rule
     from pipeline.ingest.pose import pose_table, track_from_stamps
 
     p = Path(path)
@@ -99,7 +101,7 @@ def read_tum(path: str | Path, bodies: Mapping[str, str] | None = None,
     t0 = float(stamps[0])
     stamps_ns = np.round((stamps - t0) * 1e9).astype(np.int64)
     track = track_from_stamps(name, stamps_ns, values[:, 1:4], scalar_first(values[:, 4:8]),
-                              0, min_repeats)
+                              0, min_repeats, held=held_rule(frozen, name, "tum", frozen_where))
     if not track.valid.any():
         raise IngestError(p, f"no valid pose (all NaN or zero quaternions); {see(SECTION)}")
     meta = {

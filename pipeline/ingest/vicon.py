@@ -128,7 +128,9 @@ def _match(found: Mapping[str, Any], wanted: str) -> str | None:
 
 
 def read_vicon(path: str | Path, bodies: Mapping[str, str] | None = None,
-               rotation: str = "helical", min_repeats: int = 3) -> pd.DataFrame:
+               rotation: str = "helical", min_repeats: int = 3,
+               frozen: str | Mapping[str, str] | None = None,
+               frozen_where: str = "frozen_repeats") -> pd.DataFrame:
     """Read a Vicon CSV export into the pose table.
 
     Args:
@@ -137,10 +139,13 @@ def read_vicon(path: str | Path, bodies: Mapping[str, str] | None = None,
             (named by the part after its last ``:``).
         rotation: ``"helical"`` or ``"euler_xyz"`` for three rotation columns.
         min_repeats: frozen-repeat threshold (0 = off).
+        frozen, frozen_where: held-sample policy (:func:`pipeline.ingest.held.held_rule`;
+            default for exports: drop) and how it is named.
 
     Raises:
         IngestError: not a Vicon export, no rigid objects, unknown body, bad units or cells.
     """
+    from pipeline.ingest.held import held_rule
     from pipeline.ingest.pose import pose_table, track_from_stamps
 
     p = Path(path)
@@ -223,7 +228,8 @@ def read_vicon(path: str | Path, bodies: Mapping[str, str] | None = None,
         lost = ~np.all(np.isfinite(pos), axis=1) | ~np.all(np.isfinite(rot), axis=1)
         pos[lost] = np.nan
         quat[lost] = np.nan
-        tracks.append(track_from_stamps(name, stamps_ns, pos, quat, 0, min_repeats))
+        tracks.append(track_from_stamps(name, stamps_ns, pos, quat, 0, min_repeats,
+                                        held=held_rule(frozen, name, "vicon", frozen_where)))
         bodies_meta[name] = {"vicon_object": vname, "rotation_source": source}
     if not any(tr.valid.any() for tr in tracks):
         raise _fail(p, "no valid samples for the selected objects (all cells empty)")
