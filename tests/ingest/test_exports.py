@@ -369,3 +369,15 @@ def test_hostile_files_one_line(tmp_path: Path, reader, src: Path, header_lines:
     msg = raises_line(lambda: reader(cut), str(cut), f'"{section}"')
     assert f"line {header_lines + 3}" in msg
     raises_line(lambda: reader(tmp_path / f"missing{src.suffix}"), "file not found")
+
+
+def test_held_policy_for_exports() -> None:
+    """The real Motive take ends on 9 held copies of its last pose: dropped as held by
+    default (an export), kept with frozen_repeats = "keep"."""
+    dropped = read_motive(MOTIVE_Q).attrs["metadata"]["bodies"]["V4Glider"]
+    assert (dropped["valid"], dropped["lost"], dropped["held"]) == (38, 6, 9)
+    kept = read_motive(MOTIVE_Q, frozen="keep").attrs["metadata"]["bodies"]["V4Glider"]
+    assert (kept["valid"], kept["lost"], kept["held"]) == (47, 6, 0)
+    assert kept["frozen_repeats"]["policy"] == "keep"
+    tum = read_mocap(TUM, {"cam": ""}, frozen={"cam": "keep"}).attrs["metadata"]
+    assert tum["bodies"]["cam"]["frozen_repeats"]["reason"] == "frozen_repeats.cam"
