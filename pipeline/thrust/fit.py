@@ -21,6 +21,59 @@ scale comes from the scatter about the fit. This keeps the intervals honest when
 plateau standard errors are only known up to a factor (autocorrelated, filtered samples)
 and when the model itself is imperfect (a chart that is not exactly eq. 34). The 95 %
 intervals use Student's t with dof = points - parameters.
+
+Tare (issue #15): a load-cell log is tared by subtracting the mean of its no-thrust
+segment, T_hat = T + e_t, from every sample. A plateau mean is then
+y_i = f(n_i) + e_i - e_t, with e_i its own error (var s_i^2, the autocorrelation-corrected
+se of :mod:`pipeline.thrust.plateaus`) and e_t the tare's error, shared by every plateau:
+Cov(y) = D + s_t^2 1 1^T. Two exact ways to fit that, and how they are used here:
+
+1. The offset as the tare's error: b = -e_t is a parameter, y_i = f(n_i) + b + e_i with
+   independent e_i. The estimate's error (A^T W A)^-1 A^T W e depends on the e_i only,
+   whatever b is, so its covariance (A^T W A)^-1 is exact: the shared error is not
+   "ignored", it is b. The information about b comes from the zero-force plateaus: a
+   plateau at neutral has y_0 = b + e_0. Its error is its own e_0 (var s_0^2), *not*
+   e_0 - e_t, and is independent of the other plateaus' e_i (disjoint windows, more than
+   the filter's length apart), even when its window lies inside the tare segment and e_0
+   is nearly e_t: e_t is in b, not in the residual. So the tare plateau as a zero-force
+   point of variance s_0^2 beside a fitted offset is correct, and is not the tare counted
+   twice. (Its tared mean scatters far less than s_0, by sqrt(s_0^2 - s_t^2), because it
+   nearly equals the tare; that is the scatter of y_0 about 0, not about b.)
+2. The tare as an observation of b: 0 = b + e_t, a point at neutral with force 0 and
+   variance s_t^2 (equivalently, GLS without b and Cov = D + s_t^2 1 1^T: for
+   V = D + c 1 1^T, eliminating b gives the same K_L, K_Q and covariance). It adds what
+   the tare knows about b, and is the zero reference when no plateau lies at neutral
+   (a tare shorter than a plateau, a range cut). It must not be added beside a plateau
+   that overlaps the tare segment: both would be means of the same samples, two
+   observations of b with correlated errors counted as independent.
+
+So :func:`fit_calibration` with a :class:`~pipeline.thrust.plateaus.TareReference` fits b
+(the default for logs) and adds the tare as observation 2 only when no fitted plateau
+overlaps the tare segment (``Calibration.tare.role``: ``"plateau"`` or
+``"observation"``). Without b (``offset = False``, role ``"shared"``) the plateaus
+overlapping the tare are left out (their tared mean is the tare minus itself, ~0 by
+construction, not a measurement of zero thrust) and the others are fitted by GLS with
+D + s_t^2 1 1^T. Before, such a fit took the tare as exact and the tare plateau as an
+independent zero point: its intervals covered in 65.5 % (K_L) and 81.3 % (K_Q) of the
+benchmark's 600 logs (95.2 / 95.0 % now).
+s_t^2 = sigma_lr^2 / N_t (the tare is a plain mean of N_t raw samples; the filter keeps
+the long-run variance sigma_lr^2), from the plateau se's noise model, so the chi2 / dof
+scaling of the covariance applies to it like to the plateaus (one common factor, not a
+second one), and it adds one point and one degree of freedom to Student's t.
+
+Measured (benchmarks/bench_thrust_coverage.py, 600 logs of six shapes from
+tests/thrust/tare_synth.py; benchmarks/README.md): with b fitted the coverage of the 95 %
+intervals was 95.5 / 95.2 % (K_L / K_Q) before this change and is 95.2 / 95.2 % after; the
+tare-first shape alone drew 91 / 92 % of 100 logs (92.5 / 94 % of seeds 0-199, where the
+oracle fit with the true plateau variances and the normal quantile had 94 / 94.5 % on the
+same logs), the same structure with other seeds (drift, partial tare, down staircase)
+95-97 %: the low tare-first figures (also issue #15's 89 % of 79 seeds) are draws, not the
+covariance (binomial sd 2.2 % at 100 logs). The
+plateau se of :mod:`pipeline.thrust.plateaus` is 0.96 +- 0.11 of the true one (batch means
+of 10 batches: 0.78, biased low by the filter's correlation), and chi2_red averages
+0.9-1.1, so the chi2 / dof scaling does not double the variance. What changes: a short tare
+(no plateau) now observes b, K_L's interval 12 % narrower at 94-96 % coverage, and the fit
+without b covers 95.2 / 95.0 % instead of 65.5 / 81.3 %.
 """
 
 from __future__ import annotations
@@ -32,10 +85,12 @@ import numpy as np
 
 from pipeline.core.errors import ThrustFitError
 from pipeline.core.manifest import fit_value_problems
+from pipeline.thrust.plateaus import TareReference
 from pipeline.thrust.points import ThrustPoints
 
 QUADRATIC = "K_L n + K_Q |n| n"
 CLASSIC = "K |n| n"
+TARE_LABEL = -1  #: the label of the tare's observation of the offset among the fit points
 
 
 @dataclass(frozen=True)
@@ -131,8 +186,13 @@ class LinearFit:
 
 
 def weighted_lstsq(design: np.ndarray, y: np.ndarray, weights: np.ndarray,
-                   names: tuple[str, ...], source: str | None = None) -> LinearFit:
+                   names: tuple[str, ...], source: str | None = None,
+                   shared_var: float = 0.0) -> LinearFit:
     """Solve min sum w (y - A x)^2 and give scaled standard errors and 95 % intervals.
+
+    With ``shared_var`` = c > 0 the errors share one common term (the tare's error): the
+    fit is generalised least squares with Cov(y) = diag(1/w) + c 1 1^T, whitened by its
+    Cholesky factor L (min |L^-1 (y - A x)|^2); chi2 is r^T Cov^-1 r.
 
     Raises:
         ThrustFitError: when the design is rank deficient or leaves no degree of freedom.
@@ -142,9 +202,14 @@ def weighted_lstsq(design: np.ndarray, y: np.ndarray, weights: np.ndarray,
     if m <= p:
         raise ThrustFitError(source, f"{m} point(s) for {p} parameter(s); the fit needs at "
                                      f"least {p + 1} points (add PWM levels or widen --range)")
-    sw = np.sqrt(weights)
-    aw = a * sw[:, None]
-    yw = y * sw
+    if shared_var > 0:
+        chol = np.linalg.cholesky(np.diag(1.0 / np.asarray(weights, dtype=float)) + shared_var)
+        aw = np.linalg.solve(chol, a)
+        yw = np.linalg.solve(chol, np.asarray(y, dtype=float))
+    else:
+        sw = np.sqrt(weights)
+        aw = a * sw[:, None]
+        yw = y * sw
     # column scaling keeps the normal matrix well conditioned (n ~ 1e2, n^2 ~ 1e4)
     scale = np.linalg.norm(aw, axis=0)
     if np.any(scale == 0):
@@ -159,7 +224,8 @@ def weighted_lstsq(design: np.ndarray, y: np.ndarray, weights: np.ndarray,
     xs = np.linalg.solve(r, q.T @ yw)
     x = xs / scale
     resid = y - a @ x
-    chi2 = float(np.sum(weights * resid**2))
+    chi2 = (float(np.sum((yw - aw @ x) ** 2)) if shared_var > 0
+            else float(np.sum(weights * resid**2)))
     dof = m - p
     chi2_red = chi2 / dof
     rinv = np.linalg.inv(r)
@@ -310,6 +376,43 @@ class CurveFit:
         return QUADRATIC if self.quadratic.aic <= self.classic.aic else CLASSIC
 
 
+@dataclass(frozen=True)
+class TareUse:
+    """The tare's part in a fit (see "Tare" in the module docstring).
+
+    Attributes:
+        reference: the tare segment and its standard error.
+        role: ``"plateau"`` (fitted plateaus overlapping the tare segment observe the
+            offset; the tare is not added), ``"observation"`` (the tare added as the point
+            offset = 0 +- se_t, label :data:`TARE_LABEL`), ``"shared"`` (no offset fitted:
+            the plateaus overlapping the tare are left out, the others fitted by GLS with
+            Cov = D + se_t^2 1 1^T) or ``"exact"`` (unweighted: the tare taken as exact).
+        plateaus: indices of the fitted plateaus overlapping the tare segment.
+    """
+
+    reference: TareReference
+    role: str
+    plateaus: tuple[int, ...]
+
+
+def with_tare(points: ThrustPoints, options: FitOptions, tare: TareReference | None
+              ) -> tuple[ThrustPoints, TareUse | None]:
+    """The fit points with the tare's observation of the offset added where it belongs."""
+    if tare is None:
+        return points, None
+    inside = tuple(int(lab) for lab in points.labels if lab in tare.plateaus)
+    if not (options.weighted and points.se is not None):
+        return points, TareUse(tare, "exact", inside)
+    if not options.offset:
+        keep = ~np.isin(np.asarray(points.labels), np.asarray(inside, dtype=int))
+        return points.select(keep), TareUse(tare, "shared", inside)
+    if inside:
+        return points, TareUse(tare, "plateau", inside)
+    added = ThrustPoints(np.r_[points.pwm, options.neutral_pwm_us], np.r_[points.force, 0.0],
+                         np.r_[points.se, tare.se_n], (*points.labels, TARE_LABEL))
+    return added, TareUse(tare, "observation", ())
+
+
 @dataclass(frozen=True, eq=False)
 class Calibration:
     """A thruster calibration: the fitted curve(s) and how they were obtained.
@@ -324,6 +427,8 @@ class Calibration:
         used: mask of the points inside the PWM range.
         reverse_test: the one-curve-or-two F-test (None when not both directions have
             enough levels).
+        tare: how the tare of a load-cell log entered the fit (None: no tare known, e.g.
+            a table of points); see "Tare" in the module docstring.
     """
 
     options: FitOptions
@@ -334,6 +439,7 @@ class Calibration:
     points: ThrustPoints
     used: np.ndarray = field(repr=False)
     reverse_test: ReverseTest | None = None
+    tare: TareUse | None = None
 
     def thrust(self, pwm: np.ndarray) -> np.ndarray:
         """The fitted curve (no offset), N, at PWM commands (us)."""
@@ -381,7 +487,7 @@ def _weights(pts: ThrustPoints, opts: FitOptions, source: str) -> tuple[np.ndarr
 
 
 def _fit_side(side: str, pts: ThrustPoints, opts: FitOptions, deadband: float,
-              source: str) -> CurveFit:
+              source: str, shared_var: float = 0.0) -> CurveFit:
     _check_levels(side, pts, opts, source)
     w, weighted = _weights(pts, opts, source)
     fits = {}
@@ -389,14 +495,19 @@ def _fit_side(side: str, pts: ThrustPoints, opts: FitOptions, deadband: float,
         a, names = design_matrix(pts.pwm, opts.neutral_pwm_us, deadband, opts.deadband_form,
                                  model, opts.offset)
         where = f"{source} ({side} curve, {model})"
-        fits[model] = weighted_lstsq(a, pts.force, w, names, where)
+        fits[model] = weighted_lstsq(a, pts.force, w, names, where,
+                                     shared_var if weighted else 0.0)
     return CurveFit(side=side, points=pts, quadratic=fits[QUADRATIC], classic=fits[CLASSIC],
                     weighted=weighted)
 
 
 def fit_calibration(points: ThrustPoints, options: FitOptions,
-                    source: str | None = None) -> Calibration:
+                    source: str | None = None, tare: TareReference | None = None
+                    ) -> Calibration:
     """Fit eq. 34 and the classic law to the points (see the module docstring).
+
+    ``tare``: the zero reference of a load-cell log
+    (:func:`pipeline.thrust.plateaus.tare_reference`); see :func:`with_tare`.
 
     Raises:
         ThrustFitError: too few points or levels in the range, or an unidentifiable fit.
@@ -417,17 +528,21 @@ def fit_calibration(points: ThrustPoints, options: FitOptions,
         raise ThrustFitError(source, f"no points inside --range {options.pwm_range_us[0]:g}:"
                                      f"{options.pwm_range_us[1]:g} us (points span "
                                      f"{points.pwm.min():g}..{points.pwm.max():g} us)")
-    test = reverse_test(pts, options, deadband, source)
+    pts, tare_use = with_tare(pts, options, tare)
+    if tare_use is not None and tare_use.role == "shared":
+        used &= ~np.isin(np.asarray(points.labels), np.asarray(tare_use.plateaus, dtype=int))
+    shared = tare.se_n ** 2 if tare_use is not None and tare_use.role == "shared" else 0.0
+    test = reverse_test(pts, options, deadband, source, shared)
     separate = options.reverse == "separate" or (
         options.reverse == "auto" and test is not None and test.p < options.reverse_alpha)
     if not separate:
         return Calibration(options, deadband, estimate, _fit_side("both", pts, options,
-                                                                   deadband, source),
-                           None, points, used, test)
+                                                                   deadband, source, shared),
+                           None, points, used, test, tare_use)
     m = effective_n(pts.pwm, options.neutral_pwm_us, deadband, options.deadband_form)
-    fwd = _fit_side("forward", pts.select(m >= 0), options, deadband, source)
-    rev = _fit_side("reverse", pts.select(m <= 0), options, deadband, source)
-    return Calibration(options, deadband, estimate, fwd, rev, points, used, test)
+    fwd = _fit_side("forward", pts.select(m >= 0), options, deadband, source, shared)
+    rev = _fit_side("reverse", pts.select(m <= 0), options, deadband, source, shared)
+    return Calibration(options, deadband, estimate, fwd, rev, points, used, test, tare_use)
 
 
 @dataclass(frozen=True)
@@ -453,14 +568,15 @@ class ReverseTest:
 
 
 def reverse_test(pts: ThrustPoints, opts: FitOptions, deadband: float,
-                 source: str | None = None) -> ReverseTest | None:
+                 source: str | None = None, shared_var: float = 0.0) -> ReverseTest | None:
     """:class:`ReverseTest` of the points, or None when either direction has fewer than
     2 distinct levels outside the deadband (or no degree of freedom is left)."""
     m = effective_n(pts.pwm, opts.neutral_pwm_us, deadband, opts.deadband_form)
     for side in (m > 0, m < 0):
         if np.unique(np.round(pts.pwm[side], 1)).size < 2:
             return None
-    w, _ = _weights(pts, opts, source)
+    w, weighted = _weights(pts, opts, source)
+    shared_var = shared_var if weighted else 0.0
     ones = [np.ones_like(m)] if opts.offset else []
     joint = np.column_stack([m, np.abs(m) * m, *ones])
     mp, mn = np.maximum(m, 0.0), np.minimum(m, 0.0)
@@ -471,8 +587,8 @@ def reverse_test(pts: ThrustPoints, opts: FitOptions, deadband: float,
     extra = ("offset",) if opts.offset else ()
     names_j = ("K_L", "K_Q", *extra)
     names_s = ("K_L_forward", "K_Q_forward", "K_L_reverse", "K_Q_reverse", *extra)
-    cj = weighted_lstsq(joint, pts.force, w, names_j, source).chi2
-    cs = weighted_lstsq(sep, pts.force, w, names_s, source).chi2
+    cj = weighted_lstsq(joint, pts.force, w, names_j, source, shared_var).chi2
+    cs = weighted_lstsq(sep, pts.force, w, names_s, source, shared_var).chi2
     f = ((cj - cs) / 2.0) / (cs / dof) if cs > 0 else math.inf
     from scipy import stats
 
