@@ -310,6 +310,8 @@ class Run:
         fit: thrust-curve fit settings of a thrust run (campaign default merged with the
             run's overrides).
         csv: column mapping and units for plain-CSV motion capture (see docs/formats.md).
+        format: the mocap file's format (``pipeline.ingest.dispatch.FORMATS``; None: by
+            the file's suffix and first line).
         frozen_repeats: held-sample policy, ``"drop"`` or ``"keep"`` for every body, or
             body -> policy; None: the default of the source kind (pipeline/ingest/held.py).
         notes: free text for the report.
@@ -333,6 +335,7 @@ class Run:
     filter: FilterSettings = field(default_factory=FilterSettings)
     fit: ThrustFitSettings = field(default_factory=ThrustFitSettings)
     csv: Mapping[str, Any] = field(default_factory=dict)
+    format: str | None = None  # mocap format (readers branch); None: by the file
     frozen_repeats: str | Mapping[str, str] | None = None
     notes: str = ""
     origins: Mapping[str, Mapping[str, Origin]] = field(default_factory=dict, repr=False,
@@ -648,7 +651,7 @@ def _schedule(t: _Table | None) -> Parsed:
 
 RUN_ORIGIN_KEYS = ("kind", "files", "scenario", "time_source", "release_time_s", "onset_time_s",
                    "pwm_topic", "pwm_channels", "vehicle", "bodies", "thrust_fits", "csv",
-                   "frozen_repeats")
+                   "format", "frozen_repeats")
 
 
 # --- held samples (frozen repeats): runs.X.frozen_repeats -------------------------------
@@ -721,6 +724,7 @@ def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
         filter=filt,
         fit=fit,
         csv=dict(t.get("csv", dict, {})),
+        format=t.get("format", str, None),
         frozen_repeats=_frozen_repeats(t, bodies),
         notes=t.get("notes", str, ""),
         origins={
