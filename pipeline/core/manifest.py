@@ -337,6 +337,8 @@ class Campaign:
     synthetic: bool = False
     vehicles: Mapping[str, Vehicle] = field(default_factory=dict)
     runs: Mapping[str, Run] = field(default_factory=dict)
+    # uncertainty: the raw [uncertainty] table (checked by pipeline.uncertainty.config)
+    uncertainty: Mapping[str, Any] | None = field(default=None, compare=False)
 
     def runs_of_kind(self, *kinds: str) -> list[Run]:
         """The runs of the given kinds, in manifest order."""
@@ -726,6 +728,9 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
         assert sub is not None
         runs[rname] = _run(rname, sub, root, defaults, vehicles, missing)
     rt.finish()
+    # uncertainty: kept raw here, parsed and checked by pipeline.uncertainty.config
+    ut = top.sub("uncertainty")
+    uncertainty = None if ut is None else ut.data
     top.finish()
     for run in runs.values():
         for thruster, fit_run in run.thrust_fits.items():
@@ -734,5 +739,5 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
                                            f"{fit_run!r} is not a thrust run")
     return Campaign(
         name=name, root=root, manifest=p, description=description, synthetic=synthetic,
-        vehicles=vehicles, runs=runs,
+        vehicles=vehicles, runs=runs, uncertainty=uncertainty,
     )

@@ -1,0 +1,122 @@
+"""Where the chunks run: a local process pool (all cores) or a Dask distributed cluster.
+
+Results come back in any order and are stored as they arrive (:class:`ChunkStore`); the
+sweep assembles them in task order, so the numbers do not depend on the engine or on the
+number of workers. The Dask scheduler's address comes from the manifest (``scheduler``),
+``--scheduler`` or Dask's own ``DASK_SCHEDULER_ADDRESS``; one that does not answer is an
+error naming it.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any
+
+from pipeline.core.errors import PipelineError
+from pipeline.uncertainty.chunks import ChunkResult, ChunkStore, ChunkTask, simulate_chunk
+
+CONNECT_TIMEOUT_S = 5.0
+ENV_SCHEDULER = "DASK_SCHEDULER_ADDRESS"
+
+
+def make_silent() -> bool:
+    """True under ``make -s`` (MAKEFLAGS' first word holds the one-letter flags)."""
+    flags = os.environ.get("MAKEFLAGS", "").split()
+    return bool(flags) and not flags[0].startswith("-") and "s" in flags[0]
+
+
+class Progress:
+    """``uncertainty: N/M chunks`` on stderr (quiet under make -s or when disabled)."""
+
+    def __init__(self, total: int, enabled: bool = True, label: str = "uncertainty") -> None:
+        self.total, self.done = total, 0
+        self.enabled = enabled and not make_silent() and total > 0
+        self.label = label
+
+    def step(self, n: int = 1) -> None:
+        self.done += n
+        if self.enabled:
+            end = "\n" if self.done >= self.total else ""
+            print(f"\r{self.label}: {self.done}/{self.total} chunks", end=end, file=sys.stderr,
+                  flush=True)
+
+
+def scheduler_address(given: str | None, manifest_value: str | None) -> str | None:
+    """``--scheduler``, else the manifest's, else DASK_SCHEDULER_ADDRESS (None: none)."""
+    return given or manifest_value or os.environ.get(ENV_SCHEDULER) or None
+
+
+def connect(address: str) -> Any:
+    """A distributed.Client on ``address``; PipelineError naming it when it does not answer."""
+    from distributed import Client
+
+    try:
+        return Client(address, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as err:
+        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
+        raise PipelineError(None, f"the Dask scheduler at {address} does not answer "
+                            f"({reason[:120]}); start it or give another --scheduler",
+                            key="scheduler") from None
+
+
+def _pending(tasks: Sequence[ChunkTask], store: ChunkStore | None,
+             results: dict[int, ChunkResult]) -> list[int]:
+    todo = []
+    for i, t in enumerate(tasks):
+        r = store.load(t) if store is not None else None
+        if r is None:
+            todo.append(i)
+        else:
+            results[i] = r
+    return todo
+
+
+def run_tasks(tasks: Sequence[ChunkTask], *, engine: str = "pool", workers: int | None = None,
+              scheduler: str | None = None, store: ChunkStore | None = None,
+              progress: Progress | None = None,
+              work: Callable[[ChunkTask], ChunkResult] = simulate_chunk) -> list[ChunkResult]:
+    """Every task's result, in task order (finished chunks in ``store`` are not re-run).
+
+    Args:
+        engine: ``pool`` (ProcessPoolExecutor; ``workers`` processes, default all cores;
+            ``workers=0``: in this process) or ``dask`` (the scheduler at ``scheduler``).
+    """
+    results: dict[int, ChunkResult] = {}
+    todo = _pending(tasks, store, results)
+    prog = progress or Progress(len(tasks), enabled=False)
+    prog.step(len(results))
+
+    def done(i: int, r: ChunkResult) -> None:
+        if store is not None:
+            store.save(tasks[i], r)
+        results[i] = r
+        prog.step()
+
+    if todo and engine == "dask":
+        if not scheduler:
+            raise PipelineError(None, "engine dask needs a scheduler address: give "
+                                "--scheduler, uncertainty.scheduler or "
+                                f"{ENV_SCHEDULER}", key="scheduler")
+        client = connect(scheduler)
+        try:
+            from distributed import as_completed as dask_completed
+
+            futures = client.map(work, [tasks[i] for i in todo], pure=False)
+            index = {f.key: i for f, i in zip(futures, todo, strict=True)}
+            for fut in dask_completed(futures):
+                done(index[fut.key], fut.result())
+        finally:
+            client.close()
+    elif todo and workers == 0:
+        for i in todo:
+            done(i, work(tasks[i]))
+    elif todo:
+        n = min(workers or os.cpu_count() or 1, len(todo))
+        with ProcessPoolExecutor(max_workers=n) as pool:
+            futs = {pool.submit(work, tasks[i]): i for i in todo}
+            for fut in as_completed(futs):
+                done(futs[fut], fut.result())
+    return [results[i] for i in range(len(tasks))]

@@ -1,0 +1,107 @@
+"""Each swept run set up once from the processed outputs of the earlier stages.
+
+The run-matched simulation's record (sim.parquet's ``run_simulation``: event, reference body,
+initial state) and the same inputs (:func:`pipeline.runsim.inputs.sim_inputs` from the PWM
+table, the thrust fits applied by :func:`~pipeline.runsim.inputs.with_fits`) rebuild the
+scenario that was simulated, as :func:`pipeline.runsim.simulate.simulate_once` built it;
+the comparison (comparison.json) gives the compared window, the time alignment and the
+applied frame transform, so a sweep's metrics are the comparison's metrics for other
+parameters. Nothing is detected or fitted again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import model
+from model.rotation import continuous_sign, rpy_from_quat
+from pipeline.compare.result import Comparison, read_comparison
+from pipeline.core.errors import PipelineError
+from pipeline.core.io import read_json, read_table
+from pipeline.core.layout import run_outputs
+from pipeline.core.manifest import Campaign, Run
+from pipeline.core.posetable import drop_invalid, positions, quaternions
+from pipeline.runsim.inputs import sim_inputs, with_fits
+from pipeline.runsim.record import run_simulation_of
+from pipeline.uncertainty.batch import plan_sweep
+from pipeline.uncertainty.distributions import RunContext
+from pipeline.uncertainty.outputs import RunTarget
+
+
+@dataclass(frozen=True)
+class RunSetup:
+    """A swept run: its context (distributions), its target (simulations), its comparison,
+    the files read."""
+
+    context: RunContext
+    target: RunTarget
+    comparison: Comparison
+    inputs: tuple[str, ...]
+
+
+def _need(path: Path) -> Path:
+    if not path.exists():
+        raise PipelineError(path, "missing; build the campaign first (make) before its "
+                            "uncertainty")
+    return path
+
+
+def fit_paths(campaign: Campaign, run: Run, processed: str | Path) -> dict[str, Path]:
+    """``MODULE.THRUSTER`` -> the thrust-fit document the run uses."""
+    return {k: Path(run_outputs(campaign, campaign.run(v), str(processed))["fit"])
+            for k, v in run.thrust_fits.items()}
+
+
+def measured_channels(measured: Any, bodies: tuple[str, ...], comparison: Comparison
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """(tau (K,) s after the event, measured channels (6 B, K) in the model frame) of the
+    compared samples (the comparison's window, time and frame alignment)."""
+    measured, _ = drop_invalid(measured, list(bodies), None)  # type: ignore[arg-type]
+    tau = measured["t"].to_numpy(dtype=float) - comparison.time_alignment.t_event
+    w = comparison.window
+    idx = np.flatnonzero((tau >= w.start_s - 1e-9) & (tau <= w.end_s + 1e-9))
+    inv = comparison.frame_alignment.applied.transform.transform.inverse()
+    rows = []
+    for b in bodies:
+        p = inv.apply_points(positions(measured, b)[idx])
+        q = continuous_sign(inv.apply_quaternions(quaternions(measured, b)[idx]))
+        rpy = rpy_from_quat(q)
+        rows += [p[:, i] for i in range(3)] + [rpy[:, i] for i in range(3)]
+    return np.clip(tau[idx], 0.0, None), np.array(rows)
+
+
+def setup_run(campaign: Campaign, run: Run, processed: str | Path) -> RunSetup:
+    """The run's sweep set-up from its processed files (module docstring)."""
+    o = {k: Path(v) for k, v in run_outputs(campaign, run, str(processed)).items()}
+    assert run.scenario is not None
+    sim_path = _need(o["sim"])
+    comparison = read_comparison(_need(o["comparison"]))
+    record = run_simulation_of(read_table(sim_path), sim_path)
+    if record is None:
+        raise PipelineError(sim_path, "no run_simulation record; rebuild it with simulate-run")
+    fits = fit_paths(campaign, run, processed)
+    template = with_fits(model.load_scenario(run.scenario),
+                         {k: read_json(_need(p)) for k, p in fits.items()}, fits)
+    pwm = read_table(_need(o["pwm"])) if "pwm" in o else None
+    event = record.event
+    inputs = sim_inputs(template, event.event, event.t_event, pwm)
+    ini = record.initial_state
+    init = model.InitialState(np.array(ini.position_m), np.array(ini.quaternion),
+                              np.array(ini.velocity))
+    scenario = replace(template, initial={record.reference_body: init}, inputs=dict(inputs),
+                       duration=record.duration_s, rate=record.rate_hz)
+    measured = read_table(_need(o["mocap_filtered"]))
+    bodies = tuple(comparison.bodies)
+    tau, channels = measured_channels(measured, bodies, comparison)
+    decay = tuple(comparison.mse.primary_channels) if run.kind == "hydrostatic" else ()
+    target = RunTarget(run.name, run.kind, bodies, plan_sweep(scenario, tau), channels,
+                       tuple(comparison.mse.primary_channels), comparison.mse.primary_unit,
+                       decay)
+    files = [str(run.scenario), str(sim_path), str(o["comparison"]), str(o["mocap_filtered"]),
+             *map(str, fits.values()), *([str(o["pwm"])] if "pwm" in o else [])]
+    return RunSetup(RunContext(run.name, scenario, dict(run.thrust_fits)), target, comparison,
+                    tuple(files))
