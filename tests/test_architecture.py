@@ -25,6 +25,10 @@ ALLOWED["commands"] = {*STAGES, "rules", "synth"}
 ALLOWED["cli"] = {"core", "commands"}
 ALLOWED["worker"] = {"core", "commands", "cli", "client"}
 ALLOWED["client"] = {"cli"}  # runs the command in process when no server serves it
+# uncertainty: after compare (reads identify's output file, never its code); report draws it
+ALLOWED["uncertainty"] = {"core", "ingest", "filter", "thrust", "runsim", "compare"}
+ALLOWED["report"] = ALLOWED["report"] | {"uncertainty"}
+ALLOWED["commands"] = ALLOWED["commands"] | {"uncertainty"}
 
 
 def _package_of(module: str) -> str | None:

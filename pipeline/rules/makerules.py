@@ -46,6 +46,7 @@ STAGE_COMMANDS: dict[str, str] = {
     "compare": "pipeline/commands/compare.py",
     "summary": "pipeline/commands/summary.py",
     "report": "pipeline/commands/report.py",
+    "uncertainty": "pipeline/commands/uncertainty.py",
 }
 #: Other stages' CLI modules are not followed: a stage may borrow a helper from one, but it
 #: does not run that module's subcommands (which import their own stage).
@@ -470,6 +471,13 @@ class _Generator:
         self.rule(paper, [summary, *summary_deps, *paper_deps, *pages], "report",
                   f"report-paper {mq} --processed {_q(processed)} --out {_q(paper)}")
         targets = [index, *report_pages, paper]
+        # uncertainty: the campaign's sweep, when the manifest has an [uncertainty] table
+        if campaign.uncertainty is not None:
+            unc = f"{processed}/{campaign.root.name}/uncertainty/uncertainty.json"
+            self.rule(unc, [whole, *dict.fromkeys([*summary_deps, *paper_deps]),
+                            *dict.fromkeys(parameter_files)], "uncertainty",
+                      f"uncertainty {mq} --processed {_q(processed)} --out {_q(unc)}")
+            targets.append(unc)
         var = f"CAMPAIGN_{campaign.root.name.upper().replace('-', '_')}"
         phony = f"campaign-{campaign.root.name}"
         self.lines[start:start] = [

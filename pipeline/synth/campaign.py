@@ -577,7 +577,29 @@ def _manifest(name: str, seed: int, config: SynthConfig, lab: Lab, rig: dict[str
                       f"pwm_channels = {_tv(info['pwm_channels'])}",
                       f"thrust_fits = {_tv(info['thrust_fits'])}"]
         lines += [f"notes = {_tv(info['notes'])}", ""]
+    lines += DEMO_UNCERTAINTY
     return "\n".join(lines)
+
+
+# uncertainty: the demo's [uncertainty] table (pipeline/uncertainty/config.py), a sample size
+# that costs seconds; its intervals are wide at this size
+DEMO_UNCERTAINTY = [
+    "[uncertainty]",
+    "samples = 16",
+    "seed = 1",
+    "chunk = 32",
+    "bootstrap = 100",
+    "",
+    "[uncertainty.parameters]",
+    '"sphere.linear_damping.K_p" = { dist = "uniform", rel = 0.3 }',
+    '"sphere.quadratic_damping.K_pp" = { dist = "uniform", rel = 0.3 }',
+    '"sphere.r_b.z" = { dist = "normal", sd = 0.001 }',
+    '"standard.linear_damping.N_r" = { dist = "uniform", rel = 0.3 }',
+    '"standard.thrusters.T1" = "fit"',
+    '"small.thrusters.T1" = "fit"',
+    '"standard.thrusters.T1.yaw_deg" = { dist = "normal", sd = 1.0 }',
+    "",
+]
 
 
 def _size(n: int) -> str:

@@ -18,7 +18,7 @@ import numpy as np
 import model
 from model.kernels import pack
 from model.parameters import scenario_with
-from model.rotation import continuous_sign, rpy_from_quat
+from model.rotation import rpy_from_quat
 from model.system import QUAT_GAIN, System
 from pipeline.core.errors import PipelineError
 from pipeline.uncertainty.kernel import run_batch
@@ -123,16 +123,13 @@ def simulate_values(plan: SweepPlan, sets: Sequence[Values]) -> np.ndarray:
 
 
 def poses(plan: SweepPlan, states: np.ndarray) -> dict[str, np.ndarray]:
-    """Per module ``positions (S, K, 3)`` as ``NAME.pos`` and ``quaternions (S, K, 4)`` as
-    ``NAME.quat`` (unit, sign-continuous) and ``NAME.rpy`` (S, K, 3) rad."""
+    """Per module ``NAME.pos``: positions (S, K, 3), m, and ``NAME.rpy``: ZYX Euler angles
+    (S, K, 3), rad (the quaternion's sign does not matter to them)."""
     n = len(plan.modules)
     out: dict[str, np.ndarray] = {}
     for i, name in enumerate(plan.modules):
-        p = states[:, :, 3 * i: 3 * i + 3]
         u = states[:, :, 3 * n + 4 * i: 3 * n + 4 * i + 4]
         u = u / np.linalg.norm(u, axis=-1, keepdims=True)
-        q = np.stack([continuous_sign(row) for row in u])
-        out[f"{name}.pos"] = p
-        out[f"{name}.quat"] = q
-        out[f"{name}.rpy"] = rpy_from_quat(q.reshape(-1, 4)).reshape(q.shape[0], q.shape[1], 3)
+        out[f"{name}.pos"] = states[:, :, 3 * i: 3 * i + 3]
+        out[f"{name}.rpy"] = rpy_from_quat(u.reshape(-1, 4)).reshape(u.shape[0], u.shape[1], 3)
     return out

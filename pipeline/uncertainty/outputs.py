@@ -22,6 +22,7 @@ from pipeline.core.posetable import EULER_AXES, POSITION_AXES, wrap_angle
 from pipeline.uncertainty.batch import SweepPlan, poses
 
 DECAY_OUTPUTS = ("period_s", "log_decrement", "equilibrium")
+DECAY_SAMPLES = 1000  # the decay fit sees at most this many samples (evenly decimated)
 
 
 @dataclass(frozen=True)
@@ -80,7 +81,10 @@ def _mse(target: RunTarget, series: np.ndarray) -> np.ndarray:
 
 
 def _decay(t: np.ndarray, x: np.ndarray) -> list[float]:
-    m = decay_metrics(t, np.unwrap(x))
+    """Period (s), log decrement and equilibrium (rad) of a free decay (compare's
+    decay_metrics on the series decimated to at most DECAY_SAMPLES samples)."""
+    step = max(1, -(-len(t) // DECAY_SAMPLES))
+    m = decay_metrics(t[::step], np.unwrap(x)[::step])
     return [np.nan if m.get(q) is None else float(m[q]) for q in DECAY_OUTPUTS]
 
 
