@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         cols: dict[str, object] = {"t": t.plan.t_out}
         for c, name in enumerate(t.channels):
             for k, q in enumerate(QUANTILES):
-                cols[f"{name}.q{int(round(q * 100)):02d}"] = rr.bands.quantiles[k, c]
+                cols[f"{name}.q{round(q * 100):02d}"] = rr.bands.quantiles[k, c]
             cols[f"{name}.measured"] = t.measured[c]
         path = bands_path(campaign, r, args.processed)
         doc["runs"][r.name]["bands"] = str(path)

@@ -83,5 +83,5 @@ def distribution(values: Sequence[float]) -> dict[str, float]:
     v = np.asarray(values, dtype=float)
     q = np.quantile(v, QUANTILES)
     return {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if v.size > 1 else 0.0,
-            **{f"q{int(round(p * 100)):02d}": float(x) for p, x in zip(QUANTILES, q,
+            **{f"q{round(p * 100):02d}": float(x) for p, x in zip(QUANTILES, q,
                                                                       strict=True)}}

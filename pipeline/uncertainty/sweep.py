@@ -179,7 +179,7 @@ def run_document(result: RunResult, design: Design) -> dict[str, Any]:
         "coverage_90_by_channel": {c: float(v) for c, v in zip(t.channels, result.bands.inside,
                                                               strict=True)},
         "outputs": outputs, "sobol": sobol, "morris": morris,
-        "compared_samples": int(len(t.plan.t_out)),
+        "compared_samples": len(t.plan.t_out),
     }
 
 
@@ -202,9 +202,9 @@ def sweep_document(result: SweepResult, config: UncertaintyConfig) -> dict[str, 
         groups.append(entry)
     return {
         "samples": result.samples, "seed": result.seed,
-        "sobol_rows": int(len(result.designs.sobol)),
-        "morris_rows": 0 if result.designs.morris is None else int(len(result.designs.morris)),
-        "band_draws": int(len(band_rows(len(result.designs.sobol), result.designs.step))),
+        "sobol_rows": len(result.designs.sobol),
+        "morris_rows": 0 if result.designs.morris is None else len(result.designs.morris),
+        "band_draws": len(band_rows(len(result.designs.sobol), result.designs.step)),
         "simulations": result.simulations,
         "method": ("SALib Sobol' (Saltelli) design, scrambled, first-order and total "
                    "indices with bootstrap 95 % intervals; bands over the design's A and B "

@@ -5,15 +5,14 @@ from __future__ import annotations
 import sys
 
 import numpy as np
+from unc_helpers import config, design_for, free_decay, target_of
 
+from pipeline.uncertainty.chunks import ChunkStore
 from pipeline.uncertainty.config import Stated
+from pipeline.uncertainty.engine import run_tasks
 from pipeline.uncertainty.sampling import designs
 from pipeline.uncertainty.setup import RunSetup
 from pipeline.uncertainty.sweep import _tasks
-from pipeline.uncertainty.engine import run_tasks
-from pipeline.uncertainty.chunks import ChunkStore
-
-from unc_helpers import config, design_for, free_decay, target_of
 
 
 def tasks():

@@ -12,11 +12,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import sweep_script
 
 from pipeline.core.errors import PipelineError
 from pipeline.uncertainty.engine import run_tasks
-
-import sweep_script
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]

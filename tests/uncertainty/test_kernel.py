@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from unc_helpers import free_decay, scenario
 
 import model
 from model.parameters import scenario_with
 from model.simulation import sample_times
 from pipeline.uncertainty.batch import plan_sweep, poses, simulate_values
-
-from unc_helpers import free_decay, scenario
 
 
 def _pose_error(sc, values, module_values=None):

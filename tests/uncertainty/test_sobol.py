@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from unc_helpers import config, design_for, free_decay, target_of
 
 from pipeline.uncertainty.analysis import sobol_indices
 from pipeline.uncertainty.chunks import simulate_chunk
@@ -10,8 +11,6 @@ from pipeline.uncertainty.config import Stated
 from pipeline.uncertainty.distributions import run_values
 from pipeline.uncertainty.sampling import designs, sobol_design
 from pipeline.uncertainty.sweep import _tasks
-
-from unc_helpers import config, design_for, free_decay, target_of
 
 # Ishigami, a = 7, b = 0.1 (Saltelli et al. 2008): V = a^2/8 + b pi^4/5 + b^2 pi^8/18 + 1/2
 S1_ISHIGAMI = (0.3139, 0.4424, 0.0)
