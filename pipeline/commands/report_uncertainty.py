@@ -1,0 +1,65 @@
+"""``reconflab report-uncertainty``: the campaign's sensitivity page and its paper exports."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "report-uncertainty", help="the sensitivity page of a campaign (called by make)",
+        description="Render reports/<c>/sensitivity.html from processed/<c>/uncertainty/: the "
+        "bands over the measurement, the MSE distributions beside the nominal MSE, the Sobol' "
+        "indices per run with their bootstrap intervals; and beside it sensitivity/ with the "
+        "indices table as LaTeX (booktabs) and CSV.",
+    )
+    p.add_argument("manifest", type=Path, help="the campaign manifest")
+    p.add_argument("--processed", type=Path, required=True, help="the processed/ folder")
+    p.add_argument("--out", type=Path, required=True, help="reports/<c>/sensitivity.html")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pipeline.core.errors import PipelineError
+    from pipeline.core.io import Provenance, read_json, read_table, write_text
+    from pipeline.core.manifest import load_campaign
+    from pipeline.report import latex
+    from pipeline.report.render import environment, figure_view, provenance_view
+    from pipeline.report.sensitivity import (
+        indices_table,
+        mse_figure,
+        page_sections,
+        summary_table,
+    )
+    from pipeline.uncertainty.layout import bands_path, document_path
+
+    if args.out.suffix != ".html":
+        raise PipelineError(args.out, "the sensitivity page is HTML; name the output *.html")
+    campaign = load_campaign(args.manifest)
+    doc_path = document_path(campaign, args.processed)
+    doc = read_json(doc_path)
+    inputs = [str(doc_path)]
+    bands = {}
+    for name in doc["runs"]:
+        p = bands_path(campaign, campaign.run(name), args.processed)
+        if p.exists():
+            bands[name] = read_table(p)
+            inputs.append(str(p))
+    summary, indices = summary_table(doc), indices_table(doc)
+    prov = Provenance("report", tuple(inputs), {"page": "sensitivity"})
+    export = args.out.parent / "sensitivity"
+    for table in (indices, summary):
+        write_text(export / f"{table.id}.tex", latex.booktabs(table, wide=True), prov)
+        write_text(export / f"{table.id}.csv", table.to_csv(), prov)
+    html = environment().get_template("sensitivity.html").render(
+        campaign=campaign.name, method=doc.get("method", ""), summary=summary, indices=indices,
+        mse=figure_view(mse_figure(doc["runs"]), "mse-distributions",
+                        "MSE distributions", "Primary MSE of every draw (box 25-75 %, "
+                        "whiskers 5-95 %) and the nominal MSE (diamond), per run."),
+        sections=page_sections(doc, bands, figure_view),
+        prov=provenance_view(prov.record(), "reconflab report-uncertainty "
+                             f"{args.manifest} --processed {args.processed} --out {args.out}"),
+    )
+    write_text(args.out, html, prov)
+    return 0
