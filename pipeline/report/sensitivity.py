@@ -89,7 +89,7 @@ def mse_figure(runs: Mapping[str, Mapping[str, Any]], width: float = figures.FUL
         fig = Figure(figsize=(width, 0.25 * width + 0.18 * len(names)), layout="constrained")
         ax = fig.subplots()
         data = [np.asarray(runs[n]["mse_primary"]["draws"], float) for n in names]
-        ax.boxplot(data, vert=False, whis=(5, 95), showfliers=False, widths=0.5)
+        ax.boxplot(data, orientation="horizontal", whis=(5, 95), showfliers=False, widths=0.5)
         for i, n in enumerate(names):
             ax.plot(data[i], np.full(len(data[i]), i + 1.0), "|", color="#4292c6", ms=3,
                     alpha=0.5)
