@@ -47,7 +47,7 @@ STAGE_COMMANDS: dict[str, str] = {
     "summary": "pipeline/commands/summary.py",
     "report": "pipeline/commands/report.py",
     "uncertainty": "pipeline/commands/uncertainty.py",
-    "report-uncertainty": "pipeline/commands/report_uncertainty.py",
+    "sensitivity": "pipeline/commands/report_uncertainty.py",
 }
 #: Other stages' CLI modules are not followed: a stage may borrow a helper from one, but it
 #: does not run that module's subcommands (which import their own stage).
@@ -479,7 +479,7 @@ class _Generator:
                             *dict.fromkeys(parameter_files)], "uncertainty",
                       f"uncertainty {mq} --processed {_q(processed)} --out {_q(unc)}")
             sens = f"{rdir}/sensitivity.html"
-            self.rule(sens, [unc], "report-uncertainty",
+            self.rule(sens, [unc], "sensitivity",
                       f"report-uncertainty {mq} --processed {_q(processed)} --out {_q(sens)}")
             targets.append(sens)
         var = f"CAMPAIGN_{campaign.root.name.upper().replace('-', '_')}"
