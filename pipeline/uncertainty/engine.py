@@ -29,19 +29,36 @@ def make_silent() -> bool:
 
 
 class Progress:
-    """``uncertainty: N/M chunks`` on stderr (quiet under make -s or when disabled)."""
+    """``uncertainty: N/M chunks`` on stderr: one updated line on a terminal, else a line at
+    every tenth; quiet under make -s or when disabled."""
 
     def __init__(self, total: int, enabled: bool = True, label: str = "uncertainty") -> None:
         self.total, self.done = total, 0
         self.enabled = enabled and not make_silent() and total > 0
         self.label = label
+        self.tty = sys.stderr.isatty()
+        self.open = False  # a terminal line without its newline yet
+        self.shown = -1
 
     def step(self, n: int = 1) -> None:
         self.done += n
-        if self.enabled:
-            end = "\n" if self.done >= self.total else ""
-            print(f"\r{self.label}: {self.done}/{self.total} chunks", end=end, file=sys.stderr,
-                  flush=True)
+        if not self.enabled:
+            return
+        text = f"{self.label}: {self.done}/{self.total} chunks"
+        if self.tty:
+            print("\r" + text, end="", file=sys.stderr, flush=True)
+            self.open = True
+            if self.done >= self.total:
+                self.close()
+        elif (10 * self.done) // self.total > self.shown:
+            self.shown = (10 * self.done) // self.total
+            print(text, file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        """End the terminal line (before an error message or when done)."""
+        if self.open:
+            print(file=sys.stderr, flush=True)
+            self.open = False
 
 
 def scheduler_address(given: str | None, manifest_value: str | None) -> str | None:
@@ -84,9 +101,18 @@ def run_tasks(tasks: Sequence[ChunkTask], *, engine: str = "pool", workers: int 
         engine: ``pool`` (ProcessPoolExecutor; ``workers`` processes, default all cores;
             ``workers=0``: in this process) or ``dask`` (the scheduler at ``scheduler``).
     """
+    prog = progress or Progress(len(tasks), enabled=False)
+    try:
+        return _run(tasks, engine, workers, scheduler, store, prog, work)
+    finally:
+        prog.close()
+
+
+def _run(tasks: Sequence[ChunkTask], engine: str, workers: int | None, scheduler: str | None,
+         store: ChunkStore | None, prog: Progress,
+         work: Callable[[ChunkTask], ChunkResult]) -> list[ChunkResult]:
     results: dict[int, ChunkResult] = {}
     todo = _pending(tasks, store, results)
-    prog = progress or Progress(len(tasks), enabled=False)
     prog.step(len(results))
 
     def done(i: int, r: ChunkResult) -> None:
