@@ -1,4 +1,4 @@
-"""A small sweep with a chunk store, run as a subprocess by test_resume (argv: store, out)."""
+"""A small sweep with a chunk store, run as a subprocess by test_unc_engines (argv: store, out)."""
 
 from __future__ import annotations
 
