@@ -91,6 +91,8 @@ def test_touching_one_raw_file_rebuilds_only_that_run(project):
         "ingest-run hydrostatic_3", "filter-run hydrostatic_3", "simulate-run hydrostatic_3",
         "compare-run hydrostatic_3", "report-run hydrostatic_3", "summarize ",
         "report-campaign ", "report-paper ",
+        # the sweep reads every comparison (it reuses its finished chunks when they match)
+        "uncertainty ", "report-uncertainty ",
     }
     r = make(project)
     assert r.returncode == 0, r.stderr[-3000:]

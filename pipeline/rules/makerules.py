@@ -475,7 +475,9 @@ class _Generator:
         # uncertainty: the campaign's sweep, when the manifest has an [uncertainty] table
         if campaign.uncertainty is not None:
             unc = f"{processed}/{campaign.root.name}/uncertainty/uncertainty.json"
-            self.rule(unc, [whole, *dict.fromkeys([*summary_deps, *paper_deps]),
+            settings = self.stamp(f"{processed}/{campaign.root.name}/.settings/uncertainty.json",
+                                  _canonical(_plain(campaign.uncertainty, root)))
+            self.rule(unc, [settings, *dict.fromkeys([*summary_deps, *paper_deps]),
                             *dict.fromkeys(parameter_files)], "uncertainty",
                       f"uncertainty {mq} --processed {_q(processed)} --out {_q(unc)}")
             sens = f"{rdir}/sensitivity.html"
