@@ -16,11 +16,12 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from pipeline.core.posetable import EULER_AXES, POSITION_AXES
 from pipeline.report import figures
 from pipeline.report.table import Column, Table
 
-CHANNELS = ("x", "y", "z", "roll", "pitch", "yaw")
-ANGLES = ("roll", "pitch", "yaw")
+CHANNELS = (*POSITION_AXES, *EULER_AXES)
+ANGLES = EULER_AXES
 BAND_POINTS = 200  # samples drawn per band (evenly decimated; the bands are smooth)
 
 
