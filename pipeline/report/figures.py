@@ -175,6 +175,32 @@ def _unwrap_deg(v: np.ndarray) -> np.ndarray:
 MAX_UNWRAPPED_DEG = 360.0
 
 
+BAND_STYLE = {"color": "#D55E00", "lw": 0}
+"""The prediction bands' shade (the simulation's colour): 5-95 % light, 25-75 % darker."""
+
+
+def _shade_bands(ax: Any, bands: pd.DataFrame, key: str, unit: str, drawn: np.ndarray,
+                 window: tuple[float, float]) -> list[Any]:
+    """Shade the 5-95 % and 25-75 % bands of ``key`` (deg for angles, put on the same turn
+    as the drawn simulation) over the window; returns the artists."""
+    t = bands["t"].to_numpy(float)
+    keep = (t >= window[0]) & (t <= window[1])
+    if not keep.any():
+        return []
+    t = t[keep]
+    q = {p: bands[f"{key}.q{p:02d}"].to_numpy(float)[keep] for p in (5, 25, 75, 95)}
+    if unit == "deg":
+        q = {p: np.degrees(np.unwrap(v)) for p, v in q.items()}
+        if np.isfinite(drawn).any():
+            turn = np.round((drawn[np.isfinite(drawn)][0] - q[5][0]) / 360.0) * 360.0
+            q = {p: v + turn for p, v in q.items()}
+    idx = envelope(q[95], plot_columns(ax))
+    return [ax.fill_between(t[idx], q[5][idx], q[95][idx], alpha=0.18, zorder=0,
+                            label="5–95 %", **BAND_STYLE),
+            ax.fill_between(t[idx], q[25][idx], q[75][idx], alpha=0.32, zorder=0,
+                            label="25–75 %", **BAND_STYLE)]
+
+
 def readable_angles_deg(s: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Simulated and measured angles (rad) as drawn, deg: unwrapped and on the same turn
     while both stay within :data:`MAX_UNWRAPPED_DEG`, else both wrapped to (-180, 180]
@@ -249,7 +275,7 @@ def _overlay_skeleton(width: float) -> tuple[Figure, list[list[Any]]]:
                 for axis in (ax.xaxis, ax.yaxis, rax.xaxis, rax.yaxis):
                     if not axis.label.get_text():
                         axis.set_label_coords(0.5, 0.5)
-                panels.append([ch, unit, ax, rax, measured, simulated, residual, None])
+                panels.append([ch, unit, ax, rax, measured, simulated, residual, None, []])
         assert first is not None
         handles, labels = first.get_legend_handles_labels()
         fig.legend(handles, labels, loc="upper right", ncols=2, frameon=False,
@@ -260,9 +286,12 @@ def _overlay_skeleton(width: float) -> tuple[Figure, list[list[Any]]]:
 def overlay_figure(aligned: pd.DataFrame, sim: pd.DataFrame, body: str,
                    window: tuple[float, float], width: float = FULL_WIDTH_IN,
                    title: str | None = None, source: str = "sim.parquet",
-                   reuse: bool = False) -> Figure:
+                   reuse: bool = False, bands: pd.DataFrame | None = None) -> Figure:
     """Figs. 5/6 for one module: x, y, z (m) and roll, pitch, yaw (deg) of measurement and
-    simulation over the compared window, each with a residual panel (measured - simulated).
+    simulation over the compared window, each with a residual panel (measured - simulated);
+    with ``bands`` (the uncertainty stage's bands/<run>.parquet: ``t`` in sim time and per
+    channel ``CH.q05 .. CH.q95``, model frame, m and rad) the 5-95 % and 25-75 % prediction
+    bands are shaded under the simulation.
 
     Args:
         reuse: draw into this thread's overlay figure of that width, made on first use
@@ -294,12 +323,20 @@ def overlay_figure(aligned: pd.DataFrame, sim: pd.DataFrame, body: str,
             kept[key] = (fig, panels)
     with mpl.rc_context(_RC):
         for panel in panels:
-            ch, unit, ax, rax, measured, simulated, residual, zero = panel
+            ch, unit, ax, rax, measured, simulated, residual, zero, shaded = panel
+            for artist in shaded:
+                artist.remove()
+            shaded.clear()
             s = sim[f"{body}.{ch}"].to_numpy(float)[ks]
             m = aligned[f"{body}.{ch}"].to_numpy(float)[km]
+            wrapped = False
             if unit == "deg":
                 s, m = readable_angles_deg(s, m)
+                wrapped = bool(np.isnan(s).any() and np.isfinite(s).any())
             cols = plot_columns(ax)
+            key = f"{body}.{ch}"
+            if bands is not None and f"{key}.q05" in bands and not wrapped:
+                shaded.extend(_shade_bands(ax, bands, key, unit, s, (lo, hi)))
             dm, ds = envelope(m, cols), envelope(s, cols)
             measured.set_data(tm[dm], m[dm])
             simulated.set_data(ts[ds], s[ds])

@@ -65,10 +65,11 @@ def channel_series(aligned: pd.DataFrame, sim: pd.DataFrame, channels: Sequence[
     return out
 
 
-def small_multiple(run: str, kind: str, series: Mapping[str, tuple[np.ndarray, ...]]
-                   ) -> Figure:
-    """One run's primary channels: a free decay's angles against time, a thrust step's
-    path seen from above (x against y of each body)."""
+def small_multiple(run: str, kind: str, series: Mapping[str, tuple[np.ndarray, ...]],
+                   bands: pd.DataFrame | None = None) -> Figure:
+    """One run's primary channels: a free decay's angles against time (with ``bands``, the
+    uncertainty stage's 5-95 % band shaded under the simulation), a thrust step's path seen
+    from above (x against y of each body)."""
     fig, ax = _small_figure()
     with mpl.rc_context(figures._RC):
         if kind == "hydrodynamic":
@@ -85,7 +86,15 @@ def small_multiple(run: str, kind: str, series: Mapping[str, tuple[np.ndarray, .
             ax.set_ylabel("x (m)", labelpad=1)
             ax.set_aspect("equal", adjustable="datalim")
         else:
-            for tm, m, ts, s in series.values():
+            for ch, (tm, m, ts, s) in series.items():
+                if bands is not None and f"{ch}.q05" in bands and not np.isnan(s).any():
+                    t = bands["t"].to_numpy(float)
+                    keep = (t >= ts[0]) & (t <= ts[-1])
+                    lo, hi = (np.degrees(np.unwrap(bands[f"{ch}.q{p:02d}"].to_numpy(float)))
+                              for p in (5, 95))
+                    turn = np.round((s[0] - lo[keep][0]) / 360.0) * 360.0 if keep.any() else 0
+                    ax.fill_between(t[keep], lo[keep] + turn, hi[keep] + turn, alpha=0.22,
+                                    lw=0, color=SIMULATED["color"], zorder=0)
                 cols = figures.plot_columns(ax)
                 i, j = figures.envelope(m, cols), figures.envelope(s, cols)
                 ax.plot(tm[i], m[i], **MEASURED)

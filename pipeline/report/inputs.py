@@ -23,6 +23,7 @@ from pipeline.core.layout import run_outputs
 from pipeline.core.manifest import Campaign, Run
 from pipeline.core.status import StageStatus, run_failure
 from pipeline.report.joint_loads import Peak, peaks
+from pipeline.uncertainty.layout import bands_path
 
 
 @dataclass(frozen=True)
@@ -41,6 +42,8 @@ class RunData:
         raw: the ingested pose table (measurement runs: drawn under the filtered one).
         failure: the status record of the stage that failed, when the run's last build
             failed (then nothing else is read).
+        bands: the uncertainty stage's prediction bands of a compared run, when the
+            campaign has an [uncertainty] table and they were built.
     """
 
     run: Run
@@ -53,6 +56,7 @@ class RunData:
     quality: Mapping[str, Any] | None = None
     raw: pd.DataFrame | None = None
     failure: StageStatus | None = None
+    bands: pd.DataFrame | None = None
 
 
 @dataclass(frozen=True)
@@ -133,8 +137,14 @@ def load_run(campaign: Campaign, run: Run, processed: str | Path) -> RunData:
     if run.kind == "thrust":
         return RunData(run, files, fit=read_json(files["fit"]),
                        loadcell=read_table(files["loadcell_filtered"]))
+    bands = None
+    band_file = bands_path(campaign, run, processed)
+    if campaign.uncertainty is not None and band_file.exists():
+        files = {**files, "bands": band_file}
+        bands = read_table(band_file)
     return RunData(run, files, comparison=read_comparison(files["comparison"]),
-                   sim=read_table(files["sim"]), measured=read_table(files["mocap_filtered"]))
+                   sim=read_table(files["sim"]), measured=read_table(files["mocap_filtered"]),
+                   bands=bands)
 
 
 def _module_files(path: Path) -> dict[str, Path]:

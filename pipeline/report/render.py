@@ -201,7 +201,7 @@ def overlay_figure(data: RunData, body: str, width: float = figures.FULL_WIDTH_I
     return figures.overlay_figure(aligned, data.sim, body, window, width,
                                   title=f"Module {body}: measured and simulated",
                                   source=str(data.files.get("sim", "sim.parquet")),
-                                  reuse=reuse)
+                                  reuse=reuse, bands=data.bands)
 
 
 def overlay_table(data: RunData, body: str) -> Table:
@@ -335,7 +335,10 @@ def run_sections(data: RunData) -> list[Section]:
             f"Measured and simulated trajectory of module {body}",
             f"Module {body}: positions (m) and Euler angles (deg, ZYX) of the measurement "
             "(solid, after the time and frame alignment) and the simulation (dashed); "
-            "the small panels are the residuals, measured − simulated.",
+            "the small panels are the residuals, measured − simulated."
+            + (" Shaded: the 5–95 % and 25–75 % prediction bands of the simulation under "
+               "the campaign's parameter uncertainty (sensitivity page)."
+               if data.bands is not None else ""),
             data=overlay_table(data, body),
             data_name=f"{data.run.slug}-{body}-overlay.csv")
 
@@ -557,7 +560,8 @@ def glance_view(data: RunData) -> FigureView:
             else "decaying Euler angle of each module against time (deg)")
     mse = (f"{format_value(data.comparison.mse.primary, Column('m', 'm'))} "
            f"{pretty_unit(data.comparison.mse.primary_unit)}")
-    return figure_view(glance.small_multiple(name, kind, series), f"fig-glance-{data.run.slug}",
+    return figure_view(glance.small_multiple(name, kind, series, data.bands),
+                       f"fig-glance-{data.run.slug}",
                        f"Run {name} ({kind}), {what}: measured (solid) and simulated "
                        f"(dashed); primary MSE {mse}",
                        f"{kind.capitalize()}: {what}. Primary MSE {mse}.", "small",
@@ -642,6 +646,7 @@ def campaign_page(cdata: CampaignData, prov: ProvenanceView,
         parameter_tables=parameter_tables(cdata),
         quality_table=t["quality"],
         glance=campaign_glance(cdata, run_data),
+        sensitivity_href="sensitivity.html" if c.uncertainty is not None else None,
         modelled=any(r.kind in ("hydrostatic", "hydrodynamic") for r in runs),
         failures=[(c.runs[n], st, f"runs/{c.runs[n].slug}.html")
                   for n, st in cdata.failures.items()],

@@ -410,6 +410,9 @@ class _Generator:
         paper_deps: list[str] = []
         sims: list[str] = []  # the campaign page's joint design loads read them
         report_pages: list[str] = []
+        # the compared runs' pages and the campaign page draw the uncertainty bands
+        bands = ([f"{processed}/{campaign.root.name}/uncertainty/uncertainty.json"]
+                 if campaign.uncertainty is not None else [])
         qualities: list[str] = []  # the campaign page's data-quality table reads them
         for name, run in campaign.runs.items():
             o = outputs[name]
@@ -476,6 +479,7 @@ class _Generator:
                 summary_deps.append(o["comparison"])
                 page_deps = [o["comparison"], o["sim"], o["mocap_filtered"]]
                 paper_deps += page_deps
+                page_deps = [*page_deps, *bands]
                 sims.append(o["sim"])
             page = f"{rdir}/runs/{run.slug}.html"
             self.rule(page, [*page_deps, stamp("report")], "report",
@@ -488,7 +492,7 @@ class _Generator:
         self.rule(summary, [*summary_deps, whole], "summary",
                   f"summarize {mq} --processed {_q(processed)} --out {_q(summary)}")
         index = f"{rdir}/index.html"
-        self.rule(index, [summary, *paper_deps, *qualities, *pages], "report",
+        self.rule(index, [summary, *paper_deps, *bands, *qualities, *pages], "report",
                   f"report-campaign {mq} --processed {_q(processed)} --out {_q(index)}")
         paper = f"{rdir}/paper/MANIFEST.json"
         self.rule(paper, [summary, *summary_deps, *paper_deps, *pages], "report",
