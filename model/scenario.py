@@ -7,6 +7,7 @@ inline keys override them. Every error names the file and the key and says what 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import tomllib
@@ -39,7 +40,7 @@ MODULE_KEYS = {
 MODULE_REQUIRED = ("mass", "inertia", "added_mass", "r_g", "r_b", "linear_damping",
                    "quadratic_damping")
 THRUSTER_KEYS = {"name", "position", "direction", "K_L", "K_Q", "neutral", "deadband",
-                 "deadband_form", "fit"}
+                 "deadband_form", "fit", "thrust_scale"}
 SCENARIO_KEYS = {"description", "duration", "rate", "current", "modules", "joints", "initial",
                  "inputs", "solver"}
 JOINT_KEYS = {"name", "a", "b", "r_a", "r_b", "rpy_rel_deg", "q_rel"}
@@ -262,6 +263,14 @@ def _thruster(path: Path, where: str, t: Any) -> Thruster:
             deadband=_number(path, f"{where}.deadband", t.get("deadband", 0.0)),
             deadband_form=str(t.get("deadband_form", "zeroed")),
         )
+    if "thrust_scale" in t:  # a factor on the whole curve (identified), nominal 1
+        scale = _number(path, f"{where}.thrust_scale", t["thrust_scale"])
+        if not scale > 0:
+            raise ScenarioError(path, f"{where}.thrust_scale must be positive, got {scale:g}")
+        reverse = None if curve.reverse is None else (curve.reverse[0] * scale,
+                                                      curve.reverse[1] * scale)
+        curve = dataclasses.replace(curve, K_L=curve.K_L * scale, K_Q=curve.K_Q * scale,
+                                    reverse=reverse)
     return Thruster(
         name=str(t["name"]),
         position=_vector(path, f"{where}.position", t["position"], 3),

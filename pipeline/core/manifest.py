@@ -328,6 +328,7 @@ class Campaign:
         synthetic: True for generated campaigns (the demo).
         vehicles: vehicle name -> Vehicle.
         runs: run name -> Run, in manifest order.
+        identify: the raw ``[identify]`` table (checked by pipeline.identify.settings).
     """
 
     name: str
@@ -337,6 +338,8 @@ class Campaign:
     synthetic: bool = False
     vehicles: Mapping[str, Vehicle] = field(default_factory=dict)
     runs: Mapping[str, Run] = field(default_factory=dict)
+    # --- identify: the raw [identify] table, parsed and checked by pipeline.identify.settings
+    identify: Mapping[str, Any] = field(default_factory=dict)
 
     def runs_of_kind(self, *kinds: str) -> list[Run]:
         """The runs of the given kinds, in manifest order."""
@@ -726,6 +729,11 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
         assert sub is not None
         runs[rname] = _run(rname, sub, root, defaults, vehicles, missing)
     rt.finish()
+    # --- identify: kept raw here (its checks live with the stage: pipeline.identify.settings)
+    top.used.add("identify")
+    identify = top.data.get("identify", {})
+    if not isinstance(identify, Mapping):
+        raise ManifestError(shown, "identify: expected a table ([identify])")
     top.finish()
     for run in runs.values():
         for thruster, fit_run in run.thrust_fits.items():
@@ -734,5 +742,5 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
                                            f"{fit_run!r} is not a thrust run")
     return Campaign(
         name=name, root=root, manifest=p, description=description, synthetic=synthetic,
-        vehicles=vehicles, runs=runs,
+        vehicles=vehicles, runs=runs, identify=dict(identify),
     )

@@ -1,0 +1,234 @@
+"""A campaign's identification: its runs' problems from the processed outputs, the fit,
+and each run's simulation and comparison repeated with the identified parameters.
+
+The nominal run simulation's record (event, tilt, initial state; processed/<c>/<run>/sim.parquet)
+and comparison (window, frame alignment) are reused as they are: the scenario simulated is
+rebuilt from the record and the run's inputs (PWM table, thrust fits) without re-detecting
+anything. Once fitted, every training and validation run goes through
+:func:`~pipeline.runsim.simulate.simulate_run` and :func:`~pipeline.compare.compare.compare`
+again with the identified parameters (event refinement, tilt and alignment redone).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+import model
+from model.parameters import scenario_with
+from pipeline.compare.compare import CompareOptions, JointGeometry, compare
+from pipeline.compare.result import Comparison, read_comparison
+from pipeline.core.errors import CompareError, located
+from pipeline.core.io import read_json, read_table
+from pipeline.core.layout import run_outputs
+from pipeline.core.manifest import Campaign, Run
+from pipeline.identify.fit import FitResult, identify
+from pipeline.identify.free import (
+    FreeParameter,
+    Models,
+    default_specs,
+    resolve,
+    run_values,
+    unique,
+)
+from pipeline.identify.pool import SimulationPool, fork_map
+from pipeline.identify.problem import RunProblem, prepare
+from pipeline.identify.settings import IdentifySettings, Split, split_runs
+from pipeline.runsim.inputs import sim_inputs, with_fits
+from pipeline.runsim.record import RunSimulation, run_simulation_of
+from pipeline.runsim.simulate import reference_body, simulate_run
+
+
+@dataclass(frozen=True)
+class RunData:
+    """A motion run's processed inputs.
+
+    Attributes:
+        run: the manifest's run. template: its scenario (thrust fits applied).
+        measured: filtered pose table. pwm: PWM table or None. fits: thrust-fit documents.
+        sim: the nominal simulated table. comparison: the nominal comparison.
+        files: the files read (provenance).
+    """
+
+    run: Run
+    template: model.Scenario
+    measured: pd.DataFrame
+    pwm: pd.DataFrame | None
+    sim: pd.DataFrame
+    comparison: Comparison
+    files: tuple[str, ...]
+
+
+def run_inputs(campaign: Campaign, run: Run, processed: str) -> dict[str, str]:
+    """The processed files identification reads for one motion run, by role."""
+    o = run_outputs(campaign, run, processed)
+    out = {k: o[k] for k in ("mocap_filtered", "sim", "comparison")}
+    if "pwm" in o:
+        out["pwm"] = o["pwm"]
+    for thruster, fit_run in sorted(run.thrust_fits.items()):
+        out[f"fit:{thruster}"] = run_outputs(campaign, campaign.runs[fit_run], processed)["fit"]
+    return out
+
+
+def load_run(campaign: Campaign, run: Run, processed: str) -> RunData:
+    """Read a motion run's inputs (missing files: an error naming the file and the rule)."""
+    files = run_inputs(campaign, run, processed)
+    for path in files.values():
+        if not Path(path).exists():
+            raise CompareError(path, "missing; identification reads the run simulations and "
+                                     "comparisons: run `make` (or simulate-run and compare-run) "
+                                     "first")
+    assert run.scenario is not None
+    template = model.load_scenario(run.scenario)
+    fits = {k.removeprefix("fit:"): read_json(v) for k, v in files.items()
+            if k.startswith("fit:")}
+    template = with_fits(template, fits)
+    with located(files["comparison"]):
+        comparison = read_comparison(files["comparison"])
+    pwm = read_table(files["pwm"]) if "pwm" in files else None
+    return RunData(run, template, read_table(files["mocap_filtered"]), pwm,
+                   read_table(files["sim"]), comparison,
+                   (str(run.scenario), *files.values()))
+
+
+def simulated_scenario(data: RunData) -> model.Scenario:
+    """The scenario the nominal run simulation ran, rebuilt from its record."""
+    record = run_simulation_of(data.sim, data.files[2])
+    if record is None:
+        raise CompareError(data.files[2], "not written by simulate-run (no run_simulation "
+                                          "record); rebuild it")
+    ref = reference_body(data.template)
+    s = record.initial_state
+    init = model.InitialState(np.array(s.position_m), np.array(s.quaternion),
+                              np.array(s.velocity))
+    inputs = sim_inputs(data.template, record.event.event, record.event.t_event, data.pwm)
+    return dataclasses.replace(data.template, initial={ref: init}, inputs=dict(inputs),
+                               duration=record.duration_s, rate=record.rate_hz)
+
+
+def models_of(campaign: Campaign, runs: Mapping[str, RunData]) -> Models:
+    """The vehicles' nominal parameters and each run's modules."""
+    vehicles = {}
+    for v in campaign.vehicles.values():
+        params = model.load_module(v.params)
+        vehicles[params.name] = params
+    return Models(vehicles, {r: dict(d.template.modules) for r, d in runs.items()})
+
+
+def free_parameters(settings: IdentifySettings, models: Models, split: Split,
+                    runs: Mapping[str, RunData]) -> list[FreeParameter]:
+    """The manifest's free parameters, or the defaults of the training runs."""
+    specs = settings.parameters
+    if specs is None:
+        out = []
+        for r in split.training:
+            d = runs[r]
+            out += default_specs(d.run.kind, r, models.run_vehicles(r),
+                                 d.comparison.mse.primary_channels if d.run.kind ==
+                                 "hydrostatic" else (),
+                                 {m: [t.name for t in p.thrusters]
+                                  for m, p in d.template.modules.items()})
+        specs = tuple(unique(out))
+    return [resolve(s, models, settings) for s in specs]
+
+
+@dataclass(frozen=True)
+class Redone:
+    """A run simulated and compared again with the identified parameters.
+
+    Attributes:
+        table: the simulated pose table. record: how it was set up. comparison: its
+            comparison with the measurement.
+    """
+
+    table: pd.DataFrame
+    record: RunSimulation
+    comparison: Comparison
+
+
+def joints_of(scenario: model.Scenario) -> list[JointGeometry]:
+    """The scenario's joints as the joint check needs them."""
+    return [JointGeometry(j.name, j.a, j.b, j.r_a, j.r_b, j.q_rel) for j in scenario.joints]
+
+
+def identified_template(data: RunData, params: Sequence[FreeParameter],
+                        x: np.ndarray) -> model.Scenario:
+    """The run's scenario (thrust fits applied) with the parameters at ``x``."""
+    vehicles = {m: p.name for m, p in data.template.modules.items()}
+    vehicle, module = run_values(params, x, data.run.name, vehicles)
+    return scenario_with(data.template, vehicle, module)
+
+
+def redo(data: RunData, params: Sequence[FreeParameter], x: np.ndarray,
+         campaign_name: str) -> Redone:
+    """The run's simulation and comparison with the parameters at ``x``."""
+    r = data.run
+    template = identified_template(data, params, x)
+    manifest_time = r.release_time_s if r.kind == "hydrostatic" else r.onset_time_s
+    sim = simulate_run(template, r.kind, list(r.bodies), data.measured,
+                       manifest_time=manifest_time, pwm=data.pwm)
+    setup = sim.record
+    result = compare(sim.table, data.measured, list(r.bodies), r.kind, setup.event,
+                     joints_of(template), setup, CompareOptions(), run=r.name)
+    return Redone(sim.table, setup, dataclasses.replace(result, campaign=campaign_name))
+
+
+@dataclass(frozen=True)
+class Identification:
+    """The campaign's identification.
+
+    Attributes:
+        split: training and validation runs.
+        fit: the fit's numbers.
+        problems: the training runs' problems (noise levels, channels).
+        before: run -> nominal comparison. after: run -> redone run.
+        files: the files read.
+    """
+
+    split: Split
+    fit: FitResult
+    problems: tuple[RunProblem, ...]
+    before: Mapping[str, Comparison]
+    after: Mapping[str, Redone]
+    files: tuple[str, ...]
+
+
+def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed: str,
+                      progress: Callable[[str], None] | None = None,
+                      workers: int | None = None) -> Identification:
+    """Identify the campaign's parameters (module docstring)."""
+    kinds = {r.name: r.kind for r in campaign.runs.values()}
+    motion = [r for r in campaign.runs.values() if r.kind in ("hydrostatic", "hydrodynamic")]
+    loaded: dict[str, Any] = {}
+    templates = {r.name: model.load_scenario(r.scenario) for r in motion if r.scenario}
+    vehicle_sets = {n: tuple(p.name for p in s.modules.values()) for n, s in templates.items()}
+    split = split_runs(settings, kinds, vehicle_sets)
+    for name in (*split.training, *split.validation):
+        loaded[name] = load_run(campaign, campaign.runs[name], processed)
+    runs: dict[str, RunData] = loaded
+    models = models_of(campaign, runs)
+    params = free_parameters(settings, models, split, runs)
+    problems = []
+    for name in split.training:
+        d = runs[name]
+        with located(d.files[2]):
+            problems.append(prepare(name, d.run.kind, simulated_scenario(d), d.sim, d.measured,
+                                    d.comparison))
+    with SimulationPool(problems, workers) as pool:
+        fit = identify(problems, params, pool, max_evaluations=settings.max_evaluations,
+                       correlation_limit=settings.correlation_limit, progress=progress)
+    names = [*split.training, *split.validation]
+    if progress:
+        progress(f"redoing {len(names)} run simulations and comparisons")
+    redone = fork_map(lambda n: redo(runs[n], params, fit.x, campaign.name), names, workers)
+    files = tuple(dict.fromkeys(f for d in runs.values() for f in d.files))
+    return Identification(split, fit, tuple(problems),
+                          {n: runs[n].comparison for n in names}, dict(zip(names, redone,
+                                                                           strict=True)),
+                          files)

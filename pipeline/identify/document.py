@@ -1,0 +1,104 @@
+"""The identification JSON (docs/formats.md, "Identification JSON"): written here, read back
+by the report (:func:`read_identification` checks the keys the readers use)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.core.errors import CompareError
+from pipeline.core.io import read_json
+from pipeline.identify.campaign import Identification
+from pipeline.identify.covariance import Z95
+
+METHOD = ("bounded nonlinear least squares (scipy.optimize.least_squares, trf) over the "
+          "run-matched simulations of all training runs at once; residual: measured minus "
+          "simulated primary channels of each comparison (same window and frame alignment), "
+          "each over its noise level, plus (x - prior) / prior_sd rows; covariance: "
+          "Newey-West sandwich per run channel (autocorrelated residuals), 95 % interval "
+          "estimate +- 1.96 sd; a parameter not excited or moving with another at |r| above "
+          "the limit is held at its prior (else start) value")
+
+
+def _mse(c: Any) -> dict[str, Any]:
+    return {"primary": c.mse.primary, "unit": c.mse.primary_unit,
+            "position_m2": c.mse.position_m2, "angle_rad2": c.mse.angle_rad2}
+
+
+def identification_document(ident: Identification, vehicle_files: Mapping[str, str],
+                            correlation_limit: float) -> dict[str, Any]:
+    """The document of an identification."""
+    fit = ident.fit
+    sd = fit.covariance.sd
+    order = {j: k for k, j in enumerate(fit.fitted)}
+    parameters = []
+    for j, p in enumerate(fit.parameters):
+        entry: dict[str, Any] = {
+            "name": p.name, "unit": p.unit, "start": p.start, "nominal": p.nominal,
+            "estimate": float(fit.x[j]), "bounds": list(p.bounds),
+            "prior": None if p.prior is None else {"mean": p.prior[0], "sd": p.prior[1]},
+            "scope": "run" if p.run else "vehicle",
+        }
+        if j in order:
+            s = float(sd[order[j]])
+            entry.update(sd=s, ci95=[float(fit.x[j]) - Z95 * s, float(fit.x[j]) + Z95 * s],
+                         status="fitted")
+            lo, hi = p.bounds
+            if np.isclose(fit.x[j], lo, rtol=0, atol=1e-9 * max(1.0, abs(lo))) or \
+                    np.isclose(fit.x[j], hi, rtol=0, atol=1e-9 * max(1.0, abs(hi))):
+                entry["note"] = "at a bound: the interval is not a reliable summary"
+        else:
+            entry.update(sd=None, ci95=None, status=f"held: {fit.held[j]}")
+        parameters.append(entry)
+    C = fit.covariance.matrix
+    roles = {r: "training" for r in ident.split.training} | \
+        {r: "validation" for r in ident.split.validation}
+    return {
+        "method": METHOD,
+        "parameters": parameters,
+        "names": [fit.parameters[j].name for j in fit.fitted],
+        "covariance": C.tolist(),
+        "covariance_white": fit.covariance.naive.tolist(),
+        "correlation": fit.covariance.correlation.tolist(),
+        "correlation_limit": correlation_limit,
+        "singular_values": fit.singular_values.tolist(),
+        "cost": fit.cost,
+        "start_cost": fit.start_cost,
+        "iterations": fit.evaluations,
+        "jacobians": fit.jacobians,
+        "simulations": fit.simulations,
+        "optimizer_message": fit.message,
+        "fit_time_s": fit.elapsed_s,
+        "training_runs": list(ident.split.training),
+        "validation_runs": list(ident.split.validation),
+        "channels": [{"run": pr.run, "channel": c, "unit": u, "noise_level": float(s),
+                      "noise_method": pr.noise_method}
+                     for pr in ident.problems
+                     for c, u, s in zip(pr.channels, pr.units, pr.sigma, strict=True)],
+        "residuals": [{"name": n.name, "samples": n.samples, "rms_over_noise": n.rms,
+                       "autocorrelation_time_samples": n.tau,
+                       "effective_samples": n.effective_samples,
+                       "newey_west_lag_samples": n.bandwidth}
+                      for n in fit.covariance.channels],
+        "mse_before": {r: {**_mse(c), "role": roles[r]} for r, c in ident.before.items()},
+        "mse_after": {r: {**_mse(d.comparison), "role": roles[r]}
+                      for r, d in ident.after.items()},
+        "vehicle_files": dict(vehicle_files),
+    }
+
+
+REQUIRED = ("parameters", "names", "covariance", "correlation", "training_runs",
+            "validation_runs", "mse_before", "mse_after")
+
+
+def read_identification(path: str | Path) -> dict[str, Any]:
+    """The identification document, its required keys checked."""
+    doc = read_json(path)
+    missing = [k for k in REQUIRED if k not in doc]
+    if missing:
+        raise CompareError(path, f"not an identification document (no {missing[0]!r}); "
+                                 "rebuild it with reconflab identify")
+    return doc

@@ -1,0 +1,227 @@
+"""Free parameters resolved against the campaign's models: start values, bounds, priors, units,
+and which runs each one moves.
+
+A vehicle parameter (``VEHICLE.PATH``) is set in every module of that vehicle in every run;
+a run parameter (``runs.RUN.MODULE.PATH``) in one module of one run, on top of the vehicle's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from model.errors import ModelError
+from model.parameters import nominal_value
+from model.params import ModuleParams
+from pipeline.identify.settings import IdentifySettings, ParameterSpec
+
+ROTATIONAL = {"K", "M", "N"}
+AXIS_OF_ANGLE = {"roll": ("K_p", "K_pp", "xx"), "pitch": ("M_q", "M_qq", "yy"),
+                 "yaw": ("N_r", "N_rr", "zz")}
+
+
+@dataclass(frozen=True)
+class FreeParameter:
+    """One parameter the identification may move.
+
+    Attributes:
+        name: ``VEHICLE.PATH`` or ``runs.RUN.MODULE.PATH`` (PATH: :mod:`model.parameters`).
+        path: the module path. unit: its unit.
+        vehicle: the vehicle (vehicle parameters) or None.
+        run, module: the run and module (run parameters) or None.
+        start: start value (the vehicle file's unless the manifest gives one).
+        nominal: the vehicle file's value.
+        bounds: (lower, upper).
+        prior: (mean, sd) of a Gaussian prior, or None.
+        key: the manifest key that named it ("" for a default).
+    """
+
+    name: str
+    path: str
+    unit: str
+    vehicle: str | None
+    run: str | None
+    module: str | None
+    start: float
+    nominal: float
+    bounds: tuple[float, float]
+    prior: tuple[float, float] | None = None
+    key: str = ""
+
+    def moves(self, run: str, vehicles: Mapping[str, str]) -> bool:
+        """Whether it changes ``run`` (``vehicles``: the run's module -> vehicle)."""
+        if self.run is not None:
+            return self.run == run
+        return self.vehicle in vehicles.values()
+
+
+def unit_of(path: str) -> str:
+    """The unit of a module path (SNAME damping: per translational / rotational axis)."""
+    head, _, rest = path.partition(".")
+    if head in ("mass",):
+        return "kg"
+    if head in ("weight", "buoyancy"):
+        return "N"
+    if head == "inertia":
+        return "kg m^2"
+    if head == "added_mass":
+        return "kg m^2" if rest[0] in ROTATIONAL else "kg"
+    if head == "linear_damping":
+        return "N m s/rad" if rest[0] in ROTATIONAL else "N s/m"
+    if head == "quadratic_damping":
+        return "N m s^2/rad^2" if rest[0] in ROTATIONAL else "N s^2/m^2"
+    if head in ("r_g", "r_b"):
+        return "m"
+    key = path.rsplit(".", 1)[-1]
+    return {"yaw_deg": "deg", "pitch_deg": "deg", "thrust_scale": "1", "K_L": "N/us",
+            "K_Q": "N/us^2", "x": "m", "y": "m", "z": "m"}.get(key, "")
+
+
+def default_bounds(path: str, nominal: float) -> tuple[float, float]:
+    """Bounds when the manifest gives none: damping 0..10x, angles +-10 deg, scales 0.5..1.5,
+    inertia and masses 0.5..2x, positions +-0.1 m, anything else +-50 %."""
+    head = path.partition(".")[0]
+    key = path.rsplit(".", 1)[-1]
+    if head in ("linear_damping", "quadratic_damping"):
+        return 0.0, max(10.0 * abs(nominal), 1e-3)
+    if key in ("yaw_deg", "pitch_deg"):
+        return -10.0, 10.0
+    if key == "thrust_scale":
+        return 0.5, 1.5
+    if head in ("inertia", "mass", "added_mass") and nominal > 0:
+        return 0.5 * nominal, 2.0 * nominal
+    if head in ("r_g", "r_b") or (path.startswith("thrusters.") and ".position." in path):
+        return nominal - 0.1, nominal + 0.1
+    span = max(0.5 * abs(nominal), 1e-6)
+    return nominal - span, nominal + span
+
+
+def _module_path(rest: str, params: ModuleParams) -> str:
+    """``T1.yaw_deg`` -> ``thrusters.T1.yaw_deg`` when T1 is a thruster of the module."""
+    head = rest.partition(".")[0]
+    if head in {t.name for t in params.thrusters}:
+        return f"thrusters.{rest}"
+    return rest
+
+
+@dataclass(frozen=True)
+class Models:
+    """What the names are checked against.
+
+    Attributes:
+        vehicles: vehicle name -> its nominal module parameters.
+        runs: motion run -> module -> the module's nominal parameters in the run's scenario.
+    """
+
+    vehicles: Mapping[str, ModuleParams]
+    runs: Mapping[str, Mapping[str, ModuleParams]]
+
+    def run_vehicles(self, run: str) -> dict[str, str]:
+        """The run's module -> vehicle (the module file's ``name``)."""
+        return {m: p.name for m, p in self.runs[run].items()}
+
+
+def resolve(spec: ParameterSpec, models: Models, settings: IdentifySettings) -> FreeParameter:
+    """A manifest parameter checked against the models (unknown name or path, start outside
+    the bounds, a prior outside them: errors naming the key)."""
+    key = spec.key.removeprefix("identify.")
+    name = spec.name
+    run = module = vehicle = None
+    if name.startswith("runs."):
+        rest = name[len("runs."):]
+        runs = sorted((r for r in models.runs if rest.startswith(r + ".")), key=len)
+        if not runs:
+            raise settings.fail(key, f"no motion run in {name!r}; name one of "
+                                     f"{', '.join(models.runs)} (runs.RUN.MODULE.PATH)")
+        run = runs[-1]
+        mod, _, rest = rest[len(run) + 1:].partition(".")
+        if mod not in models.runs[run]:
+            raise settings.fail(key, f"run {run!r} has no module {mod!r}; its modules are "
+                                     f"{', '.join(models.runs[run])}")
+        module, params = mod, models.runs[run][mod]
+        path = _module_path(rest, params)
+    else:
+        vehicle, _, path = name.partition(".")
+        if vehicle not in models.vehicles:
+            raise settings.fail(key, f"no vehicle {vehicle!r}; the campaign's vehicles are "
+                                     f"{', '.join(models.vehicles)} (VEHICLE.PATH or "
+                                     "runs.RUN.MODULE.PATH)")
+        params = models.vehicles[vehicle]
+    try:
+        nominal = nominal_value(params, path)
+    except ModelError as err:
+        raise settings.fail(key, f"the {'module' if module else 'vehicle'} has no such "
+                                 f"parameter: {err.message}") from None
+    start = nominal if spec.start is None else spec.start
+    bounds = spec.bounds or default_bounds(path, nominal)
+    if not bounds[0] <= start <= bounds[1]:
+        raise settings.fail(key, f"the bounds [{bounds[0]:g}, {bounds[1]:g}] exclude the "
+                                 f"start value {start:g}; widen them or give start = ...")
+    prior = None
+    if spec.prior_sd is not None:
+        mean = start if spec.prior is None else spec.prior
+        if not bounds[0] <= mean <= bounds[1]:
+            raise settings.fail(key, f"the prior mean {mean:g} is outside the bounds")
+        prior = (mean, spec.prior_sd)
+    return FreeParameter(name, path, unit_of(path), vehicle, run, module, float(start),
+                         float(nominal), (float(bounds[0]), float(bounds[1])), prior, spec.key)
+
+
+def default_specs(kind: str, run: str, vehicles: Mapping[str, str],
+                  decay_channels: Sequence[str], thrusters: Mapping[str, Sequence[str]]
+                  ) -> list[ParameterSpec]:
+    """The free parameters of one training run when the manifest lists none.
+
+    A free decay frees, per vehicle of a decaying body, the decaying axis' linear and
+    quadratic damping and its inertia (the period fixes only the stiffness/inertia ratio, so
+    the stiffness stays). A thrust step frees each vehicle's surge and yaw damping (linear
+    and quadratic) and each module's thruster yaw and pitch misalignment in that run.
+    ``decay_channels``: the comparison's (``BODY.roll`` ...); ``thrusters``: module ->
+    thruster names.
+    """
+    out: list[ParameterSpec] = []
+    if kind == "hydrostatic":
+        for channel in decay_channels:
+            body, _, angle = channel.partition(".")
+            lin, quad, inertia = AXIS_OF_ANGLE[angle]
+            v = vehicles[body]
+            out += [ParameterSpec(f"{v}.linear_damping.{lin}"),
+                    ParameterSpec(f"{v}.quadratic_damping.{quad}"),
+                    ParameterSpec(f"{v}.inertia.{inertia}")]
+    else:
+        for module, v in vehicles.items():
+            out += [ParameterSpec(f"{v}.linear_damping.X_u"),
+                    ParameterSpec(f"{v}.quadratic_damping.X_uu"),
+                    ParameterSpec(f"{v}.linear_damping.N_r"),
+                    ParameterSpec(f"{v}.quadratic_damping.N_rr")]
+            for t in thrusters.get(module, ()):
+                out += [ParameterSpec(f"runs.{run}.{module}.{t}.yaw_deg"),
+                        ParameterSpec(f"runs.{run}.{module}.{t}.pitch_deg")]
+    return out
+
+
+def unique(specs: Sequence[ParameterSpec]) -> list[ParameterSpec]:
+    """The specs without repeats, first occurrence kept."""
+    seen: dict[str, ParameterSpec] = {}
+    for s in specs:
+        seen.setdefault(s.name, s)
+    return list(seen.values())
+
+
+def run_values(params: Sequence[FreeParameter], x: np.ndarray, run: str,
+               vehicles: Mapping[str, str]
+               ) -> tuple[dict[str, float], dict[str, dict[str, float]]]:
+    """``(vehicle_values, module_values)`` of :func:`model.parameters.scenario_with` for
+    ``run`` (``vehicles``: its module -> vehicle) at the parameter vector ``x``."""
+    vehicle: dict[str, float] = {}
+    module: dict[str, dict[str, float]] = {}
+    present = set(vehicles.values())
+    for p, v in zip(params, x, strict=True):
+        if p.run is None and p.vehicle in present:
+            vehicle[f"{p.vehicle}.{p.path}"] = float(v)
+        elif p.run == run:
+            assert p.module is not None
+            module.setdefault(p.module, {})[p.path] = float(v)
+    return vehicle, module

@@ -1,0 +1,155 @@
+"""One run's part of the least squares: the weighted residual for given parameter values.
+
+Set up once from the run's nominal run-matched simulation and its comparison: the simulated
+scenario (its measured initial state, tilt and inputs stay), the compared samples and the
+frame alignment the comparison applied (the measured poses mapped into the model frame
+once). Each evaluation re-simulates the scenario with the parameters changed
+(:func:`model.parameters.scenario_with`) and returns, per fitted channel (the comparison's
+primary channels: a free decay's decay angles, rad; a thrust step's positions, m), the
+measured minus simulated value divided by the channel's noise level, channel after channel.
+
+Noise level: the standard deviation of the channel over the held segment before the event
+(the modules at rest; the filtered tracking noise), floored at :data:`NOISE_FLOOR`; without
+a held segment the RMS of the nominal residual (weights then only balance the channels).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+import model
+from model.parameters import scenario_with
+from model.rotation import rpy_from_quat
+from pipeline.compare.alignment import compared_samples, sim_at
+from pipeline.compare.compare import model_frame_poses
+from pipeline.compare.result import Comparison
+from pipeline.core.posetable import EULER_AXES, POSITION_AXES, drop_invalid, wrap_angle
+
+NOISE_FLOOR = {"m": 1e-5, "rad": 1e-5}
+HELD_S = (5.0, 0.15)  # the held segment: from 5 s to 0.15 s before the event
+
+
+@dataclass(frozen=True)
+class RunProblem:
+    """A training (or validation) run prepared for the fit.
+
+    Attributes:
+        run: run name. kind: its kind.
+        scenario: the scenario simulated (initial state, inputs, duration, rate of the run;
+            nominal modules).
+        vehicles: module -> vehicle.
+        channels: fitted channels (``BODY.x`` ..., ``BODY.roll`` ...).
+        units: their units (``m`` or ``rad``).
+        tau: compared samples' sim times, s.
+        target: the measured channels at ``tau`` in the model frame, (n, channels).
+        sigma: noise level per channel (its unit).
+        noise_method: how ``sigma`` was found.
+    """
+
+    run: str
+    kind: str
+    scenario: model.Scenario
+    vehicles: Mapping[str, str]
+    channels: tuple[str, ...]
+    units: tuple[str, ...]
+    tau: np.ndarray
+    target: np.ndarray
+    sigma: np.ndarray
+    noise_method: str
+
+    @property
+    def size(self) -> int:
+        """Residual length."""
+        return int(self.target.size)
+
+    def simulate(self, vehicle_values: Mapping[str, float],
+                 module_values: Mapping[str, Mapping[str, float]]) -> pd.DataFrame:
+        """The run simulated with the given parameter values."""
+        return model.simulate(scenario_with(self.scenario, vehicle_values, module_values))
+
+    def predicted(self, sim: pd.DataFrame) -> np.ndarray:
+        """The fitted channels of a simulation at ``tau``, (n, channels)."""
+        return channel_values(sim, self.channels, self.tau)
+
+    def residual(self, sim: pd.DataFrame) -> np.ndarray:
+        """(measured - simulated) / sigma, channel after channel (angles wrapped)."""
+        e = self.target - self.predicted(sim)
+        for j, u in enumerate(self.units):
+            if u == "rad":
+                e[:, j] = wrap_angle(e[:, j])
+        return (e / self.sigma).T.ravel()
+
+
+def channel_values(sim: pd.DataFrame, channels: Sequence[str], tau: np.ndarray) -> np.ndarray:
+    """Positions (m) and Euler angles (rad, unwrapped in time) of ``channels`` at ``tau``."""
+    cache: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    cols = []
+    for c in channels:
+        body, _, axis = c.partition(".")
+        if body not in cache:
+            p, q = sim_at(sim, body, tau)
+            cache[body] = (p, np.unwrap(rpy_from_quat(q), axis=0))
+        p, e = cache[body]
+        cols.append(p[:, POSITION_AXES.index(axis)] if axis in POSITION_AXES
+                    else e[:, EULER_AXES.index(axis)])
+    return np.column_stack(cols)
+
+
+def _measured_channels(poses: Mapping[str, tuple], channels: Sequence[str]) -> np.ndarray:
+    cols = []
+    euler = {b: np.unwrap(rpy_from_quat(q), axis=0) for b, (_, q) in poses.items()}
+    for c in channels:
+        body, _, axis = c.partition(".")
+        cols.append(poses[body][0][:, POSITION_AXES.index(axis)] if axis in POSITION_AXES
+                    else euler[body][:, EULER_AXES.index(axis)])
+    return np.column_stack(cols)
+
+
+def prepare(run: str, kind: str, scenario: model.Scenario, sim: pd.DataFrame,
+            measured: pd.DataFrame, comparison: Comparison) -> RunProblem:
+    """The run's problem from its nominal simulation (``scenario``: the one simulated) and
+    comparison (window, event time, frame alignment)."""
+    bodies = list(comparison.bodies)
+    measured, _ = drop_invalid(measured, bodies, None)  # type: ignore[arg-type]
+    t_event = comparison.time_alignment.t_event
+    window = (comparison.window.start_s, comparison.window.end_s)
+    idx, tau, _ = compared_samples(sim, measured, t_event, window)
+    tr = comparison.frame_alignment.applied.transform.transform
+    channels = tuple(comparison.mse.primary_channels)
+    units = tuple("rad" if c.partition(".")[2] in EULER_AXES else "m" for c in channels)
+    meas, _ = model_frame_poses(sim, measured, bodies, idx, tau, tr)
+    target = _measured_channels(meas, channels)
+    # the measured angles on the simulated branch (whole turns)
+    pred = channel_values(sim, channels, tau)
+    for j, u in enumerate(units):
+        if u == "rad":
+            target[:, j] += 2 * np.pi * np.round((pred[0, j] - target[0, j]) / (2 * np.pi))
+    sigma, method = noise_levels(sim, measured, bodies, channels, units, t_event, tr,
+                                 target - pred)
+    vehicles = {m: p.name for m, p in scenario.modules.items()}
+    return RunProblem(run, kind, scenario, vehicles, channels, units, tau, target, sigma,
+                      method)
+
+
+def noise_levels(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str],
+                 channels: Sequence[str], units: Sequence[str], t_event: float, tr,
+                 nominal_residual: np.ndarray) -> tuple[np.ndarray, str]:
+    """Per channel noise level and how it was found (module docstring)."""
+    t = measured["t"].to_numpy(dtype=float)
+    held = np.flatnonzero((t >= t_event - HELD_S[0]) & (t <= t_event - HELD_S[1]))
+    floor = np.array([NOISE_FLOOR[u] for u in units])
+    if len(held) >= 20:
+        tau0 = np.zeros(len(held))
+        poses, _ = model_frame_poses(sim, measured, bodies, held, tau0, tr)
+        values = _measured_channels(poses, channels)
+        sd = np.std(values - values.mean(axis=0), axis=0, ddof=1)
+        return np.maximum(sd, floor), (
+            f"standard deviation over the held segment {HELD_S[0]:g}..{HELD_S[1]:g} s "
+            f"before the event ({len(held)} samples), floored at 1e-5")
+    rms = np.sqrt(np.mean(nominal_residual ** 2, axis=0))
+    return np.maximum(rms, floor), "RMS of the nominal residual (no held segment)"
+
