@@ -39,6 +39,7 @@ def make_silent() -> bool:
 def run(args: argparse.Namespace) -> int:
     import model
     from pipeline.compare.result import write_comparison
+    from pipeline.core.errors import located
     from pipeline.core.io import Provenance, write_json, write_table, write_text
     from pipeline.core.manifest import load_campaign
     from pipeline.identify.campaign import identify_campaign
@@ -60,7 +61,8 @@ def run(args: argparse.Namespace) -> int:
         if not quiet:
             print(f"identify {campaign.name}: {text}", file=sys.stderr, flush=True)
 
-    ident = identify_campaign(campaign, settings, args.processed, progress, args.workers)
+    with located(args.manifest):
+        ident = identify_campaign(campaign, settings, args.processed, progress, args.workers)
     base = out.parent
     params = {"manifest": str(args.manifest), "identify": campaign.identify,
               "processed": args.processed}

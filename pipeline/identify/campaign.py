@@ -15,7 +15,6 @@ import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -39,7 +38,7 @@ from pipeline.identify.free import (
 )
 from pipeline.identify.pool import SimulationPool, fork_map
 from pipeline.identify.problem import RunProblem, prepare
-from pipeline.identify.settings import IdentifySettings, Split, split_runs
+from pipeline.identify.settings import IdentifySettings, ParameterSpec, Split, split_runs
 from pipeline.runsim.inputs import sim_inputs, with_fits
 from pipeline.runsim.record import RunSimulation, run_simulation_of
 from pipeline.runsim.simulate import reference_body, simulate_run
@@ -112,30 +111,38 @@ def simulated_scenario(data: RunData) -> model.Scenario:
                                duration=record.duration_s, rate=record.rate_hz)
 
 
-def models_of(campaign: Campaign, runs: Mapping[str, RunData]) -> Models:
-    """The vehicles' nominal parameters and each run's modules."""
+def models_of(campaign: Campaign, templates: Mapping[str, model.Scenario]) -> Models:
+    """The vehicles' nominal parameters and each motion run's modules."""
     vehicles = {}
     for v in campaign.vehicles.values():
         params = model.load_module(v.params)
         vehicles[params.name] = params
-    return Models(vehicles, {r: dict(d.template.modules) for r, d in runs.items()})
+    for s in templates.values():
+        for p in s.modules.values():
+            vehicles.setdefault(p.name, p)
+    return Models(vehicles, {r: dict(s.modules) for r, s in templates.items()})
 
 
-def free_parameters(settings: IdentifySettings, models: Models, split: Split,
-                    runs: Mapping[str, RunData]) -> list[FreeParameter]:
-    """The manifest's free parameters, or the defaults of the training runs."""
-    specs = settings.parameters
-    if specs is None:
-        out = []
-        for r in split.training:
-            d = runs[r]
-            out += default_specs(d.run.kind, r, models.run_vehicles(r),
-                                 d.comparison.mse.primary_channels if d.run.kind ==
-                                 "hydrostatic" else (),
-                                 {m: [t.name for t in p.thrusters]
-                                  for m, p in d.template.modules.items()})
-        specs = tuple(unique(out))
-    return [resolve(s, models, settings) for s in specs]
+def default_parameters(models: Models, split: Split, runs: Mapping[str, RunData]
+                       ) -> list[ParameterSpec]:
+    """The defaults of the training runs' kinds (the decay channels: their comparisons')."""
+    out = []
+    for r in split.training:
+        d = runs[r]
+        out += default_specs(d.run.kind, r, models.run_vehicles(r),
+                             d.comparison.mse.primary_channels if d.run.kind ==
+                             "hydrostatic" else (),
+                             {m: [t.name for t in p.thrusters]
+                              for m, p in d.template.modules.items()})
+    return unique(out)
+
+
+def check_moves(params: Sequence[FreeParameter], split: Split, models: Models,
+                settings: IdentifySettings) -> None:
+    """At least one free parameter must move a training run."""
+    if not any(p.moves(r, models.run_vehicles(r)) for p in params for r in split.training):
+        raise settings.fail("parameters", "nothing to fit: no free parameter moves a training "
+                                          f"run ({', '.join(split.training)})")
 
 
 @dataclass(frozen=True)
@@ -205,15 +212,22 @@ def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed:
     """Identify the campaign's parameters (module docstring)."""
     kinds = {r.name: r.kind for r in campaign.runs.values()}
     motion = [r for r in campaign.runs.values() if r.kind in ("hydrostatic", "hydrodynamic")]
-    loaded: dict[str, Any] = {}
-    templates = {r.name: model.load_scenario(r.scenario) for r in motion if r.scenario}
+    templates = {}
+    for r in motion:
+        assert r.scenario is not None
+        templates[r.name] = model.load_scenario(r.scenario)
     vehicle_sets = {n: tuple(p.name for p in s.modules.values()) for n, s in templates.items()}
     split = split_runs(settings, kinds, vehicle_sets)
-    for name in (*split.training, *split.validation):
-        loaded[name] = load_run(campaign, campaign.runs[name], processed)
-    runs: dict[str, RunData] = loaded
-    models = models_of(campaign, runs)
-    params = free_parameters(settings, models, split, runs)
+    models = models_of(campaign, templates)
+    # the manifest's parameters are checked before any processed file is read
+    params = None if settings.parameters is None else \
+        [resolve(s, models, settings) for s in settings.parameters]
+    if params is not None:
+        check_moves(params, split, models, settings)
+    runs = {name: load_run(campaign, campaign.runs[name], processed)
+            for name in (*split.training, *split.validation)}
+    if params is None:
+        params = [resolve(s, models, settings) for s in default_parameters(models, split, runs)]
     problems = []
     for name in split.training:
         d = runs[name]

@@ -213,7 +213,8 @@ def identify(problems: Sequence[RunProblem], params: Sequence[FreeParameter],
             held[j] = "moves no training run"
     active = [j for j in range(len(params)) if j not in held]
     if not active:
-        raise CompareError(None, "nothing to fit: no free parameter moves a training run",
+        raise CompareError(None, "identify.parameters: nothing to fit: no free parameter "
+                           "moves a training run",
                            key="parameters")
     obj = Objective(problems, params, x, active, pool, progress, t0)
     start_cost = 0.5 * float(np.sum(obj(x[active]) ** 2))
@@ -229,7 +230,8 @@ def identify(problems: Sequence[RunProblem], params: Sequence[FreeParameter],
             x[obj.active[k]] = hold_value(params[obj.active[k]])
         active = [j for j in range(len(params)) if j not in held]
         if not active:
-            raise CompareError(None, "nothing to fit: every free parameter was held ("
+            raise CompareError(None, "identify.parameters: nothing to fit: every free "
+                               "parameter was held ("
                                + "; ".join(f"{params[j].name}: {w}" for j, w in held.items())
                                + ")", key="parameters")
         evals += obj.evaluations
@@ -239,7 +241,7 @@ def identify(problems: Sequence[RunProblem], params: Sequence[FreeParameter],
         hi = np.array([params[j].bounds[1] for j in active])
         result = least_squares(obj, x[active], jac=obj.jac, bounds=(lo, hi), method="trf",
                                x_scale=np.array([scale_of(params[j]) for j in active]),
-                               max_nfev=max_evaluations, xtol=1e-6, ftol=1e-8, gtol=1e-8)
+                               max_nfev=max_evaluations, xtol=1e-5, ftol=1e-5, gtol=1e-8)
         x[active] = result.x
         jacs = obj.run_jacobians(result.x)
     assert result is not None

@@ -45,6 +45,7 @@ STAGE_COMMANDS: dict[str, str] = {
     "simulate": "pipeline/commands/runsim.py",
     "compare": "pipeline/commands/compare.py",
     "summary": "pipeline/commands/summary.py",
+    "identify": "pipeline/commands/identify.py",
     "report": "pipeline/commands/report.py",
 }
 #: Other stages' CLI modules are not followed: a stage may borrow a helper from one, but it
@@ -459,6 +460,8 @@ class _Generator:
             report_pages.append(page)
         whole = self.stamp(campaign_stamp(campaign, processed),
                            _canonical(_plain(campaign, root)))
+        # --- identify: after the comparisons, from every motion run's inputs (identify_rule)
+        identified = self.identify_rule(campaign, outputs, vehicle_files, parameter_files)
         pages = [whole, *vehicle_files, *dict.fromkeys(parameter_files)]
         summary = f"{processed}/{campaign.root.name}/summary.json"
         self.rule(summary, [*summary_deps, whole], "summary",
@@ -469,7 +472,7 @@ class _Generator:
         paper = f"{rdir}/paper/MANIFEST.json"
         self.rule(paper, [summary, *summary_deps, *paper_deps, *pages], "report",
                   f"report-paper {mq} --processed {_q(processed)} --out {_q(paper)}")
-        targets = [index, *report_pages, paper]
+        targets = [index, *report_pages, paper, *identified]
         var = f"CAMPAIGN_{campaign.root.name.upper().replace('-', '_')}"
         phony = f"campaign-{campaign.root.name}"
         self.lines[start:start] = [
@@ -481,6 +484,30 @@ class _Generator:
             "",
         ]
         self.campaign_targets.extend(targets)
+
+    def identify_rule(self, campaign: Campaign, outputs: Mapping[str, Mapping[str, str]],
+                      vehicle_files: list[str], parameter_files: list[str]) -> list[str]:
+        """The identification's rule (none without motion runs): it reads every motion
+        run's filtered poses, PWM table, thrust fits, simulation and comparison, the
+        vehicle and scenario files, and its settings stamp (the [identify] table and the
+        runs' kinds)."""
+        motion = [r for r in campaign.runs.values() if r.kind in ("hydrostatic", "hydrodynamic")]
+        if not motion:
+            return []
+        deps: list[str] = []
+        for run in motion:
+            o = outputs[run.name]
+            deps += [o[k] for k in ("mocap_filtered", "pwm", "sim", "comparison") if k in o]
+            deps += [outputs[f]["fit"] for _, f in sorted(run.thrust_fits.items())]
+        settings = {"campaign": campaign.name, "identify": _plain(campaign.identify, self.root),
+                    "runs": {r.name: r.kind for r in motion}}
+        stamp = self.stamp(f"{self.processed}/{campaign.root.name}/.settings/identify.json",
+                           _canonical(settings))
+        target = f"{self.processed}/{campaign.root.name}/identify/identification.json"
+        self.rule(target, [*deps, stamp, *vehicle_files, *dict.fromkeys(parameter_files)],
+                  "identify", f"identify {_q(self.rel(campaign.manifest))} --processed "
+                  f"{_q(self.processed)} --out {_q(target)}")
+        return [target]
 
     def render(self) -> str:
         named = []

@@ -577,7 +577,22 @@ def _manifest(name: str, seed: int, config: SynthConfig, lab: Lab, rig: dict[str
                       f"pwm_channels = {_tv(info['pwm_channels'])}",
                       f"thrust_fits = {_tv(info['thrust_fits'])}"]
         lines += [f"notes = {_tv(info['notes'])}", ""]
+    lines += _identify_table([r for r, _ in runs])
     return "\n".join(lines)
+
+
+def _identify_table(runs: list[str]) -> list[str]:
+    """The demo's [identify] table: the last two free decays held out for validation."""
+    decays = [r for r in runs if r.startswith("hydrostatic_")]
+    steps = [r for r in runs if r.startswith("hydrodynamic_")]
+    if len(decays) < 3:  # too few decays to hold two out: the default split
+        return []
+    return ["# --- identify: the fit of the module parameters (docs/identify.md); the last",
+            "# two free decays are held out to test the identified model.",
+            "[identify]",
+            f"training = {_tv(decays[:-2] + steps)}",
+            f"validation = {_tv(decays[-2:])}",
+            ""]
 
 
 def _size(n: int) -> str:
