@@ -6,7 +6,9 @@ identifiability check that holds what the runs cannot tell.
    and, from ``(J^T J + P^T P)^-1``, the correlations: a parameter whose scaled column is
    below :data:`UNEXCITED` of the largest is held (not excited); of a pair with
    ``|r| > correlation_limit`` the one with the larger relative standard deviation is held,
-   until no pair is left. A held parameter stays at its prior mean (else its start value).
+   until no pair is left (a run's alignment parameters, whose priors come from the held
+   segment, are never held: they carry the alignment's uncertainty into the others). A
+   held parameter stays at its prior mean (else its start value).
 2. :func:`scipy.optimize.least_squares` (``trf``, bounds, ``x_scale`` the parameter scales)
    over the stacked weighted residuals of every training run and the prior rows, the runs'
    simulations in parallel (:mod:`pipeline.identify.pool`).
@@ -17,6 +19,7 @@ identifiability check that holds what the runs cannot tell.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -25,7 +28,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from pipeline.identify.covariance import Covariance, correlation_of, sandwich
-from pipeline.identify.free import FreeParameter, run_values
+from pipeline.identify.free import FreeParameter, alignment_values, run_values
 from pipeline.identify.pool import SimulationPool
 from pipeline.identify.problem import RunProblem
 
@@ -100,14 +103,14 @@ class Objective:
     def _task(self, i: int, x: np.ndarray):
         pr = self.problems[i]
         vehicle, module = run_values(self.params, x, pr.run, pr.vehicles)
-        return i, vehicle, module
+        return i, vehicle, module, [alignment_values(self.params, x, pr.run)]
 
     def runs(self, z: np.ndarray) -> list[np.ndarray]:
         key = np.asarray(z, dtype=float).tobytes()
         if key not in self.cache:
             x = self.full(z)
-            self.cache = {key: self.pool.evaluate([self._task(i, x)
-                                                   for i in range(len(self.problems))])}
+            self.cache = {key: [r[0] for r in self.pool.evaluate(
+                [self._task(i, x) for i in range(len(self.problems))])]}
         return self.cache[key]
 
     def prior_rows(self, z: np.ndarray) -> np.ndarray:
@@ -136,16 +139,27 @@ class Objective:
         base = self.runs(z)
         h = self.steps(z)
         tasks, where = [], []
+        x = self.full(z)
         for i, cols in enumerate(self.moves):
+            turns = []  # alignment parameters: one simulation, a residual per step
             for j in cols:
                 k = self.active.index(j)
                 zz = np.array(z, dtype=float)
                 zz[k] += h[k]
+                if self.params[j].path.startswith("alignment."):
+                    turns.append((k, alignment_values(self.params, self.full(zz),
+                                                      self.problems[i].run)))
+                    continue
                 tasks.append(self._task(i, self.full(zz)))
-                where.append((i, k))
+                where.append([(i, k)])
+            if turns:
+                run, vehicle, module, _ = self._task(i, x)
+                tasks.append((run, vehicle, module, [a for _, a in turns]))
+                where.append([(i, k) for k, _ in turns])
         out = [np.zeros((len(b), len(self.active))) for b in base]
-        for (i, k), r in zip(where, self.pool.evaluate(tasks), strict=True):
-            out[i][:, k] = (r - base[i]) / h[k]
+        for places, rs in zip(where, self.pool.evaluate(tasks), strict=True):
+            for (i, k), r in zip(places, rs, strict=True):
+                out[i][:, k] = (r - base[i]) / h[k]
         self.jacobians += 1
         return out
 
@@ -181,11 +195,15 @@ def _problems_of(obj: Objective, jacs: Sequence[np.ndarray], limit: float
         if not c > UNEXCITED * top:
             held[k] = "not excited by the training runs (scaled Jacobian column ~ 0)"
     keep = [k for k in range(len(obj.active)) if k not in held]
+    # a run's alignment parameters have the held segment's prior: never held for a correlation
+    nuisance = np.array([obj.params[j].path.startswith("alignment.") for j in obj.active])
     while len(keep) > 1:
         Js = J[:, keep] * scale[keep]
         C = np.linalg.pinv(Js.T @ Js)
         r = correlation_of(C)
         np.fill_diagonal(r, 0.0)
+        r[nuisance[keep]] = 0.0
+        r[:, nuisance[keep]] = 0.0
         a, b = np.unravel_index(np.argmax(np.abs(r)), r.shape)
         if abs(r[a, b]) <= limit:
             break
@@ -197,6 +215,18 @@ def _problems_of(obj: Objective, jacs: Sequence[np.ndarray], limit: float
     return held
 
 
+def with_alignment_prior(p: FreeParameter, problems: Sequence[RunProblem]) -> FreeParameter:
+    """A run's alignment parameter (not the time shift) without a prior gets the held
+    segment's uncertainty (:attr:`RunProblem.alignment_sd`) as a zero-mean prior: the
+    comparison took that alignment from the segment, and what the motion cannot tell apart
+    from it (a frame tilt from a thruster's pitch) stays as undecided as the segment left it."""
+    if p.prior is not None or not p.path.startswith("alignment.") or p.module is not None:
+        return p
+    key = p.path.removeprefix("alignment.")
+    sd = next((pr.alignment_sd.get(key) for pr in problems if pr.run == p.run), None)
+    return p if not sd else dataclasses.replace(p, prior=(0.0, sd))
+
+
 def identify(problems: Sequence[RunProblem], params: Sequence[FreeParameter],
              pool: SimulationPool, *, max_evaluations: int = 40,
              correlation_limit: float = 0.95,
@@ -205,7 +235,7 @@ def identify(problems: Sequence[RunProblem], params: Sequence[FreeParameter],
     from pipeline.core.errors import CompareError
 
     t0 = time.monotonic()
-    params = list(params)
+    params = [with_alignment_prior(p, problems) for p in params]
     x = np.array([p.start for p in params], dtype=float)
     held: dict[int, str] = {}
     for j, p in enumerate(params):

@@ -57,6 +57,15 @@ class FreeParameter:
         return self.vehicle in vehicles.values()
 
 
+#: A run's alignment parameters (``runs.RUN.alignment.KEY``): nuisance parameters of the fit
+#: that stand for what the comparison's alignment fixed from noisy data: a shift of the
+#: event time (s), a rotation of the measured frame about x, y and z (deg, about the first
+#: compared sample's centroid) and a shift of it (m). Fitted with the
+#: model parameters, they carry their uncertainty into the model parameters' intervals.
+ALIGNMENT = ("time_shift_s", "tilt_x_deg", "tilt_y_deg", "yaw_deg", "shift_x_m", "shift_y_m",
+             "shift_z_m")
+
+
 def unit_of(path: str) -> str:
     """The unit of a module path (SNAME damping: per translational / rotational axis)."""
     head, _, rest = path.partition(".")
@@ -75,6 +84,8 @@ def unit_of(path: str) -> str:
     if head in ("r_g", "r_b"):
         return "m"
     key = path.rsplit(".", 1)[-1]
+    if head == "alignment":
+        return key.rsplit("_", 1)[-1]
     return {"yaw_deg": "deg", "pitch_deg": "deg", "thrust_scale": "1", "K_L": "N/us",
             "K_Q": "N/us^2", "x": "m", "y": "m", "z": "m"}.get(key, "")
 
@@ -84,6 +95,8 @@ def default_bounds(path: str, nominal: float) -> tuple[float, float]:
     inertia and masses 0.5..2x, positions +-0.1 m, anything else +-50 %."""
     head = path.partition(".")[0]
     key = path.rsplit(".", 1)[-1]
+    if head == "alignment":
+        return {"s": (-0.5, 0.5), "deg": (-2.0, 2.0), "m": (-0.05, 0.05)}[key.rsplit("_", 1)[-1]]
     if head in ("linear_damping", "quadratic_damping"):
         return 0.0, max(10.0 * abs(nominal), 1e-3)
     if key in ("yaw_deg", "pitch_deg"):
@@ -137,6 +150,19 @@ def resolve(spec: ParameterSpec, models: Models, settings: IdentifySettings) -> 
                                      f"{', '.join(models.runs)} (runs.RUN.MODULE.PATH)")
         run = runs[-1]
         mod, _, rest = rest[len(run) + 1:].partition(".")
+        if mod == "alignment":
+            if rest not in ALIGNMENT:
+                raise settings.fail(key, f"no alignment parameter {rest!r}; use "
+                                         f"{', '.join(ALIGNMENT)}")
+            lo, hi = spec.bounds or default_bounds(f"alignment.{rest}", 0.0)
+            start = 0.0 if spec.start is None else spec.start
+            if not lo <= start <= hi:
+                raise settings.fail(key, f"the bounds [{lo:g}, {hi:g}] exclude the start "
+                                         f"value {start:g}")
+            prior = None if spec.prior_sd is None else (
+                start if spec.prior is None else spec.prior, spec.prior_sd)
+            return FreeParameter(name, f"alignment.{rest}", unit_of(f"alignment.{rest}"),
+                                 None, run, None, float(start), 0.0, (lo, hi), prior, spec.key)
         if mod not in models.runs[run]:
             raise settings.fail(key, f"run {run!r} has no module {mod!r}; its modules are "
                                      f"{', '.join(models.runs[run])}")
@@ -176,8 +202,9 @@ def default_specs(kind: str, run: str, vehicles: Mapping[str, str],
 
     A free decay frees, per vehicle of a decaying body, the decaying axis' linear and
     quadratic damping and its inertia (the period fixes only the stiffness/inertia ratio, so
-    the stiffness stays). A thrust step frees each vehicle's surge and yaw damping (linear
-    and quadratic) and each module's thruster yaw and pitch misalignment in that run.
+    the stiffness stays), and the run's event-time shift. A thrust step frees each
+    vehicle's surge and yaw damping (linear and quadratic), each module's thruster yaw and
+    pitch misalignment in that run, and the run's frame tilt (:data:`ALIGNMENT`).
     ``decay_channels``: the comparison's (``BODY.roll`` ...); ``thrusters``: module ->
     thruster names.
     """
@@ -190,7 +217,9 @@ def default_specs(kind: str, run: str, vehicles: Mapping[str, str],
             out += [ParameterSpec(f"{v}.linear_damping.{lin}"),
                     ParameterSpec(f"{v}.quadratic_damping.{quad}"),
                     ParameterSpec(f"{v}.inertia.{inertia}")]
+        out.append(ParameterSpec(f"runs.{run}.alignment.time_shift_s"))
     else:
+        out += [ParameterSpec(f"runs.{run}.alignment.{k}") for k in ALIGNMENT[1:]]
         for module, v in vehicles.items():
             out += [ParameterSpec(f"{v}.linear_damping.X_u"),
                     ParameterSpec(f"{v}.quadratic_damping.X_uu"),
@@ -221,7 +250,13 @@ def run_values(params: Sequence[FreeParameter], x: np.ndarray, run: str,
     for p, v in zip(params, x, strict=True):
         if p.run is None and p.vehicle in present:
             vehicle[f"{p.vehicle}.{p.path}"] = float(v)
-        elif p.run == run:
-            assert p.module is not None
+        elif p.run == run and p.module is not None:
             module.setdefault(p.module, {})[p.path] = float(v)
     return vehicle, module
+
+
+def alignment_values(params: Sequence[FreeParameter], x: np.ndarray, run: str
+                     ) -> dict[str, float]:
+    """The run's alignment parameters at ``x`` (``KEY -> value``, :data:`ALIGNMENT`)."""
+    return {p.path.removeprefix("alignment."): float(v) for p, v in zip(params, x, strict=True)
+            if p.run == run and p.module is None}

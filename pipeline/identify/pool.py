@@ -20,20 +20,24 @@ from pipeline.identify.problem import RunProblem
 #: The problems of the pool being run (inherited by the forked workers).
 _PROBLEMS: Sequence[RunProblem] = ()
 
-Task = tuple[int, Mapping[str, float], Mapping[str, Mapping[str, float]]]
+#: (run index, vehicle values, module values, alignment values of each residual wanted)
+Task = tuple[int, Mapping[str, float], Mapping[str, Mapping[str, float]],
+             Sequence[Mapping[str, float]]]
 
 
 def _evaluate(task: Task) -> tuple[bool, Any]:
-    i, vehicle, module = task
+    i, vehicle, module, alignments = task
     try:
         p = _PROBLEMS[i]
-        return True, p.residual(p.simulate(vehicle, module))
+        sim = p.simulate(vehicle, module)
+        return True, [p.residual(sim, a) for a in alignments]
     except Exception as err:  # raised by the parent, in task order
         return False, err
 
 
 class SimulationPool:
-    """``evaluate(tasks)``: the residual of each (run index, vehicle values, module values),
+    """``evaluate(tasks)``: per task (one simulation), the residuals at each of its
+    alignment values,
     on up to ``workers`` processes. Use as a context manager."""
 
     def __init__(self, problems: Sequence[RunProblem], workers: int | None = None) -> None:
@@ -61,8 +65,8 @@ class SimulationPool:
             self._pool = None
         _PROBLEMS = ()
 
-    def evaluate(self, tasks: Sequence[Task]) -> list[np.ndarray]:
-        """The residual vectors, in task order (the first failure is raised)."""
+    def evaluate(self, tasks: Sequence[Task]) -> list[list[np.ndarray]]:
+        """The residual vectors of each task, in task order (the first failure is raised)."""
         self.simulations += len(tasks)
         if self._pool is None:
             results = [_evaluate(t) for t in tasks]

@@ -15,6 +15,7 @@ a held segment the RMS of the nominal residual (weights then only balance the ch
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -23,11 +24,13 @@ import pandas as pd
 
 import model
 from model.parameters import scenario_with
-from model.rotation import rpy_from_quat
+from model.rotation import axis_angle_matrix, rpy_from_quat
 from pipeline.compare.alignment import compared_samples, sim_at
 from pipeline.compare.compare import model_frame_poses
 from pipeline.compare.result import Comparison
 from pipeline.core.posetable import EULER_AXES, POSITION_AXES, drop_invalid, wrap_angle
+from pipeline.core.posetable import positions as positions_of
+from pipeline.core.posetable import quaternions as quaternions_of
 
 NOISE_FLOOR = {"m": 1e-5, "rad": 1e-5}
 HELD_S = (5.0, 0.15)  # the held segment: from 5 s to 0.15 s before the event
@@ -48,6 +51,8 @@ class RunProblem:
         target: the measured channels at ``tau`` in the model frame, (n, channels).
         sigma: noise level per channel (its unit).
         noise_method: how ``sigma`` was found.
+        alignment_sd: standard errors of the alignment the held segment gave
+            (:func:`held_alignment_sd`): the priors of the run's alignment parameters.
     """
 
     run: str
@@ -60,6 +65,7 @@ class RunProblem:
     target: np.ndarray
     sigma: np.ndarray
     noise_method: str
+    alignment_sd: Mapping[str, float] = dataclasses.field(default_factory=dict)
 
     @property
     def size(self) -> int:
@@ -75,13 +81,45 @@ class RunProblem:
         """The fitted channels of a simulation at ``tau``, (n, channels)."""
         return channel_values(sim, self.channels, self.tau)
 
-    def residual(self, sim: pd.DataFrame) -> np.ndarray:
-        """(measured - simulated) / sigma, channel after channel (angles wrapped)."""
-        e = self.target - self.predicted(sim)
+    def residual(self, sim: pd.DataFrame, alignment: Mapping[str, float] | None = None
+                 ) -> np.ndarray:
+        """(measured - simulated) / sigma, channel after channel (angles wrapped);
+        ``alignment``: the run's alignment parameters (:data:`~pipeline.identify.free.ALIGNMENT`):
+        the simulation read ``time_shift_s`` later, the measured positions turned and
+        shifted (:func:`_turned`)."""
+        a = alignment or {}
+        tau = self.tau
+        if a.get("time_shift_s"):
+            t = sim["t"].to_numpy(dtype=float)
+            tau = np.clip(tau - a["time_shift_s"], t[0], t[-1])
+        target = _turned(self.target, list(self.channels), a) if any(
+            v for k, v in a.items() if k != "time_shift_s") else self.target
+        e = target - channel_values(sim, self.channels, tau)
         for j, u in enumerate(self.units):
             if u == "rad":
                 e[:, j] = wrap_angle(e[:, j])
         return (e / self.sigma).T.ravel()
+
+
+def _turned(target: np.ndarray, channels: Sequence[str], a: Mapping[str, float]
+            ) -> np.ndarray:
+    """The target's position channels rotated (``tilt_x_deg``, ``tilt_y_deg``, ``yaw_deg``:
+    Rz Rx Ry about the first sample's centroid) and shifted (``shift_*_m``)."""
+    out = target.copy()
+    bodies = dict.fromkeys(c.partition(".")[0] for c in channels)
+    cols = {b: [channels.index(f"{b}.{x}") if f"{b}.{x}" in channels else -1
+                for x in POSITION_AXES] for b in bodies}
+    full = [c for c in cols.values() if min(c) >= 0]
+    if not full:
+        return out
+    R = axis_angle_matrix([0.0, 0.0, 1.0], np.radians(a.get("yaw_deg", 0.0))) @ \
+        axis_angle_matrix([1.0, 0.0, 0.0], np.radians(a.get("tilt_x_deg", 0.0))) @ \
+        axis_angle_matrix([0.0, 1.0, 0.0], np.radians(a.get("tilt_y_deg", 0.0)))
+    shift = np.array([a.get(f"shift_{x}_m", 0.0) for x in POSITION_AXES])
+    centre = np.mean([target[0, c] for c in full], axis=0)
+    for c in full:
+        out[:, c] = centre + (target[:, c] - centre) @ R.T + shift
+    return out
 
 
 def channel_values(sim: pd.DataFrame, channels: Sequence[str], tau: np.ndarray) -> np.ndarray:
@@ -132,7 +170,42 @@ def prepare(run: str, kind: str, scenario: model.Scenario, sim: pd.DataFrame,
                                  target - pred)
     vehicles = {m: p.name for m, p in scenario.modules.items()}
     return RunProblem(run, kind, scenario, vehicles, channels, units, tau, target, sigma,
-                      method)
+                      method, held_alignment_sd(measured, bodies, t_event))
+
+
+def held_alignment_sd(measured: pd.DataFrame, bodies: Sequence[str], t_event: float
+                      ) -> dict[str, float]:
+    """Standard errors of what the comparison's alignment took from the held segment: the
+    mean roll/pitch (``tilt_x_deg``, ``tilt_y_deg``), heading (``yaw_deg``), deg, and
+    position (``shift_*_m``), m, of the bodies: each channel's noise times sqrt(tau / n), tau
+    its integrated autocorrelation time, averaged over the bodies (empty: no held segment)."""
+    from pipeline.identify.covariance import autocorrelation, geyer
+
+    t = measured["t"].to_numpy(dtype=float)
+    held = np.flatnonzero((t >= t_event - HELD_S[0]) & (t <= t_event - HELD_S[1]))
+    if len(held) < 20:
+        return {}
+
+    def se2(x: np.ndarray) -> float:
+        x = x - x.mean()
+        tau, _ = geyer(autocorrelation(x))
+        return float(np.var(x, ddof=1) * tau / len(x))
+
+    ang: dict[int, list[float]] = {0: [], 1: [], 2: []}
+    pos: dict[int, list[float]] = {0: [], 1: [], 2: []}
+    for b in bodies:
+        rpy = np.unwrap(rpy_from_quat(quaternions_of(measured, b)[held]), axis=0)
+        p = positions_of(measured, b)[held]
+        for i in range(3):
+            ang[i].append(se2(rpy[:, i]))
+            pos[i].append(se2(p[:, i]))
+    n = len(bodies)
+    out = {"tilt_x_deg": float(np.degrees(np.sqrt(np.mean(ang[0]) / n))),
+           "tilt_y_deg": float(np.degrees(np.sqrt(np.mean(ang[1]) / n))),
+           "yaw_deg": float(np.degrees(np.sqrt(np.mean(ang[2]) / n)))}
+    out.update({f"shift_{a}_m": float(np.sqrt(np.mean(pos[i]))) for i, a in
+                enumerate(POSITION_AXES)})
+    return out
 
 
 def noise_levels(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str],
