@@ -1,7 +1,7 @@
 """The tree reads as the flow: imports go down the stage order, never up or sideways.
 
 Order (docs/architecture.md): ``model`` below everything; ``pipeline.core``; then the stages
-ingest -> filter -> thrust -> runsim -> compare -> report. The rule generator and the demo
+ingest -> filter -> thrust -> runsim -> compare -> identify -> report. The rule generator and the demo
 generator stand aside (core, and for synth the model and the bag writer); ``commands`` and
 ``cli`` sit on top. A stage may import an earlier stage's public names, never a later
 stage's, and never a private (``_``) name of another package. Every import counts, those
@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-STAGES = ("core", "ingest", "filter", "thrust", "runsim", "compare", "report")
+STAGES = ("core", "ingest", "filter", "thrust", "runsim", "compare", "identify", "report")
 # what each package may import (besides itself and the model)
 ALLOWED = {stage: set(STAGES[:i]) for i, stage in enumerate(STAGES)}
 ALLOWED["rules"] = {"core"}

@@ -41,6 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "listing them with their SHA-256.")
     p.add_argument("--out", type=Path, required=True, help="the manifest to write (.json)")
     p.set_defaults(func=paper)
+    register_identify(sub)
 
 
 @functools.cache
@@ -119,7 +120,11 @@ def campaign_page(args: argparse.Namespace) -> int:
     command = _command(args)
     prov = _provenance("report-campaign", list(cdata.files),
                        {"processed": str(args.processed), "command": command})
-    html = render(cdata, _view(prov, command))
+    # --- identify: link the identification page when there is an identification
+    from pipeline.report.identified import identification_path
+
+    ident = identification_path(Path(args.processed) / campaign.root.name).exists()
+    html = render(cdata, _view(prov, command), identify_href="identify.html" if ident else None)
     write_text(args.out, html, prov)
     return 0
 
@@ -160,3 +165,60 @@ def _hashed_once(stage: str, inputs: tuple[str, ...], params: dict[str, Any],
     record["inputs"] = [{"path": p, "sha256": hashed.get(p) or hashed.setdefault(
         p, sha256_file(p))} for p in map(str, inputs)]
     return _recorded_class()(stage, tuple(inputs), params, record)
+
+
+# --- identify: the identification page ---------------------------------------------------
+
+
+def register_identify(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "report-identify", help="the identification page (after reconflab identify)",
+        description="Write the campaign's identification page: identified parameters beside "
+        "the vehicle files' and the paper's values, the correlation heat map, MSE before and "
+        "after per run, and the validation runs' overlays (nominal and identified).")
+    p.add_argument("manifest", type=Path, help="the campaign manifest")
+    p.add_argument("--processed", type=Path, default=Path("processed"))
+    p.add_argument("--out", type=Path, required=True, help="identify.html")
+    p.set_defaults(func=identify_page)
+
+
+def identify_page(args: argparse.Namespace) -> int:
+    from pipeline.core.io import write_text
+    from pipeline.core.manifest import load_campaign
+    from pipeline.report import identified
+    from pipeline.report.render import environment, figure_view
+
+    _check_out(args.out, ".html")
+    campaign = load_campaign(args.manifest)
+    base = args.processed / campaign.root.name / "identify"
+    path = identified.identification_path(args.processed / campaign.root.name)
+    doc = identified.read(path)
+    inputs = [campaign.manifest, path]
+    overlays = []
+    for name in doc["validation_runs"]:
+        series = identified.validation_series(campaign, name, str(args.processed), base)
+        fig = identified.overlay_figure(name, *series)
+        overlays.append(figure_view(fig, f"fig-validation-{campaign.runs[name].slug}",
+                                    f"{name}: measured, nominal and identified",
+                                    f"Validation run {name} (not fitted): the fitted "
+                                    "channels measured (model frame), simulated with the "
+                                    "vehicle files' parameters and with the identified ones."))
+    corr = None
+    if len(doc["names"]) > 1:
+        corr = figure_view(identified.correlation_figure(doc), "fig-correlation",
+                           "Correlation matrix of the fitted parameters",
+                           "Correlation of the fitted parameters (sandwich covariance); "
+                           "rows numbered as the columns.")
+    command = _command(args)
+    prov = _provenance("report-identify", inputs, {"processed": str(args.processed),
+                                                    "command": command})
+    html = environment().get_template("identify.html").render(
+        campaign=campaign, prov=_view(prov, command), stem=campaign.root.name,
+        method=doc.get("method", ""), training=", ".join(doc["training_runs"]),
+        validation=", ".join(doc["validation_runs"]) or "none",
+        cost=f"{doc.get('start_cost', 0):.6g} -> {doc.get('cost', 0):.6g}",
+        evaluations=doc.get("iterations", ""),
+        parameter_table=identified.parameter_table(doc), mse_table=identified.mse_table(doc),
+        correlation=corr, overlays=overlays)
+    write_text(args.out, html, prov)
+    return 0

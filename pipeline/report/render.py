@@ -23,7 +23,7 @@ from urllib.parse import quote
 import jinja2
 
 from pipeline.core.manifest import Campaign, Run
-from pipeline.report import figures, joint_loads, latex, tables
+from pipeline.report import figures, identified, joint_loads, latex, tables
 from pipeline.report.inputs import CampaignData, RunData
 from pipeline.report.tables import Column, Table
 from pipeline.report.workers import fork_map
@@ -462,8 +462,9 @@ def vehicle_fits(cdata: CampaignData) -> dict[str, Mapping[str, Any]]:
 
 
 def campaign_page(cdata: CampaignData, prov: ProvenanceView,
-                  paper_href: str | None = "paper/MANIFEST.json") -> str:
-    """The campaign index page."""
+                  paper_href: str | None = "paper/MANIFEST.json",
+                  identify_href: str | None = None) -> str:
+    """The campaign index page (``identify_href``: the identification page, if any)."""
     c = cdata.campaign
     t = campaign_tables(cdata)
     runs = list(c.runs.values())
@@ -499,7 +500,7 @@ def campaign_page(cdata: CampaignData, prov: ProvenanceView,
         thrust_table=t["thrust"], thrust_links=thrust_links, thrust_figures=thrust_figures,
         parameter_tables=parameter_tables(cdata),
         run_pages=[Link(r.name, f"runs/{r.slug}.html", r.kind) for r in runs],
-        paper_href=paper_href,
+        paper_href=paper_href, identify_href=identify_href,
     )
 
 
@@ -577,6 +578,15 @@ def paper_tables(cdata: CampaignData) -> list[Export]:
     for table in parameter_tables(cdata):
         add(f"table_{table.id}.tex", latex.booktabs(table, f"tab:{table.id}"), table.title)
         add(f"table_{table.id}.csv", table.to_csv(), f"{table.title} as CSV")
+    # --- identify: the identified parameters, when the campaign has an identification
+    ident = identified.identification_path(cdata.summary_path.parent)
+    if ident.exists():
+        table = identified.parameter_table(identified.read(ident))
+        out.append(Export("table_identified.tex", latex.booktabs(
+            table, "tab:identified", wide=True).encode("utf-8"), "table",
+            "Identified parameters with 95 % intervals", (str(ident),)))
+        out.append(Export("table_identified.csv", table.to_csv().encode("utf-8"), "table",
+                          "Identified parameters as CSV", (str(ident),)))
     return out
 
 

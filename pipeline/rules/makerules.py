@@ -467,10 +467,15 @@ class _Generator:
         self.rule(summary, [*summary_deps, whole], "summary",
                   f"summarize {mq} --processed {_q(processed)} --out {_q(summary)}")
         index = f"{rdir}/index.html"
-        self.rule(index, [summary, *sims, *pages], "report",
+        if identified:  # --- identify: its page, linked from the campaign page
+            ipage = f"{rdir}/identify.html"
+            self.rule(ipage, identified, "report",
+                      f"report-identify {mq} --processed {_q(processed)} --out {_q(ipage)}")
+            identified = [*identified, ipage]
+        self.rule(index, [summary, *sims, *pages, *identified[:1]], "report",
                   f"report-campaign {mq} --processed {_q(processed)} --out {_q(index)}")
         paper = f"{rdir}/paper/MANIFEST.json"
-        self.rule(paper, [summary, *summary_deps, *paper_deps, *pages], "report",
+        self.rule(paper, [summary, *summary_deps, *paper_deps, *pages, *identified[:1]], "report",
                   f"report-paper {mq} --processed {_q(processed)} --out {_q(paper)}")
         targets = [index, *report_pages, paper, *identified]
         var = f"CAMPAIGN_{campaign.root.name.upper().replace('-', '_')}"

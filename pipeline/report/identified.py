@@ -1,0 +1,151 @@
+"""The identification page and its paper table: the identified parameters beside the vehicle
+files' and the paper's values, the correlation matrix as a heat map, the MSE before and
+after per run (training and validation apart) and the validation runs' overlays of the
+measurement, the nominal and the identified simulation (fitted channels, model frame).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.report.table import Column, Table
+
+#: Values the paper states for a parameter (Tables I and III), by vehicle path; the demo's
+#: vehicle files take them from there (model/scenarios/vehicles, synth/lab.toml).
+PAPER_VALUES = {
+    "linear_damping.K_p": 0.048, "quadratic_damping.K_pp": 0.0082,
+    "inertia.xx": 0.13,
+}
+
+
+def identification_path(processed_campaign: Path) -> Path:
+    """processed/<campaign>/identify/identification.json."""
+    return processed_campaign / "identify" / "identification.json"
+
+
+def parameter_table(doc: Mapping[str, Any]) -> Table:
+    """Vehicle-file value, identified value, 95 % interval, paper value, status."""
+    rows = []
+    for p in doc["parameters"]:
+        path = p["name"].split(".", 1)[1] if not p["name"].startswith("runs.") else ""
+        paper = PAPER_VALUES.get(path) if p["scope"] == "vehicle" else None
+        ci = tuple(p["ci95"]) if p.get("ci95") else None
+        rows.append((p["name"], p["unit"], p["nominal"], p["estimate"], ci, p.get("sd"),
+                     paper, p["status"]))
+    return Table("identified-parameters", "Identified parameters",
+                 (Column("name", "Parameter", fmt="text"), Column("unit", "Unit", fmt="text"),
+                  Column("nominal", "Vehicle file"), Column("estimate", "Identified"),
+                  Column("ci95", "95 % interval", fmt="interval"),
+                  Column("sd", "Std. dev."), Column("paper", "Paper"),
+                  Column("status", "Status", fmt="text")),
+                 tuple(rows), notes=(
+                     "95 % interval: estimate +- 1.96 sd, sd from the Newey-West sandwich "
+                     "covariance (autocorrelated residuals); a held parameter stays at its "
+                     "prior (else vehicle-file) value.",))
+
+
+def mse_table(doc: Mapping[str, Any]) -> Table:
+    """Primary MSE before and after identification, training runs then validation runs."""
+    rows = []
+    for role in ("training", "validation"):
+        for run, b in doc["mse_before"].items():
+            if b["role"] != role:
+                continue
+            a = doc["mse_after"][run]
+            rows.append((run, role, b["unit"], b["primary"], a["primary"],
+                         b["primary"] / a["primary"] if a["primary"] > 0 else None))
+    return Table("identified-mse", "Primary MSE with the nominal and the identified parameters",
+                 (Column("run", "Run", fmt="text"), Column("role", "Role", fmt="text"),
+                  Column("unit", "Unit", fmt="text"), Column("before", "Nominal"),
+                  Column("after", "Identified"), Column("ratio", "Ratio", digits=3)),
+                 tuple(rows), notes=(
+                     "primary: a free decay's decay channels (rad^2), a thrust step's "
+                     "positions (m^2); after: the run simulated and compared again with the "
+                     "identified parameters (event, tilt and alignment redone).",))
+
+
+def correlation_figure(doc: Mapping[str, Any], width_in: float = 6.5) -> Any:
+    """The fitted parameters' correlation matrix as a heat map."""
+    from matplotlib.figure import Figure
+
+    names = list(doc["names"])
+    r = np.array(doc["correlation"], dtype=float).reshape(len(names), len(names))
+    n = max(len(names), 1)
+    fig = Figure(figsize=(width_in, min(0.35 * n + 2.0, 9.0)))
+    ax = fig.add_subplot(1, 1, 1)
+    im = ax.imshow(r, vmin=-1.0, vmax=1.0, cmap="RdBu_r")
+    ax.set_xticks(range(len(names)), [str(i + 1) for i in range(len(names))])
+    ax.set_yticks(range(len(names)), [f"{i + 1} {s}" for i, s in enumerate(names)],
+                  fontsize=7)
+    for i in range(len(names)):
+        for j in range(len(names)):
+            ax.text(j, i, f"{r[i, j]:.2f}", ha="center", va="center", fontsize=6)
+    fig.colorbar(im, ax=ax, label="correlation")
+    ax.set_title("Correlation of the fitted parameters")
+    fig.tight_layout()
+    return fig
+
+
+def overlay_figure(run: str, channels: Sequence[str], units: Sequence[str], tau: np.ndarray,
+                   measured: np.ndarray, nominal: np.ndarray, identified: np.ndarray,
+                   width_in: float = 6.5) -> Any:
+    """Measured, nominal and identified fitted channels of one run against sim time."""
+    from matplotlib.figure import Figure
+
+    k = len(channels)
+    fig = Figure(figsize=(width_in, 1.8 * k + 0.6))
+    axes = fig.subplots(k, 1, sharex=True, squeeze=False)[:, 0]
+    for j, ax in enumerate(axes):
+        scale, unit = (np.degrees(1.0), "deg") if units[j] == "rad" else (1.0, "m")
+        ax.plot(tau, measured[:, j] * scale, color="0.2", lw=1.2, label="measured")
+        ax.plot(tau, nominal[:, j] * scale, color="tab:red", lw=1.0, ls="--",
+                label="nominal")
+        ax.plot(tau, identified[:, j] * scale, color="tab:blue", lw=1.0, label="identified")
+        ax.set_ylabel(f"{channels[j]} ({unit})", fontsize=8)
+    axes[0].legend(fontsize=7, loc="upper right")
+    axes[0].set_title(f"{run}: measured, nominal and identified simulation")
+    axes[-1].set_xlabel("time after the event (s)")
+    fig.tight_layout()
+    return fig
+
+
+def read(path: Path) -> dict[str, Any]:
+    """The identification document (its keys checked)."""
+    from pipeline.identify.document import read_identification
+
+    return read_identification(path)
+
+
+def validation_series(campaign: Any, run_name: str, processed: str, identify_dir: Path
+                      ) -> tuple[Any, Any, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(channels, units, tau, measured, nominal, identified) of one run: the measured
+    fitted channels in the model frame (the nominal comparison's alignment) beside the
+    nominal and the identified simulations at the same samples."""
+    from pipeline.compare.result import read_comparison
+    from pipeline.core.io import read_table
+    from pipeline.core.layout import run_outputs
+    from pipeline.identify.problem import channel_values, prepare
+
+    run = campaign.runs[run_name]
+    o = run_outputs(campaign, run, processed)
+    sim = read_table(o["sim"])
+    comparison = read_comparison(o["comparison"])
+    measured = read_table(o["mocap_filtered"])
+    import model
+
+    scenario = model.load_scenario(run.scenario)
+    pr = prepare(run_name, run.kind, scenario, sim, measured, comparison)
+    ident_sim = read_table(identify_dir / run.slug / "sim.parquet")
+    t = ident_sim["t"].to_numpy(dtype=float)
+    tau = np.clip(pr.tau, t[0], t[-1])
+    nominal = channel_values(sim, pr.channels, pr.tau)
+    ident = channel_values(ident_sim, pr.channels, tau)
+    # the identified angles on the nominal's branch (whole turns)
+    for j, u in enumerate(pr.units):
+        if u == "rad":
+            ident[:, j] += 2 * np.pi * np.round((nominal[0, j] - ident[0, j]) / (2 * np.pi))
+    return pr.channels, pr.units, pr.tau, pr.target, nominal, ident
