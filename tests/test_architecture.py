@@ -1,8 +1,8 @@
 """The tree reads as the flow: imports go down the stage order, never up or sideways.
 
 Order (docs/architecture.md): ``model`` below everything; ``pipeline.core``; then the stages
-ingest -> filter -> thrust -> runsim -> compare -> identify -> report. The rule generator and the demo
-generator stand aside (core, and for synth the model and the bag writer); ``commands`` and
+ingest -> filter -> thrust -> runsim -> compare -> identify -> report. The rule generator and
+the demo generator stand aside (core, and for synth the model and the bag writer); ``commands`` and
 ``cli`` sit on top. A stage may import an earlier stage's public names, never a later
 stage's, and never a private (``_``) name of another package. Every import counts, those
 inside functions too.

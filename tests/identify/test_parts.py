@@ -1,0 +1,93 @@
+"""The identification's parts against closed forms: the autocorrelation time of an AR(1)
+series, the sandwich covariance of a linear least squares with correlated noise (coverage),
+the default split, and identified vehicle files read back by model.load_module."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import model
+from model.parameters import with_values
+from pipeline.core.errors import ManifestError
+from pipeline.identify.covariance import autocorrelation, geyer, sandwich
+from pipeline.identify.settings import parse_identify, split_runs
+from pipeline.identify.vehicles import identified_vehicle_text
+
+VEHICLES = Path(__file__).resolve().parents[2] / "model" / "scenarios" / "vehicles"
+
+
+def ar1(rng: np.random.Generator, phi: float, n: int) -> np.ndarray:
+    e = rng.normal(size=n)
+    x = np.empty(n)
+    x[0] = e[0] / math.sqrt(1 - phi * phi)
+    for i in range(1, n):
+        x[i] = phi * x[i - 1] + e[i]
+    return x
+
+
+@pytest.mark.parametrize("phi", [0.0, 0.5, 0.9])
+def test_geyer_autocorrelation_time_of_ar1(phi):
+    x = ar1(np.random.default_rng(3), phi, 200_000)
+    tau, _ = geyer(autocorrelation(x))
+    assert tau == pytest.approx((1 + phi) / (1 - phi), rel=0.05)
+
+
+def test_sandwich_covers_a_line_fit_through_correlated_noise():
+    """y = a + b t + AR(1) noise (phi 0.7, tau 5.7 samples, as filtered tracking noise): the
+    sandwich's 95 % intervals hold the truth about 92 % of the time (Newey-West on 350
+    effective samples is a few per cent short), the white-noise formula's about 60 %."""
+    rng = np.random.default_rng(7)
+    n, phi = 2000, 0.7
+    t = np.linspace(0.0, 1.0, n)
+    J = np.column_stack([np.ones(n), t])
+    inside_sw = inside_white = 0
+    trials = 300
+    for _ in range(trials):
+        y = 1.0 + 2.0 * t + ar1(rng, phi, n)
+        x, *_ = np.linalg.lstsq(J, y, rcond=None)
+        e = y - J @ x
+        cov = sandwich([("c", -J, e)], np.zeros((0, 2)))
+        inside_sw += abs(x[1] - 2.0) <= 1.96 * math.sqrt(cov.matrix[1, 1])
+        inside_white += abs(x[1] - 2.0) <= 1.96 * math.sqrt(cov.naive[1, 1])
+    assert 0.88 <= inside_sw / trials <= 0.99
+    assert inside_white / trials < 0.7
+
+
+def test_default_split_holds_out_the_last_run_of_each_group():
+    kinds = {"d1": "hydrostatic", "d2": "hydrostatic", "d3": "hydrostatic",
+             "s1": "hydrodynamic", "s2": "hydrodynamic", "t": "thrust"}
+    sets = {"d1": ("sphere",) * 2, "d2": ("sphere",) * 2, "d3": ("sphere",) * 2,
+            "s1": ("standard", "standard"), "s2": ("standard", "small")}
+    split = split_runs(parse_identify({}), kinds, sets)
+    assert split.validation == ("d3",)  # s1, s2: one run per vehicle set
+    assert split.training == ("d1", "d2", "s1", "s2")
+    given = split_runs(parse_identify({"validation": ["d1"]}), kinds, sets)
+    assert given.training == ("d2", "d3", "s1", "s2")
+
+
+def test_settings_reject_reversed_bounds():
+    with pytest.raises(ManifestError, match=r'identify.parameters."a.b".bounds'):
+        parse_identify({"parameters": {"a.b": {"bounds": [1.0, 0.0]}}})
+
+
+def test_identified_vehicle_file_reads_back(tmp_path):
+    src = VEHICLES / "standard.toml"
+    nominal = model.load_module(src)
+    values = {"linear_damping.X_u": 0.42, "quadratic_damping.N_rr": 0.2,
+              "inertia.zz": 0.21, "r_b.z": -0.013, "thrusters.T1.yaw_deg": 1.5,
+              "thrusters.T1.pitch_deg": -0.7, "thrusters.T1.thrust_scale": 0.93}
+    target = tmp_path / "out" / "standard.toml"
+    target.parent.mkdir()
+    target.write_text(identified_vehicle_text(src, nominal, values, target, "test"))
+    back = model.load_module(target)
+    want = with_values(nominal, values)
+    for attr in ("linear_damping", "quadratic_damping", "inertia", "r_b", "added_mass"):
+        np.testing.assert_allclose(getattr(back, attr), getattr(want, attr), rtol=1e-12)
+    tb, tw = back.thruster("T1"), want.thruster("T1")
+    np.testing.assert_allclose(tb.direction, tw.direction, atol=1e-12)
+    assert tb.curve.K_L == pytest.approx(tw.curve.K_L) and tb.curve.K_Q == pytest.approx(
+        tw.curve.K_Q)
