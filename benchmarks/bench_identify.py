@@ -51,7 +51,10 @@ def main() -> int:
         kp, kpp = "hydrostatic.linear_damping.K_p", "hydrostatic.quadratic_damping.K_pp"
         tr = g.equivalent_linear(c, c.truth[kp], c.truth[kpp])
         eq.append(abs(g.equivalent_linear(c, c.estimate(kp), c.estimate(kpp)) / tr - 1))
+    eq_inside = sum(c.equivalent_inside("hydrostatic.linear_damping.K_p",
+                                        "hydrostatic.quadratic_damping.K_pp") for c in decays)
     result["decay"] = {"coverage": coverage(decays, list(decays[0].truth)),
+                       "equivalent_linear_inside": eq_inside,
                        "equivalent_linear_error_max": max(eq),
                        "equivalent_linear_error_mean": sum(eq) / len(eq),
                        "wall_s": t_decay}
@@ -71,7 +74,8 @@ def main() -> int:
                   f"(held {c['held']})")
     d = result["decay"]
     print(f"decay: equivalent linear damping error max {d['equivalent_linear_error_max']:.2%}, "
-          f"mean {d['equivalent_linear_error_mean']:.2%}")
+          f"mean {d['equivalent_linear_error_mean']:.2%}; truth inside its 95 % interval "
+          f"{d['equivalent_linear_inside']}/{args.seeds}")
     print(f"step: misalignment error max {result['step']['misalignment_error_max_deg']:.3f} deg")
     if args.demo:
         manifest = ROOT / "raw" / "demo" / "campaign.toml"

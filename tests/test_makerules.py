@@ -160,6 +160,8 @@ def edit(path: Path, old: str, new: str, *, old_mtime: bool = True) -> None:
 
 
 CAMPAIGN_PAGES = ["c1 report-campaign", "c1 report-paper", "c1 summarize"]
+#: the identification and its page: rebuilt when a run's simulation or comparison is
+IDENTIFY = ["c1 identify", "c1 report-identify"]
 
 
 def test_full_build_then_nothing_to_do(project):
@@ -169,7 +171,7 @@ def test_full_build_then_nothing_to_do(project):
     assert "c1 simulate-run hd1" in done and "c1 thrust-run th1" in done
     assert done.count("c1 ingest-run hd1") == 2  # mocap + pwm
     assert done.count("c1 report-run hs1") == 1
-    assert set(CAMPAIGN_PAGES) <= set(done)
+    assert set(CAMPAIGN_PAGES) <= set(done) and set(IDENTIFY) <= set(done)
     r = make(project)
     assert r.returncode == 0 and r.stdout.splitlines() == ["report: reports/c1/index.html"]
     assert calls(project, rules=True) == []  # no command, not even the generator
@@ -182,7 +184,7 @@ def test_touching_one_raw_file_rebuilds_exactly_its_run(project):
     built(project)
     assert calls(project) == sorted([
         "c1 ingest-run hs2", "c1 filter-run hs2", "c1 simulate-run hs2", "c1 compare-run hs2",
-        "c1 report-run hs2", *CAMPAIGN_PAGES])
+        "c1 report-run hs2", *CAMPAIGN_PAGES, *IDENTIFY])
 
 
 def test_thrust_log_rebuilds_the_fit_and_the_runs_that_use_it(project):
@@ -209,12 +211,12 @@ def test_a_scenario_parameter_file_resimulates_the_runs_using_it(project):
     built(project)
     assert calls(project) == sorted([
         *(f"c1 {c}-run {r}" for c in ("simulate", "compare", "report") for r in ("hs1", "hs2")),
-        *CAMPAIGN_PAGES])
+        *CAMPAIGN_PAGES, *IDENTIFY])
     os.utime(project / "raw/c1/sphere.toml", (1e9, 1e9))  # back in the past
     touch_later(project / "raw/c1/fits/t200.json")  # a thruster's `fit = ...` of hd1's modules
     built(project)
     assert calls(project) == sorted(["c1 simulate-run hd1", "c1 compare-run hd1",
-                                     "c1 report-run hd1", *CAMPAIGN_PAGES])
+                                     "c1 report-run hd1", *CAMPAIGN_PAGES, *IDENTIFY])
 
 
 def test_editing_one_runs_note_rebuilds_its_page_and_the_campaign_pages(project):
@@ -234,7 +236,7 @@ def test_editing_one_runs_cutoff_rebuilds_that_run_only(project):
     built(project)
     assert calls(project) == sorted([
         "c1 filter-run hs2", "c1 simulate-run hs2", "c1 compare-run hs2", "c1 report-run hs2",
-        *CAMPAIGN_PAGES])
+        *CAMPAIGN_PAGES, *IDENTIFY])
     stamp = project / "processed/c1/hs2/.settings/filter.json"
     assert '"mocap_cutoff_hz": 4.0' in stamp.read_text()
     assert '"mocap_cutoff_hz": 5.0' in (project / "processed/c1/hs1/.settings/filter.json"

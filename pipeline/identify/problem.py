@@ -34,6 +34,7 @@ from pipeline.core.posetable import quaternions as quaternions_of
 
 NOISE_FLOOR = {"m": 1e-5, "rad": 1e-5}
 HELD_S = (5.0, 0.15)  # the held segment: from 5 s to 0.15 s before the event
+REST_S = 0.5  # its last part, the initial placement's (SimOptions.rest_s)
 
 
 @dataclass(frozen=True)
@@ -176,14 +177,17 @@ def prepare(run: str, kind: str, scenario: model.Scenario, sim: pd.DataFrame,
 def held_alignment_sd(measured: pd.DataFrame, bodies: Sequence[str], t_event: float
                       ) -> dict[str, float]:
     """Standard errors of what the comparison's alignment took from the held segment: the
-    mean roll/pitch (``tilt_x_deg``, ``tilt_y_deg``), heading (``yaw_deg``), deg, and
-    position (``shift_*_m``), m, of the bodies: each channel's noise times sqrt(tau / n), tau
-    its integrated autocorrelation time, averaged over the bodies (empty: no held segment)."""
+    mean roll/pitch over the segment (the static tilt: ``tilt_x_deg``, ``tilt_y_deg``), the
+    heading (``yaw_deg``), deg, and position (``shift_*_m``), m, over its last
+    :data:`REST_S` (the initial placement); each channel's noise times sqrt(tau / n), tau its
+    integrated autocorrelation time, averaged over the bodies (empty: no held segment)."""
     from pipeline.identify.covariance import autocorrelation, geyer
 
     t = measured["t"].to_numpy(dtype=float)
     held = np.flatnonzero((t >= t_event - HELD_S[0]) & (t <= t_event - HELD_S[1]))
-    if len(held) < 20:
+    # heading and position: the initial placement's (the last rest_s of the held segment)
+    rest = np.flatnonzero((t >= t_event - HELD_S[1] - REST_S) & (t <= t_event - HELD_S[1]))
+    if len(held) < 20 or len(rest) < 5:
         return {}
 
     def se2(x: np.ndarray) -> float:
@@ -195,9 +199,10 @@ def held_alignment_sd(measured: pd.DataFrame, bodies: Sequence[str], t_event: fl
     pos: dict[int, list[float]] = {0: [], 1: [], 2: []}
     for b in bodies:
         rpy = np.unwrap(rpy_from_quat(quaternions_of(measured, b)[held]), axis=0)
-        p = positions_of(measured, b)[held]
+        heading = np.unwrap(rpy_from_quat(quaternions_of(measured, b)[rest]), axis=0)[:, 2]
+        p = positions_of(measured, b)[rest]
         for i in range(3):
-            ang[i].append(se2(rpy[:, i]))
+            ang[i].append(se2(rpy[:, i] if i < 2 else heading))
             pos[i].append(se2(p[:, i]))
     n = len(bodies)
     out = {"tilt_x_deg": float(np.degrees(np.sqrt(np.mean(ang[0]) / n))),

@@ -82,6 +82,18 @@ class Case:
     velocity_amplitude: float
     comparison_s: float
 
+    def equivalent_inside(self, k_p: str, k_pp: str) -> bool:
+        """Whether the truth's equivalent linear damping is inside its 95 % interval
+        (variance g^T C g, g = [1, 8/(3 pi) v])."""
+        names = [self.params[j].name for j in self.fit.fitted]
+        g_ = np.zeros(len(names))
+        g_[names.index(k_p)] = 1.0
+        g_[names.index(k_pp)] = EQUIVALENT * self.velocity_amplitude
+        sd = math.sqrt(float(g_ @ self.fit.covariance.matrix @ g_))
+        est = equivalent_linear(self, self.estimate(k_p), self.estimate(k_pp))
+        truth = equivalent_linear(self, self.truth[k_p], self.truth[k_pp])
+        return abs(est - truth) <= 1.959964 * sd
+
     def estimate(self, name: str) -> float:
         return float(self.fit.x[[p.name for p in self.params].index(name)])
 

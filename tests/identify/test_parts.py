@@ -89,5 +89,5 @@ def test_identified_vehicle_file_reads_back(tmp_path):
         np.testing.assert_allclose(getattr(back, attr), getattr(want, attr), rtol=1e-12)
     tb, tw = back.thruster("T1"), want.thruster("T1")
     np.testing.assert_allclose(tb.direction, tw.direction, atol=1e-12)
-    assert tb.curve.K_L == pytest.approx(tw.curve.K_L) and tb.curve.K_Q == pytest.approx(
-        tw.curve.K_Q)
+    np.testing.assert_allclose([tb.curve.K_L, tb.curve.K_Q], [tw.curve.K_L, tw.curve.K_Q],
+                               rtol=1e-12)
