@@ -91,3 +91,13 @@ def test_identified_vehicle_file_reads_back(tmp_path):
     np.testing.assert_allclose(tb.direction, tw.direction, atol=1e-12)
     np.testing.assert_allclose([tb.curve.K_L, tb.curve.K_Q], [tw.curve.K_L, tw.curve.K_Q],
                                rtol=1e-12)
+
+
+@pytest.mark.parametrize(("flags", "quiet"), [("s -j2 --jobserver-auth=3,4", True),
+                                               ("-j2", False), ("", False),
+                                               ("ks", True), ("k -- X=s", False)])
+def test_progress_is_quiet_under_make_s(monkeypatch, flags, quiet):
+    from pipeline.commands.identify import make_silent
+
+    monkeypatch.setenv("MAKEFLAGS", flags)
+    assert make_silent() is quiet
