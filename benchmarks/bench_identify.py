@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "identify"))
 sys.path.insert(0, str(ROOT))
 
-import generated as g  # noqa: E402
+import identify_generated as g  # noqa: E402
 
 
 def coverage(cases, names):

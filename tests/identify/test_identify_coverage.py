@@ -14,7 +14,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import generated as g
+import identify_generated as g
 
 SEEDS = range(4)
 
