@@ -91,6 +91,7 @@ def test_touching_one_raw_file_rebuilds_only_that_run(project):
         "ingest-run hydrostatic_3", "filter-run hydrostatic_3", "simulate-run hydrostatic_3",
         "compare-run hydrostatic_3", "report-run hydrostatic_3", "summarize ",
         "report-campaign ", "report-paper ",
+        "identify ", "report-identify ",  # the identification reads every run's comparison
     }
     r = make(project)
     assert r.returncode == 0, r.stderr[-3000:]
