@@ -94,6 +94,7 @@ def test_touching_one_raw_file_rebuilds_only_that_run(project):
         "report-campaign ", "report-paper ",
         # the sweep reads every comparison (it reuses its finished chunks when they match)
         "uncertainty ", "report-uncertainty ",
+        "identify ", "report-identify ",  # the identification reads every run's comparison
     }
     r = make(project)
     assert r.returncode == 0, r.stderr[-3000:]

@@ -370,6 +370,7 @@ class Campaign:
         synthetic: True for generated campaigns (the demo).
         vehicles: vehicle name -> Vehicle.
         runs: run name -> Run, in manifest order.
+        identify: the raw ``[identify]`` table (checked by pipeline.identify.settings).
     """
 
     name: str
@@ -381,6 +382,8 @@ class Campaign:
     runs: Mapping[str, Run] = field(default_factory=dict)
     # uncertainty: the raw [uncertainty] table (checked by pipeline.uncertainty.config)
     uncertainty: Mapping[str, Any] | None = field(default=None, compare=False)
+    # --- identify: the raw [identify] table, parsed and checked by pipeline.identify.settings
+    identify: Mapping[str, Any] = field(default_factory=dict)
 
     def runs_of_kind(self, *kinds: str) -> list[Run]:
         """The runs of the given kinds, in manifest order."""
@@ -821,6 +824,11 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
     # uncertainty: kept raw here, parsed and checked by pipeline.uncertainty.config
     ut = top.sub("uncertainty")
     uncertainty = None if ut is None else ut.data
+    # --- identify: kept raw here (its checks live with the stage: pipeline.identify.settings)
+    top.used.add("identify")
+    identify = top.data.get("identify", {})
+    if not isinstance(identify, Mapping):
+        raise ManifestError(shown, "identify: expected a table ([identify])")
     top.finish()
     for run in runs.values():
         for thruster, fit_run in run.thrust_fits.items():
@@ -829,7 +837,7 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
                                            f"{fit_run!r} is not a thrust run")
     return Campaign(
         name=name, root=root, manifest=p, description=description, synthetic=synthetic,
-        vehicles=vehicles, runs=runs, uncertainty=uncertainty,
+        vehicles=vehicles, runs=runs, uncertainty=uncertainty, identify=dict(identify),
     )
 
 

@@ -23,7 +23,16 @@ import jinja2
 
 from pipeline.compare.paper import PAPER_TABLE_II
 from pipeline.core.manifest import Campaign, Run
-from pipeline.report import figures, glance, joint_loads, quality, tables, thrust_tables
+from pipeline.report import (
+    figures,
+    glance,
+    identified,
+    joint_loads,
+    latex,
+    quality,
+    tables,
+    thrust_tables,
+)
 from pipeline.report import paper_tables as paper_tables_tex
 from pipeline.report.inputs import CampaignData, RunData
 from pipeline.report.table import format_value, pretty_unit
@@ -605,9 +614,10 @@ def campaign_glance(cdata: CampaignData, runs: Sequence[RunData]) -> Glance:
 
 def campaign_page(cdata: CampaignData, prov: ProvenanceView,
                   paper_href: str | None = "paper/MANIFEST.json",
-                  run_data: Sequence[RunData] = ()) -> str:
+                  run_data: Sequence[RunData] = (),
+                  identify_href: str | None = None) -> str:
     """The campaign index page (``run_data``: the compared runs' data, for the opening
-    small multiples)."""
+    small multiples; ``identify_href``: the identification page, if any)."""
     c = cdata.campaign
     t = campaign_tables(cdata)
     runs = list(c.runs.values())
@@ -651,7 +661,7 @@ def campaign_page(cdata: CampaignData, prov: ProvenanceView,
         failures=[(c.runs[n], st, f"runs/{c.runs[n].slug}.html")
                   for n, st in cdata.failures.items()],
         run_pages=[Link(r.name, f"runs/{r.slug}.html", r.kind) for r in runs],
-        paper_href=paper_href,
+        paper_href=paper_href, identify_href=identify_href,
     )
 
 
@@ -709,6 +719,15 @@ def paper_tables(cdata: CampaignData) -> list[Export]:
     for table in params:
         add_tex(f"table_{table.id}.tex")
         add(f"table_{table.id}.csv", table.to_csv(), f"{table.title} as CSV")
+    # --- identify: the identified parameters, when the campaign has an identification
+    ident = identified.identification_path(cdata.summary_path.parent)
+    if ident.exists():
+        table = identified.parameter_table(identified.read(ident))
+        out.append(Export("table_identified.tex", latex.booktabs(
+            table, "tab:identified", wide=True).encode("utf-8"), "table",
+            "Identified parameters with 95 % intervals", (str(ident),)))
+        out.append(Export("table_identified.csv", table.to_csv().encode("utf-8"), "table",
+                          "Identified parameters as CSV", (str(ident),)))
     return out
 
 

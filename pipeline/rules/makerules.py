@@ -46,6 +46,7 @@ STAGE_COMMANDS: dict[str, str] = {
     "compare": "pipeline/commands/compare.py",
     "quality": "pipeline/commands/quality.py",
     "summary": "pipeline/commands/summary.py",
+    "identify": "pipeline/commands/identify.py",
     "report": "pipeline/commands/report.py",
     "uncertainty": "pipeline/commands/uncertainty.py",
     "sensitivity": "pipeline/commands/report_uncertainty.py",
@@ -487,24 +488,32 @@ class _Generator:
             report_pages.append(page)
         whole = self.stamp(campaign_stamp(campaign, processed),
                            _canonical(_plain(campaign, root)))
+        # --- identify: after the comparisons, from every motion run's inputs (identify_rule)
+        identified = self.identify_rule(campaign, outputs, vehicle_files, parameter_files)
         pages = [whole, *vehicle_files, *dict.fromkeys(parameter_files)]
         summary = f"{processed}/{campaign.root.name}/summary.json"
         self.rule(summary, [*summary_deps, whole], "summary",
                   f"summarize {mq} --processed {_q(processed)} --out {_q(summary)}")
         index = f"{rdir}/index.html"
-        self.rule(index, [summary, *paper_deps, *bands, *qualities, *pages], "report",
+        if identified:  # --- identify: its page, linked from the campaign page
+            ipage = f"{rdir}/identify.html"
+            self.rule(ipage, identified, "report",
+                      f"report-identify {mq} --processed {_q(processed)} --out {_q(ipage)}")
+            identified = [*identified, ipage]
+        self.rule(index, [summary, *paper_deps, *bands, *qualities, *pages, *identified[:1]],
+                  "report",
                   f"report-campaign {mq} --processed {_q(processed)} --out {_q(index)}")
         paper = f"{rdir}/paper/MANIFEST.json"
-        self.rule(paper, [summary, *summary_deps, *paper_deps, *pages], "report",
+        self.rule(paper, [summary, *summary_deps, *paper_deps, *pages, *identified[:1]], "report",
                   f"report-paper {mq} --processed {_q(processed)} --out {_q(paper)}")
-        targets = [index, *report_pages, paper]
+        targets = [index, *report_pages, paper, *identified]
         # uncertainty: the campaign's sweep, when the manifest has an [uncertainty] table
         if campaign.uncertainty is not None:
             unc = f"{processed}/{campaign.root.name}/uncertainty/uncertainty.json"
             settings = self.stamp(f"{processed}/{campaign.root.name}/.settings/uncertainty.json",
                                   _canonical(_plain(campaign.uncertainty, root)))
             self.rule(unc, [settings, *dict.fromkeys([*summary_deps, *paper_deps]),
-                            *dict.fromkeys(parameter_files)], "uncertainty",
+                            *dict.fromkeys(parameter_files), *identified[:1]], "uncertainty",
                       f"uncertainty {mq} --processed {_q(processed)} --out {_q(unc)}")
             sens = f"{rdir}/sensitivity.html"
             self.rule(sens, [unc], "sensitivity",
@@ -522,6 +531,30 @@ class _Generator:
             "",
         ]
         self.campaign_targets.extend(targets)
+
+    def identify_rule(self, campaign: Campaign, outputs: Mapping[str, Mapping[str, str]],
+                      vehicle_files: list[str], parameter_files: list[str]) -> list[str]:
+        """The identification's rule (none without motion runs): it reads every motion
+        run's filtered poses, PWM table, thrust fits, simulation and comparison, the
+        vehicle and scenario files, and its settings stamp (the [identify] table and the
+        runs' kinds)."""
+        motion = [r for r in campaign.runs.values() if r.kind in ("hydrostatic", "hydrodynamic")]
+        if not motion:
+            return []
+        deps: list[str] = []
+        for run in motion:
+            o = outputs[run.name]
+            deps += [o[k] for k in ("mocap_filtered", "pwm", "sim", "comparison") if k in o]
+            deps += [outputs[f]["fit"] for _, f in sorted(run.thrust_fits.items())]
+        settings = {"campaign": campaign.name, "identify": _plain(campaign.identify, self.root),
+                    "runs": {r.name: r.kind for r in motion}}
+        stamp = self.stamp(f"{self.processed}/{campaign.root.name}/.settings/identify.json",
+                           _canonical(settings))
+        target = f"{self.processed}/{campaign.root.name}/identify/identification.json"
+        self.rule(target, [*deps, stamp, *vehicle_files, *dict.fromkeys(parameter_files)],
+                  "identify", f"identify {_q(self.rel(campaign.manifest))} --processed "
+                  f"{_q(self.processed)} --out {_q(target)}")
+        return [target]
 
     def render(self) -> str:
         named = []
