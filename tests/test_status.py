@@ -154,7 +154,10 @@ def test_make_reports_what_it_can_and_fails_at_the_end(tmp_path):
              '\n[runs.cut_short]\nkind = "hydrostatic"\nfiles = ["broken.bag"]\n'
              'scenario = "scenarios/hydrostatic.toml"\n'
              'bodies = { A = "/qualisys/A/pose", B = "/qualisys/B/pose" }\n')
-    (raw / "campaign.toml").write_text(text)
+    # a small sweep: it goes on without the failed run (and the measurement run)
+    sweep = ('\n[uncertainty]\nsamples = 2\nseed = 1\n[uncertainty.parameters]\n'
+             '"sphere.r_b.z" = { dist = "normal", sd = 0.001 }\n')
+    (raw / "campaign.toml").write_text(text + sweep)
     before = _hashes(root / "raw")
     r = _make(root, "-j2")
     assert r.returncode == 2, r.stdout[-2000:] + r.stderr[-2000:]
@@ -171,11 +174,13 @@ def test_make_reports_what_it_can_and_fails_at_the_end(tmp_path):
     assert "Tracking data quality" in index
     page = (root / "reports" / "mini" / "runs" / "cut_short.html").read_text()
     assert "Build failed" in page and "ingest stage" in page
+    sweep_doc = json.loads((processed / "uncertainty" / "uncertainty.json").read_text())
+    assert sorted(sweep_doc["runs"]) == ["hydrostatic_1", "hydrostatic_2"]
     quality = (root / "reports" / "mini" / "runs" / "just_tracking.html").read_text()
     assert "Data quality per body" in quality and "fig-trajectory-A" in quality
     assert "MSE" not in quality.split("Data quality", 1)[1].split("Provenance")[0]
     # the broken run is taken out: the next make builds, and exits 0
-    (raw / "campaign.toml").write_text(text.split("\n[runs.cut_short]")[0] + "\n")
+    (raw / "campaign.toml").write_text(text.split("\n[runs.cut_short]")[0] + "\n" + sweep)
     r = _make(root, "-j2")
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     index = (root / "reports" / "mini" / "index.html").read_text()

@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.out.suffix != ".html":
         raise PipelineError(args.out, "the sensitivity page is HTML; name the output *.html")
-    campaign = load_campaign(args.manifest)
+    campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure
     doc_path = document_path(campaign, args.processed)
     doc = read_json(doc_path)
     inputs = [str(doc_path)]

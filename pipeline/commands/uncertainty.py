@@ -42,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.core.io import Provenance, read_json, write_json, write_table
     from pipeline.core.layout import run_outputs
     from pipeline.core.manifest import load_campaign
+    from pipeline.core.status import run_failure
     from pipeline.uncertainty.analysis import QUANTILES
     from pipeline.uncertainty.config import parse_config
     from pipeline.uncertainty.distributions import build_design
@@ -55,14 +56,21 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.uncertainty.setup import setup_run
     from pipeline.uncertainty.sweep import run_sweep, sweep_document
 
-    campaign = load_campaign(args.manifest)
+    campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure
     config = parse_config(campaign, campaign.uncertainty)
     if args.samples is not None and args.samples < 2:
         raise PipelineError(args.manifest, f"--samples must be at least 2, got {args.samples}")
     out = args.out or document_path(campaign, args.processed)
     if out.suffix != ".json":
         raise PipelineError(out, "the uncertainty document is JSON; name the output *.json")
-    names = config.runs or tuple(n for n, r in campaign.runs.items() if r.kind != "thrust")
+    names = config.runs or tuple(n for n, r in campaign.runs.items()
+                                 if r.kind in ("hydrostatic", "hydrodynamic"))
+    # a run whose build failed is listed on the campaign page; the sweep goes on without it
+    names = tuple(n for n in names if run_failure(run_outputs(
+        campaign, campaign.run(n), str(args.processed)).values()) is None)
+    if not names:
+        raise PipelineError(args.manifest, "uncertainty: no compared run to sweep (every "
+                                           "motion run failed or there is none)")
     runs = [campaign.run(n) for n in names]
     setups = [setup_run(campaign, r, args.processed) for r in runs]
     fit_runs = sorted({v for r in runs for v in r.thrust_fits.values()})

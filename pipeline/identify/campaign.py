@@ -27,6 +27,7 @@ from pipeline.core.errors import CompareError, located
 from pipeline.core.io import read_json, read_table
 from pipeline.core.layout import run_outputs
 from pipeline.core.manifest import Campaign, Run
+from pipeline.core.status import run_failure
 from pipeline.identify.fit import FitResult, identify
 from pipeline.identify.free import (
     FreeParameter,
@@ -218,6 +219,18 @@ def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed:
         templates[r.name] = model.load_scenario(r.scenario)
     vehicle_sets = {n: tuple(p.name for p in s.modules.values()) for n, s in templates.items()}
     split = split_runs(settings, kinds, vehicle_sets)
+    # a run whose build failed is listed on the campaign page; the fit goes on without it
+    failed = {n for n in (*split.training, *split.validation) if run_failure(
+        run_outputs(campaign, campaign.runs[n], processed).values()) is not None}
+    if failed:
+        if progress:
+            progress(f"left out (their build failed): {', '.join(sorted(failed))}")
+        split = dataclasses.replace(
+            split, training=tuple(n for n in split.training if n not in failed),
+            validation=tuple(n for n in split.validation if n not in failed))
+        if not split.training:
+            raise settings.fail("training", "nothing to fit: every training run failed to "
+                                            "build (the campaign page lists them)")
     models = models_of(campaign, templates)
     # the manifest's parameters are checked before any processed file is read
     params = None if settings.parameters is None else \
