@@ -33,6 +33,9 @@ RUN_STAGES: dict[str, tuple[str, tuple[str, ...]]] = {
     "thrust-run": ("thrust", ("input",)),
     "simulate-run": ("simulate", ("measured", "pwm", "fit")),
     "compare-run": ("compare", ("sim", "measured")),
+    # the campaign-wide stages: their failure is recorded too (reconflab status lists it)
+    "identify": ("identify", ()),
+    "uncertainty": ("uncertainty", ()),
 }
 
 

@@ -185,3 +185,18 @@ def test_make_reports_what_it_can_and_fails_at_the_end(tmp_path):
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     index = (root / "reports" / "mini" / "index.html").read_text()
     assert "Runs that failed" not in index
+
+
+def test_a_failed_campaign_stage_is_recorded_and_listed(tmp_path, capsys):
+    manifest = _tiny_campaign(tmp_path)  # no motion run: nothing to identify
+    out = tmp_path / "p" / "c" / "identify" / "identification.json"
+    assert main(["identify", str(manifest), "--processed", str(tmp_path / "p"),
+                 "--out", str(out)]) == 2
+    st = read_status(out)
+    assert st.outcome == "failed" and st.stage == "identify" and not out.exists()
+    capsys.readouterr()
+    (tmp_path / "p" / tmp_path.name).mkdir(parents=True, exist_ok=True)
+    target = tmp_path / "p" / tmp_path.name / "identify" / "identification.json"
+    write_status(StageStatus("identify", str(target), "failed", st.error))
+    assert main(["status", str(manifest), "--processed", str(tmp_path / "p")]) == 2
+    assert f"failed: {tmp_path.name} (identify): " in capsys.readouterr().err

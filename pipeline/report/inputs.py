@@ -21,7 +21,7 @@ from pipeline.core.errors import ReportError
 from pipeline.core.io import SIDECAR_SUFFIX, read_json, read_table
 from pipeline.core.layout import run_outputs
 from pipeline.core.manifest import Campaign, Run
-from pipeline.core.status import StageStatus, run_failure
+from pipeline.core.status import StageStatus, read_status, run_failure
 from pipeline.report.joint_loads import Peak, peaks
 from pipeline.uncertainty.layout import bands_path
 
@@ -94,6 +94,8 @@ class CampaignData:
         qualities: motion run name -> its quality.json.
         failures: run name -> the status record of the stage that failed (those runs are
             not read).
+        stage_failures: campaign-wide stage (``identify``, ``uncertainty``) -> its failed
+            status record.
     """
 
     campaign: Campaign
@@ -108,6 +110,7 @@ class CampaignData:
     joint_peaks: Mapping[str, tuple[Peak, ...]] = field(default_factory=dict)
     qualities: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     failures: Mapping[str, StageStatus] = field(default_factory=dict)
+    stage_failures: Mapping[str, StageStatus] = field(default_factory=dict)
 
 
 def run_files(campaign: Campaign, run: Run, processed: str | Path) -> dict[str, Path]:
@@ -223,7 +226,19 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
             files.extend(s.path for s in sets if s.path != run.scenario)
     unique = tuple(dict.fromkeys(files))
     return CampaignData(campaign, summary, spath, comparisons, fits, vehicles, scenarios,
-                        unique, where, joint_peaks, qualities, failures)
+                        unique, where, joint_peaks, qualities, failures,
+                        campaign_stage_failures(spath.parent))
+
+
+def campaign_stage_failures(processed_campaign: Path) -> dict[str, StageStatus]:
+    """The campaign-wide stages whose last attempt failed (identify, uncertainty)."""
+    out = {}
+    for stage, doc in (("identify", "identify/identification.json"),
+                       ("uncertainty", "uncertainty/uncertainty.json")):
+        st = read_status(processed_campaign / doc)
+        if st is not None and not st.ok:
+            out[stage] = st
+    return out
 
 
 def upstream(path: Path) -> Mapping[str, Any] | None:

@@ -30,6 +30,7 @@ from pipeline.report import (
     joint_loads,
     latex,
     quality,
+    sensitivity,
     tables,
     thrust_tables,
 )
@@ -658,8 +659,10 @@ def campaign_page(cdata: CampaignData, prov: ProvenanceView,
         glance=campaign_glance(cdata, run_data),
         sensitivity_href="sensitivity.html" if c.uncertainty is not None else None,
         modelled=any(r.kind in ("hydrostatic", "hydrodynamic") for r in runs),
-        failures=[(c.runs[n], st, f"runs/{c.runs[n].slug}.html")
-                  for n, st in cdata.failures.items()],
+        failures=[*((n, st, f"runs/{c.runs[n].slug}.html")
+                    for n, st in cdata.failures.items()),
+                  *((f"the campaign's {stage}", st, None)
+                    for stage, st in cdata.stage_failures.items())],
         run_pages=[Link(r.name, f"runs/{r.slug}.html", r.kind) for r in runs],
         paper_href=paper_href, identify_href=identify_href,
     )
@@ -728,6 +731,19 @@ def paper_tables(cdata: CampaignData) -> list[Export]:
             "Identified parameters with 95 % intervals", (str(ident),)))
         out.append(Export("table_identified.csv", table.to_csv().encode("utf-8"), "table",
                           "Identified parameters as CSV", (str(ident),)))
+    # --- uncertainty: the Sobol' indices and the MSE distributions, when there is a sweep
+    unc = cdata.summary_path.parent / "uncertainty" / "uncertainty.json"
+    if cdata.campaign.uncertainty is not None and unc.exists():
+        doc = json.loads(unc.read_text(encoding="utf-8"))
+        for table, what in ((sensitivity.indices_table(doc), "Sobol' indices with 95 % "
+                             "bootstrap intervals per run and output"),
+                            (sensitivity.summary_table(doc), "MSE under the parameter "
+                             "uncertainty beside the nominal MSE, per run")):
+            out.append(Export(f"table_{table.id}.tex", latex.booktabs(
+                table, f"tab:{table.id}", wide=True).encode("utf-8"), "table", what,
+                (str(unc),)))
+            out.append(Export(f"table_{table.id}.csv", table.to_csv().encode("utf-8"),
+                              "table", f"{what}, as CSV", (str(unc),)))
     return out
 
 

@@ -161,7 +161,8 @@ RUN_SETTINGS: dict[str, tuple[str, ...] | None] = {
 }
 NAMES_CAMPAIGN = ("simulate", "compare", "report")
 #: The stages of one run: a failure is recorded (pipeline.core.status), make goes on.
-RUN_STAGES = ("ingest", "filter", "quality", "thrust", "simulate", "compare")
+RUN_STAGES = ("ingest", "filter", "quality", "thrust", "simulate", "compare", "identify",
+              "uncertainty")
 
 
 def _rel(path: Path, root: Path) -> str:
@@ -346,9 +347,10 @@ class _Generator:
         return f"$({var})"
 
     def rule(self, target: str, deps: Iterable[str], stage: str, command: str) -> None:
-        """A rule calling the CLI. A run's own stages (:data:`RUN_STAGES`) do not stop make
-        when they fail: their status record says so, the campaign pages show it and
-        ``reconflab status`` (make's last step) fails."""
+        """A rule calling the CLI. A run's own stages and the campaign-wide identify and
+        uncertainty (:data:`RUN_STAGES`) do not stop make when they fail: their status
+        record says so, the campaign pages show it and ``reconflab status`` (make's last
+        step) fails."""
         deps = list(dict.fromkeys(deps))
         self.targets.add(target)
         self.lines.append(f"{_esc(target)}: {' '.join(_esc(d) for d in deps)} "
@@ -504,7 +506,8 @@ class _Generator:
                   "report",
                   f"report-campaign {mq} --processed {_q(processed)} --out {_q(index)}")
         paper = f"{rdir}/paper/MANIFEST.json"
-        self.rule(paper, [summary, *summary_deps, *paper_deps, *pages, *identified[:1]], "report",
+        self.rule(paper, [summary, *summary_deps, *paper_deps, *pages, *identified[:1], *bands],
+                  "report",
                   f"report-paper {mq} --processed {_q(processed)} --out {_q(paper)}")
         targets = [index, *report_pages, paper, *identified]
         # uncertainty: the campaign's sweep, when the manifest has an [uncertainty] table
