@@ -655,6 +655,13 @@ def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
     filt, filter_origins = _filter_settings(t.sub("filter"), defaults["filter"])
     fit, fit_origins = _fit_settings(fit_table, defaults["fit"])
     bodies = _str_map(t, "bodies")
+    # hostile corpus (#15 item 5): one source tracked as two bodies is a mistake, not a pair
+    seen: dict[str, str] = {}
+    for body, source in bodies.items():
+        if source in seen:
+            raise t.fail("bodies", f"{seen[source]} and {body} both name {source!r}; each "
+                                   "body needs its own topic, QTM body or column prefix")
+        seen[source] = body
     thrust_fits = _str_map(t, "thrust_fits")
     run = Run(
         name=name,
@@ -766,6 +773,15 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
         runs[rname] = _run(rname, sub, root, defaults, vehicles, missing)
     rt.finish()
     top.finish()
+    # hostile corpus (#15 item 5): two runs must not write the same files (their slugs)
+    slugs: dict[str, str] = {}
+    for rname in runs:
+        slug = run_slug(rname)
+        if slug.casefold() in slugs:
+            raise ManifestError(shown, f"runs.{rname}: its files would go to the folder "
+                                       f"{slug!r}, as those of runs.{slugs[slug.casefold()]}; "
+                                       "rename one of the runs")
+        slugs[slug.casefold()] = rname
     for run in runs.values():
         for thruster, fit_run in run.thrust_fits.items():
             if fit_run not in runs or runs[fit_run].kind != "thrust":
@@ -781,8 +797,9 @@ def load_run_campaign(path: str | Path, run_name: str) -> tuple[Campaign, Run]:
     """The campaign and one of its runs, for a command that works on that run alone.
 
     A file named for another run that does not exist is that run's problem (its own stages
-    fail on it), not this one's: it is not an error here. A missing file of this run, or a
-    campaign-wide one (a vehicle's parameter file), is.
+    fail on it), not this one's: it is not an error here. A missing file of this run, or
+    the parameter file of the vehicle it names, is (a vehicle no run of it names is shown
+    as missing on the campaign page; the scenarios name their own module files).
 
     Raises:
         ManifestError: as :func:`load_campaign`, for this run; no run ``run_name``.
@@ -791,7 +808,8 @@ def load_run_campaign(path: str | Path, run_name: str) -> tuple[Campaign, Run]:
     campaign = load_campaign(path, missing)
     run = campaign.run(run_name)
     own = f"runs.{run_name}."
+    mine = f"vehicles.{run.vehicle}.params" if run.vehicle else own
     for file, key in missing.items():
-        if key.startswith(own) or not key.startswith("runs."):
+        if key.startswith(own) or key == mine or not key.startswith(("runs.", "vehicles.")):
             raise ManifestError(file, f"file not found (named by {key} in {campaign.manifest})")
     return campaign, run

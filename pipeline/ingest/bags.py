@@ -273,6 +273,7 @@ def _check_topics(bag: Bag, wanted: Collection[str]) -> None:
         raise IngestError(
             bag.path,
             f"no topic {', '.join(missing)} in the bag; topics it has: {have}",
+            key="bodies",
         )
 
 
@@ -353,12 +354,15 @@ def read_poses(
     samples = {name: _Samples.concat(parts.pop(name)) for name in specs}
     for name, (topic, child) in specs.items():
         _check_selection(path, samples[name], topic, child, msgtypes[name])
+        if samples[name].stamp_ns.shape[0] == 0:  # a topic recorded without one message
+            raise IngestError(path, f"topic {topic} (body {name}) holds no messages; check "
+                                    "that its publisher ran while recording", key="bodies")
     stamps = {
         name: (s.stamp_ns if time_source == "header" else s.record_ns)
         for name, s in samples.items()
     }
     nonempty = [v for v in stamps.values() if v.size]
-    if not nonempty:
+    if not nonempty:  # pragma: no cover - every body's topic holds messages by now
         raise IngestError(path, "the selected topics hold no messages")
     start_ns = int(min(int(v.min()) for v in nonempty))
     track = partial(_body_track, start_ns=start_ns, min_repeats=min_repeats)

@@ -187,10 +187,16 @@ def ingest_run(campaign: Any, run_name: str, stream: str) -> RunIngest:
     path = run_file(run, stream, manifest)
     params: dict[str, Any] = {"run": run.name, "stream": stream, "file": str(path)}
     if stream == "mocap":
-        table = read_mocap(path, run.bodies, run.time_source, run.csv or None,
-                           csv_where=f"runs.{run.name}.csv", manifest=manifest,
-                           frozen=run.frozen_repeats,
-                           frozen_where=f"runs.{run.name}.frozen_repeats")
+        try:
+            table = read_mocap(path, run.bodies, run.time_source, run.csv or None,
+                               csv_where=f"runs.{run.name}.csv", manifest=manifest,
+                               frozen=run.frozen_repeats,
+                               frozen_where=f"runs.{run.name}.frozen_repeats")
+        except IngestError as err:  # a body's source: name the key that chose it
+            if err.key != "bodies":
+                raise
+            raise IngestError(err.path, f"{err.message} (set by runs.{run.name}.bodies in "
+                                        f"{manifest})") from err
         meta = dict(table.attrs.get("metadata", {}))
         params.update({"bodies": dict(run.bodies), "time_source": run.time_source,
                        "format": mocap_format(path)})

@@ -66,8 +66,27 @@ def read_csv_frame(path: str | Path, sep: str = ",") -> pd.DataFrame:
         raise IngestError(p, f"not a readable CSV file ({first})") from err
     if df.empty:
         raise IngestError(p, "no data rows after the header line")
+    _check_last_row(p, sep, df.shape[1])
     df.columns = [str(c).strip() for c in df.columns]
     return df
+
+
+def _check_last_row(p: Path, sep: str, ncols: int) -> None:
+    """IngestError when the file ends in the middle of a row (a truncated copy): its last
+    line has no newline and fewer cells than the header (pandas would pad it with NaN)."""
+    with open(p, "rb") as fh:
+        fh.seek(0, 2)
+        size = fh.tell()
+        fh.seek(max(0, size - 65536))
+        tail = fh.read()
+    if tail.endswith((b"\n", b"\r")):
+        return
+    last = tail.rsplit(b"\n", 1)[-1].decode("utf-8", errors="replace")
+    cells = last.count(sep) + 1
+    if cells < ncols:
+        raise IngestError(p, f"the last line has {cells} of the header's {ncols} cells and no "
+                             "line end: the file ends mid-row (a truncated copy?); re-copy "
+                             "or re-export it")
 
 
 def time_column(df: pd.DataFrame, column: str, path: str | Path) -> np.ndarray:

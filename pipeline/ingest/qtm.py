@@ -91,6 +91,16 @@ def _header(lines: list[str], path: Path) -> tuple[dict[str, list[str]], int]:
     )
 
 
+def _check_frame_count(path: Path, header: dict[str, list[str]], rows: int) -> None:
+    """IngestError when the export holds fewer data lines than its NO_OF_FRAMES says (a
+    truncated copy); more lines, or no readable count, pass."""
+    declared = header.get("NO_OF_FRAMES", [""])
+    if declared and declared[0].isdigit() and rows < int(declared[0]):
+        raise IngestError(path, f"{rows} data lines, but NO_OF_FRAMES (line "
+                                f"{header['NO_OF_FRAMES#line'][0]}) says {declared[0]}: the "
+                                "export is truncated; re-copy or re-export it")
+
+
 def _parse_header(header: dict[str, list[str]], path: Path) -> dict[str, Any]:
     missing = [k for k in REQUIRED_KEYS if k not in header]
     if missing:
@@ -299,8 +309,10 @@ def read_qtm(
             p,
             f"no body {', '.join(map(repr, unknown))} in BODY_NAMES "
             f"({', '.join(names)}); fix the run's bodies mapping",
+            key="bodies",
         )
     values = _read_values(p, col_line, len(columns))
+    _check_frame_count(p, header, values.shape[0])
     fs = float(info["FREQUENCY"])
     if "Time" in columns:
         time = values[:, columns.index("Time")]

@@ -197,7 +197,12 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
         where[run.name] = str(p)
     vehicles = {}
     for v in campaign.vehicles.values():
-        vehicles[v.name] = ParameterSet(v.name, v.params, model.load_module(v.params))
+        if not v.params.exists():  # its runs fail with the file and key; the page is built
+            continue
+        try:
+            vehicles[v.name] = ParameterSet(v.name, v.params, model.load_module(v.params))
+        except model.ModelError:  # an unreadable parameter file: shown as such, not fatal
+            continue
         files.append(v.params)
     scenarios: dict[Path, tuple[tuple[str, ...], tuple[ParameterSet, ...]]] = {}
     for run in campaign.runs.values():

@@ -438,7 +438,11 @@ def vehicles_table(cdata: CampaignData) -> Table:
             Column("thrusters", "Thrusters", fmt="text"))
     rows = []
     for v in cdata.campaign.vehicles.values():
-        ps = cdata.vehicles[v.name]
+        ps = cdata.vehicles.get(v.name)
+        if ps is None:  # its parameter file is missing or unreadable (its runs say which)
+            rows.append((v.name, v.description, _show_path(v.params, cdata.campaign.root)
+                         + " (missing or unreadable)", None, "unknown"))
+            continue
         thr = ", ".join(t.name for t in ps.params.thrusters)
         rows.append((v.name, v.description, _show_path(v.params, cdata.campaign.root),
                      ps.params.mass, thr or "none"))

@@ -26,6 +26,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import json
+import re
 import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -492,7 +493,9 @@ class _Generator:
         self.rule(paper, [summary, *summary_deps, *paper_deps, *pages], "report",
                   f"report-paper {mq} --processed {_q(processed)} --out {_q(paper)}")
         targets = [index, *report_pages, paper]
-        var = f"CAMPAIGN_{campaign.root.name.upper().replace('-', '_')}"
+        # one variable per folder: twin-lab and twin_lab must not share one (#15 item 5)
+        var = "CAMPAIGN_" + re.sub(r"[^A-Za-z0-9]", lambda m: "__" if m.group() == "_"
+                                   else f"_{ord(m.group()):x}_", campaign.root.name)
         phony = f"campaign-{campaign.root.name}"
         self.lines[start:start] = [
             f"# campaign {campaign.root.name}: {man}",

@@ -102,6 +102,9 @@ BASE_MANIFEST = """\
 [vehicles.std]
 params = "std.toml"
 
+[vehicles.gone]
+params = "gone_vehicle.toml"
+
 [filter]
 mocap_cutoff_hz = 5.0
 loadcell_cutoff_hz = 2.0
@@ -132,8 +135,9 @@ def measurement(name: str, file: str, bodies: str = '{ A = "/A/pose", B = "/B/po
             f"bodies = {bodies}\n{extra}")
 
 
-def thrust(name: str, file: str) -> str:
-    return f'\n[runs.{toml_key(name)}]\nkind = "thrust"\nvehicle = "std"\nfiles = ["{file}"]\n'
+def thrust(name: str, file: str, vehicle: str = "std") -> str:
+    return (f'\n[runs.{toml_key(name)}]\nkind = "thrust"\nvehicle = "{vehicle}"\n'
+            f'files = ["{file}"]\n')
 
 
 def toml_key(name: str) -> str:

@@ -32,11 +32,10 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
+import _hostile_base as base
 import pytest
 
 from pipeline.core.manifest import run_slug
-
-import _hostile_base as base
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 RECONFLAB = PROJECT_ROOT / ".venv" / "bin" / "reconflab"
@@ -121,9 +120,13 @@ def run_cases() -> list[RunCase]:
         RunCase("topic_not_in_bag", base.measurement("topic_not_in_bag", "ok.bag",
                                                      '{ A = "/A/pose", B = "/Z/pose" }'),
                 "ingest", "mocap.parquet", ("ok.bag", "/Z/pose", "runs.topic_not_in_bag.bodies")),
-        RunCase("body_topic_twice", base.measurement("body_topic_twice", "ok.bag",
-                                                     '{ A = "/A/pose", B = "/A/pose" }'),
-                "ingest", "mocap.parquet", ("ok.bag", "/A/pose", "runs.body_topic_twice.bodies")),
+        RunCase("scenario_missing", '\n[runs.scenario_missing]\nkind = "hydrostatic"\n'
+                'files = ["ok.bag"]\nscenario = "nope.toml"\n'
+                'bodies = { A = "/A/pose", B = "/B/pose" }\n',
+                "ingest", "mocap.parquet", ("nope.toml", "runs.scenario_missing.scenario")),
+        RunCase("vehicle_file_missing", base.thrust("vehicle_file_missing", "thrust_ok.csv",
+                                                    "gone"),
+                "ingest", "loadcell.parquet", ("gone_vehicle.toml", "vehicles.gone.params")),
         RunCase("scenario_missing_vehicle",
                 '\n[runs.scenario_missing_vehicle]\nkind = "hydrostatic"\nfiles = ["ok.bag"]\n'
                 'scenario = "scen_gone_vehicle.toml"\n'
@@ -170,6 +173,7 @@ class ManifestCase:
     name: str  # campaign folder
     manifest: str
     names: tuple[str, ...]  # what the one line must name besides the manifest
+    encoding: str = "utf-8"
 
 
 def _collide() -> str:
@@ -178,20 +182,22 @@ def _collide() -> str:
 
 
 MANIFEST_CASES = [
-    ManifestCase("m-syntax", '[runs.x\nkind = "measurement"\n', ("line 1",)),
+    ManifestCase("m-syntax", '[runs.x\nkind = "measurement"\n', ("not valid TOML", "line 3")),
     ManifestCase("m-unknown-key", base.measurement("x", "ok.bag", extra='colour = "red"\n'),
                  ("runs.x.colour",)),
     ManifestCase("m-body-twice", '\n[runs.x]\nkind = "measurement"\nfiles = ["ok.bag"]\n'
                  'bodies = { A = "/A/pose", A = "/B/pose" }\n', ("A",)),
+    ManifestCase("m-body-source-twice", base.measurement("x", "ok.bag",
+                                                         '{ A = "/A/pose", B = "/A/pose" }'),
+                 ("runs.x.bodies", "/A/pose")),
     ManifestCase("m-same-output", base.measurement("a b", "ok.bag")
                  + base.measurement(_collide(), "ok.bag"), ("runs.", _collide())),
     ManifestCase("m-vehicle-undefined", '\n[runs.t]\nkind = "thrust"\nvehicle = "nope"\n'
                  'files = ["thrust_ok.csv"]\n', ("runs.t.vehicle", "nope")),
-    ManifestCase("m-vehicle-file-missing", '[vehicles.std]\nparams = "gone.toml"\n'
-                 + base.thrust("t", "thrust_ok.csv"), ("vehicles.std.params", "gone.toml")),
-    ManifestCase("m-scenario-missing", '\n[runs.h]\nkind = "hydrostatic"\nfiles = ["ok.bag"]\n'
-                 'scenario = "nope.toml"\nbodies = { A = "/A/pose" }\n',
-                 ("runs.h.scenario", "nope.toml")),
+    ManifestCase("m-kind-unknown", '\n[runs.x]\nkind = "hydrostatik"\nfiles = ["ok.bag"]\n',
+                 ("runs.x.kind", "hydrostatik")),
+    ManifestCase("m-not-utf8", base.measurement("x", "ok.bag", extra='notes = "caf\xe9"\n'),
+                 ("not valid TOML",), "latin-1"),
 ]
 TWINS = ("twin-lab", "twin_lab")
 
@@ -199,11 +205,14 @@ TWINS = ("twin-lab", "twin_lab")
 @dataclass
 class Built:
     root: Path
-    make: subprocess.CompletedProcess
+    make: subprocess.CompletedProcess  # lab and the twins
+    make2: subprocess.CompletedProcess  # again, with the broken manifests added
     before: dict[str, str]
     after: dict[str, str]
     outside_before: set[str]
     outside_after: set[str]
+    lab_before: dict[str, str]  # processed/ and reports/ of lab before make2
+    lab_after: dict[str, str]
 
 
 def _hashes(folder: Path) -> dict[str, str]:
@@ -221,6 +230,20 @@ def _write_run_files(lab: Path, case: RunCase) -> None:
             path.write_bytes(content)
         else:
             path.write_text(content)
+
+
+def _run_make(root: Path, log: Path) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
+    env["RECONFLAB_THREADS"] = "1"
+    r = subprocess.run(["make", "-C", str(root), "--no-print-directory", "-k", "-j2",
+                        f"VENV={PROJECT_ROOT / '.venv'}", f"VENV_STAMP={root / '.venv-ready'}"],
+                       capture_output=True, text=True, env=env, timeout=1200)
+    log.write_text(r.stdout + "\n--- stderr ---\n" + r.stderr)
+    return r
+
+
+def _lab_outputs(root: Path) -> dict[str, str]:
+    return {**_hashes(root / "processed" / "lab"), **_hashes(root / "reports" / "lab")}
 
 
 @pytest.fixture(scope="session")
@@ -242,13 +265,6 @@ def built(tmp_path_factory) -> Built:
     for name in HOSTILE_NAMES:
         text += base.measurement(name, "ok.bag")
     (LAB / "campaign.toml").write_text(text)
-    for case in MANIFEST_CASES:
-        folder = raw / case.name
-        folder.mkdir()
-        for f in ("ok.bag", "thrust_ok.csv", "std.toml"):
-            shutil.copy(LAB / f, folder / f)
-        head = "" if "[vehicles" in case.manifest else '[vehicles.std]\nparams = "std.toml"\n'
-        (folder / "campaign.toml").write_text(head + case.manifest)
     for twin in TWINS:
         folder = raw / twin
         folder.mkdir()
@@ -256,16 +272,28 @@ def built(tmp_path_factory) -> Built:
         (folder / "campaign.toml").write_text(
             f'[campaign]\nname = "<img src=x onerror=alert(1)> {twin}"\n'
             + base.measurement("r", "ok.csv", '{ A = "rov" }', base.CSV_RUN.format(key="r")))
-    outside_before = {str(p) for p in top.rglob("*") if root not in p.parents and p != root}
+    logs = top / "logs"
+    logs.mkdir()
+
+    def outside() -> set[str]:
+        return {str(p) for p in top.rglob("*")
+                if root not in p.parents and p != root and logs not in p.parents}
+
+    outside_before = outside()
     before = _hashes(raw)
-    env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE")}
-    env["RECONFLAB_THREADS"] = "1"
-    r = subprocess.run(["make", "-C", str(root), "--no-print-directory", "-k", "-j2",
-                        f"VENV={PROJECT_ROOT / '.venv'}", f"VENV_STAMP={root / '.venv-ready'}"],
-                       capture_output=True, text=True, env=env, timeout=1200)
-    (top / "make.log").write_text(r.stdout + "\n--- stderr ---\n" + r.stderr)
-    outside_after = {str(p) for p in top.rglob("*") if root not in p.parents and p != root}
-    return Built(root, r, before, _hashes(raw), outside_before, outside_after - {str(top / "make.log")})
+    r = _run_make(root, logs / "make1.log")
+    lab_before = _lab_outputs(root)
+    for case in MANIFEST_CASES:
+        folder = raw / case.name
+        folder.mkdir()
+        for f in ("ok.bag", "thrust_ok.csv", "std.toml"):
+            shutil.copy(LAB / f, folder / f)
+        head = "" if "[vehicles" in case.manifest else '[vehicles.std]\nparams = "std.toml"\n'
+        (folder / "campaign.toml").write_bytes((head + case.manifest).encode(case.encoding))
+    before.update(_hashes(raw))
+    r2 = _run_make(root, logs / "make2.log")
+    return Built(root, r, r2, before, _hashes(raw), outside_before, outside(), lab_before,
+                 _lab_outputs(root))
 
 
 def _status(root: Path, run: str, output: str) -> dict:
@@ -291,6 +319,9 @@ def _rerun_stage(root: Path, output: Path, tmp: Path) -> subprocess.CompletedPro
 def test_make_exits_2_and_leaves_raw_and_the_rest_of_the_disk_alone(built):
     log = built.make.stdout[-3000:] + built.make.stderr[-6000:]
     assert built.make.returncode == 2, log
+    assert built.make.stderr.rstrip().endswith("the campaign pages list them"), log
+    assert built.make2.returncode == 2, built.make2.stderr[-4000:]
+    assert built.lab_after == built.lab_before  # broken campaigns added: lab untouched
     assert built.after == built.before
     assert built.outside_after == built.outside_before  # `../escape` wrote nothing outside
     leftovers = [p for d in ("processed", "reports") for p in (built.root / d).rglob("*")
@@ -341,13 +372,15 @@ def test_broken_run(built, case, tmp_path):
 def test_hostile_run_name_builds_escaped_and_safe_on_disk(built, name):
     root = built.root
     slug = run_slug(name)
-    assert re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", slug) and ".." not in slug
+    assert re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", slug) and "/" not in slug
     assert (root / "processed" / "lab" / slug / "quality.json").exists()
     page = (root / "reports" / "lab" / "runs" / f"{slug}.html").read_text()
     index = (root / "reports" / "lab" / "index.html").read_text()
     for text in (page, index):
         assert "<script>alert(1)" not in text
-        assert html.escape(name) in text or html.escape(name, quote=False) in text
+        if re.search(r"[<>\"']", name):
+            assert name not in text  # only ever escaped
+        assert name in html.unescape(text)
     for d in ("processed", "reports"):
         for p in (root / d).rglob("*"):
             assert p.resolve().is_relative_to(root / d)
@@ -364,6 +397,14 @@ def test_campaign_folders_that_differ_in_dash_and_underscore_stay_apart(built):
         assert twin in index
     a, b = ((root / "processed" / t / "r" / "mocap.parquet") for t in TWINS)
     assert a.exists() and b.exists() and a.resolve() != b.resolve()
+    # each campaign target lists its own folder's outputs, under a variable of its own
+    rules = (root / "processed" / "rules.mk").read_text()
+    defined = re.findall(r"^(CAMPAIGN_\S+) :=", rules, re.M)
+    assert len(defined) == len(set(defined))
+    for twin in TWINS:
+        var = re.search(rf"^campaign-{twin}: \$\((\S+)\)$", rules, re.M).group(1)
+        value = re.search(rf"^{re.escape(var)} := (.*)$", rules, re.M).group(1)
+        assert value.split() and all(t.startswith(f"reports/{twin}/") for t in value.split())
 
 
 # --- manifests that cannot be used ---------------------------------------------------------
@@ -372,9 +413,10 @@ def test_campaign_folders_that_differ_in_dash_and_underscore_stay_apart(built):
 def test_broken_manifest_fails_its_own_campaign(built, case):
     root = built.root
     manifest = f"raw/{case.name}/campaign.toml"
-    lines = [x for x in built.make.stderr.splitlines()
+    lines = [x for x in built.make2.stderr.splitlines()
              if manifest in x and x.startswith(("error:", "failed:"))]
-    assert lines, built.make.stderr[-4000:]
+    assert lines, built.make2.stderr[-4000:]
+    assert f"campaign-{case.name}] Error 2" in built.make2.stderr
     for name in case.names:
         assert any(name in x for x in lines), (name, lines)
     assert not (root / "reports" / case.name).exists()
