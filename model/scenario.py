@@ -381,6 +381,9 @@ def load_scenario(path: str | Path) -> Scenario:
         src = p
         if "params" in table:
             src = p.parent / str(table["params"])
+            if not src.is_file():  # name the key and the scenario that point at it
+                raise ScenarioError(src, f"file not found (named by modules.{name}.params "
+                                         f"in {p}); check the path")
             base = _read_toml(src)
             _check_keys(src, "module", base, MODULE_KEYS)
             merged.update(base)

@@ -419,9 +419,16 @@ def run_thrust_run(args: argparse.Namespace) -> int:
     if run.kind != "thrust":
         raise ThrustFitError(campaign.manifest, f"run {run.name!r} is a {run.kind} run, not a "
                                                 f"thrust run")
-    with located(args.input, {**_run_origins(campaign, run, args),
-                              **_option_origins(args, args.input)}):
-        return _run_thrust_run(args, campaign, run)
+    try:
+        with located(args.input, {**_run_origins(campaign, run, args),
+                                  **_option_origins(args, args.input)}):
+            return _run_thrust_run(args, campaign, run)
+    except ThrustFitError as err:  # what the log holds: blame the raw log (#15 item 5)
+        logs = [f for f in run.files if f.suffix.lower() == ".csv"] or list(run.files)
+        if err.path != str(args.input) or not logs:
+            raise
+        raise err.at(logs[0], f"{err.message} (fitted from {args.input}, named by "
+                              f"runs.{run.name}.files)") from err
 
 
 def _run_thrust_run(args: argparse.Namespace, campaign: Any, run: Any) -> int:

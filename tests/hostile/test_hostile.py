@@ -113,7 +113,7 @@ def run_cases() -> list[RunCase]:
                                                            "silent.bag"),
                 "ingest", "mocap.parquet", ("silent.bag", "/B/pose")),
         RunCase("loadcell_one_plateau", base.thrust("loadcell_one_plateau", "one_level.csv"),
-                "thrust", "thrust_fit.json", ("one_level.csv",),
+                "thrust", "thrust_fit.json", ("one_level.csv", "runs.loadcell_one_plateau.files"),
                 (("one_level.csv", base.loadcell_text([1650.0], dwell_s=10.0)),)),
         RunCase("missing_raw_file", base.measurement("missing_raw_file", "nowhere.bag"),
                 "ingest", "mocap.parquet", ("nowhere.bag", "runs.missing_raw_file.files")),
@@ -131,7 +131,8 @@ def run_cases() -> list[RunCase]:
                 '\n[runs.scenario_missing_vehicle]\nkind = "hydrostatic"\nfiles = ["ok.bag"]\n'
                 'scenario = "scen_gone_vehicle.toml"\n'
                 'bodies = { A = "/A/pose", B = "/B/pose" }\n',
-                "simulate", "sim.parquet", ("gone.toml", "scen_gone_vehicle.toml"),
+                "simulate", "sim.parquet",
+                ("gone.toml", "modules.A.params", "scen_gone_vehicle.toml"),
                 (("scen_gone_vehicle.toml", _scenario("gone.toml")),)),
         RunCase("scenario_bad_params",
                 '\n[runs.scenario_bad_params]\nkind = "hydrostatic"\nfiles = ["ok.bag"]\n'
@@ -319,9 +320,10 @@ def _rerun_stage(root: Path, output: Path, tmp: Path) -> subprocess.CompletedPro
 def test_make_exits_2_and_leaves_raw_and_the_rest_of_the_disk_alone(built):
     log = built.make.stdout[-3000:] + built.make.stderr[-6000:]
     assert built.make.returncode == 2, log
-    assert built.make.stderr.rstrip().endswith("the campaign pages list them"), log
+    assert f"{len(run_cases())} run(s) failed; the campaign pages list them" in built.make.stderr
     assert built.make2.returncode == 2, built.make2.stderr[-4000:]
-    assert built.lab_after == built.lab_before  # broken campaigns added: lab untouched
+    good = {k: v for k, v in built.lab_before.items() if k.startswith(tuple(GOOD_RUNS))}
+    assert good and {k: built.lab_after.get(k) for k in good} == good  # the good runs: untouched
     assert built.after == built.before
     assert built.outside_after == built.outside_before  # `../escape` wrote nothing outside
     leftovers = [p for d in ("processed", "reports") for p in (built.root / d).rglob("*")
@@ -361,7 +363,10 @@ def test_broken_run(built, case, tmp_path):
     assert r.returncode == 2, r.stderr
     msg = [x for x in r.stderr.splitlines() if x.strip()]
     assert msg == [f"error: {error}"] or (len(msg) == 1 and msg[0].startswith("error:")), msg
-    assert not list(tmp_path.iterdir())  # nothing partial beside the (absent) output
+    # nothing partial: only the failed attempt's status record beside the absent output
+    assert [p.name for p in tmp_path.iterdir()] == [".status"]
+    again = json.loads((tmp_path / ".status" / f"{case.output}.json").read_text())
+    assert again["outcome"] == "failed"
     page = (root / "reports" / "lab" / "runs" / f"{run_slug(case.name)}.html").read_text()
     assert "Build failed" in page and html.escape(error, quote=False).split(":")[0] in page
 
