@@ -425,7 +425,7 @@ def run_thrust_run(args: argparse.Namespace) -> int:
             return _run_thrust_run(args, campaign, run)
     except ThrustFitError as err:  # what the log holds: blame the raw log (#15 item 5)
         logs = [f for f in run.files if f.suffix.lower() == ".csv"] or list(run.files)
-        if err.path != str(args.input) or not logs:
+        if err.path != str(args.input) or err.key is not None or not logs:
             raise
         raise err.at(logs[0], f"{err.message} (fitted from {args.input}, named by "
                               f"runs.{run.name}.files)") from err

@@ -90,6 +90,8 @@ class CampaignData:
         qualities: motion run name -> its quality.json.
         failures: run name -> the status record of the stage that failed (those runs are
             not read).
+        vehicle_errors: vehicle name -> the one-line error of its missing or unreadable
+            parameter file (shown in the vehicles table; the page is still built).
     """
 
     campaign: Campaign
@@ -104,6 +106,7 @@ class CampaignData:
     joint_peaks: Mapping[str, tuple[Peak, ...]] = field(default_factory=dict)
     qualities: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     failures: Mapping[str, StageStatus] = field(default_factory=dict)
+    vehicle_errors: Mapping[str, str] = field(default_factory=dict)
 
 
 def run_files(campaign: Campaign, run: Run, processed: str | Path) -> dict[str, Path]:
@@ -196,12 +199,17 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
         files.append(p)
         where[run.name] = str(p)
     vehicles = {}
+    vehicle_errors: dict[str, str] = {}
     for v in campaign.vehicles.values():
-        if not v.params.exists():  # its runs fail with the file and key; the page is built
+        # a missing or unreadable parameter file is shown in the vehicles table with its
+        # error (the runs naming the vehicle fail on it); the page is still built (#15, #17)
+        if not v.params.exists():
+            vehicle_errors[v.name] = f"{v.params}: file not found"
             continue
         try:
             vehicles[v.name] = ParameterSet(v.name, v.params, model.load_module(v.params))
-        except model.ModelError:  # an unreadable parameter file: shown as such, not fatal
+        except model.ModelError as err:
+            vehicle_errors[v.name] = str(err)
             continue
         files.append(v.params)
     scenarios: dict[Path, tuple[tuple[str, ...], tuple[ParameterSet, ...]]] = {}
@@ -218,7 +226,7 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
             files.extend(s.path for s in sets if s.path != run.scenario)
     unique = tuple(dict.fromkeys(files))
     return CampaignData(campaign, summary, spath, comparisons, fits, vehicles, scenarios,
-                        unique, where, joint_peaks, qualities, failures)
+                        unique, where, joint_peaks, qualities, failures, vehicle_errors)
 
 
 def upstream(path: Path) -> Mapping[str, Any] | None:

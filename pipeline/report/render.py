@@ -439,9 +439,10 @@ def vehicles_table(cdata: CampaignData) -> Table:
     rows = []
     for v in cdata.campaign.vehicles.values():
         ps = cdata.vehicles.get(v.name)
-        if ps is None:  # its parameter file is missing or unreadable (its runs say which)
-            rows.append((v.name, v.description, _show_path(v.params, cdata.campaign.root)
-                         + " (missing or unreadable)", None, "unknown"))
+        if ps is None:  # its parameter file is missing or unreadable: say so, with why
+            why = cdata.vehicle_errors.get(v.name, "missing or unreadable")
+            rows.append((v.name, v.description, f"{_show_path(v.params, cdata.campaign.root)} "
+                         f"(not used: {why})", None, "unknown"))
             continue
         thr = ", ".join(t.name for t in ps.params.thrusters)
         rows.append((v.name, v.description, _show_path(v.params, cdata.campaign.root),

@@ -339,6 +339,7 @@ def test_the_good_runs_and_the_campaign_pages_still_build(built):
         assert (built.root / "reports" / "lab" / "runs" / f"{run}.html").exists()
     index = (built.root / "reports" / "lab" / "index.html").read_text()
     assert "Runs that failed" in index
+    assert "gone_vehicle.toml (not used:" in index  # a vehicle whose file is gone: shown
     summary = json.loads((processed / "summary.json").read_text())
     failed = {n for n, r in summary["runs"].items() if r.get("failed")}
     assert failed == {c.name for c in run_cases()}

@@ -314,11 +314,12 @@ def test_sqlite_without_definitions_uses_the_default_store(tmp_path: Path) -> No
 def test_topic_without_messages(tmp_path: Path, kind: str) -> None:
     empty = PoseStream("/quiet", np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 4)))
     path = write_bag(bag_path(tmp_path, kind), kind, [streams()[0], empty])
-    with pytest.raises(IngestError, match=r"the selected topics hold no messages"):
-        read_poses(path, {"Q": "/quiet"})
-    df = read_poses(path, {"A": "/mocap/a", "Q": "/quiet"})
-    assert df["Q.x"].isna().all()
-    assert df.attrs["metadata"]["bodies"]["Q"]["samples"] == 0
+    # alone or beside a body with messages: an error naming the topic and the body (no
+    # stage downstream could use an all-NaN body; the filter would blame processed/)
+    for bodies in ({"Q": "/quiet"}, {"A": "/mocap/a", "Q": "/quiet"}):
+        with pytest.raises(IngestError, match=r"topic /quiet \(body Q\) holds no messages"):
+            read_poses(path, bodies)
+    assert read_poses(path, {"A": "/mocap/a"})["A.x"].notna().all()
 
 
 # ----------------------------------------------------------------------------- bad input

@@ -126,10 +126,13 @@ def test_bad_fit_and_bad_vehicle_file_are_one_line(labweek, tmp_path, capsys):
     assert "'K_Q' must be a number, got str" in _one_error_line(capsys)
     doc["K_Q"] = 2e-4
     fit.write_text(json.dumps(doc))
+    # an unreadable vehicle file no longer stops the campaign pages (#15 item 5, #17 item 2):
+    # the vehicles table shows it with its error; the runs that simulate with it fail on it
     (manifest.parent / "vehicles" / "small.toml").write_text("mass = [")
-    assert main(["report-paper", str(manifest), "--processed", str(processed),
-                 "--out", str(tmp_path / "paper" / "MANIFEST.json")]) == 2
-    assert "small.toml: not valid TOML" in _one_error_line(capsys)
+    assert main(["report-campaign", str(manifest), "--processed", str(processed),
+                 "--out", str(tmp_path / "index.html")]) == 0
+    page = (tmp_path / "index.html").read_text()
+    assert "small.toml (not used:" in page and "not valid TOML" in page
 
 
 def test_unknown_run_and_wrong_suffix(labweek, tmp_path, capsys):
