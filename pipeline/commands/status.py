@@ -26,11 +26,17 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pipeline.core.errors import PipelineError
     from pipeline.core.layout import run_outputs
-    from pipeline.core.manifest import load_campaign
+    from pipeline.core.manifest import load_campaign, run_slug
     from pipeline.core.status import run_failure
 
     failed = 0
     for manifest in args.manifests:
+        folder = manifest.resolve().parent.name
+        if run_slug(folder) != folder:  # `reconflab rules` refuses it (make-unsafe name)
+            print(f"failed: {manifest}: the campaign folder {folder!r} needs a name of "
+                  "letters, digits, '_', '.' and '-'", file=sys.stderr)
+            failed += 1
+            continue
         try:
             campaign = load_campaign(manifest, {})
         except PipelineError as err:

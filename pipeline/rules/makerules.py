@@ -33,9 +33,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pipeline.core.errors import PipelineError
+from pipeline.core.errors import ManifestError, PipelineError
 from pipeline.core.layout import campaign_stamp, run_outputs, settings_stamp
-from pipeline.core.manifest import MANIFEST_NAME, Campaign, Run, load_campaign
+from pipeline.core.manifest import MANIFEST_NAME, Campaign, Run, load_campaign, run_slug
 
 #: The CLI module of each stage; a stage's sources are the project modules it imports,
 #: followed transitively (imports inside functions included), plus its package data.
@@ -167,6 +167,13 @@ def _rel(path: Path, root: Path) -> str:
         return str(path.resolve().relative_to(root.resolve()))
     except ValueError:
         return str(path.resolve())
+
+
+def _safe_folder(name: str) -> str:
+    """``name`` when it is a make- and URL-safe campaign folder name, else a safe spelling."""
+    if re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", name):
+        return name
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_.-") or "campaign"
 
 
 def _esc(path: str) -> str:
@@ -375,7 +382,7 @@ class _Generator:
 
     def broken(self, manifest: Path, err: PipelineError) -> None:
         """A manifest that cannot be parsed: one failing target for its campaign."""
-        target = f"campaign-{manifest.parent.name}"
+        target = f"campaign-{run_slug(manifest.parent.name)}"  # make-safe, distinct
         where = self.rel(Path(err.path)) if err.path else self.rel(manifest)
         self.lines += [f"# campaign {manifest.parent.name}: {self.rel(manifest)} (cannot be read)",
                        f".PHONY: {_esc(target)}", f"{_esc(target)}:",
@@ -385,6 +392,11 @@ class _Generator:
     def campaign(self, manifest: Path) -> None:
         missing: dict[Path, str] = {}
         try:
+            folder = manifest.parent.name
+            if _safe_folder(folder) != folder:  # make's lists split at spaces (#15 item 5)
+                raise ManifestError(manifest.parent, "a campaign folder's name must be made of "
+                                    "letters, digits, '_', '.' and '-' (it names make targets "
+                                    f"and URLs); rename it, e.g. to {_safe_folder(folder)}")
             campaign = load_campaign(manifest, missing if self.keep_going else None)
         except PipelineError as err:
             if not self.keep_going:

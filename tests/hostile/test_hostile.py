@@ -160,9 +160,12 @@ GOOD_RUNS = {
     "ok_qtm": base.measurement("ok_qtm", "ok.tsv", '{ A = "rov" }'),
     "ok_csv": base.measurement("ok_csv", "ok.csv", '{ A = "rov" }', base.CSV_RUN.format(key="ok_csv")),
     "ok_thrust": base.thrust("ok_thrust", "thrust_ok.csv"),
+    "ok_odd_file": base.measurement("ok_odd_file", "my file $x #1 it's%.csv", '{ A = "rov" }',
+                                    base.CSV_RUN.format(key="ok_odd_file")),
 }
 GOOD_OUTPUTS = {"ok_thrust": "thrust_fit.json"}  # the others: quality.json
 
+HOSTILE_FILE = "my file $x #1 it's%.csv"  # a raw file name make and the shell must carry
 HOSTILE_NAMES = ["../escape", "a/b/../../c", 'quo"te\'s', "<script>alert(1)</script>",
                  "with space", "nön-ascii ø 雪"]
 
@@ -197,6 +200,7 @@ MANIFEST_CASES = [
                  'files = ["thrust_ok.csv"]\n', ("runs.t.vehicle", "nope")),
     ManifestCase("m-kind-unknown", '\n[runs.x]\nkind = "hydrostatik"\nfiles = ["ok.bag"]\n',
                  ("runs.x.kind", "hydrostatik")),
+    ManifestCase("m odd folder", base.measurement("x", "ok.bag"), ("rename it",)),
     ManifestCase("m-not-utf8", base.measurement("x", "ok.bag", extra='notes = "caf\xe9"\n'),
                  ("not valid TOML",), "latin-1"),
 ]
@@ -259,6 +263,7 @@ def built(tmp_path_factory) -> Built:
     raw = root / "raw"
     LAB = raw / "lab"
     base.write_good_files(LAB)
+    shutil.copy(LAB / "ok.csv", LAB / HOSTILE_FILE)
     text = base.BASE_MANIFEST + "".join(GOOD_RUNS.values())
     for case in run_cases():
         _write_run_files(LAB, case)
@@ -420,9 +425,9 @@ def test_broken_manifest_fails_its_own_campaign(built, case):
     root = built.root
     manifest = f"raw/{case.name}/campaign.toml"
     lines = [x for x in built.make2.stderr.splitlines()
-             if manifest in x and x.startswith(("error:", "failed:"))]
-    assert lines, built.make2.stderr[-4000:]
-    assert f"campaign-{case.name}] Error 2" in built.make2.stderr
+             if f"raw/{case.name}" in x and x.startswith(("error:", "failed:"))]
+    assert len(lines) == 1, built.make2.stderr[-4000:]
+    assert f"campaign-{run_slug(case.name)}] Error 2" in built.make2.stderr
     for name in case.names:
         assert any(name in x for x in lines), (name, lines)
     assert not (root / "reports" / case.name).exists()
