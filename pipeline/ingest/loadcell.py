@@ -74,11 +74,14 @@ def read_csv_frame(path: str | Path, sep: str = ",") -> pd.DataFrame:
 def _check_last_row(p: Path, sep: str, ncols: int) -> None:
     """IngestError when the file ends in the middle of a row (a truncated copy): its last
     line has no newline and fewer cells than the header (pandas would pad it with NaN)."""
-    with open(p, "rb") as fh:
-        fh.seek(0, 2)
-        size = fh.tell()
-        fh.seek(max(0, size - 65536))
-        tail = fh.read()
+    try:
+        with open(p, "rb") as fh:
+            fh.seek(0, 2)
+            size = fh.tell()
+            fh.seek(max(0, size - 65536))
+            tail = fh.read()
+    except OSError:  # a pipe (/dev/stdin) has been read already and cannot be looked at
+        return
     if tail.endswith((b"\n", b"\r")):
         return
     last = tail.rsplit(b"\n", 1)[-1].decode("utf-8", errors="replace")
