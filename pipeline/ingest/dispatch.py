@@ -246,10 +246,16 @@ def ingest_run(campaign: Any, run_name: str, stream: str) -> RunIngest:
         if fmt is not None and fmt not in FORMATS:
             raise ManifestError(manifest, f"runs.{run.name}.format: unknown format {fmt!r}; "
                                           f"use one of {', '.join(FORMATS)} (see docs/formats.md)")
-        table = read_mocap(path, run.bodies, run.time_source, run.csv or None,
-                           csv_where=f"runs.{run.name}.csv", manifest=manifest,
-                           frozen=run.frozen_repeats,
-                           frozen_where=f"runs.{run.name}.frozen_repeats", fmt=fmt)
+        try:
+            table = read_mocap(path, run.bodies, run.time_source, run.csv or None,
+                               csv_where=f"runs.{run.name}.csv", manifest=manifest,
+                               frozen=run.frozen_repeats,
+                               frozen_where=f"runs.{run.name}.frozen_repeats", fmt=fmt)
+        except IngestError as err:  # a body's source: name the key that chose it
+            if err.key != "bodies":
+                raise
+            raise IngestError(err.path, f"{err.message} (set by runs.{run.name}.bodies in "
+                                        f"{manifest})") from err
         meta = dict(table.attrs.get("metadata", {}))
         params.update({"bodies": dict(run.bodies), "time_source": run.time_source,
                        "format": mocap_format(path, fmt)})

@@ -96,6 +96,8 @@ class CampaignData:
             not read).
         stage_failures: campaign-wide stage (``identify``, ``uncertainty``) -> its failed
             status record.
+        vehicle_errors: vehicle name -> the one-line error of its missing or unreadable
+            parameter file (shown in the vehicles table; the page is still built).
     """
 
     campaign: Campaign
@@ -111,6 +113,7 @@ class CampaignData:
     qualities: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     failures: Mapping[str, StageStatus] = field(default_factory=dict)
     stage_failures: Mapping[str, StageStatus] = field(default_factory=dict)
+    vehicle_errors: Mapping[str, str] = field(default_factory=dict)
 
 
 def run_files(campaign: Campaign, run: Run, processed: str | Path) -> dict[str, Path]:
@@ -209,8 +212,18 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
         files.append(p)
         where[run.name] = str(p)
     vehicles = {}
+    vehicle_errors: dict[str, str] = {}
     for v in campaign.vehicles.values():
-        vehicles[v.name] = ParameterSet(v.name, v.params, model.load_module(v.params))
+        # a missing or unreadable parameter file is shown in the vehicles table with its
+        # error (the runs naming the vehicle fail on it); the page is still built (#15, #17)
+        if not v.params.exists():
+            vehicle_errors[v.name] = f"{v.params}: file not found"
+            continue
+        try:
+            vehicles[v.name] = ParameterSet(v.name, v.params, model.load_module(v.params))
+        except model.ModelError as err:
+            vehicle_errors[v.name] = str(err)
+            continue
         files.append(v.params)
     scenarios: dict[Path, tuple[tuple[str, ...], tuple[ParameterSet, ...]]] = {}
     for run in campaign.runs.values():
@@ -227,7 +240,7 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
     unique = tuple(dict.fromkeys(files))
     return CampaignData(campaign, summary, spath, comparisons, fits, vehicles, scenarios,
                         unique, where, joint_peaks, qualities, failures,
-                        campaign_stage_failures(spath.parent))
+                        campaign_stage_failures(spath.parent), vehicle_errors)
 
 
 def campaign_stage_failures(processed_campaign: Path) -> dict[str, StageStatus]:

@@ -471,7 +471,12 @@ def vehicles_table(cdata: CampaignData) -> Table:
             Column("thrusters", "Thrusters", fmt="text"))
     rows = []
     for v in cdata.campaign.vehicles.values():
-        ps = cdata.vehicles[v.name]
+        ps = cdata.vehicles.get(v.name)
+        if ps is None:  # its parameter file is missing or unreadable: say so, with why
+            why = cdata.vehicle_errors.get(v.name, "missing or unreadable")
+            rows.append((v.name, v.description, f"{_show_path(v.params, cdata.campaign.root)} "
+                         f"(not used: {why})", None, "unknown"))
+            continue
         thr = ", ".join(t.name for t in ps.params.thrusters)
         rows.append((v.name, v.description, _show_path(v.params, cdata.campaign.root),
                      ps.params.mass, thr or "none"))
