@@ -25,6 +25,8 @@ MANIFEST = """
 [vehicles.standard]
 params = "standard.toml"
 
+[identify]                      # the identification (defaults: the last run of each kind holds out)
+
 [runs.hs1]
 kind = "hydrostatic"
 files = ["hs1.bag"]

@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.identify.vehicles import identified_vehicle_text
 
     campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure
-    settings = parse_identify(campaign.identify, args.manifest)
+    settings = parse_identify(campaign.identify or {}, args.manifest)
     out = args.out or Path(args.processed) / campaign.root.name / "identify" / \
         "identification.json"
     if out.suffix != ".json":

@@ -186,6 +186,27 @@ def register_identify(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=identify_page)
 
 
+def failed_stage_page(args: argparse.Namespace, campaign: Any, document: Path,
+                      title: str) -> bool:
+    """When a campaign-wide stage's document is missing because its last attempt failed,
+    write the page that says so (a whole page, with provenance) and return True."""
+    from pipeline.core.io import write_text
+    from pipeline.core.status import read_status, status_path
+    from pipeline.report.render import environment
+
+    st = read_status(document)
+    if document.exists() or st is None or st.ok:
+        return False
+    command = _command(args)
+    prov = _provenance(f"report-{st.stage}", [campaign.manifest, status_path(document)],
+                       {"processed": str(args.processed), "command": command})
+    html = environment().get_template("failed.html").render(
+        campaign=campaign, title=title, status=st, prov=_view(prov, command),
+        stem=campaign.root.name)
+    write_text(args.out, html, prov)
+    return True
+
+
 def identify_page(args: argparse.Namespace) -> int:
     from pipeline.core.io import write_text
     from pipeline.core.manifest import load_campaign
@@ -193,9 +214,11 @@ def identify_page(args: argparse.Namespace) -> int:
     from pipeline.report.render import environment, figure_view
 
     _check_out(args.out, ".html")
-    campaign = load_campaign(args.manifest)
+    campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure
     base = args.processed / campaign.root.name / "identify"
     path = identified.identification_path(args.processed / campaign.root.name)
+    if failed_stage_page(args, campaign, path, "Identification"):
+        return 0
     doc = identified.read(path)
     inputs = [campaign.manifest, path]
     overlays = []

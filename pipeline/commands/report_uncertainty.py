@@ -21,6 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pipeline.commands.report import failed_stage_page
     from pipeline.core.errors import PipelineError
     from pipeline.core.io import Provenance, read_json, read_table, write_text
     from pipeline.core.manifest import load_campaign
@@ -38,6 +39,8 @@ def run(args: argparse.Namespace) -> int:
         raise PipelineError(args.out, "the sensitivity page is HTML; name the output *.html")
     campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure
     doc_path = document_path(campaign, args.processed)
+    if failed_stage_page(args, campaign, doc_path, "Uncertainty and sensitivity"):
+        return 0
     doc = read_json(doc_path)
     inputs = [str(doc_path)]
     bands = {}

@@ -383,7 +383,7 @@ class Campaign:
     # uncertainty: the raw [uncertainty] table (checked by pipeline.uncertainty.config)
     uncertainty: Mapping[str, Any] | None = field(default=None, compare=False)
     # --- identify: the raw [identify] table, parsed and checked by pipeline.identify.settings
-    identify: Mapping[str, Any] = field(default_factory=dict)
+    identify: Mapping[str, Any] | None = None  # None: no [identify] table, no identification
 
     def runs_of_kind(self, *kinds: str) -> list[Run]:
         """The runs of the given kinds, in manifest order."""
@@ -833,8 +833,8 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
     uncertainty = None if ut is None else ut.data
     # --- identify: kept raw here (its checks live with the stage: pipeline.identify.settings)
     top.used.add("identify")
-    identify = top.data.get("identify", {})
-    if not isinstance(identify, Mapping):
+    identify = top.data.get("identify")
+    if identify is not None and not isinstance(identify, Mapping):
         raise ManifestError(shown, "identify: expected a table ([identify])")
     top.finish()
     # hostile corpus (#15 item 5): two runs must not write the same files (their slugs)
@@ -853,7 +853,8 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
                                            f"{fit_run!r} is not a thrust run")
     return Campaign(
         name=name, root=root, manifest=p, description=description, synthetic=synthetic,
-        vehicles=vehicles, runs=runs, uncertainty=uncertainty, identify=dict(identify),
+        vehicles=vehicles, runs=runs, uncertainty=uncertainty,
+        identify=None if identify is None else dict(identify),
     )
 
 

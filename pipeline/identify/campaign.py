@@ -211,26 +211,26 @@ def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed:
                       progress: Callable[[str], None] | None = None,
                       workers: int | None = None) -> Identification:
     """Identify the campaign's parameters (module docstring)."""
-    kinds = {r.name: r.kind for r in campaign.runs.values()}
-    motion = [r for r in campaign.runs.values() if r.kind in ("hydrostatic", "hydrodynamic")]
+    # a run whose build failed is listed on the campaign page; the fit goes on without it
+    failed = {n for n, r in campaign.runs.items() if run_failure(
+        run_outputs(campaign, r, processed).values()) is not None}
+    if failed and progress:
+        progress(f"left out (their build failed): {', '.join(sorted(failed))}")
+    kinds = {r.name: r.kind for r in campaign.runs.values() if r.name not in failed}
+    motion = [r for r in campaign.runs.values()
+              if r.kind in ("hydrostatic", "hydrodynamic") and r.name not in failed]
     templates = {}
     for r in motion:
         assert r.scenario is not None
         templates[r.name] = model.load_scenario(r.scenario)
     vehicle_sets = {n: tuple(p.name for p in s.modules.values()) for n, s in templates.items()}
+    if failed and settings.training is not None:  # the manifest's split, without them
+        settings = dataclasses.replace(settings, training=tuple(
+            n for n in settings.training if n not in failed))
+    if failed and settings.validation is not None:
+        settings = dataclasses.replace(settings, validation=tuple(
+            n for n in settings.validation if n not in failed))
     split = split_runs(settings, kinds, vehicle_sets)
-    # a run whose build failed is listed on the campaign page; the fit goes on without it
-    failed = {n for n in (*split.training, *split.validation) if run_failure(
-        run_outputs(campaign, campaign.runs[n], processed).values()) is not None}
-    if failed:
-        if progress:
-            progress(f"left out (their build failed): {', '.join(sorted(failed))}")
-        split = dataclasses.replace(
-            split, training=tuple(n for n in split.training if n not in failed),
-            validation=tuple(n for n in split.validation if n not in failed))
-        if not split.training:
-            raise settings.fail("training", "nothing to fit: every training run failed to "
-                                            "build (the campaign page lists them)")
     models = models_of(campaign, templates)
     # the manifest's parameters are checked before any processed file is read
     params = None if settings.parameters is None else \

@@ -552,12 +552,13 @@ class _Generator:
 
     def identify_rule(self, campaign: Campaign, outputs: Mapping[str, Mapping[str, str]],
                       vehicle_files: list[str], parameter_files: list[str]) -> list[str]:
-        """The identification's rule (none without motion runs): it reads every motion
+        """The identification's rule (none without motion runs or without an [identify]
+        table in the manifest): it reads every motion
         run's filtered poses, PWM table, thrust fits, simulation and comparison, the
         vehicle and scenario files, and its settings stamp (the [identify] table and the
         runs' kinds)."""
         motion = [r for r in campaign.runs.values() if r.kind in ("hydrostatic", "hydrodynamic")]
-        if not motion:
+        if not motion or campaign.identify is None:  # identification is asked for by the table
             return []
         deps: list[str] = []
         for run in motion:

@@ -108,7 +108,7 @@ params = "gone_vehicle.toml"
 [filter]
 mocap_cutoff_hz = 5.0
 loadcell_cutoff_hz = 2.0
-mean_window = 20
+mean_window_s = 0.2
 max_gap_s = 0.2
 
 [loadcell]
