@@ -14,7 +14,7 @@ DEMO_SEED ?= 1
 
 .DEFAULT_GOAL := all
 # Parallel by default, one job per core; an explicit -j on the command line wins.
-ifeq ($(filter -j%,$(MAKEFLAGS))$(findstring j,$(firstword -$(MAKEFLAGS))),)
+ifeq ($(RECONFLAB_LOCKED)$(filter -j%,$(MAKEFLAGS))$(findstring j,$(firstword -$(MAKEFLAGS))),)
 MAKEFLAGS += -j$(shell nproc 2>/dev/null || echo 1)
 endif
 .DELETE_ON_ERROR:
@@ -30,6 +30,31 @@ endif
 MAKE_LETTERS := $(filter-out -% %=%,$(firstword $(MAKEFLAGS)))
 DRY_RUN := $(if $(findstring n,$(MAKE_LETTERS))$(findstring q,$(MAKE_LETTERS)),yes)
 DRY_RUN := $(if $(findstring t,$(MAKE_LETTERS)),yes,$(DRY_RUN))
+
+# --- One build at a time in a tree (#15 item 6; docs/architecture.md "Interrupted and
+# concurrent builds") ---
+# A goal that writes processed/ or reports/ re-runs this make under `flock -o` on
+# $(PROCESSED)/.lock, so that a second make in the same tree waits for the first (the lock
+# goes with the flock process: a make killed, even by SIGKILL, holds no lock). Without
+# flock, or for -n/-q/-t and the goals below, make runs unlocked.
+UNLOCKED_GOALS := setup test lint bench browser latex help
+ifeq ($(RECONFLAB_LOCKED)$(DRY_RUN),)
+ifneq ($(filter-out $(UNLOCKED_GOALS),$(or $(MAKECMDGOALS),all)),)
+ifneq ($(shell command -v flock 2>/dev/null),)
+LOCK_GOALS := $(or $(MAKECMDGOALS),all)
+.PHONY: $(LOCK_GOALS)
+$(firstword $(LOCK_GOALS)):
+	@mkdir -p $(PROCESSED) && flock -o -n $(PROCESSED)/.lock true || echo "note: another \
+	  make is building in this tree; waiting for $(PROCESSED)/.lock" >&2
+	@+flock -o $(PROCESSED)/.lock $(MAKE) --no-print-directory -f $(firstword $(MAKEFILE_LIST)) \
+	  RECONFLAB_LOCKED=1 $(MAKECMDGOALS)
+$(wordlist 2,$(words $(LOCK_GOALS)),$(LOCK_GOALS)): $(firstword $(LOCK_GOALS)) ; @:
+RECONFLAB_LOCKING := yes
+endif
+endif
+endif
+ifndef RECONFLAB_LOCKING
+# --- (end of the lock block; its `endif` is the last line of this file) ---
 
 MANIFESTS := $(sort $(wildcard $(RAW)/*/campaign.toml))
 SOURCES := $(wildcard pipeline/*.py pipeline/*/*.py pipeline/*/templates/* model/*.py)
@@ -121,3 +146,5 @@ help:
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
 	@printf 'campaign-NAME\tbuild one campaign, raw/NAME, and print where its report is%s\n' \
 	  "$(if $(MANIFESTS), (here: $(patsubst $(RAW)/%/campaign.toml,campaign-%,$(MANIFESTS))))"
+
+endif # RECONFLAB_LOCKING (the lock block above)

@@ -80,35 +80,74 @@ class Provenance:
     parameters: Mapping[str, Any] = field(default_factory=dict)
 
     def record(self) -> dict[str, Any]:
-        """The JSON-ready record, hashing the inputs now."""
-        return {
+        """The JSON-ready record, hashing the inputs now (paths as :func:`to_jsonable`)."""
+        return to_jsonable({
             "stage": self.stage,
             "inputs": [{"path": str(p), "sha256": sha256_file(p)} for p in self.inputs],
-            "parameters": to_jsonable(dict(self.parameters)),
+            "parameters": dict(self.parameters),
             "package": "reconflab",
             "version": __version__,
             "git_revision": git_revision(),
-            "created_utc": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-        }
+            "created_utc": created_utc(),
+        })
+
+
+SOURCE_DATE_EPOCH = "SOURCE_DATE_EPOCH"
+"""The environment variable of reproducible builds: when set, the time every output records."""
+
+
+def created_utc() -> str:
+    """The build time an output records (ISO 8601, seconds, UTC).
+
+    ``SOURCE_DATE_EPOCH`` (integer seconds since 1970, https://reproducible-builds.org/specs/
+    source-date-epoch/) when it is set, so that two builds are byte-identical; else now.
+    """
+    value = os.environ.get(SOURCE_DATE_EPOCH, "").strip()
+    if not value:
+        return dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
+    try:
+        seconds = int(value)
+        when = dt.datetime.fromtimestamp(seconds, dt.UTC)
+    except (ValueError, OverflowError, OSError):
+        raise PipelineError(None, f"{SOURCE_DATE_EPOCH}={value!r} is not a time: give integer "
+                            "seconds since 1970-01-01 UTC, or unset it",
+                            key=SOURCE_DATE_EPOCH) from None
+    if seconds < 0:
+        raise PipelineError(None, f"{SOURCE_DATE_EPOCH}={value!r} is before 1970: give "
+                            "integer seconds since 1970-01-01 UTC, or unset it",
+                            key=SOURCE_DATE_EPOCH)
+    return when.isoformat(timespec="seconds")
 
 
 def to_jsonable(obj: Any) -> Any:
     """Convert numpy scalars/arrays, paths, tuples and non-finite floats for JSON output.
 
-    NaN and infinities become None (JSON has no such numbers).
+    NaN and infinities become None (JSON has no such numbers). A path (or a string that is
+    one) below the working directory, the project root where make runs, is written relative
+    to it, so that the same build in another folder writes the same bytes.
     """
+    try:
+        base = os.getcwd().rstrip(os.sep) + os.sep
+    except OSError:  # the working directory was removed: leave paths as they are
+        base = "\0"
+    return _jsonable(obj, base)
+
+
+def _jsonable(obj: Any, base: str) -> Any:
     if isinstance(obj, Mapping):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
+        return {str(k): _jsonable(v, base) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
+        return [_jsonable(v, base) for v in obj]
     if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
+        return _jsonable(obj.tolist(), base)
     if isinstance(obj, np.generic):
-        return to_jsonable(obj.item())
+        return _jsonable(obj.item(), base)
     if isinstance(obj, float):
         return obj if math.isfinite(obj) else None
     if isinstance(obj, Path):
-        return str(obj)
+        obj = str(obj)
+    if isinstance(obj, str) and obj.startswith(base):
+        return obj[len(base):]
     return obj
 
 
@@ -155,7 +194,7 @@ def write_bytes(path: str | Path, data: bytes, provenance: Provenance | None = N
     """Write bytes atomically, with a provenance sidecar when one is given."""
     target = Path(path)
     if provenance is not None:
-        _write_sidecar(target, provenance.record())
+        _write_sidecar(target, to_jsonable(provenance.record()))
     with atomic_open(target, "wb") as fh:
         fh.write(data)
 
@@ -167,7 +206,7 @@ def write_text(path: str | Path, text: str, provenance: Provenance | None = None
 
 def write_json(path: str | Path, document: Mapping[str, Any], provenance: Provenance) -> None:
     """Write a JSON document atomically; its provenance goes under ``"provenance"`` too."""
-    record = provenance.record()
+    record = to_jsonable(provenance.record())
     body = dict(to_jsonable(document))
     body["provenance"] = record
     text = json.dumps(body, indent=2, sort_keys=True, allow_nan=False) + "\n"
@@ -218,12 +257,17 @@ def write_table(
 
     target = Path(path)
     check_table_path(target)
-    record = provenance.record()
+    record = to_jsonable(provenance.record())
     meta = to_jsonable(dict(metadata or {}))
     _write_sidecar(target, {**record, "metadata": meta})
     with atomic_open(target, "wb") as fh:
         if target.suffix == ".parquet":
-            arrow = pa.Table.from_pandas(table, preserve_index=False)
+            # pandas stores df.attrs in its own schema metadata: the metadata and provenance
+            # are in ours (read_table restores them), the rest goes with portable paths
+            frame = table.copy(deep=False)
+            frame.attrs = to_jsonable({k: v for k, v in table.attrs.items()
+                                       if k not in ("metadata", "provenance")})
+            arrow = pa.Table.from_pandas(frame, preserve_index=False)
             blob = json.dumps({"provenance": record, "metadata": meta}, allow_nan=False)
             schema_meta = dict(arrow.schema.metadata or {})
             schema_meta[METADATA_KEY] = blob.encode()
