@@ -104,6 +104,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             write_status(StageStatus(stage, out, "skipped", line, str(cause[0])))
             print(f"skipped: {line}", file=sys.stderr)
             return EXIT_BAD_INPUT
+        # "ok" before the attempt: a command killed after its output is in place (SIGKILL
+        # skips everything after) leaves the record an uninterrupted run ends with; one
+        # killed before leaves no output, so make runs it again (#15 item 6)
+        write_status(StageStatus(stage, out, "ok"))
     try:
         status = args.func(args)
     except Exception as err:
@@ -119,8 +123,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
-    if out is not None and not status:
-        write_status(StageStatus(stage, out, "ok"))  # type: ignore[arg-type]
     return int(status or 0)
 
 
