@@ -122,8 +122,9 @@ def built(tmp_path_factory):
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     reference = sb.outputs(project)
     assert not [p for p in reference if sb.is_temporary(p)]
+    sb.clean(project)
     t0 = time.monotonic()
-    r = sb.make(project, "clean", "all")  # warm: the duration the kill delays are drawn from
+    r = sb.make(project)  # warm: the duration the kill delays are drawn from
     duration_s = time.monotonic() - t0
     assert r.returncode == 0, r.stderr[-3000:]
     assert sb.outputs(project) == reference
