@@ -123,6 +123,8 @@ def _watch(conn: socket.socket, main_thread: int, state: dict[str, bool]) -> Non
         return
     signal.pthread_kill(main_thread, signal.SIGINT)  # KeyboardInterrupt: outputs cleaned
     time.sleep(KILL_GRACE_S)
+    with contextlib.suppress(Exception):  # still in a write: no temporary is left behind
+        sys.modules["pipeline.core.io"].remove_own_temporaries()
     os._exit(128 + signal.SIGINT)
 
 

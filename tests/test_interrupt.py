@@ -30,7 +30,12 @@ from pathlib import Path
 import pytest
 import scratch_build as sb
 
-from pipeline.core.io import atomic_open, remove_stale_temporaries, write_text
+from pipeline.core.io import (
+    atomic_open,
+    remove_own_temporaries,
+    remove_stale_temporaries,
+    write_text,
+)
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 MAKE_MARKS = (
@@ -81,6 +86,17 @@ def test_a_write_killed_midway_keeps_the_old_file_and_the_next_write_sweeps_its_
         assert remove_stale_temporaries(target) == [] and mine[0].exists()
         fh.write("new\n")
     assert sorted(tmp_path.iterdir()) == [target] and target.read_text() == "new\n"
+
+
+def test_a_process_about_to_exit_removes_its_open_temporaries(tmp_path):
+    """The warm worker's child of a killed client, stuck in a write past its grace time."""
+    target = tmp_path / "out.json"
+    write_text(target, "old\n")
+    with pytest.raises(FileNotFoundError), atomic_open(target) as fh:
+        fh.write("half")
+        remove_own_temporaries()
+        assert sorted(tmp_path.iterdir()) == [target]
+    assert sorted(tmp_path.iterdir()) == [target] and target.read_text() == "old\n"
 
 
 def test_a_command_killed_after_its_output_leaves_the_uninterrupted_status(tmp_path):

@@ -166,6 +166,7 @@ def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO[Any]]:
     remove_stale_temporaries(target)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}.", suffix=TEMP_SUFFIX,
                                dir=target.parent)
+    _OPEN_TEMPORARIES.add(tmp)
     try:
         kwargs = {"encoding": "utf-8", "newline": ""} if mode == "w" else {}
         with os.fdopen(fd, mode, **kwargs) as fh:
@@ -178,6 +179,19 @@ def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO[Any]]:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+    finally:
+        _OPEN_TEMPORARIES.discard(tmp)
+
+
+_OPEN_TEMPORARIES: set[str] = set()  # this process's temporaries not yet renamed or removed
+
+
+def remove_own_temporaries() -> None:
+    """Remove this process's open temporaries (for a process about to ``os._exit`` while its
+    main thread is stuck in a write: the warm worker's child of a client that was killed)."""
+    for tmp in list(_OPEN_TEMPORARIES):
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
 
 
 TEMP_SUFFIX = ".tmp"
