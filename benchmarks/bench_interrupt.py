@@ -1,7 +1,9 @@
 """`make` killed with SIGKILL at random moments, at full size (#15 item 6).
 
 The whole small demo campaign (``reconflab synth --small``: seven runs of every kind) is built
-once uninterrupted in a scratch project (the reference, SOURCE_DATE_EPOCH set), then N trials
+once uninterrupted in a scratch project (the reference, SOURCE_DATE_EPOCH set; its three thrust
+runs fail, their plateaus being too short to fit, and so do the two runs needing their fits:
+make's status 2 and those status records are part of what is compared), then N trials
 each start a clean build, SIGKILL make's whole process group after a seeded random delay
 drawn from (0, the reference build's time) and run make again. Every few trials run with
 ``RECONFLAB_WORKER=0`` (every command in process) instead of the warm worker. Per trial it
@@ -51,12 +53,15 @@ def main() -> int:
     t0 = time.monotonic()
     r = sb.make(project)
     reference_s = time.monotonic() - t0
-    if r.returncode != 0:
+    if r.returncode not in (0, 2) or "report: reports/mini/index.html" not in r.stdout:
         print(r.stdout[-3000:], r.stderr[-3000:])
         return 1
+    status = r.returncode  # 2: the small campaign's thrust logs are too short to fit
+    failed = [ln for ln in r.stderr.splitlines() if ln.startswith("failed: ")]
     reference = sb.outputs(project)
     print(f"uninterrupted clean build (warm worker): {reference_s:.1f} s, "
-          f"{len(reference)} files", flush=True)
+          f"{len(reference)} files, make status {status} ({len(failed)} runs failed as "
+          "expected: their status records are compared too)", flush=True)
     rng = random.Random(args.seed)
     rows = []
     for i in range(args.trials):
@@ -69,7 +74,7 @@ def main() -> int:
               f" killed={t['killed']!s:5} partial={len(t['partial'])} "
               f"temporaries={len(t['temporaries'])} rerun={t['rerun']} "
               f"({t['rerun_s']:.1f} s) differ={len(t['differ'])}", flush=True)
-        if t["partial"] or t["differ"] or t["rerun"]:
+        if t["partial"] or t["differ"] or t["rerun"] != status:
             print("   ", t["partial"][:5], t["differ"][:5], t["rerun_log"][-800:])
     other = sb.scratch_project(work / "b" / "elsewhere", raw)
     sb.make(other)
@@ -87,7 +92,8 @@ def main() -> int:
           f"{sum(len(t['partial']) for t in rows)}")
     print(f"temporaries left by a kill: {sum(len(t['temporaries']) for t in rows)} "
           f"(in {sum(bool(t['temporaries']) for t in rows)} trials; removed by the rerun)")
-    print(f"reruns that failed: {sum(t['rerun'] != 0 for t in rows)}; "
+    print(f"reruns with another status than the uninterrupted build's: "
+          f"{sum(t['rerun'] != status for t in rows)}; "
           f"final trees differing from the uninterrupted build: "
           f"{sum(bool(t['differ']) for t in rows)}")
     if warm:
@@ -96,7 +102,7 @@ def main() -> int:
               f"({reference_s:.1f} s)")
     print(f"second clean build in another folder byte-identical: {same} "
           f"({len(second)} files)")
-    bad = any(t["partial"] or t["differ"] or t["rerun"] for t in rows) or not same
+    bad = any(t["partial"] or t["differ"] or t["rerun"] != status for t in rows) or not same
     return 1 if bad else 0
 
 
