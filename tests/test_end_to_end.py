@@ -95,6 +95,9 @@ def test_touching_one_raw_file_rebuilds_only_that_run(project):
         # the sweep reads every comparison (it reuses its finished chunks when they match)
         "uncertainty ", "report-uncertainty ",
         "identify ", "report-identify ",  # the identification reads every run's comparison
+        # every compared run's page draws its band of the sweep
+        *(f"report-run {r}" for r in (*(f"hydrostatic_{i}" for i in range(1, 6)),
+                                      "hydrodynamic_identical", "hydrodynamic_small")),
     }
     r = make(project)
     assert r.returncode == 0, r.stderr[-3000:]

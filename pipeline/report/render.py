@@ -618,6 +618,13 @@ def campaign_glance(cdata: CampaignData, runs: Sequence[RunData]) -> Glance:
                         zip(views[:-1], compared, strict=True)), tuple(views[-1]))
 
 
+def sensitivity_href(cdata: CampaignData) -> str | None:
+    """The sensitivity page's link, when the sweep ran (its page says so when it failed)."""
+    doc = cdata.summary_path.parent / "uncertainty" / "uncertainty.json"
+    ran = doc.exists() or "uncertainty" in cdata.stage_failures
+    return "sensitivity.html" if cdata.campaign.uncertainty is not None and ran else None
+
+
 def campaign_page(cdata: CampaignData, prov: ProvenanceView,
                   paper_href: str | None = "paper/MANIFEST.json",
                   run_data: Sequence[RunData] = (),
@@ -662,7 +669,7 @@ def campaign_page(cdata: CampaignData, prov: ProvenanceView,
         parameter_tables=parameter_tables(cdata),
         quality_table=t["quality"],
         glance=campaign_glance(cdata, run_data),
-        sensitivity_href="sensitivity.html" if c.uncertainty is not None else None,
+        sensitivity_href=sensitivity_href(cdata),
         modelled=any(r.kind in ("hydrostatic", "hydrodynamic") for r in runs),
         failures=[*((n, st, f"runs/{c.runs[n].slug}.html")
                     for n, st in cdata.failures.items()),
