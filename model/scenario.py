@@ -202,7 +202,10 @@ def _check_keys(path: Path, where: str, table: Any, allowed: set[str],
             f"unknown key(s) {unknown} in {where}; allowed: {sorted(allowed)}")
     missing = [k for k in required if k not in table]
     if missing:
-        raise ScenarioError(path, f"missing key(s) {missing} in {where}")
+        # the table is there; what it lacks is named, with what it takes
+        raise ScenarioError(path, f"missing key {', '.join(map(repr, missing))} in {where} "
+                                  f"(the table is there without it; its keys: "
+                                  f"{', '.join(sorted(allowed))}; see docs/formats.md)")
     return table
 
 

@@ -45,3 +45,21 @@ def test_csv_columns_missing_from_a_manifest_name_its_key(tmp_path, capsys):
                  "--out", str(tmp_path / "m.parquet")]) == 2
     line = _error(capsys)
     assert "[runs.r.csv.columns]" in line and "docs/formats.md" in line
+
+
+def test_an_incomplete_initial_table_names_what_it_lacks(tmp_path):
+    """'[initial.amcl] missing' read as if the table were absent; it has no position."""
+    import pytest
+
+    import model
+    from model.errors import ScenarioError
+
+    vehicles = ROOT / "model/scenarios/vehicles"
+    module = next(vehicles.glob("*.toml"))
+    s = tmp_path / "s.toml"
+    s.write_text(f'duration = 1.0\nrate = 10.0\n[modules.amcl]\nparams = "{module}"\n'
+                 '[initial.amcl]\nrpy_deg = [0, 0, 0]\n')
+    with pytest.raises(ScenarioError) as err:
+        model.load_scenario(s)
+    assert "missing key 'position' in [initial.amcl] (the table is there" in err.value.message
+    assert "docs/formats.md" in err.value.message
