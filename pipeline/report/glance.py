@@ -27,6 +27,7 @@ from pipeline.report.table import Column, Table
 OKABE_ITO = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#F0E442")
 MEASURED = {"color": "#0072B2", "lw": 1.0}
 SIMULATED = {"color": "#D55E00", "lw": 1.0, "ls": "--"}
+IDENTIFIED = {"color": "#009E73", "lw": 1.0, "ls": ":"}
 SMALL_WIDTH_IN = 2.4
 """Width of one small multiple, in."""
 
@@ -66,7 +67,8 @@ def channel_series(aligned: pd.DataFrame, sim: pd.DataFrame, channels: Sequence[
 
 
 def small_multiple(run: str, kind: str, series: Mapping[str, tuple[np.ndarray, ...]],
-                   bands: pd.DataFrame | None = None) -> Figure:
+                   bands: pd.DataFrame | None = None,
+                   identified: Mapping[str, tuple[np.ndarray, ...]] | None = None) -> Figure:
     """One run's primary channels: a free decay's angles against time (with ``bands``, the
     uncertainty stage's 5-95 % band shaded under the simulation), a thrust step's path seen
     from above (x against y of each body)."""
@@ -82,6 +84,11 @@ def small_multiple(run: str, kind: str, series: Mapping[str, tuple[np.ndarray, .
                 j = np.union1d(figures.envelope(sx, cols), figures.envelope(sy, cols))
                 ax.plot(my[i], mx[i], **MEASURED)
                 ax.plot(sy[j], sx[j], **SIMULATED)
+                if identified and f"{b}.x" in identified:
+                    _, _, _, ix = identified[f"{b}.x"]
+                    _, _, _, iy = identified[f"{b}.y"]
+                    k = np.union1d(figures.envelope(ix, cols), figures.envelope(iy, cols))
+                    ax.plot(iy[k], ix[k], **IDENTIFIED)
             ax.set_xlabel("y (m)", labelpad=1)
             ax.set_ylabel("x (m)", labelpad=1)
             ax.set_aspect("equal", adjustable="datalim")
@@ -99,6 +106,10 @@ def small_multiple(run: str, kind: str, series: Mapping[str, tuple[np.ndarray, .
                 i, j = figures.envelope(m, cols), figures.envelope(s, cols)
                 ax.plot(tm[i], m[i], **MEASURED)
                 ax.plot(ts[j], s[j], **SIMULATED)
+                if identified and ch in identified:
+                    _, _, ti, si = identified[ch]
+                    k = figures.envelope(si, cols)
+                    ax.plot(ti[k], si[k], **IDENTIFIED)
             ax.set_xlabel("t (s)", labelpad=1)
             names = sorted({ch.split(".", 1)[1] for ch in series})
             ax.set_ylabel(f"{'/'.join(names)} (deg)", labelpad=1)
@@ -108,9 +119,18 @@ def small_multiple(run: str, kind: str, series: Mapping[str, tuple[np.ndarray, .
     return fig
 
 
-def small_multiple_table(run: str, series: Mapping[str, tuple[np.ndarray, ...]]) -> Table:
-    """The small multiple's data: per channel the measured and simulated samples drawn."""
-    return series_table(f"glance-{run}", f"Run {run}: primary channels as drawn", series)
+def small_multiple_table(run: str, series: Mapping[str, tuple[np.ndarray, ...]],
+                         identified: Mapping[str, tuple[np.ndarray, ...]] | None = None
+                         ) -> Table:
+    """The small multiple's data: per channel the measured and simulated samples drawn (and
+    the simulation with the identified parameters, when there is one)."""
+    table = series_table(f"glance-{run}", f"Run {run}: primary channels as drawn", series)
+    if not identified:
+        return table
+    extra = series_table("x", "x", {ch: (v[2], v[3], v[2], v[3])
+                                    for ch, v in identified.items()})
+    rows = tuple((r[0], "identified", r[2], r[3]) for r in extra.rows if r[1] == "simulated")
+    return Table(table.id, table.title, table.columns, table.rows + rows, table.notes)
 
 
 def series_table(table_id: str, title: str,

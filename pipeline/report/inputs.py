@@ -44,6 +44,8 @@ class RunData:
             failed (then nothing else is read).
         bands: the uncertainty stage's prediction bands of a compared run, when the
             campaign has an [uncertainty] table and they were built.
+        identified_sim: the run simulated again with the identified parameters
+            (processed/<c>/identify/<run>/sim.parquet), when the campaign was identified.
     """
 
     run: Run
@@ -57,6 +59,7 @@ class RunData:
     raw: pd.DataFrame | None = None
     failure: StageStatus | None = None
     bands: pd.DataFrame | None = None
+    identified_sim: pd.DataFrame | None = None
 
 
 @dataclass(frozen=True)
@@ -148,9 +151,14 @@ def load_run(campaign: Campaign, run: Run, processed: str | Path) -> RunData:
     if campaign.uncertainty is not None and band_file.exists():
         files = {**files, "bands": band_file}
         bands = read_table(band_file)
+    identified = None
+    ident_file = Path(processed) / campaign.root.name / "identify" / run.slug / "sim.parquet"
+    if campaign.identify is not None and ident_file.exists():
+        files = {**files, "identified_sim": ident_file}
+        identified = read_table(ident_file)
     return RunData(run, files, comparison=read_comparison(files["comparison"]),
                    sim=read_table(files["sim"]), measured=read_table(files["mocap_filtered"]),
-                   bands=bands)
+                   bands=bands, identified_sim=identified)
 
 
 def _module_files(path: Path) -> dict[str, Path]:

@@ -570,17 +570,20 @@ def glance_view(data: RunData) -> FigureView:
     aligned = figures.align_measured(data.measured, list(data.comparison.bodies), comp, src)
     window = figures.compared_window(comp, data.sim["t"].to_numpy(float))
     series = glance.primary_series(aligned, data.sim, data.comparison, window)
+    ident = None
+    if data.identified_sim is not None:  # drawn against the same measurement
+        ident = glance.primary_series(aligned, data.identified_sim, data.comparison, window)
     name, kind = data.run.name, data.run.kind
     what = ("path seen from above, x against y (m)" if kind == "hydrodynamic"
             else "decaying Euler angle of each module against time (deg)")
     mse = (f"{format_value(data.comparison.mse.primary, Column('m', 'm'))} "
            f"{pretty_unit(data.comparison.mse.primary_unit)}")
-    return figure_view(glance.small_multiple(name, kind, series, data.bands),
+    return figure_view(glance.small_multiple(name, kind, series, data.bands, ident),
                        f"fig-glance-{data.run.slug}",
                        f"Run {name} ({kind}), {what}: measured (solid) and simulated "
                        f"(dashed); primary MSE {mse}",
                        f"{kind.capitalize()}: {what}. Primary MSE {mse}.", "small",
-                       data=glance.small_multiple_table(name, series),
+                       data=glance.small_multiple_table(name, series, ident),
                        data_name=f"{data.run.slug}-glance.csv")
 
 
@@ -777,16 +780,28 @@ def paper_figures(cdata: CampaignData, runs: Sequence[RunData],
     def overlay(data: RunData, body: str) -> list[Export]:
         # rendered at once, so the worker's one overlay figure is refilled (reuse)
         fig = overlay_figure(data, body, figures.FULL_WIDTH_IN, reuse=True)
-        return exports(f"fig_overlay_{data.run.slug}_{body}", fig,
-                       f"Run {data.run.name}: module {body}, measured and simulated "
-                       "(cf. Figs. 5, 6)", [str(p) for p in data.files.values()])
+        stem = f"fig_overlay_{data.run.slug}_{body}"
+        desc = f"Run {data.run.name}: module {body}, measured and simulated (cf. Figs. 5, 6)"
+        inputs = [str(p) for p in data.files.values()]
+        figs = exports(stem, fig, desc, inputs)
+        csv = overlay_table(data, body).to_csv().encode("utf-8")
+        return [*figs, Export(f"{stem}.csv", csv, "figure data",
+                              f"{desc}: the plotted series as CSV", tuple(inputs))]
 
     jobs: list[Callable[[], list[Export]]] = []
     if cdata.fits:
-        jobs.append(lambda: exports(
-            "fig_thrust", thrust_curve_figure(vehicle_fits(cdata), figures.COLUMN_WIDTH_IN),
-            "Thrust characteristic per vehicle (cf. Fig. 7), column width",
-            [cdata.where[r] for r in cdata.fits]))
+        def thrust() -> list[Export]:
+            inputs = [cdata.where[r] for r in cdata.fits]
+            desc = "Thrust characteristic per vehicle (cf. Fig. 7), column width"
+            figs = exports("fig_thrust", thrust_curve_figure(vehicle_fits(cdata),
+                                                             figures.COLUMN_WIDTH_IN),
+                           desc, inputs)
+            csv = thrust_tables.figure_table(vehicle_fits(cdata)).to_csv().encode("utf-8")
+            return [*figs, Export("fig_thrust.csv", csv, "figure data",
+                                  f"{desc}: the plotted points and curves as CSV",
+                                  tuple(inputs))]
+
+        jobs.append(thrust)
     for data in runs:
         if data.run.kind == "thrust":
             continue

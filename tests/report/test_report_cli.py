@@ -59,9 +59,10 @@ def test_paper_exports_are_deterministic(built, labweek):
                                     for r in dict.fromkeys(("hydrostatic_1", largest))])]
     listed = {f["name"]: f["sha256"] for f in
               json.loads((built / "paper" / "MANIFEST.json").read_text())["files"]}
-    # MSE, MSE steps, thrust, joint loads, params; figs: thrust, overlays, joint loads
-    n_overlays = 2 * (2 if largest == "hydrostatic_1" else 4)
-    assert len(again) == 3 + 2 + 3 + 2 + 3 * 2 + 2 + n_overlays + 3
+    # MSE, MSE steps, thrust, joint loads, params; figs (PDF, SVG and their data as CSV):
+    # thrust, overlays, joint loads
+    n_overlays = 3 * (2 if largest == "hydrostatic_1" else 4)
+    assert len(again) == 3 + 2 + 3 + 2 + 3 * 2 + 3 + n_overlays + 3
     for e in again:
         assert listed[e.name] == e.sha256, e.name
 
