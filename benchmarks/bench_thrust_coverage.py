@@ -55,22 +55,12 @@ def _oracle(pts, sig2: float, samples: np.ndarray) -> tuple[np.ndarray, np.ndarr
 def fits(shape: str, seed: int) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """{method: (estimates, lo, hi)} of K_L, K_Q for one generated log."""
     from scipy import stats
-    from tare_synth import NOISE_N, QUANTUM_N, SHARES, tare_log
+    from tare_synth import NOISE_N, QUANTUM_N, SHARES, tare_plateaus
 
-    from pipeline.core.manifest import FilterSettings, LoadCellCalibration
-    from pipeline.filter.filtering import FilterParams
-    from pipeline.thrust import FitOptions, PlateauSettings, detect_plateaus, series_from_log
+    from pipeline.thrust import FitOptions
     from pipeline.thrust.fit import fit_calibration
-    from pipeline.thrust.plateaus import tare_reference
 
-    df, tare_s = tare_log(shape, seed)
-    series = series_from_log(df, source=f"{shape} {seed}",
-                             calibration=LoadCellCalibration(units="N", tare_s=tare_s),
-                             filter_params=FilterParams.from_settings(FilterSettings(),
-                                                                      "loadcell"))
-    plateaus = detect_plateaus(series.t, series.pwm, series.force,
-                               PlateauSettings(min_trim_s=series.settle_s))
-    tare = tare_reference(plateaus, series.metadata)
+    plateaus, tare = tare_plateaus(shape, seed)
     pts = plateaus.points()
     opts = FitOptions(offset=True)
     out = {}

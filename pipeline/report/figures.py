@@ -215,9 +215,14 @@ def readable_angles_deg(s: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.nd
     return wrap_with_breaks(s), wrap_with_breaks(m)
 
 
+def wrapped_deg(deg: np.ndarray) -> np.ndarray:
+    """Angles (deg) wrapped to (-180, 180]; a NaN stays NaN."""
+    return -np.mod(-np.asarray(deg, float) + 180.0, 360.0) + 180.0
+
+
 def wrap_with_breaks(deg: np.ndarray) -> np.ndarray:
     """deg wrapped to (-180, 180]; the sample after each wrap jump becomes NaN."""
-    w = -np.mod(-deg + 180.0, 360.0) + 180.0
+    w = wrapped_deg(deg)
     jump = np.flatnonzero(np.abs(np.diff(w)) > 180.0) + 1
     w[jump] = np.nan
     return w

@@ -87,12 +87,6 @@ def intervals_table(doc: Mapping[str, Any], source: str) -> Table | None:
                  cols, rows, notes=(f"The longest 20 per body; from {source}.",))
 
 
-def wrapped_deg(angle_rad: np.ndarray) -> np.ndarray:
-    """Angles in (-180, 180] deg; a NaN stays NaN."""
-    deg = np.degrees(np.asarray(angle_rad, float))
-    return -np.mod(-deg + 180.0, 360.0) + 180.0
-
-
 def plotted(table: pd.DataFrame, body: str, column: str, cols: int) -> tuple[np.ndarray,
                                                                          np.ndarray]:
     """(t, value) of one channel as drawn: m for positions, wrapped deg for angles,
@@ -152,8 +146,8 @@ def plotted_table(raw: pd.DataFrame, filtered: pd.DataFrame, body: str, run_slug
     columns += [Column(c, c, "deg", digits=6) for c in figures.ANGLES]
     values = [t[keep]]
     values += [filtered[f"{body}.{c}"].to_numpy(dtype=float)[keep] for c in figures.POSITIONS]
-    values += [wrapped_deg(filtered[f"{body}.{c}"].to_numpy(dtype=float)[keep])
-               for c in figures.ANGLES]
+    values += [figures.wrapped_deg(np.degrees(
+        filtered[f"{body}.{c}"].to_numpy(dtype=float)[keep])) for c in figures.ANGLES]
     rows = tuple(tuple(float(v[i]) for v in values) for i in range(keep.size))
     return Table(f"trajectory-{run_slug}-{body}", f"Filtered pose of {body} as plotted",
                  tuple(columns), rows, notes=("min/max envelope of each channel",))

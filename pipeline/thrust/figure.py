@@ -59,6 +59,19 @@ def _branches(doc: Mapping[str, Any], lo: float, hi: float
     return out
 
 
+def plateau_points(doc: Mapping[str, Any]) -> tuple[np.ndarray, ...]:
+    """The plateau means a fit document draws: command, thrust (N, the curve plus the
+    residual), residual (N) and the plateau's standard error (N, NaN when unknown)."""
+    plateaus = {int(p["index"]): p for p in doc.get("plateaus", [])}
+    res = doc.get("residuals", [])
+    x = np.array([r["pwm"] for r in res], dtype=float)
+    r = np.array([r["residual"] for r in res], dtype=float)
+    se = np.array([(plateaus.get(int(q["point"])) or {}).get("se") or np.nan
+                   for q in res], dtype=float)
+    y = curve_from_document(doc, x) + r if x.size else x
+    return x, y, r, se
+
+
 def figure_data(fits: Mapping[str, Mapping[str, Any]] | Sequence[tuple[str, Mapping[str, Any]]]
                 ) -> list[tuple[str, str, float, float, float | None]]:
     """What :func:`thrust_figure` draws, as rows (label, ``plateau`` | ``fit`` |
@@ -67,13 +80,7 @@ def figure_data(fits: Mapping[str, Mapping[str, Any]] | Sequence[tuple[str, Mapp
     items = list(fits.items()) if isinstance(fits, Mapping) else list(fits)
     rows: list[tuple[str, str, float, float, float | None]] = []
     for label, doc in items:
-        plateaus = {int(p["index"]): p for p in doc.get("plateaus", [])}
-        res = doc.get("residuals", [])
-        x = np.array([r["pwm"] for r in res], dtype=float)
-        r = np.array([r["residual"] for r in res], dtype=float)
-        se = np.array([(plateaus.get(int(q["point"])) or {}).get("se") or np.nan
-                       for q in res], dtype=float)
-        y = curve_from_document(doc, x) + r if x.size else x
+        x, y, _, se = plateau_points(doc)
         rows += [(label, "plateau", float(a), float(b), float(1.96 * s) if np.isfinite(s)
                   else None) for a, b, s in zip(x, y, se, strict=True)]
         lo, hi = (float(x.min()), float(x.max())) if x.size else tuple(doc["pwm_range"])
@@ -125,13 +132,7 @@ def thrust_figure(
               f"command ({SYMBOLS.get(next(iter(units)), 'unit')})" if len(units) == 1 else
               "command (units differ)")
     for (label, doc), color in zip(items, colors, strict=True):
-        plateaus = {int(p["index"]): p for p in doc.get("plateaus", [])}
-        res = doc.get("residuals", [])
-        x = np.array([r["pwm"] for r in res], dtype=float)
-        r = np.array([r["residual"] for r in res], dtype=float)
-        se = np.array([(plateaus.get(int(q["point"])) or {}).get("se") or np.nan
-                       for q in res], dtype=float)
-        y = curve_from_document(doc, x) + r if x.size else x
+        x, y, r, se = plateau_points(doc)
         err = 1.96 * se if np.isfinite(se).any() else None
         ax.errorbar(x, y, yerr=err, fmt="o", ms=4, color=color, capsize=2, lw=1,
                     label=f"{label}: measured")

@@ -75,3 +75,21 @@ def tare_log(shape: str, seed: int, dwell_s: float = DWELL_S) -> tuple[pd.DataFr
     df = pd.DataFrame({"t": t, "pwm": pwm,
                        **{f"cell_{i + 1}": cells[:, i] for i in range(len(SHARES))}})
     return df, tare_s
+
+
+def tare_plateaus(shape: str, seed: int):
+    """The generated log as the pipeline sees it: filtered with the built-in settings, its
+    plateaus detected, and its tare reference (``(PlateauSet, TareReference | None)``)."""
+    from pipeline.core.manifest import FilterSettings, LoadCellCalibration
+    from pipeline.filter.filtering import FilterParams
+    from pipeline.thrust import PlateauSettings, detect_plateaus, series_from_log
+    from pipeline.thrust.plateaus import tare_reference
+
+    df, tare_s = tare_log(shape, seed)
+    series = series_from_log(df, source=f"{shape} {seed}",
+                             calibration=LoadCellCalibration(units="N", tare_s=tare_s),
+                             filter_params=FilterParams.from_settings(FilterSettings(),
+                                                                      "loadcell"))
+    plateaus = detect_plateaus(series.t, series.pwm, series.force,
+                               PlateauSettings(min_trim_s=series.settle_s))
+    return plateaus, tare_reference(plateaus, series.metadata)

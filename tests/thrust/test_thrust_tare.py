@@ -13,11 +13,9 @@ import math
 import numpy as np
 import pytest
 from scipy import stats
-from tare_synth import K_L, K_Q, NOISE_N, QUANTUM_N, SHAPES, tare_log
+from tare_synth import K_L, K_Q, NOISE_N, QUANTUM_N, SHAPES, tare_plateaus
 
-from pipeline.core.manifest import FilterSettings, LoadCellCalibration
-from pipeline.filter.filtering import FilterParams
-from pipeline.thrust import FitOptions, PlateauSettings, detect_plateaus, series_from_log
+from pipeline.thrust import FitOptions
 from pipeline.thrust.document import fit_document
 from pipeline.thrust.fit import TARE_LABEL, fit_calibration, weighted_lstsq
 from pipeline.thrust.plateaus import PlateauSet, TareReference, tare_reference
@@ -27,14 +25,7 @@ SIGMA2_N2 = 3 * (NOISE_N**2 + QUANTUM_N**2 / 12)  # white noise of the summed ce
 
 
 def _log(shape: str, seed: int) -> tuple[PlateauSet, TareReference]:
-    df, tare_s = tare_log(shape, seed)
-    series = series_from_log(df, source=f"{shape} {seed}",
-                             calibration=LoadCellCalibration(units="N", tare_s=tare_s),
-                             filter_params=FilterParams.from_settings(FilterSettings(),
-                                                                      "loadcell"))
-    plateaus = detect_plateaus(series.t, series.pwm, series.force,
-                               PlateauSettings(min_trim_s=series.settle_s))
-    tare = tare_reference(plateaus, series.metadata)
+    plateaus, tare = tare_plateaus(shape, seed)
     assert tare is not None
     return plateaus, tare
 
