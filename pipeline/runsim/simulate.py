@@ -15,7 +15,9 @@ For one hydrostatic or hydrodynamic run:
    measured pose at the event, de-tilted, then moved rigidly (rotation about the vertical and
    translation, which the dynamics do not see) onto the template's initial position and yaw;
    after a held segment the modules start from rest (pose: mean of the segment's last
-   ``rest_s``; nu = 0), otherwise nu comes from finite differences of the filtered pose
+   ``rest_s``; nu = 0; with a ``static`` tilt level, the equilibrium that tilt assumes,
+   since the rest mean differs from it only by tracking noise, which would otherwise tilt
+   the thrust), otherwise nu comes from finite differences of the filtered pose
    (frame-invariant); the other modules are placed by the joints;
 4. inputs: the PWM table's commands shifted to sim time (value in force at the event held at
    t = 0); thrust curves from the thrust fits; without a PWM table the template's inputs,
@@ -50,7 +52,12 @@ from pipeline.runsim.events import (
 from pipeline.runsim.inputs import sim_inputs, with_fits
 from pipeline.runsim.record import InitialStateRecord, RunSimulation, TiltEstimate
 from pipeline.runsim.refine import TiltFit, TiltProblem, refine_event_time, refine_tilt, tilt_of
-from pipeline.runsim.state import MeasuredState, initial_placement, measured_state
+from pipeline.runsim.state import (
+    MeasuredState,
+    initial_placement,
+    measured_state,
+    tilt_from_level_deg,
+)
 from pipeline.runsim.tilt import static_tilt
 
 TILT_MODES = ("auto", "zero", "static", "joint")
@@ -160,11 +167,12 @@ def reference_body(scenario: model.Scenario) -> str:
 
 def simulate_once(template: model.Scenario, reference: str, state: MeasuredState,
                   tilt: np.ndarray, inputs: Mapping[str, model.InputSignal],
-                  duration: float, rate: float) -> tuple[pd.DataFrame, model.Scenario,
-                                                         RigidTransform]:
+                  duration: float, rate: float, level: bool = False
+                  ) -> tuple[pd.DataFrame, model.Scenario, RigidTransform]:
     """One simulation from the measured state de-tilted by ``tilt``: (table, scenario,
-    placement tracking -> model)."""
-    init, placement = initial_placement(state, reference, tilt, template.initial[reference])
+    placement tracking -> model); ``level``: see :func:`initial_placement`."""
+    init, placement = initial_placement(state, reference, tilt, template.initial[reference],
+                                        level)
     scenario = replace(template, initial={reference: init}, inputs=dict(inputs),
                        duration=duration, rate=rate)
     return model.simulate(scenario), scenario, placement
@@ -365,9 +373,15 @@ def simulate_run(template: model.Scenario, kind: str, bodies: Sequence[str],
         tilt, method, notes = initial_tilt(measured, bodies, kind, mode, held)
     if n_invalid:
         notes.insert(0, f"{n_invalid} measured samples without a finite pose were left out")
+    # a static tilt says the modules rest level: started from rest, they start level
+    level = mode == "static" and held.window is not None and held.rest is not None
+    if level:
+        state = replace(state, method=f"{state.method}; roll and pitch: level, the "
+                        "equilibrium the static tilt was taken at (measured: "
+                        f"{tilt_from_level_deg(state, reference, tilt):.3f} deg from level)")
 
     def simulate(r: np.ndarray) -> tuple[pd.DataFrame, model.Scenario, RigidTransform]:
-        return simulate_once(template, reference, state, r, inputs, duration, rate)
+        return simulate_once(template, reference, state, r, inputs, duration, rate, level)
 
     sim, scenario, placement = simulate(tilt)
     if held.rest is not None and not event.from_manifest and event.signal != "pwm":

@@ -34,6 +34,13 @@ class MeasuredState:
     velocity_at_event: np.ndarray
 
 
+def tilt_from_level_deg(state: MeasuredState, reference: str, tilt: np.ndarray) -> float:
+    """The angle between the reference body's de-tilted measured attitude and level, deg
+    (its down axis against the vertical)."""
+    r = tilt.T @ rotation_matrix(state.quaternions[reference])
+    return float(np.degrees(np.arccos(np.clip(r[2, 2], -1.0, 1.0))))
+
+
 def _mean_quat(q: np.ndarray) -> np.ndarray:
     m = mean_quaternion(q)
     return m if m @ q[-1] >= 0 else -m
@@ -69,11 +76,15 @@ def measured_state(measured: pd.DataFrame, bodies: Sequence[str], reference: str
 
 
 def initial_placement(state: MeasuredState, reference: str, tilt: np.ndarray,
-                      template: model.InitialState) -> tuple[model.InitialState, RigidTransform]:
+                      template: model.InitialState, level: bool = False
+                      ) -> tuple[model.InitialState, RigidTransform]:
     """The reference module's initial state in the model frame and the placement used.
 
     The placement ``P`` (tracking -> model) is ``x -> Rz(dpsi) R_tilt^T x + c``, with dpsi
     and c chosen so that the reference body lands on the template's initial yaw and position.
+    ``level``: the module starts level at the template's yaw (the equilibrium a static tilt
+    was taken at), not at the de-tilted measured attitude, whose roll and pitch then differ
+    from level only by the noise of the rest mean against the tilt's segment mean.
     """
     p0, q0 = state.positions[reference], state.quaternions[reference]
     r_detilt = tilt.T @ rotation_matrix(q0)
@@ -81,7 +92,7 @@ def initial_placement(state: MeasuredState, reference: str, tilt: np.ndarray,
     _, yaw_tmpl = split_tilt_yaw(rotation_matrix(template.quaternion))
     rot = rot_z(yaw_tmpl - yaw_meas) @ tilt.T
     placement = RigidTransform(rot, template.position - rot @ p0)
-    q_model = quat_from_matrix(rot @ rotation_matrix(q0))
+    q_model = quat_from_matrix(rot_z(yaw_tmpl) if level else rot @ rotation_matrix(q0))
     if np.dot(q_model, q0) < 0:
         q_model = -q_model
     init = model.InitialState(position=np.array(template.position), quaternion=q_model,
