@@ -7,19 +7,21 @@ and ``P = diag(1/s_j)`` the prior rows, the estimator's covariance is the sandwi
 
     C = A^-1 B A^-1,   A = sum_c J_c^T J_c + P^T P,   B = sum_c S_c + P^T P,
 
-with ``S_c`` the long-run covariance of channel ``c``'s score ``g_t = J_t^T e_t``, estimated
-by Newey and West (Bartlett weights):
+with ``S_c`` the long-run covariance of channel ``c``'s score ``g_t = J_t^T e_t``. The
+Jacobian of a simulated response varies slowly against the residual's correlation (filtered
+tracking noise: about 0.1 s), so
 
-    S_c = n/(n-p) sum_{|k|<=L_c} (1 - |k|/(L_c+1)) sum_t g_t g_{t+k}^T.
+    S_c = tau_c n/(n-p) sum_t g_t g_t^T,   tau_c = 1 + 2 sum_k rho_k,
 
-When the residuals are white with the assumed noise level, ``S_c = J_c^T J_c`` and ``C`` is the
-textbook ``(J^T J)^-1``; when they are larger (model error), ``S_c`` scales by their variance;
-when they are correlated (filtered tracking data, unmodelled slow motion), the lag terms add
-what the autocorrelation takes from the information: for a slowly varying Jacobian
-``S_c ~ tau_c s_c^2 J_c^T J_c``, ``tau_c = 1 + 2 sum_k rho_k``, i.e. ``n_eff = n / tau_c``.
-The bandwidth ``L_c`` is twice the lag at which Geyer's initial positive sequence of the
-channel's residual autocorrelation ends (at most n/4); ``tau_c`` and ``n_eff`` are reported.
-Priors enter with their own variance (they are not scaled by the residuals).
+``rho_k`` the channel residual's autocorrelation and ``tau_c`` its integrated
+autocorrelation time by Geyer's initial positive sequence: the information of
+``n_eff = n / tau_c`` effective samples. When the residuals are white with the assumed noise
+level, ``S_c = J_c^T J_c`` and ``C`` is the textbook ``(J^T J)^-1``; when they are larger
+(model error) ``S_c`` scales by their variance. A Newey-West (Bartlett) estimate with
+twice Geyer's lag as bandwidth, used before, fell about 10 % short in variance on 5 Hz
+filtered noise (the Bartlett weights cut the positive lags): its 95 % intervals held the
+truth 93 % of the time, this estimate's 96 % (benchmarks/bench_identify.py). ``tau_c`` and
+``n_eff`` are reported. Priors enter with their own variance (not scaled by the residuals).
 """
 
 from __future__ import annotations
@@ -39,7 +41,8 @@ class ChannelNoise:
     Attributes:
         name: ``RUN:BODY.AXIS``. samples: n. rms: RMS of the weighted residual (1: the
             assumed noise level). tau: integrated autocorrelation time, samples.
-        effective_samples: n / tau. bandwidth: Newey-West lag L, samples.
+        effective_samples: n / tau. lag: the lag at which Geyer's initial positive
+            sequence ended, samples.
     """
 
     name: str
@@ -47,7 +50,7 @@ class ChannelNoise:
     rms: float
     tau: float
     effective_samples: float
-    bandwidth: int
+    lag: int
 
 
 def autocorrelation(e: np.ndarray) -> np.ndarray:
@@ -74,16 +77,12 @@ def geyer(rho: np.ndarray) -> tuple[float, int]:
     return max(tau, 1.0), 2 * m + 1
 
 
-def score_covariance(J: np.ndarray, e: np.ndarray, bandwidth: int, dof_factor: float
+def score_covariance(J: np.ndarray, e: np.ndarray, tau: float, dof_factor: float
                      ) -> np.ndarray:
-    """Newey-West long-run covariance of the score rows ``g_t = J_t e_t`` (Bartlett)."""
+    """The long-run covariance of the score rows ``g_t = J_t e_t`` for a Jacobian that varies
+    slowly against the residual's correlation: ``tau sum_t g_t g_t^T`` (module docstring)."""
     g = J * e[:, None]
-    S = g.T @ g
-    for k in range(1, bandwidth + 1):
-        w = 1.0 - k / (bandwidth + 1.0)
-        c = g[:-k].T @ g[k:]
-        S += w * (c + c.T)
-    return S * dof_factor
+    return tau * (g.T @ g) * dof_factor
 
 
 @dataclass(frozen=True)
@@ -131,14 +130,12 @@ def sandwich(blocks: Sequence[tuple[str, np.ndarray, np.ndarray]], prior_rows: n
     ss = 0.0
     notes = []
     for name, J, e in blocks:
-        rho = autocorrelation(e)
-        tau, lag = geyer(rho)
-        L = int(min(2 * lag, len(e) // 4))
+        tau, lag = geyer(autocorrelation(e))
         A = A + J.T @ J
-        B = B + score_covariance(J, e, L, dof)
+        B = B + score_covariance(J, e, tau, dof)
         ss += float(e @ e)
         notes.append(ChannelNoise(name, len(e), float(np.sqrt(np.mean(e * e))), tau,
-                                  len(e) / tau, L))
+                                  len(e) / tau, lag))
     Ai = np.linalg.pinv(A)
     C = Ai @ B @ Ai
     return Covariance(0.5 * (C + C.T), Ai * ss / max(n - p, 1), tuple(notes))

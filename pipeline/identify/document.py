@@ -18,7 +18,8 @@ METHOD = ("bounded nonlinear least squares (scipy.optimize.least_squares, trf) o
           "run-matched simulations of all training runs at once; residual: measured minus "
           "simulated primary channels of each comparison (same window and frame alignment), "
           "each over its noise level, plus (x - prior) / prior_sd rows; covariance: "
-          "Newey-West sandwich per run channel (autocorrelated residuals), 95 % interval "
+          "sandwich with each run channel's score scaled by its residual's integrated "
+          "autocorrelation time (Geyer; filtered, correlated residuals), 95 % interval "
           "estimate +- 1.96 sd; a parameter not excited or moving with another at |r| above "
           "the limit is held at its prior (else start) value")
 
@@ -81,7 +82,7 @@ def identification_document(ident: Identification, vehicle_files: Mapping[str, s
         "residuals": [{"name": n.name, "samples": n.samples, "rms_over_noise": n.rms,
                        "autocorrelation_time_samples": n.tau,
                        "effective_samples": n.effective_samples,
-                       "newey_west_lag_samples": n.bandwidth}
+                       "geyer_lag_samples": n.lag}
                       for n in fit.covariance.channels],
         "mse_before": {r: {**_mse(c), "role": roles[r]} for r, c in ident.before.items()},
         "mse_after": {r: {**_mse(d.comparison), "role": roles[r]}

@@ -28,7 +28,13 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from pipeline.identify.covariance import Covariance, correlation_of, sandwich
-from pipeline.identify.free import FreeParameter, alignment_values, run_values
+from pipeline.identify.free import (
+    FreeParameter,
+    alignment_values,
+    initial_values,
+    is_nuisance,
+    run_values,
+)
 from pipeline.identify.pool import SimulationPool
 from pipeline.identify.problem import RunProblem
 
@@ -103,7 +109,8 @@ class Objective:
     def _task(self, i: int, x: np.ndarray):
         pr = self.problems[i]
         vehicle, module = run_values(self.params, x, pr.run, pr.vehicles)
-        return i, vehicle, module, [alignment_values(self.params, x, pr.run)]
+        return (i, vehicle, module, initial_values(self.params, x, pr.run),
+                [alignment_values(self.params, x, pr.run)])
 
     def runs(self, z: np.ndarray) -> list[np.ndarray]:
         key = np.asarray(z, dtype=float).tobytes()
@@ -153,8 +160,8 @@ class Objective:
                 tasks.append(self._task(i, self.full(zz)))
                 where.append([(i, k)])
             if turns:
-                run, vehicle, module, _ = self._task(i, x)
-                tasks.append((run, vehicle, module, [a for _, a in turns]))
+                run, vehicle, module, initial, _ = self._task(i, x)
+                tasks.append((run, vehicle, module, initial, [a for _, a in turns]))
                 where.append([(i, k) for k, _ in turns])
         out = [np.zeros((len(b), len(self.active))) for b in base]
         for places, rs in zip(where, self.pool.evaluate(tasks), strict=True):
@@ -195,8 +202,9 @@ def _problems_of(obj: Objective, jacs: Sequence[np.ndarray], limit: float
         if not c > UNEXCITED * top:
             held[k] = "not excited by the training runs (scaled Jacobian column ~ 0)"
     keep = [k for k in range(len(obj.active)) if k not in held]
-    # a run's alignment parameters have the held segment's prior: never held for a correlation
-    nuisance = np.array([obj.params[j].path.startswith("alignment.") for j in obj.active])
+    # a run's alignment and initial-attitude parameters have the held segment's prior: never
+    # held for a correlation
+    nuisance = np.array([is_nuisance(obj.params[j]) for j in obj.active])
     while len(keep) > 1:
         Js = J[:, keep] * scale[keep]
         C = np.linalg.pinv(Js.T @ Js)
@@ -215,15 +223,15 @@ def _problems_of(obj: Objective, jacs: Sequence[np.ndarray], limit: float
     return held
 
 
-def with_alignment_prior(p: FreeParameter, problems: Sequence[RunProblem]) -> FreeParameter:
-    """A run's alignment parameter (not the time shift) without a prior gets the held
-    segment's uncertainty (:attr:`RunProblem.alignment_sd`) as a zero-mean prior: the
-    comparison took that alignment from the segment, and what the motion cannot tell apart
-    from it (a frame tilt from a thruster's pitch) stays as undecided as the segment left it."""
-    if p.prior is not None or not p.path.startswith("alignment.") or p.module is not None:
+def with_nuisance_prior(p: FreeParameter, problems: Sequence[RunProblem]) -> FreeParameter:
+    """A run's alignment (not the time shift) or initial-attitude parameter without a prior
+    gets the held segment's uncertainty (:attr:`RunProblem.nuisance_sd`) as a zero-mean
+    prior: the comparison and the simulation took those values from the segment, and what
+    the motion cannot tell apart from them (a frame tilt from a thruster's pitch, a decay's
+    initial angle from its damping) stays as undecided as the segment left it."""
+    if p.prior is not None or not is_nuisance(p):
         return p
-    key = p.path.removeprefix("alignment.")
-    sd = next((pr.alignment_sd.get(key) for pr in problems if pr.run == p.run), None)
+    sd = next((pr.nuisance_sd.get(p.path) for pr in problems if pr.run == p.run), None)
     return p if not sd else dataclasses.replace(p, prior=(0.0, sd))
 
 
@@ -235,7 +243,7 @@ def identify(problems: Sequence[RunProblem], params: Sequence[FreeParameter],
     from pipeline.core.errors import CompareError
 
     t0 = time.monotonic()
-    params = [with_alignment_prior(p, problems) for p in params]
+    params = [with_nuisance_prior(p, problems) for p in params]
     x = np.array([p.start for p in params], dtype=float)
     held: dict[int, str] = {}
     for j, p in enumerate(params):

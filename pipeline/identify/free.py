@@ -65,6 +65,24 @@ class FreeParameter:
 ALIGNMENT = ("time_shift_s", "tilt_x_deg", "tilt_y_deg", "yaw_deg", "shift_x_m", "shift_y_m",
              "shift_z_m")
 
+#: A run's initial-attitude parameters (``runs.RUN.initial.KEY``): nuisance parameters for
+#: the reference module's initial attitude, which the simulation took from the mean of a
+#: noisy held pose, turned about the model frame's x and y axes (deg). A free decay's
+#: initial angle sets the amplitude every later swing is measured against. (The initial
+#: heading is the template's by construction; its error is the alignment's ``yaw_deg``.)
+INITIAL = ("roll_deg", "pitch_deg")
+
+#: The run-level nuisance families (never held for a correlation; priors from the held segment).
+NUISANCE = ("alignment.", "initial.")
+
+#: A decay channel's angle -> its initial-attitude parameter.
+INITIAL_OF_ANGLE = {"roll": "roll_deg", "pitch": "pitch_deg"}
+
+
+def is_nuisance(p: FreeParameter) -> bool:
+    """Whether ``p`` is a run's alignment or initial-attitude parameter."""
+    return p.module is None and p.path.startswith(NUISANCE)
+
 
 def unit_of(path: str) -> str:
     """The unit of a module path (SNAME damping: per translational / rotational axis)."""
@@ -84,7 +102,7 @@ def unit_of(path: str) -> str:
     if head in ("r_g", "r_b"):
         return "m"
     key = path.rsplit(".", 1)[-1]
-    if head == "alignment":
+    if head in ("alignment", "initial"):
         return key.rsplit("_", 1)[-1]
     return {"yaw_deg": "deg", "pitch_deg": "deg", "thrust_scale": "1", "K_L": "N/us",
             "K_Q": "N/us^2", "x": "m", "y": "m", "z": "m"}.get(key, "")
@@ -95,7 +113,7 @@ def default_bounds(path: str, nominal: float) -> tuple[float, float]:
     inertia and masses 0.5..2x, positions +-0.1 m, anything else +-50 %."""
     head = path.partition(".")[0]
     key = path.rsplit(".", 1)[-1]
-    if head == "alignment":
+    if head in ("alignment", "initial"):
         return {"s": (-0.5, 0.5), "deg": (-2.0, 2.0), "m": (-0.05, 0.05)}[key.rsplit("_", 1)[-1]]
     if head in ("linear_damping", "quadratic_damping"):
         return 0.0, max(10.0 * abs(nominal), 1e-3)
@@ -150,18 +168,19 @@ def resolve(spec: ParameterSpec, models: Models, settings: IdentifySettings) -> 
                                      f"{', '.join(models.runs)} (runs.RUN.MODULE.PATH)")
         run = runs[-1]
         mod, _, rest = rest[len(run) + 1:].partition(".")
-        if mod == "alignment":
-            if rest not in ALIGNMENT:
-                raise settings.fail(key, f"no alignment parameter {rest!r}; use "
-                                         f"{', '.join(ALIGNMENT)}")
-            lo, hi = spec.bounds or default_bounds(f"alignment.{rest}", 0.0)
+        if mod in ("alignment", "initial"):
+            known = ALIGNMENT if mod == "alignment" else INITIAL
+            if rest not in known:
+                raise settings.fail(key, f"no {mod} parameter {rest!r}; use "
+                                         f"{', '.join(known)}")
+            lo, hi = spec.bounds or default_bounds(f"{mod}.{rest}", 0.0)
             start = 0.0 if spec.start is None else spec.start
             if not lo <= start <= hi:
                 raise settings.fail(key, f"the bounds [{lo:g}, {hi:g}] exclude the start "
                                          f"value {start:g}")
             prior = None if spec.prior_sd is None else (
                 start if spec.prior is None else spec.prior, spec.prior_sd)
-            return FreeParameter(name, f"alignment.{rest}", unit_of(f"alignment.{rest}"),
+            return FreeParameter(name, f"{mod}.{rest}", unit_of(f"{mod}.{rest}"),
                                  None, run, None, float(start), 0.0, (lo, hi), prior, spec.key)
         if mod not in models.runs[run]:
             raise settings.fail(key, f"run {run!r} has no module {mod!r}; its modules are "
@@ -202,7 +221,8 @@ def default_specs(kind: str, run: str, vehicles: Mapping[str, str],
 
     A free decay frees, per vehicle of a decaying body, the decaying axis' linear and
     quadratic damping and its inertia (the period fixes only the stiffness/inertia ratio, so
-    the stiffness stays), and the run's event-time shift. A thrust step frees each
+    the stiffness stays), the run's event-time shift and its initial angle about each
+    decaying axis (:data:`INITIAL`). A thrust step frees each
     vehicle's surge and yaw damping (linear and quadratic), each module's thruster yaw and
     pitch misalignment in that run, and the run's frame tilt (:data:`ALIGNMENT`).
     ``decay_channels``: the comparison's (``BODY.roll`` ...); ``thrusters``: module ->
@@ -218,6 +238,9 @@ def default_specs(kind: str, run: str, vehicles: Mapping[str, str],
                     ParameterSpec(f"{v}.quadratic_damping.{quad}"),
                     ParameterSpec(f"{v}.inertia.{inertia}")]
         out.append(ParameterSpec(f"runs.{run}.alignment.time_shift_s"))
+        for angle in dict.fromkeys(c.partition(".")[2] for c in decay_channels):
+            if angle in INITIAL_OF_ANGLE:
+                out.append(ParameterSpec(f"runs.{run}.initial.{INITIAL_OF_ANGLE[angle]}"))
     else:
         out += [ParameterSpec(f"runs.{run}.alignment.{k}") for k in ALIGNMENT[1:]]
         for module, v in vehicles.items():
@@ -259,4 +282,11 @@ def alignment_values(params: Sequence[FreeParameter], x: np.ndarray, run: str
                      ) -> dict[str, float]:
     """The run's alignment parameters at ``x`` (``KEY -> value``, :data:`ALIGNMENT`)."""
     return {p.path.removeprefix("alignment."): float(v) for p, v in zip(params, x, strict=True)
-            if p.run == run and p.module is None}
+            if p.run == run and p.module is None and p.path.startswith("alignment.")}
+
+
+def initial_values(params: Sequence[FreeParameter], x: np.ndarray, run: str
+                   ) -> dict[str, float]:
+    """The run's initial-attitude parameters at ``x`` (``KEY -> value``, :data:`INITIAL`)."""
+    return {p.path.removeprefix("initial."): float(v) for p, v in zip(params, x, strict=True)
+            if p.run == run and p.module is None and p.path.startswith("initial.")}

@@ -20,16 +20,17 @@ from pipeline.identify.problem import RunProblem
 #: The problems of the pool being run (inherited by the forked workers).
 _PROBLEMS: Sequence[RunProblem] = ()
 
-#: (run index, vehicle values, module values, alignment values of each residual wanted)
-Task = tuple[int, Mapping[str, float], Mapping[str, Mapping[str, float]],
+#: (run index, vehicle values, module values, initial-attitude values, alignment values of
+#: each residual wanted)
+Task = tuple[int, Mapping[str, float], Mapping[str, Mapping[str, float]], Mapping[str, float],
              Sequence[Mapping[str, float]]]
 
 
 def _evaluate(task: Task) -> tuple[bool, Any]:
-    i, vehicle, module, alignments = task
+    i, vehicle, module, initial, alignments = task
     try:
         p = _PROBLEMS[i]
-        sim = p.simulate(vehicle, module)
+        sim = p.simulate(vehicle, module, initial)
         return True, [p.residual(sim, a) for a in alignments]
     except Exception as err:  # raised by the parent, in task order
         return False, err

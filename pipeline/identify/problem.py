@@ -24,7 +24,7 @@ import pandas as pd
 
 import model
 from model.parameters import scenario_with
-from model.rotation import axis_angle_matrix, rpy_from_quat
+from model.rotation import axis_angle_matrix, quat_from_matrix, rotation_matrix, rpy_from_quat
 from pipeline.compare.alignment import compared_samples, sim_at
 from pipeline.compare.compare import model_frame_poses
 from pipeline.compare.result import Comparison
@@ -52,8 +52,13 @@ class RunProblem:
         target: the measured channels at ``tau`` in the model frame, (n, channels).
         sigma: noise level per channel (its unit).
         noise_method: how ``sigma`` was found.
-        alignment_sd: standard errors of the alignment the held segment gave
-            (:func:`held_alignment_sd`): the priors of the run's alignment parameters.
+        nuisance_sd: standard errors of what the held segment gave the alignment and the
+            initial attitude (:func:`held_nuisance_sd`; ``alignment.KEY``,
+            ``initial.KEY``): the priors of the run's nuisance parameters.
+        pivot: the point the alignment's rotation turns about, model frame, m: the
+            reference module's initial position, onto which the initial placement put its
+            measured rest position (a tilt or heading error of the placement turns the
+            measured poses about it).
     """
 
     run: str
@@ -66,7 +71,8 @@ class RunProblem:
     target: np.ndarray
     sigma: np.ndarray
     noise_method: str
-    alignment_sd: Mapping[str, float] = dataclasses.field(default_factory=dict)
+    nuisance_sd: Mapping[str, float] = dataclasses.field(default_factory=dict)
+    pivot: np.ndarray | None = None
 
     @property
     def size(self) -> int:
@@ -74,9 +80,14 @@ class RunProblem:
         return int(self.target.size)
 
     def simulate(self, vehicle_values: Mapping[str, float],
-                 module_values: Mapping[str, Mapping[str, float]]) -> pd.DataFrame:
-        """The run simulated with the given parameter values."""
-        return model.simulate(scenario_with(self.scenario, vehicle_values, module_values))
+                 module_values: Mapping[str, Mapping[str, float]],
+                 initial_values: Mapping[str, float] | None = None) -> pd.DataFrame:
+        """The run simulated with the given parameter values (``initial_values``: the
+        reference module's initial attitude turned, :data:`~pipeline.identify.free.INITIAL`)."""
+        scenario = scenario_with(self.scenario, vehicle_values, module_values)
+        if initial_values and any(initial_values.values()):
+            scenario = turned_initial(scenario, initial_values)
+        return model.simulate(scenario)
 
     def predicted(self, sim: pd.DataFrame) -> np.ndarray:
         """The fitted channels of a simulation at ``tau``, (n, channels)."""
@@ -93,7 +104,7 @@ class RunProblem:
         if a.get("time_shift_s"):
             t = sim["t"].to_numpy(dtype=float)
             tau = np.clip(tau - a["time_shift_s"], t[0], t[-1])
-        target = _turned(self.target, list(self.channels), a) if any(
+        target = _turned(self.target, list(self.channels), a, self.pivot) if any(
             v for k, v in a.items() if k != "time_shift_s") else self.target
         e = target - channel_values(sim, self.channels, tau)
         for j, u in enumerate(self.units):
@@ -102,10 +113,26 @@ class RunProblem:
         return (e / self.sigma).T.ravel()
 
 
-def _turned(target: np.ndarray, channels: Sequence[str], a: Mapping[str, float]
-            ) -> np.ndarray:
+def turned_initial(scenario: model.Scenario, values: Mapping[str, float]) -> model.Scenario:
+    """The scenario with its reference module's initial attitude turned about the model
+    frame's axes: ``R = Ry(pitch_deg) Rx(roll_deg) R_0`` (position and body velocity
+    kept)."""
+    ref = next(iter(scenario.initial))
+    init = scenario.initial[ref]
+    turn = axis_angle_matrix([0.0, 1.0, 0.0], np.radians(values.get("pitch_deg", 0.0))) @ \
+        axis_angle_matrix([1.0, 0.0, 0.0], np.radians(values.get("roll_deg", 0.0)))
+    q = quat_from_matrix(turn @ rotation_matrix(np.asarray(init.quaternion, dtype=float)))
+    if np.dot(q, init.quaternion) < 0:
+        q = -q
+    return dataclasses.replace(scenario, initial={
+        **scenario.initial, ref: dataclasses.replace(init, quaternion=q)})
+
+
+def _turned(target: np.ndarray, channels: Sequence[str], a: Mapping[str, float],
+            pivot: np.ndarray | None = None) -> np.ndarray:
     """The target's position channels rotated (``tilt_x_deg``, ``tilt_y_deg``, ``yaw_deg``:
-    Rz Rx Ry about the first sample's centroid) and shifted (``shift_*_m``)."""
+    Rz Rx Ry about ``pivot``, default the first sample's centroid) and shifted
+    (``shift_*_m``)."""
     out = target.copy()
     bodies = dict.fromkeys(c.partition(".")[0] for c in channels)
     cols = {b: [channels.index(f"{b}.{x}") if f"{b}.{x}" in channels else -1
@@ -117,7 +144,7 @@ def _turned(target: np.ndarray, channels: Sequence[str], a: Mapping[str, float]
         axis_angle_matrix([1.0, 0.0, 0.0], np.radians(a.get("tilt_x_deg", 0.0))) @ \
         axis_angle_matrix([0.0, 1.0, 0.0], np.radians(a.get("tilt_y_deg", 0.0)))
     shift = np.array([a.get(f"shift_{x}_m", 0.0) for x in POSITION_AXES])
-    centre = np.mean([target[0, c] for c in full], axis=0)
+    centre = np.mean([target[0, c] for c in full], axis=0) if pivot is None else pivot
     for c in full:
         out[:, c] = centre + (target[:, c] - centre) @ R.T + shift
     return out
@@ -170,46 +197,62 @@ def prepare(run: str, kind: str, scenario: model.Scenario, sim: pd.DataFrame,
     sigma, method = noise_levels(sim, measured, bodies, channels, units, t_event, tr,
                                  target - pred)
     vehicles = {m: p.name for m, p in scenario.modules.items()}
+    reference = next(iter(scenario.initial))
     return RunProblem(run, kind, scenario, vehicles, channels, units, tau, target, sigma,
-                      method, held_alignment_sd(measured, bodies, t_event))
+                      method, held_nuisance_sd(measured, bodies, reference, t_event),
+                      np.array(scenario.initial[reference].position, dtype=float))
 
 
-def held_alignment_sd(measured: pd.DataFrame, bodies: Sequence[str], t_event: float
-                      ) -> dict[str, float]:
-    """Standard errors of what the comparison's alignment took from the held segment: the
-    mean roll/pitch over the segment (the static tilt: ``tilt_x_deg``, ``tilt_y_deg``), the
-    heading (``yaw_deg``), deg, and position (``shift_*_m``), m, over its last
-    :data:`REST_S` (the initial placement); each channel's noise times sqrt(tau / n), tau its
-    integrated autocorrelation time, averaged over the bodies (empty: no held segment)."""
+def mean_variance(x: np.ndarray, n: int) -> float:
+    """The variance of the mean of ``n`` consecutive samples of the stationary series whose
+    sample is ``x`` (``n <= len(x)``): ``s^2 / n (1 + 2 sum_k (1 - k/n) rho_k)``, with the
+    variance ``s^2`` and autocorrelation ``rho_k`` of the whole of ``x`` (summed up to where
+    Geyer's initial positive sequence ends). A short part's own autocorrelation would
+    understate it: over 0.5 s of 5 Hz filtered noise at 50 Hz its 95 % intervals held 84 %."""
     from pipeline.identify.covariance import autocorrelation, geyer
 
+    x = x - x.mean()
+    rho = autocorrelation(x)
+    _, last = geyer(rho)
+    k = np.arange(1, min(last, n - 1) + 1)
+    factor = 1.0 + 2.0 * float(np.sum((1.0 - k / n) * rho[k]))
+    return float(np.var(x, ddof=1) * max(factor, 1.0) / n)
+
+
+def held_nuisance_sd(measured: pd.DataFrame, bodies: Sequence[str], reference: str,
+                     t_event: float) -> dict[str, float]:
+    """Standard errors of what the comparison's alignment and the simulation's initial
+    attitude took from the held segment, each the standard error of a mean of correlated
+    samples (:func:`mean_variance`, the noise from the whole segment): the static tilt
+    (``alignment.tilt_x_deg``, ``alignment.tilt_y_deg``, deg), the mean roll/pitch of all
+    bodies over the segment; the initial placement's heading (``alignment.yaw_deg``, deg)
+    and position (``alignment.shift_*_m``, m) and the initial attitude
+    (``initial.roll_deg`` ..., deg), the ``reference`` body's over the segment's last
+    :data:`REST_S` (empty: no held segment)."""
     t = measured["t"].to_numpy(dtype=float)
     held = np.flatnonzero((t >= t_event - HELD_S[0]) & (t <= t_event - HELD_S[1]))
     # heading and position: the initial placement's (the last rest_s of the held segment)
-    rest = np.flatnonzero((t >= t_event - HELD_S[1] - REST_S) & (t <= t_event - HELD_S[1]))
-    if len(held) < 20 or len(rest) < 5:
+    n_rest = int(np.count_nonzero((t >= t_event - HELD_S[1] - REST_S)
+                                  & (t <= t_event - HELD_S[1])))
+    if len(held) < 20 or n_rest < 5:
         return {}
-
-    def se2(x: np.ndarray) -> float:
-        x = x - x.mean()
-        tau, _ = geyer(autocorrelation(x))
-        return float(np.var(x, ddof=1) * tau / len(x))
-
-    ang: dict[int, list[float]] = {0: [], 1: [], 2: []}
-    pos: dict[int, list[float]] = {0: [], 1: [], 2: []}
+    tilt: dict[int, list[float]] = {0: [], 1: []}
     for b in bodies:
         rpy = np.unwrap(rpy_from_quat(quaternions_of(measured, b)[held]), axis=0)
-        heading = np.unwrap(rpy_from_quat(quaternions_of(measured, b)[rest]), axis=0)[:, 2]
-        p = positions_of(measured, b)[rest]
-        for i in range(3):
-            ang[i].append(se2(rpy[:, i] if i < 2 else heading))
-            pos[i].append(se2(p[:, i]))
+        for i in (0, 1):
+            tilt[i].append(mean_variance(rpy[:, i], len(held)))
     n = len(bodies)
-    out = {"tilt_x_deg": float(np.degrees(np.sqrt(np.mean(ang[0]) / n))),
-           "tilt_y_deg": float(np.degrees(np.sqrt(np.mean(ang[1]) / n))),
-           "yaw_deg": float(np.degrees(np.sqrt(np.mean(ang[2]) / n)))}
-    out.update({f"shift_{a}_m": float(np.sqrt(np.mean(pos[i]))) for i, a in
-                enumerate(POSITION_AXES)})
+    rpy_ref = np.unwrap(rpy_from_quat(quaternions_of(measured, reference)[held]), axis=0)
+    p = positions_of(measured, reference)[held]
+    out = {"alignment.tilt_x_deg": float(np.degrees(np.sqrt(np.sum(tilt[0]) / n ** 2))),
+           "alignment.tilt_y_deg": float(np.degrees(np.sqrt(np.sum(tilt[1]) / n ** 2))),
+           "alignment.yaw_deg": float(np.degrees(np.sqrt(mean_variance(rpy_ref[:, 2],
+                                                                       n_rest))))}
+    out.update({f"alignment.shift_{a}_m": float(np.sqrt(mean_variance(p[:, i], n_rest)))
+                for i, a in enumerate(POSITION_AXES)})
+    out.update({f"initial.{k}": float(np.degrees(np.sqrt(mean_variance(rpy_ref[:, i],
+                                                                       n_rest))))
+                for i, k in enumerate(("roll_deg", "pitch_deg"))})
     return out
 
 

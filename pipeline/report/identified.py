@@ -43,8 +43,9 @@ def parameter_table(doc: Mapping[str, Any]) -> Table:
                   Column("sd", "Std. dev."), Column("paper", "Paper"),
                   Column("status", "Status", fmt="text")),
                  tuple(rows), notes=(
-                     "95 % interval: estimate +- 1.96 sd, sd from the Newey-West sandwich "
-                     "covariance (autocorrelated residuals); a held parameter stays at its "
+                     "95 % interval: estimate +- 1.96 sd, sd from the sandwich covariance "
+                     "(each channel's information divided by its residual's autocorrelation "
+                     "time); a held parameter stays at its "
                      "prior (else vehicle-file) value.",))
 
 

@@ -38,6 +38,7 @@ SIGMA_P = 0.0005  # m, white position noise before the filter
 SIGMA_A = math.radians(0.1)  # rad, white attitude noise before the filter
 CUTOFF_HZ = 5.0
 HOLD_S = 2.0
+HOLD_STEP_S = 0.0
 EQUIVALENT = 8.0 / (3.0 * math.pi)  # quadratic -> linear damping at velocity amplitude v
 
 
@@ -122,7 +123,8 @@ def _peaks_mean(v: np.ndarray) -> float:
 def decay_case(seed: int, duration_s: float = 20.0, workers: int | None = None,
                correlation_limit: float = 0.999) -> Case:
     """A free decay of the paper's two spheres with roll damping factors drawn from the
-    seed (linear 0.6..0.9, quadratic 1.2..1.5); free: K_p, K_pp and the event-time shift."""
+    seed (linear 0.6..0.9, quadratic 1.2..1.5); free: K_p, K_pp, the event-time shift and
+    the initial roll (its prior: the held pose's)."""
     import time
 
     rng = np.random.default_rng(1000 + seed)
@@ -145,7 +147,8 @@ def decay_case(seed: int, duration_s: float = 20.0, workers: int | None = None,
                    free("hydrostatic.quadratic_damping.K_pp", "hydrostatic",
                         "quadratic_damping.K_pp", k_pp),
                    free("runs.decay.alignment.time_shift_s", None, "alignment.time_shift_s",
-                        0.0, "decay"))
+                        0.0, "decay"),
+                   free("runs.decay.initial.roll_deg", None, "initial.roll_deg", 0.0, "decay"))
     with SimulationPool([problem], workers) as pool:
         fit = identify([problem], free_params, pool, correlation_limit=correlation_limit)
     amp = _peaks_mean(table["A.p"].to_numpy()[table["t"].to_numpy() >= 0.0])
@@ -175,10 +178,10 @@ def step_case(seed: int, duration_s: float = 9.0, workers: int | None = None) ->
         nominal, {f"{vehicle}.linear_damping.X_u": truth[f"{vehicle}.linear_damping.X_u"]},
         {"A": {"thrusters.T1.yaw_deg": yaw, "thrusters.T1.pitch_deg": pitch}})
     table = model.simulate(true_scenario, duration=duration_s, rate=RATE)
-    meas = measured(table, seed, hold_s=0.0)  # the scenario rests 2 s before its step
+    meas = measured(table, seed, hold_s=HOLD_STEP_S)  # the scenario rests 2 s before its step
     t0 = time.perf_counter()
     pwm = pd.DataFrame({"t": meas["t"].to_numpy(),
-                        **{k: [sig(x) for x in meas["t"].to_numpy()]
+                        **{k: [sig(x - HOLD_STEP_S) for x in meas["t"].to_numpy()]
                            for k, sig in nominal.inputs.items()}})
     sim = simulate_run(nominal, "hydrodynamic", ["A", "B"], meas, pwm=pwm)
     cmp = compare(sim.table, meas, ["A", "B"], "hydrodynamic", sim.record.event, (),

@@ -38,8 +38,8 @@ def test_geyer_autocorrelation_time_of_ar1(phi):
 
 def test_sandwich_covers_a_line_fit_through_correlated_noise():
     """y = a + b t + AR(1) noise (phi 0.7, tau 5.7 samples, as filtered tracking noise): the
-    sandwich's 95 % intervals hold the truth about 92 % of the time (Newey-West on 350
-    effective samples is a few per cent short), the white-noise formula's about 60 %."""
+    sandwich's 95 % intervals hold the truth 94-95 % of the time (1000 trials), the
+    white-noise formula's about 60 %."""
     rng = np.random.default_rng(7)
     n, phi = 2000, 0.7
     t = np.linspace(0.0, 1.0, n)
@@ -53,7 +53,7 @@ def test_sandwich_covers_a_line_fit_through_correlated_noise():
         cov = sandwich([("c", -J, e)], np.zeros((0, 2)))
         inside_sw += abs(x[1] - 2.0) <= 1.96 * math.sqrt(cov.matrix[1, 1])
         inside_white += abs(x[1] - 2.0) <= 1.96 * math.sqrt(cov.naive[1, 1])
-    assert 0.88 <= inside_sw / trials <= 0.99
+    assert 0.91 <= inside_sw / trials <= 0.99
     assert inside_white / trials < 0.7
 
 
