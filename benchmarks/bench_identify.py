@@ -37,6 +37,40 @@ def coverage(cases, names):
     return out
 
 
+def demo_roll_damping(manifest: Path, doc: dict) -> dict:
+    """The demo decays' assembly roll damping (tests/identify/assembly_damping.py): nominal,
+    identified and truth.toml's, per coefficient and as the equivalent linear damping at
+    each decay's roll-rate amplitude; printed and returned."""
+    import assembly_damping as ad
+    import pandas as pd
+
+    import model
+    from pipeline.core.manifest import load_campaign
+
+    campaign = load_campaign(manifest)
+    out = {}
+    for run in (*doc["training_runs"], *doc["validation_runs"]):
+        if campaign.runs[run].kind != "hydrostatic":
+            continue
+        nominal = model.load_scenario(campaign.runs[run].scenario)
+        at = (-45.0, 0.0, 0.0)
+        c = {"nominal": ad.roll_damping(nominal, at),
+             "identified": ad.roll_damping(ad.identified_scenario(nominal, doc), at),
+             "truth": ad.roll_damping(ad.truth_scenario(nominal, manifest.parent / "truth.toml"),
+                                      at)}
+        v = ad.roll_rate_amplitude(pd.read_parquet(ROOT / "processed" / "demo" / run /
+                                                   "sim.parquet"))
+        eq = {k: ad.equivalent(x, v) for k, x in c.items()}
+        out[run] = {"roll_rate_amplitude": v, "c_lin": {k: x[0] for k, x in c.items()},
+                    "c_quad": {k: x[1] for k, x in c.items()}, "equivalent_linear": eq}
+        print(f"  {run}: assembly roll damping, equivalent linear at {v:.3f} rad/s: nominal "
+              f"{eq['nominal']:.4f}, identified {eq['identified']:.4f}, truth {eq['truth']:.4f} "
+              f"N m s/rad; c_lin {c['nominal'][0]:.4f} -> {c['identified'][0]:.4f} (truth "
+              f"{c['truth'][0]:.4f}), c_quad {c['nominal'][1]:.4f} -> {c['identified'][1]:.4f} "
+              f"(truth {c['truth'][1]:.4f})")
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=20)
@@ -104,6 +138,7 @@ def main() -> int:
             a = doc["mse_after"][r]
             print(f"  {r} ({b['role']}): primary MSE {b['primary']:.3g} -> {a['primary']:.3g} "
                   f"{b['unit']} ({b['primary'] / a['primary']:.0f}x)")
+        result["demo"]["roll_damping"] = demo_roll_damping(manifest, doc)
     res = ROOT / "benchmarks" / "results"
     res.mkdir(parents=True, exist_ok=True)
     (res / "bench_identify.json").write_text(json.dumps(result, indent=2, default=float) + "\n")

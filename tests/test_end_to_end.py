@@ -77,6 +77,44 @@ def test_second_make_has_nothing_to_do(project):
     assert nothing_to_do(project)
 
 
+def test_identification_predicts_the_held_out_decays_and_finds_the_truths_roll_damping(project):
+    """#13 on the demo (its truth has the unmodelled rod): the validation runs' primary MSE
+    drops at least 5x, and the pair's roll damping moves toward truth.toml's. What a decay
+    measures is the assembly's damping about its swing axis (the modules' K_p and their
+    translational damping at the 0.3 m lever arm, tests/identify/assembly_damping.py); its
+    equivalent linear damping at each decay's amplitude must land at least 3x closer to the
+    truth's than the nominal model's, and its linear coefficient must move toward the truth's."""
+    import sys
+
+    import pandas as pd
+
+    import model
+    from pipeline.core.manifest import load_campaign
+
+    sys.path.insert(0, str(PROJECT_ROOT / "tests" / "identify"))
+    import assembly_damping as ad
+
+    doc = json.loads((project / "processed/demo/identify/identification.json").read_text())
+    for run in doc["validation_runs"]:
+        before, after = doc["mse_before"][run]["primary"], doc["mse_after"][run]["primary"]
+        assert before / after >= 5.0, (run, before, after)
+    campaign = load_campaign(project / "raw/demo/campaign.toml")
+    truth_toml = project / "raw/demo/truth.toml"
+    for run in (*doc["training_runs"], *doc["validation_runs"]):
+        if campaign.runs[run].kind != "hydrostatic":
+            continue
+        nominal = model.load_scenario(campaign.runs[run].scenario)
+        at = (-45.0, 0.0, 0.0)  # A's equilibrium roll, where the decay settles
+        c_nom = ad.roll_damping(nominal, at)
+        c_id = ad.roll_damping(ad.identified_scenario(nominal, doc), at)
+        c_true = ad.roll_damping(ad.truth_scenario(nominal, truth_toml), at)
+        v = ad.roll_rate_amplitude(pd.read_parquet(project / f"processed/demo/{run}/sim.parquet"))
+        err_nom = ad.equivalent(c_nom, v) - ad.equivalent(c_true, v)
+        err_id = ad.equivalent(c_id, v) - ad.equivalent(c_true, v)
+        assert abs(err_id) < abs(err_nom) / 3, (run, err_nom, err_id)
+        assert abs(c_id[0] - c_true[0]) < abs(c_nom[0] - c_true[0]), (run, c_nom, c_id, c_true)
+
+
 def test_touching_one_raw_file_rebuilds_only_that_run(project):
     before = raw_hashes(project)
     os.utime(project / "raw/demo/hydrostatic_3.bag")  # now: newer than every output
