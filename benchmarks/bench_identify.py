@@ -4,6 +4,7 @@ thruster misalignments), and the demo's identification time beside one compariso
 
     .venv/bin/python benchmarks/bench_identify.py            # 20 seeds of each case
     .venv/bin/python benchmarks/bench_identify.py --seeds 5  # quicker
+    .venv/bin/python benchmarks/bench_identify.py --sets 5   # 100 cases: 5 noise draws each
     .venv/bin/python benchmarks/bench_identify.py --demo     # also time `reconflab identify`
                                                              # on processed/demo (run make first)
 
@@ -75,10 +76,13 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--demo", action="store_true")
+    ap.add_argument("--sets", type=int, default=1,
+                    help="repeat the seeds with K sets of tracking noise (noise seed + 1000 k)")
     args = ap.parse_args()
     result: dict = {}
     t0 = time.perf_counter()
-    decays = [g.decay_case(s) for s in range(args.seeds)]
+    decays = [g.decay_case(s, noise_seed=s + 1000 * k) for k in range(args.sets)
+              for s in range(args.seeds)]
     t_decay = time.perf_counter() - t0
     eq = []
     for c in decays:
@@ -93,7 +97,8 @@ def main() -> int:
                        "equivalent_linear_error_mean": sum(eq) / len(eq),
                        "wall_s": t_decay}
     t0 = time.perf_counter()
-    steps = [g.step_case(s) for s in range(args.seeds)]
+    steps = [g.step_case(s, noise_seed=s + 1000 * k) for k in range(args.sets)
+             for s in range(args.seeds)]
     t_step = time.perf_counter() - t0
     mis = [max(abs(c.estimate(n) - c.truth[n]) for n in ("runs.step.A.T1.yaw_deg",
                                                           "runs.step.A.T1.pitch_deg"))
@@ -102,14 +107,14 @@ def main() -> int:
                       "misalignment_error_max_deg": max(mis), "wall_s": t_step}
     for kind in ("decay", "step"):
         r = result[kind]
-        print(f"{kind}: {args.seeds} seeds, {r['wall_s']:.1f} s")
+        print(f"{kind}: {args.seeds} seeds x {args.sets} noise sets, {r['wall_s']:.1f} s")
         for n, c in r["coverage"].items():
             print(f"  {n}: truth inside the 95 % interval {c['inside']}/{c['fitted']} "
                   f"(held {c['held']})")
     d = result["decay"]
     print(f"decay: equivalent linear damping error max {d['equivalent_linear_error_max']:.2%}, "
           f"mean {d['equivalent_linear_error_mean']:.2%}; truth inside its 95 % interval "
-          f"{d['equivalent_linear_inside']}/{args.seeds}")
+          f"{d['equivalent_linear_inside']}/{args.seeds * args.sets}")
     print(f"step: misalignment error max {result['step']['misalignment_error_max_deg']:.3f} deg")
     if args.demo:
         manifest = ROOT / "raw" / "demo" / "campaign.toml"

@@ -38,7 +38,6 @@ SIGMA_P = 0.0005  # m, white position noise before the filter
 SIGMA_A = math.radians(0.1)  # rad, white attitude noise before the filter
 CUTOFF_HZ = 5.0
 HOLD_S = 2.0
-HOLD_STEP_S = 0.0
 EQUIVALENT = 8.0 / (3.0 * math.pi)  # quadratic -> linear damping at velocity amplitude v
 
 
@@ -121,9 +120,9 @@ def _peaks_mean(v: np.ndarray) -> float:
 
 
 def decay_case(seed: int, duration_s: float = 20.0, workers: int | None = None,
-               correlation_limit: float = 0.999) -> Case:
+               correlation_limit: float = 0.999, noise_seed: int | None = None) -> Case:
     """A free decay of the paper's two spheres with roll damping factors drawn from the
-    seed (linear 0.6..0.9, quadratic 1.2..1.5); free: K_p, K_pp, the event-time shift and
+    seed (the tracking noise from ``noise_seed``, default the seed) (linear 0.6..0.9, quadratic 1.2..1.5); free: K_p, K_pp, the event-time shift and
     the initial roll (its prior: the held pose's)."""
     import time
 
@@ -135,7 +134,7 @@ def decay_case(seed: int, duration_s: float = 20.0, workers: int | None = None,
              "hydrostatic.quadratic_damping.K_pp": k_pp * rng.uniform(1.2, 1.5)}
     true_scenario = scenario_with(nominal, truth)
     table = model.simulate(true_scenario, duration=duration_s, rate=RATE)
-    meas = measured(table, seed)
+    meas = measured(table, seed if noise_seed is None else noise_seed)
     t0 = time.perf_counter()
     sim = simulate_run(nominal, "hydrostatic", ["A", "B"], meas)
     cmp = compare(sim.table, meas, ["A", "B"], "hydrostatic", sim.record.event, (),
@@ -155,7 +154,8 @@ def decay_case(seed: int, duration_s: float = 20.0, workers: int | None = None,
     return Case(fit, truth, free_params, amp, comparison_s)
 
 
-def step_case(seed: int, duration_s: float = 9.0, workers: int | None = None) -> Case:
+def step_case(seed: int, duration_s: float = 9.0, workers: int | None = None,
+              noise_seed: int | None = None) -> Case:
     """A thrust step of the paper's identical modules with A's thruster misaligned (yaw,
     pitch +-0.5..2 deg) and the surge damping X_u times 0.6..0.9, drawn from the seed;
     free: X_u, N_r, A.T1's yaw and pitch and the frame tilt."""
@@ -178,10 +178,11 @@ def step_case(seed: int, duration_s: float = 9.0, workers: int | None = None) ->
         nominal, {f"{vehicle}.linear_damping.X_u": truth[f"{vehicle}.linear_damping.X_u"]},
         {"A": {"thrusters.T1.yaw_deg": yaw, "thrusters.T1.pitch_deg": pitch}})
     table = model.simulate(true_scenario, duration=duration_s, rate=RATE)
-    meas = measured(table, seed, hold_s=HOLD_STEP_S)  # the scenario rests 2 s before its step
+    # the scenario rests 2 s before its step
+    meas = measured(table, seed if noise_seed is None else noise_seed, hold_s=0.0)
     t0 = time.perf_counter()
     pwm = pd.DataFrame({"t": meas["t"].to_numpy(),
-                        **{k: [sig(x - HOLD_STEP_S) for x in meas["t"].to_numpy()]
+                        **{k: [sig(x) for x in meas["t"].to_numpy()]
                            for k, sig in nominal.inputs.items()}})
     sim = simulate_run(nominal, "hydrodynamic", ["A", "B"], meas, pwm=pwm)
     cmp = compare(sim.table, meas, ["A", "B"], "hydrodynamic", sim.record.event, (),
