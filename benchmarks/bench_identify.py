@@ -62,13 +62,16 @@ def demo_roll_damping(manifest: Path, doc: dict) -> dict:
         v = ad.roll_rate_amplitude(pd.read_parquet(ROOT / "processed" / "demo" / run /
                                                    "sim.parquet"))
         eq = {k: ad.equivalent(x, v) for k, x in c.items()}
+        k_match = ad.matching_value(nominal, eq["truth"], "sphere.linear_damping.K_p", v, at)
         out[run] = {"roll_rate_amplitude": v, "c_lin": {k: x[0] for k, x in c.items()},
-                    "c_quad": {k: x[1] for k, x in c.items()}, "equivalent_linear": eq}
+                    "c_quad": {k: x[1] for k, x in c.items()}, "equivalent_linear": eq,
+                    "K_p_matching_truth": k_match}
         print(f"  {run}: assembly roll damping, equivalent linear at {v:.3f} rad/s: nominal "
               f"{eq['nominal']:.4f}, identified {eq['identified']:.4f}, truth {eq['truth']:.4f} "
               f"N m s/rad; c_lin {c['nominal'][0]:.4f} -> {c['identified'][0]:.4f} (truth "
               f"{c['truth'][0]:.4f}), c_quad {c['nominal'][1]:.4f} -> {c['identified'][1]:.4f} "
-              f"(truth {c['truth'][1]:.4f})")
+              f"(truth {c['truth'][1]:.4f}); the K_p that gives the nominal model the "
+              f"truth's: {k_match:.4f}")
     return out
 
 

@@ -113,6 +113,13 @@ def test_identification_predicts_the_held_out_decays_and_finds_the_truths_roll_d
         err_id = ad.equivalent(c_id, v) - ad.equivalent(c_true, v)
         assert abs(err_id) < abs(err_nom) / 3, (run, err_nom, err_id)
         assert abs(c_id[0] - c_true[0]) < abs(c_nom[0] - c_true[0]), (run, c_nom, c_id, c_true)
+        # per coefficient: the one the fit frees lands on the value that gives the nominal
+        # model the truth's assembly damping at this decay's amplitude (not on its own truth
+        # factor, which leaves out the lever-arm damping it absorbs)
+        name = "sphere.linear_damping.K_p"
+        k_id = next(p["estimate"] for p in doc["parameters"] if p["name"] == name)
+        k_match = ad.matching_value(nominal, ad.equivalent(c_true, v), name, v, at)
+        assert abs(k_id - k_match) < 0.2 * abs(0.048 - k_match), (run, k_id, k_match)
 
 
 def test_touching_one_raw_file_rebuilds_only_that_run(project):

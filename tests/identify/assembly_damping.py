@@ -114,3 +114,20 @@ def roll_rate_amplitude(sim_table) -> float:
     a = np.abs(sim_table["A.p"].to_numpy()[t >= 0.0])
     peaks = (a[1:-1] > a[:-2]) & (a[1:-1] >= a[2:]) & (a[1:-1] > 1e-3 * a.max())
     return float(np.mean(a[1:-1][peaks]))
+
+
+def matching_value(nominal: model.Scenario, target: float, name: str, amplitude: float,
+                   rpy_a_deg: tuple[float, float, float], step: float = 1e-3) -> float:
+    """The value of the vehicle parameter ``name`` (``VEHICLE.PATH``) at which the nominal
+    model's assembly has the equivalent linear roll damping ``target`` at ``amplitude``, all
+    else nominal: what a fit that frees only ``name`` should find (the equivalent damping is
+    linear in a damping coefficient)."""
+    from model.parameters import nominal_value
+
+    vehicle, _, path = name.partition(".")
+    params = next(p for p in nominal.modules.values() if p.name == vehicle)
+    x0 = nominal_value(params, path)
+    e0 = equivalent(roll_damping(nominal, rpy_a_deg), amplitude)
+    e1 = equivalent(roll_damping(scenario_with(nominal, {name: x0 + step}), rpy_a_deg),
+                    amplitude)
+    return x0 + (target - e0) * step / (e1 - e0)
