@@ -109,6 +109,25 @@ def test_frame_offset_of_a_thrust_step_is_recovered(hydrodynamic_scenario, hydro
     assert doc["mse"]["primary_unit"] == "m^2"
 
 
+def test_a_thrust_step_from_rest_starts_level(hydrodynamic_scenario, hydrodynamic_truth,
+                                              measured_from, offset, pwm_from):
+    """The static tilt takes the held modules as level; started from rest they start level,
+    not at the rest mean's attitude, whose difference from the tilt is noise (which would
+    tilt the thrust). The measured deviation is stated in the record."""
+    from model.rotation import rpy_from_quat
+
+    true = offset((1.0, -0.6, 25.0), (0.8, -1.5, 0.25))
+    measured = measured_from(hydrodynamic_truth, offset=true, sigma_p=SIGMA, sigma_a=SIGMA,
+                             seed=5)
+    rs, _ = _run(hydrodynamic_scenario, "hydrodynamic", measured,
+                 pwm=pwm_from(hydrodynamic_scenario, 10.0))
+    q = np.array(rs.record.initial_state.quaternion)
+    roll, pitch, _ = rpy_from_quat(q[None, :])[0]
+    assert abs(roll) < 1e-12 and abs(pitch) < 1e-12
+    assert "roll and pitch: level" in rs.record.initial_state.method
+    assert "deg from level" in rs.record.initial_state.method
+
+
 def test_frame_offset_of_a_free_decay_is_recovered(hydrostatic_scenario, hydrostatic_truth,
                                                    measured_from, offset):
     true = offset((0.0, 0.0, -40.0), (2.0, 0.5, -0.3))

@@ -18,6 +18,7 @@ from pipeline.identify.settings import parse_identify, split_runs
 from pipeline.identify.vehicles import identified_vehicle_text
 
 VEHICLES = Path(__file__).resolve().parents[2] / "model" / "scenarios" / "vehicles"
+SCENARIOS = Path(__file__).resolve().parents[2] / "model" / "scenarios"
 
 
 def ar1(rng: np.random.Generator, phi: float, n: int) -> np.ndarray:
@@ -101,3 +102,44 @@ def test_progress_is_quiet_under_make_s(monkeypatch, flags, quiet):
 
     monkeypatch.setenv("MAKEFLAGS", flags)
     assert make_silent() is quiet
+
+
+def test_mean_variance_of_a_short_part_of_filtered_noise_covers():
+    """The standard error of the mean of 25 samples (0.5 s at 50 Hz) of 5 Hz filtered noise,
+    from the whole 93-sample segment's variance and autocorrelation: its 95 % intervals hold
+    about 97 % (the part's own autocorrelation: 84 %)."""
+    from scipy.signal import butter, sosfiltfilt
+
+    from pipeline.identify.problem import mean_variance
+
+    sos = butter(4, 5.0, fs=50.0, output="sos")
+    rng = np.random.default_rng(1)
+    inside, trials = 0, 1000
+    for _ in range(trials):
+        x = sosfiltfilt(sos, rng.normal(0.0, 1.0, 493))[200:293]
+        inside += abs(x[-25:].mean()) <= 1.96 * math.sqrt(mean_variance(x, 25))
+    assert 0.93 <= inside / trials <= 0.995
+
+
+def test_an_initial_attitude_parameter_turns_the_reference_module():
+    from model.rotation import rotation_matrix
+    from pipeline.identify.problem import turned_initial
+
+    scenario = model.load_scenario(SCENARIOS / "hydrostatic.toml")
+    ref = next(iter(scenario.initial))
+    turned = turned_initial(scenario, {"roll_deg": 1.5, "pitch_deg": -0.5})
+    r0 = rotation_matrix(np.asarray(scenario.initial[ref].quaternion, dtype=float))
+    r1 = rotation_matrix(np.asarray(turned.initial[ref].quaternion, dtype=float))
+    rel = r1 @ r0.T
+    angle = math.degrees(math.acos(np.clip((np.trace(rel) - 1) / 2, -1, 1)))
+    assert angle == pytest.approx(math.hypot(1.5, 0.5), rel=1e-3)
+    np.testing.assert_allclose(turned.initial[ref].position, scenario.initial[ref].position)
+
+
+def test_a_decay_frees_its_initial_angle_by_default():
+    from pipeline.identify.free import default_specs
+
+    names = [s.name for s in default_specs("hydrostatic", "d1", {"A": "sphere", "B": "sphere"},
+                                           ["A.roll", "B.roll"], {})]
+    assert names.count("runs.d1.initial.roll_deg") == 1
+    assert "runs.d1.alignment.time_shift_s" in names
