@@ -34,8 +34,9 @@ def parameter_table(doc: Mapping[str, Any]) -> Table:
         path = p["name"].split(".", 1)[1] if not p["name"].startswith("runs.") else ""
         paper = PAPER_VALUES.get(path) if p["scope"] == "vehicle" else None
         ci = tuple(p["ci95"]) if p.get("ci95") else None
+        status = p["status"] + (f" ({p['note']})" if p.get("note") else "")
         rows.append((p["name"], p["unit"], p["nominal"], p["estimate"], ci, p.get("sd"),
-                     paper, p["status"]))
+                     paper, status))
     return Table("identified-parameters", "Identified parameters",
                  (Column("name", "Parameter", fmt="text"), Column("unit", "Unit", fmt="text"),
                   Column("nominal", "Vehicle file"), Column("estimate", "Identified"),

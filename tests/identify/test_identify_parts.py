@@ -143,3 +143,17 @@ def test_a_decay_frees_its_initial_angle_by_default():
                                            ["A.roll", "B.roll"], {})]
     assert names.count("runs.d1.initial.roll_deg") == 1
     assert "runs.d1.alignment.time_shift_s" in names
+
+
+def test_an_estimate_at_its_bound_says_so_on_the_page():
+    from pipeline.report.identified import parameter_table
+
+    doc = {"parameters": [
+        {"name": "standard.linear_damping.N_r", "unit": "N m s/rad", "nominal": 0.0764,
+         "estimate": 0.0, "ci95": [-0.05, 0.05], "sd": 0.026, "scope": "vehicle",
+         "status": "fitted", "note": "at a bound: the interval is not a reliable summary"},
+        {"name": "standard.linear_damping.X_u", "unit": "N s/m", "nominal": 0.61,
+         "estimate": 0.5, "ci95": [0.4, 0.6], "sd": 0.05, "scope": "vehicle",
+         "status": "fitted"}]}
+    status = [r[-1] for r in parameter_table(doc).rows]
+    assert status == ["fitted (at a bound: the interval is not a reliable summary)", "fitted"]
