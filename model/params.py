@@ -83,6 +83,8 @@ class ThrustCurve:
 
     def thrust(self, pwm: ArrayLike) -> NDArray[np.float64] | float:
         """Thrust (N) for PWM command(s) (us)."""
+        if isinstance(pwm, (float, int)):
+            return self.thrust_scalar(float(pwm))
         n = np.asarray(pwm, dtype=float) - self.neutral
         kl = np.full_like(n, self.K_L)
         kq = np.full_like(n, self.K_Q)
@@ -95,6 +97,18 @@ class ThrustCurve:
         f = kl * n + kq * np.abs(n) * n
         f = np.where(inside, 0.0, f)
         return float(f) if f.ndim == 0 else f
+
+    def thrust_scalar(self, pwm: float) -> float:
+        """:meth:`thrust` of one command (us) in plain floats: the integrator calls it at
+        every right-hand-side evaluation, where numpy's per-call overhead dominated a thrust
+        step's simulation. Tested equal to the array path."""
+        n = pwm - self.neutral
+        if abs(n) <= self.deadband:
+            return 0.0
+        kl, kq = self.reverse if self.reverse is not None and n < 0 else (self.K_L, self.K_Q)
+        if self.deadband_form == "shifted":
+            n = math.copysign(abs(n) - self.deadband, n)
+        return kl * n + kq * abs(n) * n
 
     @classmethod
     def from_fit(cls, document: Mapping[str, Any]) -> ThrustCurve:

@@ -114,9 +114,10 @@ def _segment(system: System, fun, settings, t0: float, y0: Array,
     return sol.y.T, int(sol.nfev)
 
 
-def to_table(traj: Trajectory) -> pd.DataFrame:
+def to_table(traj: Trajectory, joint_loads: bool = True) -> pd.DataFrame:
     """The pose table of a trajectory: t, per module pose, Euler angles and nu, per joint the
-    loads on module A at the joint point in A's frame."""
+    loads on module A at the joint point in A's frame (``joint_loads``: False leaves them
+    out, for callers that read only the poses)."""
     system = traj.system
     n = system.n
     cols: dict[str, Array] = {"t": traj.t}
@@ -131,7 +132,7 @@ def to_table(traj: Trajectory) -> pd.DataFrame:
             cols[f"{name}.{c}"] = values[:, k]
         for k, c in enumerate(VELOCITY):
             cols[f"{name}.{c}"] = nu[:, i, k]
-    if system.joints.n:
+    if system.joints.n and joint_loads:
         loads = system.joint_loads_batch(traj.t, traj.y)
         for j, jname in enumerate(system.joints.names):
             for k, c in enumerate(LOADS):
@@ -158,13 +159,15 @@ def to_table(traj: Trajectory) -> pd.DataFrame:
 
 
 def simulate(scenario: Scenario, duration: float | None = None,
-             rate: float | None = None) -> pd.DataFrame:
+             rate: float | None = None, joint_loads: bool = True) -> pd.DataFrame:
     """Simulate a scenario; returns the pose table (docs/formats.md).
 
     Args:
         scenario: from model.load_scenario (or built in code).
         duration: s, overrides the scenario's.
         rate: output rate, Hz, overrides the scenario's.
+        joint_loads: False: no joint-load columns (poses only; the identification's
+            many simulations).
     """
     duration = scenario.duration if duration is None else float(duration)
     rate = scenario.rate if rate is None else float(rate)
@@ -173,4 +176,4 @@ def simulate(scenario: Scenario, duration: float | None = None,
     if not (math.isfinite(rate) and rate > 0):
         raise ModelError(scenario.source, f"rate must be > 0 Hz, got {rate}")
     system = System(scenario)
-    return to_table(integrate(system, sample_times(duration, rate)))
+    return to_table(integrate(system, sample_times(duration, rate)), joint_loads)

@@ -87,7 +87,7 @@ class RunProblem:
         scenario = scenario_with(self.scenario, vehicle_values, module_values)
         if initial_values and any(initial_values.values()):
             scenario = turned_initial(scenario, initial_values)
-        return model.simulate(scenario)
+        return model.simulate(scenario, joint_loads=False)
 
     def predicted(self, sim: pd.DataFrame) -> np.ndarray:
         """The fitted channels of a simulation at ``tau``, (n, channels)."""
