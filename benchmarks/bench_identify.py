@@ -75,6 +75,14 @@ def demo_roll_damping(manifest: Path, doc: dict) -> dict:
     return out
 
 
+def prior_z_max(cases) -> tuple[float, int]:
+    """The largest |estimate - prior mean| / prior sd over the cases' fitted parameters that
+    have a prior, and how many there were (the "far from its prior" note fires above 4)."""
+    z = [abs(c.fit.x[j] - c.fit.parameters[j].prior[0]) / c.fit.parameters[j].prior[1]
+         for c in cases for j in c.fit.fitted if c.fit.parameters[j].prior is not None]
+    return max(z, default=0.0), len(z)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=20)
@@ -108,9 +116,12 @@ def main() -> int:
            for c in steps]
     result["step"] = {"coverage": coverage(steps, list(steps[0].truth)),
                       "misalignment_error_max_deg": max(mis), "wall_s": t_step}
-    for kind in ("decay", "step"):
+    for kind, cases in (("decay", decays), ("step", steps)):
         r = result[kind]
-        print(f"{kind}: {args.seeds} seeds x {args.sets} noise sets, {r['wall_s']:.1f} s")
+        r["prior_z_max"], r["priors"] = prior_z_max(cases)
+        print(f"{kind}: {args.seeds} seeds x {args.sets} noise sets, {r['wall_s']:.1f} s; "
+              f"largest |estimate - prior| / prior sd over {r['priors']} priors: "
+              f"{r['prior_z_max']:.2f}")
         for n, c in r["coverage"].items():
             print(f"  {n}: truth inside the 95 % interval {c['inside']}/{c['fitted']} "
                   f"(held {c['held']})")
@@ -146,6 +157,9 @@ def main() -> int:
             a = doc["mse_after"][r]
             print(f"  {r} ({b['role']}): primary MSE {b['primary']:.3g} -> {a['primary']:.3g} "
                   f"{b['unit']} ({b['primary'] / a['primary']:.0f}x)")
+        far = [p["name"] for p in doc["parameters"] if "prior sd" in (p.get("note") or "")]
+        print(f"  {len(far)} estimates more than 4 prior sd from their priors: {', '.join(far)}")
+        result["demo"]["far_from_prior"] = far
         result["demo"]["roll_damping"] = demo_roll_damping(manifest, doc)
     res = ROOT / "benchmarks" / "results"
     res.mkdir(parents=True, exist_ok=True)

@@ -7,8 +7,6 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from pipeline.core.errors import CompareError
 from pipeline.core.io import read_json
 from pipeline.identify.campaign import Identification
@@ -29,6 +27,31 @@ def _mse(c: Any) -> dict[str, Any]:
             "position_m2": c.mse.position_m2, "angle_rad2": c.mse.angle_rad2}
 
 
+AT_BOUND = 1e-6
+"""An estimate within this fraction of its bounds' width of a bound is at it (the trust
+region reflective method keeps iterates strictly inside, about 1e-8 of the width on the demo)."""
+PRIOR_CONFLICT_SD = 4.0
+"""An estimate more prior sds than this from its prior mean conflicts with it (a correct model
+puts it there with probability 6e-5)."""
+
+
+def estimate_notes(estimate: float, bounds: tuple[float, float],
+                   prior: tuple[float, float] | None, unit: str) -> list[str]:
+    """What a fitted estimate's interval does not say: at a bound (the Gaussian interval is not
+    a reliable summary there), or far from its prior (the runs pull it off what was measured
+    before the fit: an effect the model lacks may be absorbed by it)."""
+    notes = []
+    lo, hi = bounds
+    if min(estimate - lo, hi - estimate) <= AT_BOUND * (hi - lo):
+        notes.append("at a bound: the interval is not a reliable summary")
+    if prior is not None and prior[1] > 0:
+        z = (estimate - prior[0]) / prior[1]
+        if abs(z) > PRIOR_CONFLICT_SD:
+            notes.append(f"{abs(z):.0f} prior sd from its prior {prior[0]:.4g} +- "
+                         f"{prior[1]:.3g} {unit}: may absorb an effect the model lacks")
+    return notes
+
+
 def identification_document(ident: Identification, vehicle_files: Mapping[str, str],
                             correlation_limit: float) -> dict[str, Any]:
     """The document of an identification."""
@@ -47,10 +70,9 @@ def identification_document(ident: Identification, vehicle_files: Mapping[str, s
             s = float(sd[order[j]])
             entry.update(sd=s, ci95=[float(fit.x[j]) - Z95 * s, float(fit.x[j]) + Z95 * s],
                          status="fitted")
-            lo, hi = p.bounds
-            if np.isclose(fit.x[j], lo, rtol=0, atol=1e-9 * max(1.0, abs(lo))) or \
-                    np.isclose(fit.x[j], hi, rtol=0, atol=1e-9 * max(1.0, abs(hi))):
-                entry["note"] = "at a bound: the interval is not a reliable summary"
+            notes = estimate_notes(float(fit.x[j]), p.bounds, p.prior, p.unit)
+            if notes:
+                entry["note"] = "; ".join(notes)
         else:
             entry.update(sd=None, ci95=None, status=f"held: {fit.held[j]}")
         parameters.append(entry)

@@ -47,7 +47,23 @@ def parameter_table(doc: Mapping[str, Any]) -> Table:
                      "95 % interval: estimate +- 1.96 sd, sd from the sandwich covariance "
                      "(each channel's information divided by its residual's autocorrelation "
                      "time); a held parameter stays at its "
-                     "prior (else vehicle-file) value.",))
+                     "prior (else vehicle-file) value.", *conflict_notes(doc)))
+
+
+def conflict_notes(doc: Mapping[str, Any]) -> tuple[str, ...]:
+    """One line naming the estimates far from their priors, by run (docs/identify.md,
+    "Notes on an estimate"); none when there are none."""
+    runs: dict[str, int] = {}
+    for p in doc["parameters"]:
+        if "prior sd from its prior" in (p.get("note") or ""):
+            key = p["name"].split(".")[1] if p["name"].startswith("runs.") else "vehicles"
+            runs[key] = runs.get(key, 0) + 1
+    if not runs:
+        return ()
+    where = ", ".join(f"{k} ({n})" for k, n in runs.items())
+    return (f"{sum(runs.values())} estimates are more than 4 prior sd from their priors: "
+            f"{where}; a correct model puts one there with probability 6e-5, so these runs "
+            "hold an effect the model lacks, absorbed by them.",)
 
 
 def mse_table(doc: Mapping[str, Any]) -> Table:

@@ -77,3 +77,23 @@ def test_an_unexcited_parameter_is_held_not_fitted(steps):
         assert j not in c.fit.fitted
         assert "not excited" in c.fit.held[j]
         assert c.fit.x[j] == c.params[j].start
+
+
+@pytest.mark.slow
+def test_no_estimate_conflicts_with_its_prior_when_the_model_is_right(decays, steps):
+    # the alignment and initial-attitude priors come from the held segment: with nothing
+    # unmodelled, the fit stays within a few of their sd (the demo's rod pulls up to 377)
+    from pipeline.identify.document import estimate_notes
+
+    z_max, priors = 0.0, 0
+    for c in (*decays, *steps):
+        for j in c.fit.fitted:
+            p = c.fit.parameters[j]
+            if p.prior is None:
+                continue
+            priors += 1
+            z_max = max(z_max, abs(c.fit.x[j] - p.prior[0]) / p.prior[1])
+            assert not any("prior sd" in n for n in
+                           estimate_notes(float(c.fit.x[j]), p.bounds, p.prior, p.unit)), p.name
+    assert priors >= 4 * 1 + 4 * 6  # each decay's initial roll, each step's six alignments
+    print(f"largest |estimate - prior| / prior sd over {priors} priors: {z_max:.2f}")

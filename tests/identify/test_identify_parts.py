@@ -157,3 +157,39 @@ def test_an_estimate_at_its_bound_says_so_on_the_page():
          "status": "fitted"}]}
     status = [r[-1] for r in parameter_table(doc).rows]
     assert status == ["fitted (at a bound: the interval is not a reliable summary)", "fitted"]
+
+
+def test_an_estimate_just_inside_its_bound_or_far_from_its_prior_is_noted():
+    from pipeline.identify.document import estimate_notes
+
+    # the demo's values: trf keeps iterates strictly inside (1.3e-8 deg from -2 deg)
+    assert estimate_notes(-1.9999999869592644, (-2.0, 2.0), None, "deg") == [
+        "at a bound: the interval is not a reliable summary"]
+    assert estimate_notes(6.3e-13, (0.0, 0.764), None, "N m s/rad")[0].startswith("at a bound")
+    assert estimate_notes(-1.9, (-2.0, 2.0), None, "deg") == []
+    # a prior 0 +- 0.0104 deg and an estimate 190 of its sd away
+    notes = estimate_notes(-1.98, (-2.0, 2.0), (0.0, 0.0104), "deg")
+    assert notes == ["190 prior sd from its prior 0 +- 0.0104 deg: may absorb an effect the "
+                     "model lacks"]
+    assert estimate_notes(0.04, (-2.0, 2.0), (0.0, 0.0104), "deg") == []  # 3.8 sd: no conflict
+    both = estimate_notes(2.0 - 1e-9, (-2.0, 2.0), (0.0, 0.01), "deg")
+    assert [n.split(":")[0] for n in both] == ["at a bound", "200 prior sd from its prior 0 +- 0.01 deg"]
+
+
+def test_the_page_names_the_runs_whose_estimates_conflict_with_their_priors():
+    from pipeline.identify.document import estimate_notes
+    from pipeline.report.identified import conflict_notes
+
+    def entry(name, estimate, prior):
+        notes = estimate_notes(estimate, (-2.0, 2.0), prior, "deg")
+        return {"name": name, "note": "; ".join(notes) or None}
+
+    doc = {"parameters": [entry("runs.step_1.alignment.yaw_deg", -1.9, (0.0, 0.01)),
+                          entry("runs.step_1.alignment.tilt_x_deg", 0.3, (0.0, 0.002)),
+                          entry("runs.step_2.alignment.yaw_deg", 0.01, (0.0, 0.01)),
+                          entry("standard.thrusters.T1.yaw_deg", 1.0, (0.0, 0.1))]}
+    (line,) = conflict_notes(doc)
+    assert line.startswith("3 estimates are more than 4 prior sd from their priors: "
+                           "step_1 (2), vehicles (1);")
+    doc["parameters"] = doc["parameters"][2:3]
+    assert conflict_notes(doc) == ()
