@@ -62,8 +62,8 @@ def conflict_notes(doc: Mapping[str, Any]) -> tuple[str, ...]:
         return ()
     where = ", ".join(f"{k} ({n})" for k, n in runs.items())
     return (f"{sum(runs.values())} estimates are more than 4 prior sd from their priors: "
-            f"{where}; a correct model puts one there with probability 6e-5, so these runs "
-            "hold an effect the model lacks, absorbed by them.",)
+            f"{where}. A correct model puts one there with probability 6e-5: these runs "
+            "show an effect the model lacks, which those estimates absorb.",)
 
 
 def mse_table(doc: Mapping[str, Any]) -> Table:

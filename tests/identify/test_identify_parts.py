@@ -190,6 +190,6 @@ def test_the_page_names_the_runs_whose_estimates_conflict_with_their_priors():
                           entry("standard.thrusters.T1.yaw_deg", 1.0, (0.0, 0.1))]}
     (line,) = conflict_notes(doc)
     assert line.startswith("3 estimates are more than 4 prior sd from their priors: "
-                           "step_1 (2), vehicles (1);")
+                           "step_1 (2), vehicles (1).")
     doc["parameters"] = doc["parameters"][2:3]
     assert conflict_notes(doc) == ()
