@@ -86,25 +86,55 @@ def mse_table(doc: Mapping[str, Any]) -> Table:
                      "identified parameters (event, tilt and alignment redone).",))
 
 
-def correlation_figure(doc: Mapping[str, Any], width_in: float = 6.5) -> Any:
-    """The fitted parameters' correlation matrix as a heat map."""
+#: The correlation figure's widest (in): the page's figure width (figure img max-width, 60rem).
+CORRELATION_MAX_WIDTH_IN = 10.0
+#: Up to this many parameters every cell carries its r; above, only |r| >= 0.5 off the diagonal.
+ANNOTATE_ALL_UP_TO = 12
+
+
+def correlation_figure(doc: Mapping[str, Any]) -> Any:
+    """The fitted parameters' correlation matrix as a heat map: square cells sized to fit the
+    page (0.2-0.42 in), the numbered names beside the rows, a colour bar as tall as the
+    matrix; r written in the cells (every cell up to :data:`ANNOTATE_ALL_UP_TO` parameters,
+    else where |r| >= 0.5)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     names = list(doc["names"])
-    r = np.array(doc["correlation"], dtype=float).reshape(len(names), len(names))
     n = max(len(names), 1)
-    fig = Figure(figsize=(width_in, min(0.35 * n + 2.0, 9.0)))
-    ax = fig.add_subplot(1, 1, 1)
-    im = ax.imshow(r, vmin=-1.0, vmax=1.0, cmap="RdBu_r")
-    ax.set_xticks(range(len(names)), [str(i + 1) for i in range(len(names))])
-    ax.set_yticks(range(len(names)), [f"{i + 1} {s}" for i, s in enumerate(names)],
-                  fontsize=7)
+    r = np.array(doc["correlation"], dtype=float).reshape(len(names), len(names))
+    labels = [f"{i + 1} {s}" for i, s in enumerate(names)]
+    label_pt = 7.0
+    fig = Figure()
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    label_in = max((fig.text(0, 0, s, fontsize=label_pt).get_window_extent(renderer).width
+                    for s in labels), default=0.0) / fig.dpi
+    for t in list(fig.texts):
+        t.remove()
+    left, right, top, bottom = label_in + 0.25, 1.05, 0.45, 0.4
+    cell = float(np.clip((CORRELATION_MAX_WIDTH_IN - left - right) / n, 0.2, 0.42))
+    side = cell * n
+    width, height = left + side + right, top + side + bottom
+    fig.set_size_inches(width, height)
+    ax = fig.add_axes((left / width, bottom / height, side / width, side / height))
+    cax = fig.add_axes(((left + side + 0.15) / width, bottom / height, 0.15 / width,
+                        side / height))
+    im = ax.imshow(r, vmin=-1.0, vmax=1.0, cmap="RdBu_r", aspect="equal")
+    tick_pt = min(7.0, cell * 72 * 0.45)
+    ax.set_xticks(range(len(names)), [str(i + 1) for i in range(len(names))],
+                  fontsize=tick_pt)
+    ax.set_yticks(range(len(names)), labels, fontsize=label_pt)
+    text_pt = min(6.5, cell * 72 * 0.3)
     for i in range(len(names)):
         for j in range(len(names)):
-            ax.text(j, i, f"{r[i, j]:.2f}", ha="center", va="center", fontsize=6)
-    fig.colorbar(im, ax=ax, label="correlation")
-    ax.set_title("Correlation of the fitted parameters")
-    fig.tight_layout()
+            if len(names) > ANNOTATE_ALL_UP_TO and (i == j or abs(r[i, j]) < 0.5):
+                continue
+            value = f"{r[i, j]:.2f}" if len(names) <= ANNOTATE_ALL_UP_TO else \
+                f"{r[i, j]:.2f}".replace("0.", ".")
+            ax.text(j, i, value, ha="center", va="center", fontsize=text_pt,
+                    color="white" if abs(r[i, j]) > 0.6 else "black")
+    fig.colorbar(im, cax=cax, label="correlation")
+    ax.set_title("Correlation of the fitted parameters", fontsize=9)
     return fig
 
 
