@@ -235,7 +235,9 @@ def identify_page(args: argparse.Namespace) -> int:
         corr = figure_view(identified.correlation_figure(doc), "fig-correlation",
                            "Correlation matrix of the fitted parameters",
                            "Correlation of the fitted parameters (sandwich covariance); "
-                           "rows numbered as the columns.")
+                           "rows numbered as the columns"
+                           + ("." if len(doc["names"]) <= identified.ANNOTATE_ALL_UP_TO else
+                              "; r written where |r| >= 0.5."))
     command = _command(args)
     prov = _provenance("report-identify", inputs, {"processed": str(args.processed),
                                                     "command": command})
