@@ -157,7 +157,9 @@ def main() -> int:
             a = doc["mse_after"][r]
             print(f"  {r} ({b['role']}): primary MSE {b['primary']:.3g} -> {a['primary']:.3g} "
                   f"{b['unit']} ({b['primary'] / a['primary']:.0f}x)")
-        far = [p["name"] for p in doc["parameters"] if "prior sd" in (p.get("note") or "")]
+        from pipeline.identify.document import far_from_prior
+
+        far = [p["name"] for p in doc["parameters"] if far_from_prior(p)]
         print(f"  {len(far)} estimates more than 4 prior sd from their priors: {', '.join(far)}")
         result["demo"]["far_from_prior"] = far
         result["demo"]["roll_damping"] = demo_roll_damping(manifest, doc)

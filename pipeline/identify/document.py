@@ -44,12 +44,23 @@ def estimate_notes(estimate: float, bounds: tuple[float, float],
     lo, hi = bounds
     if min(estimate - lo, hi - estimate) <= AT_BOUND * (hi - lo):
         notes.append("at a bound: the interval is not a reliable summary")
-    if prior is not None and prior[1] > 0:
-        z = (estimate - prior[0]) / prior[1]
-        if abs(z) > PRIOR_CONFLICT_SD:
-            notes.append(f"{abs(z):.0f} prior sd from its prior {prior[0]:.4g} +- "
-                         f"{prior[1]:.3g} {unit}: may absorb an effect the model lacks")
+    z = prior_z(estimate, prior)
+    if prior is not None and z is not None and abs(z) > PRIOR_CONFLICT_SD:
+        mean, sd = prior
+        notes.append(f"{abs(z):.0f} prior sd from its prior {mean:.4g} +- {sd:.3g} {unit}: "
+                     "may absorb an effect the model lacks")
     return notes
+
+
+def prior_z(estimate: float, prior: tuple[float, float] | None) -> float | None:
+    """(estimate - prior mean) / prior sd; None without a prior."""
+    return None if prior is None or not prior[1] > 0 else (estimate - prior[0]) / prior[1]
+
+
+def far_from_prior(entry: Mapping[str, Any]) -> bool:
+    """Whether a document's parameter entry is more than :data:`PRIOR_CONFLICT_SD` prior sd
+    from its prior."""
+    return abs(entry.get("prior_z") or 0.0) > PRIOR_CONFLICT_SD
 
 
 def identification_document(ident: Identification, vehicle_files: Mapping[str, str],
@@ -70,6 +81,7 @@ def identification_document(ident: Identification, vehicle_files: Mapping[str, s
             s = float(sd[order[j]])
             entry.update(sd=s, ci95=[float(fit.x[j]) - Z95 * s, float(fit.x[j]) + Z95 * s],
                          status="fitted")
+            entry["prior_z"] = prior_z(float(fit.x[j]), p.prior)
             notes = estimate_notes(float(fit.x[j]), p.bounds, p.prior, p.unit)
             if notes:
                 entry["note"] = "; ".join(notes)

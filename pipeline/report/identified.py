@@ -53,15 +53,18 @@ def parameter_table(doc: Mapping[str, Any]) -> Table:
 def conflict_notes(doc: Mapping[str, Any]) -> tuple[str, ...]:
     """One line naming the estimates far from their priors, by run (docs/identify.md,
     "Notes on an estimate"); none when there are none."""
+    from pipeline.identify.document import PRIOR_CONFLICT_SD, far_from_prior
+
     runs: dict[str, int] = {}
     for p in doc["parameters"]:
-        if "prior sd from its prior" in (p.get("note") or ""):
+        if far_from_prior(p):
             key = p["name"].split(".")[1] if p["name"].startswith("runs.") else "vehicles"
             runs[key] = runs.get(key, 0) + 1
     if not runs:
         return ()
     where = ", ".join(f"{k} ({n})" for k, n in runs.items())
-    return (f"{sum(runs.values())} estimates are more than 4 prior sd from their priors: "
+    return (f"{sum(runs.values())} estimates are more than {PRIOR_CONFLICT_SD:g} prior sd "
+            f"from their priors: "
             f"{where}. A correct model puts one there with probability 6e-5: these runs "
             "show an effect the model lacks, which those estimates absorb.",)
 
@@ -97,40 +100,38 @@ def correlation_figure(doc: Mapping[str, Any]) -> Any:
     page (0.2-0.42 in), the numbered names beside the rows, a colour bar as tall as the
     matrix; r written in the cells (every cell up to :data:`ANNOTATE_ALL_UP_TO` parameters,
     else where |r| >= 0.5)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.textpath import TextToPath
 
     names = list(doc["names"])
-    n = max(len(names), 1)
-    r = np.array(doc["correlation"], dtype=float).reshape(len(names), len(names))
+    k = len(names)
+    n = max(k, 1)
+    r = np.array(doc["correlation"], dtype=float).reshape(k, k)
     labels = [f"{i + 1} {s}" for i, s in enumerate(names)]
     label_pt = 7.0
-    fig = Figure()
-    renderer = FigureCanvasAgg(fig).get_renderer()
-    label_in = max((fig.text(0, 0, s, fontsize=label_pt).get_window_extent(renderer).width
-                    for s in labels), default=0.0) / fig.dpi
-    for t in list(fig.texts):
-        t.remove()
+    font = FontProperties(size=label_pt)
+    label_in = max((TextToPath().get_text_width_height_descent(s, font, ismath=False)[0]
+                    for s in labels), default=0.0) / 72.0
     left, right, top, bottom = label_in + 0.25, 1.05, 0.45, 0.4
     cell = float(np.clip((CORRELATION_MAX_WIDTH_IN - left - right) / n, 0.2, 0.42))
     side = cell * n
     width, height = left + side + right, top + side + bottom
-    fig.set_size_inches(width, height)
+    fig = Figure(figsize=(width, height))
     ax = fig.add_axes((left / width, bottom / height, side / width, side / height))
     cax = fig.add_axes(((left + side + 0.15) / width, bottom / height, 0.15 / width,
                         side / height))
     im = ax.imshow(r, vmin=-1.0, vmax=1.0, cmap="RdBu_r", aspect="equal")
     tick_pt = min(7.0, cell * 72 * 0.45)
-    ax.set_xticks(range(len(names)), [str(i + 1) for i in range(len(names))],
-                  fontsize=tick_pt)
-    ax.set_yticks(range(len(names)), labels, fontsize=label_pt)
+    ax.set_xticks(range(k), [str(i + 1) for i in range(k)], fontsize=tick_pt)
+    ax.set_yticks(range(k), labels, fontsize=label_pt)
     text_pt = min(6.5, cell * 72 * 0.3)
-    for i in range(len(names)):
-        for j in range(len(names)):
-            if len(names) > ANNOTATE_ALL_UP_TO and (i == j or abs(r[i, j]) < 0.5):
+    every = k <= ANNOTATE_ALL_UP_TO
+    for i in range(k):
+        for j in range(k):
+            if not every and (i == j or abs(r[i, j]) < 0.5):
                 continue
-            value = f"{r[i, j]:.2f}" if len(names) <= ANNOTATE_ALL_UP_TO else \
-                f"{r[i, j]:.2f}".replace("0.", ".")
+            value = f"{r[i, j]:.2f}" if every else f"{r[i, j]:.2f}".replace("0.", ".")
             ax.text(j, i, value, ha="center", va="center", fontsize=text_pt,
                     color="white" if abs(r[i, j]) > 0.6 else "black")
     fig.colorbar(im, cax=cax, label="correlation")

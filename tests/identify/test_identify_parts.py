@@ -177,12 +177,13 @@ def test_an_estimate_just_inside_its_bound_or_far_from_its_prior_is_noted():
 
 
 def test_the_page_names_the_runs_whose_estimates_conflict_with_their_priors():
-    from pipeline.identify.document import estimate_notes
+    from pipeline.identify.document import estimate_notes, prior_z
     from pipeline.report.identified import conflict_notes
 
     def entry(name, estimate, prior):
         notes = estimate_notes(estimate, (-2.0, 2.0), prior, "deg")
-        return {"name": name, "note": "; ".join(notes) or None}
+        return {"name": name, "note": "; ".join(notes) or None,
+                "prior_z": prior_z(estimate, prior)}
 
     doc = {"parameters": [entry("runs.step_1.alignment.yaw_deg", -1.9, (0.0, 0.01)),
                           entry("runs.step_1.alignment.tilt_x_deg", 0.3, (0.0, 0.002)),
