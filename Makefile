@@ -129,7 +129,8 @@ browser: ## Debian's chromium for the browser tests (installed when missing and 
 
 # pdflatex with booktabs and siunitx for the paper-export compile test (tests/report/
 # test_latex_compile.py): 44 packages, 180 MB from the Debian mirror, about 4 min here.
-latex: ## Debian's texlive-latex-recommended and texlive-science (installed when missing and we are root)
+# After browser: both call apt-get, whose lock the second would fail on under make -j.
+latex: | browser ## Debian's texlive-latex-recommended and texlive-science (installed when missing and we are root)
 	@{ command -v pdflatex >/dev/null 2>&1 && kpsewhich siunitx.sty booktabs.sty >/dev/null 2>&1; } || \
 	  { [ "$$(id -u)" = 0 ] && (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y \
 	  -qq texlive-latex-recommended texlive-science >/dev/null) \
