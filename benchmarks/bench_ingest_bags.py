@@ -198,7 +198,8 @@ def main() -> int:
         ],
     }
     out = RESULTS.parent / "bench_ingest_bags.json"
-    write_json(out, document, Provenance("bench_ingest_bags", parameters={"repeat": args.repeat}))
+    write_json(out, document, Provenance("bench_ingest_bags", parameters={"repeat": args.repeat}),
+               kind="benchmark")
     print(f"results: {out}")
     return 0
 

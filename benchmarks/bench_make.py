@@ -301,7 +301,8 @@ def report(args, started, load_before, load_after, gen, builds, ingest, jobs) ->
            "quick": args.quick, "load_average_before": load_before,
            "load_average_after": load_after, "generation_s": gen, "make_s": builds,
            "ingest_s": ingest, "jobs_s": jobs}
-    write_json(args.out, doc, Provenance("bench_make", parameters={"quick": args.quick}))
+    write_json(args.out, doc, Provenance("bench_make", parameters={"quick": args.quick}),
+               kind="benchmark")
     print(f"results: {args.out}")
 
 

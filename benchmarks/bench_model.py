@@ -707,7 +707,8 @@ def main(argv: list[str] | None = None) -> int:
                           parameters={"quick": args.quick, "reps": reps,
                                       "dense_reps": dense_reps, "sizes": list(sizes),
                                       "chain_duration_s": chain_s,
-                                      "dense_limit_s": args.dense_limit}))
+                                      "dense_limit_s": args.dense_limit}),
+               kind="benchmark")
     print(f"\nresults: {args.out}  ({document['elapsed_s']:.0f} s)")
     return 0
 

@@ -13,6 +13,29 @@ The socket's name holds a hash of the interpreter, the installed packages and th
 project's files (mtimes and sizes), so edited code is never run by an old server.
 ``RECONFLAB_WORKER=0`` runs every command in process. This module imports only what is
 built in: the client costs a bare interpreter start.
+
+The protocol, over one SOCK_STREAM connection per command (integers big-endian):
+
+- client -> server, once: ``RQ``, the payload's length (4 bytes, unsigned), the payload
+  (``marshal`` of ``(argv, cwd, umask, niceness, environ)``); the first ``sendmsg``
+  carries the client's descriptors 0, 1, 2 (SCM_RIGHTS, exactly three).
+- client -> child, any number: ``K`` and one byte, a signal number (SIGINT, SIGTERM or
+  SIGHUP) for the child to raise in itself. Anything else ends the child, as does the
+  connection closing (the client is gone).
+- server or child -> client, 5-byte frames: one kind byte, then a signed 4-byte value.
+  ``R 0``: refused (the server's code is stale), sent instead of ``P``. ``P pid``: the
+  child has taken the request and is about to run the command. ``S status``: the
+  command's exit status (0..255), the last frame; the child sends it, and the server
+  again when it reaps the child (the client takes the first; after a crash the server's is
+  the only one).
+
+A frame may arrive in pieces: the reader collects until it has a whole one or the
+connection ends. Before ``P`` nothing has run, so a refusal, a closed connection or any
+malformed reply makes the client run the command in process (its output is the same).
+After ``P`` a malformed reply (unknown kind, a status outside 0..255, the connection closed
+inside a frame or before ``S``) prints one line ``error: reconflab worker: ...``, closes
+the connection (which stops the child, whose writes clean up) and exits with status 1 once
+the child is gone (at most ``STOP_WAIT_S``).
 """
 
 from __future__ import annotations
@@ -39,6 +62,12 @@ ENV_PREFIXES = ("PYTHON", "NUMBA_", "OPENBLAS_", "OMP_", "MKL_", "MPL", "HOME")
 SPAWN_WAIT_S = 10.0
 EXIT_LOCKED = 3  # the server's status when another server already serves this code
 FORWARDED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+REPLY_BYTES = 5  # a reply frame: its kind byte and a signed 4-byte value
+STOP_WAIT_S = 3.0  # the child's grace (pipeline.worker.KILL_GRACE_S) and a margin
+
+
+class ProtocolError(Exception):
+    """A reply that breaks the protocol (the module docstring), in words for the user."""
 
 
 class Fallback(Exception):
@@ -187,28 +216,61 @@ def _run_remote(s: _socket.socket, argv: list[str]) -> int:
 
     for sig in FORWARDED:
         signal.signal(sig, forward)
-    started = False
-    buf = b""
-    while True:
+    buf = bytearray()
+    pid = None
+    try:
+        while True:
+            kind, value = _read_reply(s, buf, pid is not None)
+            if pid is None:
+                if kind != b"P" or value <= 0:
+                    raise Fallback  # nothing has run: the command runs in process
+                pid = value
+            elif kind == b"S" and 0 <= value <= 255:
+                return value
+            else:
+                raise ProtocolError(f"unexpected reply {kind!r} {value} "
+                                    f"(expected a status S 0..255)")
+    except ProtocolError as err:
+        if pid is None:
+            raise Fallback from None
+        print(f"error: reconflab worker: {err}; the command was stopped", file=sys.stderr)
+        s.close()  # the child ends when its connection closes
+        _wait_gone(pid, STOP_WAIT_S)
+        return 1
+
+
+def _read_reply(s: _socket.socket, buf: bytearray, started: bool) -> tuple[bytes, int]:
+    """The next whole reply frame (kind, value), read in as many pieces as it comes.
+
+    Raises Fallback when the connection ends before the command started (no frame yet)
+    and ProtocolError when it ends inside a frame or, once started, without a status."""
+    while len(buf) < REPLY_BYTES:
         try:
             chunk = s.recv(64)
         except ConnectionResetError:
             chunk = b""
         if not chunk:
+            if buf:
+                raise ProtocolError(f"the connection closed inside a reply frame "
+                                    f"({len(buf)} of {REPLY_BYTES} bytes)")
             if not started:
                 raise Fallback
-            print("error: reconflab worker: the command ended without a status",
-                  file=sys.stderr)
-            return 1
+            raise ProtocolError("the command ended without a status")
         buf += chunk
-        while len(buf) >= 5:
-            kind, value, buf = buf[:1], int.from_bytes(buf[1:5], "big", signed=True), buf[5:]
-            if kind == b"P":
-                started = True
-            elif kind == b"S":
-                return value
-            elif kind == b"R" and not started:
-                raise Fallback
+    kind, value = bytes(buf[:1]), int.from_bytes(buf[1:REPLY_BYTES], "big", signed=True)
+    del buf[:REPLY_BYTES]
+    return kind, value
+
+
+def _wait_gone(pid: int, timeout_s: float) -> None:
+    """Wait until process ``pid`` has ended (at most ``timeout_s``)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            os.kill(pid, 0)
+        except (ProcessLookupError, PermissionError):
+            return
+        time.sleep(0.02)
 
 
 def _run_local(argv: list[str]) -> int:

@@ -109,6 +109,7 @@ def _stdio(fd: int, mode: str, like: io.TextIOWrapper | None) -> io.TextIOWrappe
 
 def _watch(conn: socket.socket, main_thread: int, state: dict[str, bool]) -> None:
     """The child's watcher: forward the client's signals; stop when the client is gone."""
+    pending = b""
     while True:
         try:
             data = conn.recv(64)
@@ -116,9 +117,14 @@ def _watch(conn: socket.socket, main_thread: int, state: dict[str, bool]) -> Non
             data = b""
         if not data:
             break
-        for i in range(0, len(data) - 1, 2):
-            if data[i:i + 1] == b"K" and not state["done"]:
-                os.kill(os.getpid(), data[i + 1])
+        pending += data
+        while len(pending) >= 2 and pending[:1] == b"K" and pending[1] in client.FORWARDED:
+            if not state["done"]:
+                os.kill(os.getpid(), pending[1])
+            pending = pending[2:]
+        if pending and (pending[:1] != b"K" or len(pending) > 1):
+            log(f"stopped: a frame from the client that is not a signal ({pending[:8]!r})")
+            break  # not the protocol: stop as if the client were gone
     if state["done"]:
         return
     signal.pthread_kill(main_thread, signal.SIGINT)  # KeyboardInterrupt: outputs cleaned
@@ -220,21 +226,30 @@ class Server:
 
     def handle(self, conn: socket.socket) -> None:
         conn.settimeout(10)
+        fds: list[int] = []
         try:
             msg, fds, _, _ = socket.recv_fds(conn, 1 << 16, 3)
-            if len(fds) != 3 or msg[:2] != b"RQ":
-                raise ValueError("bad request")
-            n = int.from_bytes(msg[2:6], "big")
-            data = msg[6:]
-            while len(data) < n:
-                chunk = conn.recv(n - len(data))
+            if len(fds) != 3:
+                raise ValueError(f"{len(fds)} descriptors, not 3")
+            data = bytearray(msg)
+            while len(data) < 6 or len(data) < 6 + int.from_bytes(data[2:6], "big"):
+                if not b"RQ".startswith(bytes(data[:2])):
+                    raise ValueError("not a request frame")
+                chunk = conn.recv(1 << 16)
                 if not chunk:
-                    raise ValueError("short request")
+                    raise ValueError(f"short request ({len(data)} bytes)")
                 data += chunk
-            request = marshal.loads(data)
+            if data[:2] != b"RQ":
+                raise ValueError("not a request frame")
+            n = int.from_bytes(data[2:6], "big")
+            if len(data) != 6 + n:
+                raise ValueError("bytes after the request")
+            request = marshal.loads(bytes(data[6:]))
         except (OSError, ValueError, EOFError, TypeError) as err:
             log(f"request dropped: {err}")
             conn.close()
+            for fd in fds:
+                os.close(fd)
             return
         conn.settimeout(None)
         if self.stale():

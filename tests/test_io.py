@@ -78,7 +78,7 @@ def test_table_round_trip_with_metadata(tmp_path, suffix):
 
 def test_json_round_trip_and_nan_becomes_null(tmp_path):
     path = tmp_path / "fit.json"
-    write_json(path, {"K_L": np.float64(0.03), "bad": float("nan")}, Provenance("thrust"))
+    write_json(path, {"K_L": np.float64(0.03), "bad": float("nan")}, Provenance("thrust"), kind="thrust_fit")
     doc = read_json(path)
     assert doc["K_L"] == 0.03 and doc["bad"] is None
     assert doc["provenance"]["stage"] == "thrust"
@@ -112,3 +112,26 @@ def test_outputs_get_the_usual_file_mode(tmp_path):
     finally:
         os.umask(old)
     assert (tmp_path / "page.html").stat().st_mode & 0o777 == 0o644
+
+
+def test_every_document_states_its_schema_version(tmp_path):
+    from pipeline.core.schemas import SCHEMA_VERSIONS
+    for kind, version in SCHEMA_VERSIONS.items():
+        path = tmp_path / f"{kind}.json"
+        write_json(path, {"x": 1}, Provenance("test"), kind=kind)
+        doc = json.loads(path.read_text())
+        assert doc["schema_version"] == version
+        assert doc["provenance"]["schema_version"] == SCHEMA_VERSIONS["provenance"]
+        assert read_json(path, kind)["x"] == 1
+    with pytest.raises(ValueError, match="no schema version"):
+        write_json(tmp_path / "x.json", {}, Provenance("test"), kind="no_such_kind")
+
+
+def test_a_document_of_another_version_is_refused_naming_the_file(tmp_path):
+    path = tmp_path / "thrust_fit.json"
+    path.write_text(json.dumps({"schema_version": 99, "K_L": 0.03}))
+    with pytest.raises(PipelineError) as err:
+        read_json(path, "thrust_fit")
+    assert str(path) in str(err.value) and "schema_version 99" in str(err.value)
+    path.write_text(json.dumps({"K_L": 0.03}))  # written before the versions: version 1
+    assert read_json(path, "thrust_fit")["K_L"] == 0.03

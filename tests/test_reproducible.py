@@ -56,7 +56,8 @@ def test_the_same_outputs_in_two_folders_are_the_same_bytes(tmp_path, monkeypatc
         table = pd.DataFrame({"t": [0.0, 0.5]})
         table.attrs = {"metadata": {"source": str(src)}, "note": str(src)}
         write_table("out.parquet", table, prov, metadata={"source": src})
-        write_json("doc.json", {"source": str(src), "elsewhere": "/usr/share/x"}, prov)
+        write_json("doc.json", {"source": str(src), "elsewhere": "/usr/share/x"}, prov,
+                   kind="summary")
         blobs.append([Path(f).read_bytes() for f in ("out.parquet", "out.parquet.provenance.json",
                                                      "doc.json", "doc.json.provenance.json")])
         doc = json.loads(Path("doc.json").read_text())

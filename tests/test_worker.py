@@ -4,9 +4,11 @@ clients; stale, idle and disabled servers are not used."""
 
 from __future__ import annotations
 
+import marshal
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -15,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from worker_servers import alive, stop_servers
+from worker_servers import FakeServer, alive, stop_servers
 
 from pipeline import __version__
 
@@ -78,6 +80,8 @@ def warm():
     env = worker_env(path)
     r = reconflab(env, "--version")
     assert r.returncode == 0, r.stderr
+    # preloaded: a child is then in its command a moment after it starts (the signal tests)
+    assert wait_for(lambda: "ready in" in log_text(path), 180)
     yield env, path
     stop_servers(path)
     shutil.rmtree(path, ignore_errors=True)
@@ -223,3 +227,165 @@ def test_idle_server_exits(folder):
     pid = int(pid_file.read_text())
     assert wait_for(lambda: not alive(pid), 30)
     assert not any(folder.glob("*.sock")) and not pid_file.exists()
+
+
+# --- The protocol (pipeline.client's docstring) against fake servers and by hand ---------
+
+def frame(kind: bytes, value: int) -> bytes:
+    return kind + value.to_bytes(4, "big", signed=True)
+
+
+def dead_pid() -> int:
+    """The pid of a process that has ended (the client waits for a stopped child's pid)."""
+    p = subprocess.Popen(["true"])
+    p.wait()
+    return p.pid
+
+
+@pytest.fixture
+def fake(folder):
+    """Start a FakeServer with the given replies where the client looks for its server."""
+    servers = []
+    env = worker_env(folder)
+
+    def start(replies: list[bytes]) -> dict[str, str]:
+        code = ("import sys; from pipeline.client import code_key, runtime_dir, server_files; "
+                "print(server_files(runtime_dir(), code_key())['sock'])")
+        sock = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                              text=True, check=True).stdout.strip()
+        servers.append(FakeServer(sock, replies))
+        return env
+
+    yield start
+    for server in servers:
+        server.close()
+    assert all(server.requests for server in servers)  # the client did talk to it
+
+
+SIMULATE = ("simulate", str(SCENARIO), "--duration", "0.5", "--out", "s.csv")
+
+
+@pytest.mark.parametrize("replies", [
+    [b"P\x00\x00"],  # died inside the first frame
+    [b"HTTP/1.1 400 Bad Request\r\n\r\n"],  # not this protocol
+    [frame(b"R", 0)],  # refused
+    [],  # closed at once
+], ids=["mid-frame", "garbage", "refused", "closed"])
+def test_before_start_the_command_runs_in_process(fake, tmp_path, replies):
+    env = fake(replies)
+    r = reconflab(env, *SIMULATE, cwd=tmp_path)
+    assert (r.returncode, r.stderr) == (0, "")
+    local = reconflab({**env, "RECONFLAB_WORKER": "0"}, *SIMULATE[:-1], "local.csv",
+                      cwd=tmp_path)
+    assert local.returncode == 0
+    assert (tmp_path / "s.csv").read_bytes() == (tmp_path / "local.csv").read_bytes()
+
+
+@pytest.mark.parametrize(("replies", "what"), [
+    ([b"S\x00\x00"], "the connection closed inside a reply frame (3 of 5 bytes)"),
+    ([b"S\x00\x00", frame(b"S", 0)], "unexpected reply b'S' 21248 (expected a status S 0..255)"),
+    ([b"hello, world\n"], "unexpected reply b'h' 1701604463 (expected a status S 0..255)"),
+    ([frame(b"S", 300)], "unexpected reply b'S' 300 (expected a status S 0..255)"),
+    ([], "the command ended without a status"),
+], ids=["mid-frame", "short-frame", "garbage", "status-range", "no-status"])
+def test_after_start_one_error_and_nothing_written(fake, tmp_path, replies, what):
+    env = fake([frame(b"P", dead_pid()), *replies])
+    r = reconflab(env, *SIMULATE, cwd=tmp_path)
+    assert (r.returncode, r.stdout) == (1, "")
+    assert r.stderr == f"error: reconflab worker: {what}; the command was stopped\n"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_frames_in_pieces_are_joined(fake, tmp_path):
+    p, s = frame(b"P", dead_pid()), frame(b"S", 7)
+    env = fake([p[:1], p[1:3], p[3:] + s[:2], s[2:]])
+    r = reconflab(env, *SIMULATE, cwd=tmp_path)
+    assert (r.returncode, r.stdout, r.stderr) == (7, "", "")
+
+
+def test_make_falls_back_or_fails_cleanly(fake, tmp_path):
+    """make over the client: a server that breaks before the start is not noticed (the
+    command runs in process); one that breaks after it fails the rule, and no target is
+    left."""
+    (tmp_path / "Makefile").write_text(
+        ".DELETE_ON_ERROR:\n"
+        f"s.csv:\n\t{sys.executable} -m pipeline.client {' '.join(SIMULATE[:-1])} $@\n")
+    env = fake([frame(b"P", dead_pid()), b"S\x00"])
+    r = subprocess.run(["make", "--no-print-directory"], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=180)
+    assert r.returncode == 2 and r.stderr.startswith(
+        "error: reconflab worker: the connection closed inside a reply frame (2 of 5 bytes)")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["Makefile"]
+
+
+def raw_request(sock_path: Path, argv: list[str], cwd: Path, env: dict[str, str],
+                first: int) -> tuple[socket.socket, int, int]:
+    """Connect by hand and send a request whose first ``first`` bytes go alone; the
+    connection and the read ends of the command's stdout and stderr."""
+    out_r, out_w = os.pipe()
+    err_r, err_w = os.pipe()
+    s = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    s.settimeout(60)  # a frame the worker misread would leave the child running
+    s.connect(str(sock_path))
+    payload = marshal.dumps((argv, str(cwd), 0o022, os.nice(0), env))
+    data = b"RQ" + len(payload).to_bytes(4, "big") + payload
+    socket.send_fds(s, [data[:first]], [os.open(os.devnull, os.O_RDONLY), out_w, err_w])
+    time.sleep(0.05)
+    s.sendall(data[first:])
+    os.close(out_w)
+    os.close(err_w)
+    return s, out_r, err_r
+
+
+def read_replies(s: socket.socket) -> list[tuple[bytes, int]]:
+    data = b""
+    while chunk := s.recv(64):
+        data += chunk
+    return [(data[i:i + 1], int.from_bytes(data[i + 1:i + 5], "big", signed=True))
+            for i in range(0, len(data), 5)]
+
+
+def warm_socket(env: dict[str, str], path: Path) -> Path:
+    """The warm server's socket, the server started again if it has idled out since."""
+    assert reconflab(env, "--version").returncode == 0
+    assert wait_for(lambda: any(path.glob("*.sock")), 60)
+    (sock,) = path.glob("*.sock")
+    return sock
+
+
+def test_worker_reads_a_request_in_pieces(warm, tmp_path):
+    env, path = warm
+    sock = warm_socket(env, path)
+    s, out_r, err_r = raw_request(sock, ["--version"], tmp_path, env, first=1)
+    with s:
+        replies = read_replies(s)
+    assert [k for k, _ in replies[:2]] == [b"P", b"S"] and replies[1][1] == 0
+    assert os.read(out_r, 1000) == f"reconflab {__version__}\n".encode()
+    os.close(out_r)
+    os.close(err_r)
+
+
+@pytest.mark.parametrize("pieces", [
+    [b"K", bytes([signal.SIGINT])],  # one signal frame in two reads
+    [b"Zz"],  # not the protocol: the child stops as if its client were gone
+], ids=["split", "garbage"])
+def test_worker_signal_frames(warm, tmp_path, pieces):
+    env, path = warm
+    sock = warm_socket(env, path)
+    argv = ["simulate", str(SCENARIO), "--duration", "500000", "--rate", "0.1", "--out",
+            "long.csv"]
+    s, out_r, err_r = raw_request(sock, argv, tmp_path, env, first=1 << 20)  # whole
+    with s:
+        data = s.recv(5)
+        assert data[:1] == b"P"
+        pid = int.from_bytes(data[1:5], "big", signed=True)
+        time.sleep(0.2)  # computing (for seconds), not yet writing
+        for piece in pieces:
+            s.sendall(piece)
+            time.sleep(0.05)
+        assert read_replies(s)[0] == (b"S", 130)
+    assert wait_for(lambda: not alive(pid), 15)
+    assert "error: interrupted" in os.read(err_r, 10000).decode()
+    os.close(out_r)
+    os.close(err_r)
+    assert not (tmp_path / "long.csv").exists()

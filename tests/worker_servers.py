@@ -41,3 +41,50 @@ def alive(pid: int) -> bool:
             return fh.read().split(") ")[-1][:1] != "Z"
     except OSError:
         return False
+
+
+class FakeServer:
+    """A stand-in for the warm worker on ``socket_path``: it takes each request (three
+    descriptors and the framed payload, as pipeline.client sends them), answers with
+    ``replies`` one piece at a time (a short pause between pieces, so that the client reads
+    them separately) and closes the connection. It runs nothing."""
+
+    def __init__(self, socket_path: str, replies: list[bytes]) -> None:
+        import socket
+        import threading
+
+        self.replies = replies
+        self.requests: list[bytes] = []
+        self.listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        self.listener.bind(socket_path)
+        self.listener.listen(8)
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+        self.thread.start()
+
+    def _serve(self) -> None:
+        import os
+        import socket
+        import time
+
+        while True:
+            try:
+                conn, _ = self.listener.accept()
+            except OSError:
+                return  # closed
+            with conn:
+                msg, fds, _, _ = socket.recv_fds(conn, 1 << 16, 3)
+                for fd in fds:
+                    os.close(fd)
+                self.requests.append(msg)
+                for piece in self.replies:
+                    conn.sendall(piece)
+                    time.sleep(0.05)
+
+    def close(self) -> None:
+        import contextlib
+        import socket
+
+        with contextlib.suppress(OSError):
+            self.listener.shutdown(socket.SHUT_RDWR)
+        self.listener.close()
+        self.thread.join(5)

@@ -96,6 +96,6 @@ def run(args: argparse.Namespace) -> int:
     doc = identification_document(ident, vehicle_files, settings.correlation_limit)
     doc["campaign"] = campaign.name
     doc["wall_time_s"] = time.monotonic() - t0
-    write_json(out, doc, prov)
+    write_json(out, doc, prov, kind="identification")
     progress(f"done in {time.monotonic() - t0:.1f} s: {out}")
     return 0

@@ -43,5 +43,6 @@ def run(args: argparse.Namespace) -> int:
     with located(args.filtered):
         doc = run_quality(raw, filtered, list(r.bodies), r.name)
     write_json(args.out, doc, Provenance("quality", (str(args.manifest), str(args.raw),
-                                                     str(args.filtered)), {"run": r.name}))
+                                                     str(args.filtered)), {"run": r.name}),
+               kind="quality")
     return 0

@@ -155,7 +155,8 @@ def paper(args: argparse.Namespace) -> int:
     inputs = [*cdata.files, *(p for r in runs for p in r.files.values())]
     write_json(args.out, paper_manifest(cdata, exports),
                _hashed_once("report-paper", tuple(dict.fromkeys(str(p) for p in inputs)),
-                            {"processed": str(args.processed), "command": command}, hashed))
+                            {"processed": str(args.processed), "command": command}, hashed),
+               kind="paper_manifest")
     return 0
 
 

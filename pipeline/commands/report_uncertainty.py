@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     doc_path = document_path(campaign, args.processed)
     if failed_stage_page(args, campaign, doc_path, "Uncertainty and sensitivity"):
         return 0
-    doc = read_json(doc_path)
+    doc = read_json(doc_path, "uncertainty")
     inputs = [str(doc_path)]
     bands = {}
     for name in doc["runs"]:

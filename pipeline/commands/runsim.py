@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         check_scenario_bodies(template, list(r.bodies))
     measured = read_table(args.measured)
     pwm = read_table(args.pwm) if args.pwm else None
-    fits = {k: read_json(v) for k, v in fit_paths.items()}
+    fits = {k: read_json(v, "thrust_fit") for k, v in fit_paths.items()}
     manifest_time = r.release_time_s if r.kind == "hydrostatic" else r.onset_time_s
     origins = run_origins(campaign, r, ("release_time_s", "onset_time_s", "pwm_channels",
                                         "thrust_fits"))

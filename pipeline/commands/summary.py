@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
                                      "output": failure.output}}
             continue
         if r.kind == "thrust":
-            doc = read_json(outs["fit"])
+            doc = read_json(outs["fit"], "thrust_fit")
             with located(outs["fit"]):
                 check_fit(doc)
             doc.setdefault("vehicle", r.vehicle)
@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
             inputs.append(outs["fit"])
         elif r.kind == "measurement":
             with located(outs["quality"]):
-                check_quality(read_json(outs["quality"]))
+                check_quality(read_json(outs["quality"], "quality"))
             runs[name] = {"kind": r.kind, "slug": r.slug, "quality": outs["quality"]}
             inputs.append(outs["quality"])
         else:
@@ -67,5 +67,5 @@ def run(args: argparse.Namespace) -> int:
     with located(campaign.manifest):
         doc = summarize(campaign.name, campaign.synthetic, runs, comparisons, fits)
     write_json(args.out, doc, Provenance("summary", tuple(inputs),
-                                         {"processed": str(args.processed)}))
+                                         {"processed": str(args.processed)}), kind="summary")
     return 0

@@ -318,7 +318,7 @@ def _write(args: argparse.Namespace, doc: dict[str, Any], inputs: list[str],
             raise ThrustFitError(args.figure, "figure must end in .svg, .pdf or .png")
         label = doc.get("vehicle") or doc.get("run") or Path(str(doc["source"])).stem
         blob = figure_bytes(thrust_figure({label: doc}), fmt)
-    write_json(args.out, doc, prov)
+    write_json(args.out, doc, prov, kind="thrust_fit")
     if blob is not None:
         write_bytes(args.figure, blob, prov)
 
@@ -677,7 +677,7 @@ def run_thrust_figure(args: argparse.Namespace) -> int:
                                         f"{len(args.label)}")
     items = []
     for i, path in enumerate(args.fits):
-        doc = read_json(path)
+        doc = read_json(path, "thrust_fit")
         for key in ("K_L", "K_Q", "neutral_pwm", "residuals"):
             if key not in doc:
                 raise ThrustFitError(path, f"not a thrust-fit document (no {key!r}); make it "

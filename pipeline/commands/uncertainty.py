@@ -74,10 +74,11 @@ def run(args: argparse.Namespace) -> int:
     runs = [campaign.run(n) for n in names]
     setups = [setup_run(campaign, r, args.processed) for r in runs]
     fit_runs = sorted({v for r in runs for v in r.thrust_fits.values()})
-    fit_docs = {f: read_json(run_outputs(campaign, campaign.run(f), str(args.processed))["fit"])
+    fit_docs = {f: read_json(run_outputs(campaign, campaign.run(f), str(args.processed))["fit"],
+                             "thrust_fit")
                 for f in fit_runs}
     ident_path = identification_path(campaign, args.processed)
-    ident = read_json(ident_path) if ident_path.exists() else None
+    ident = read_json(ident_path, "identification") if ident_path.exists() else None
     design = build_design(config, [s.context for s in setups], fit_docs, ident,
                           args.manifest, ident_path)
     engine = args.engine or config.engine
@@ -109,5 +110,6 @@ def run(args: argparse.Namespace) -> int:
                     metadata={"run": r.name, "time": "sim time, s (t - t_event of the "
                               "compared measured samples)", "frame": "model (NED)",
                               "quantiles": list(QUANTILES)})
-    write_json(out, doc, Provenance("uncertainty", tuple(inputs), params))
+    write_json(out, doc, Provenance("uncertainty", tuple(inputs), params),
+               kind="uncertainty")
     return 0

@@ -12,10 +12,11 @@ from typing import Any
 
 from pipeline.compare.joints import JointCheck
 from pipeline.core.io import Provenance, read_json, write_json
+from pipeline.core.schemas import schema_version
 from pipeline.runsim.document import Fields, TransformRecord
 from pipeline.runsim.events import EventReport
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = schema_version("comparison")
 """Version of the comparison document (bumped when its fields change)."""
 
 UNITS = {"position": "m", "angle": "rad", "mse_position": "m^2", "mse_angle": "rad^2",
@@ -360,9 +361,9 @@ class Comparison:
 
 def write_comparison(path: str | Path, comparison: Comparison, provenance: Provenance) -> None:
     """Write comparison.json (with its provenance)."""
-    write_json(path, comparison.to_document(), provenance)
+    write_json(path, comparison.to_document(), provenance, kind="comparison")
 
 
 def read_comparison(path: str | Path) -> Comparison:
     """Read comparison.json; a PipelineError naming the file if missing or malformed."""
-    return Comparison.from_document(read_json(path), path)
+    return Comparison.from_document(read_json(path, "comparison"), path)

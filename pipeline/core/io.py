@@ -27,6 +27,7 @@ import pandas as pd
 
 from pipeline import __version__
 from pipeline.core.errors import PipelineError
+from pipeline.core.schemas import check_schema_version, schema_version
 
 METADATA_KEY = b"reconflab"
 SIDECAR_SUFFIX = ".provenance.json"
@@ -82,6 +83,7 @@ class Provenance:
     def record(self) -> dict[str, Any]:
         """The JSON-ready record, hashing the inputs now (paths as :func:`to_jsonable`)."""
         return to_jsonable({
+            "schema_version": schema_version("provenance"),
             "stage": self.stage,
             "inputs": [{"path": str(p), "sha256": sha256_file(p)} for p in self.inputs],
             "parameters": dict(self.parameters),
@@ -258,10 +260,18 @@ def write_text(path: str | Path, text: str, provenance: Provenance | None = None
     write_bytes(path, text.encode("utf-8"), provenance)
 
 
-def write_json(path: str | Path, document: Mapping[str, Any], provenance: Provenance) -> None:
-    """Write a JSON document atomically; its provenance goes under ``"provenance"`` too."""
+def write_json(path: str | Path, document: Mapping[str, Any], provenance: Provenance, *,
+               kind: str) -> None:
+    """Write a JSON document atomically; its provenance goes under ``"provenance"`` too.
+
+    ``kind`` names the document's kind in pipeline.core.schemas: its ``schema_version`` is
+    written with it (a document that states another version is a programming error)."""
     record = to_jsonable(provenance.record())
     body = dict(to_jsonable(document))
+    version = schema_version(kind)
+    if body.setdefault("schema_version", version) != version:
+        raise ValueError(f"a {kind} document of schema_version {body['schema_version']!r}; "
+                         f"the current one is {version}")
     body["provenance"] = record
     text = json.dumps(body, indent=2, sort_keys=True, allow_nan=False) + "\n"
     target = Path(path)
@@ -270,8 +280,9 @@ def write_json(path: str | Path, document: Mapping[str, Any], provenance: Proven
         fh.write(text)
 
 
-def read_json(path: str | Path) -> dict[str, Any]:
-    """Read a JSON document written by :func:`write_json` (or any JSON object)."""
+def read_json(path: str | Path, kind: str | None = None) -> dict[str, Any]:
+    """Read a JSON document written by :func:`write_json` (or any JSON object); with a
+    ``kind``, a document of another schema version is a PipelineError naming the file."""
     p = Path(path)
     try:
         with open(p, encoding="utf-8") as fh:
@@ -282,6 +293,8 @@ def read_json(path: str | Path) -> dict[str, Any]:
         raise PipelineError(p, f"not valid JSON ({err.msg} at line {err.lineno})") from err
     if not isinstance(doc, dict):
         raise PipelineError(p, "expected a JSON object at the top level")
+    if kind is not None:
+        check_schema_version(doc, kind, p)
     return doc
 
 

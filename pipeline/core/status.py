@@ -21,8 +21,10 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from pipeline.core.schemas import schema_version
+
 STATUS_DIR = ".status"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = schema_version("status")
 
 
 @dataclass(frozen=True)

@@ -86,7 +86,7 @@ def load_run(campaign: Campaign, run: Run, processed: str) -> RunData:
                                      "first")
     assert run.scenario is not None
     template = model.load_scenario(run.scenario)
-    fits = {k.removeprefix("fit:"): read_json(v) for k, v in files.items()
+    fits = {k.removeprefix("fit:"): read_json(v, "thrust_fit") for k, v in files.items()
             if k.startswith("fit:")}
     template = with_fits(template, fits)
     with located(files["comparison"]):

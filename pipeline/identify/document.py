@@ -131,7 +131,7 @@ REQUIRED = ("parameters", "names", "covariance", "correlation", "training_runs",
 
 def read_identification(path: str | Path) -> dict[str, Any]:
     """The identification document, its required keys checked."""
-    doc = read_json(path)
+    doc = read_json(path, "identification")
     missing = [k for k in REQUIRED if k not in doc]
     if missing:
         raise CompareError(path, f"not an identification document (no {missing[0]!r}); "

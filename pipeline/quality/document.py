@@ -15,9 +15,10 @@ from typing import Any
 import pandas as pd
 
 from pipeline.core.errors import PipelineError
+from pipeline.core.schemas import schema_version
 from pipeline.quality.measures import BodyQuality, body_quality
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = schema_version("quality")
 
 
 def _plain(value: Any) -> Any:

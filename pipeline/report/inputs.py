@@ -140,11 +140,11 @@ def load_run(campaign: Campaign, run: Run, processed: str | Path) -> RunData:
     if failure is not None:
         return RunData(run, {}, failure=failure)
     if run.kind == "measurement":
-        return RunData(run, files, quality=read_json(files["quality"]),
+        return RunData(run, files, quality=read_json(files["quality"], "quality"),
                        raw=read_table(files["mocap"]),
                        measured=read_table(files["mocap_filtered"]))
     if run.kind == "thrust":
-        return RunData(run, files, fit=read_json(files["fit"]),
+        return RunData(run, files, fit=read_json(files["fit"], "thrust_fit"),
                        loadcell=read_table(files["loadcell_filtered"]))
     bands = None
     band_file = bands_path(campaign, run, processed)
@@ -187,7 +187,7 @@ def scenario_modules(path: Path) -> tuple[ParameterSet, ...]:
 def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignData:
     """Read the summary, every run's comparison or fit, and the parameter files."""
     spath = summary_path(campaign, processed)
-    summary = read_json(spath)
+    summary = read_json(spath, "summary")
     files: list[Path] = [campaign.manifest, spath]
     where: dict[str, str] = {}
     comparisons: dict[str, Comparison] = {}
@@ -204,11 +204,11 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
         q = Path(outs.get("quality", ""))
         if run.kind == "measurement" or ("quality" in outs and q.exists()):
             # a model run's data quality is an addition: its comparison is what it shows
-            qualities[run.name] = read_json(q)
+            qualities[run.name] = read_json(q, "quality")
             files.append(q)
         if run.kind == "thrust":
             p = Path(outs["fit"])
-            fits[run.name] = read_json(p)
+            fits[run.name] = read_json(p, "thrust_fit")
         elif run.kind == "measurement":
             p = Path(outs["quality"])
         else:

@@ -36,6 +36,7 @@ from typing import Any
 from pipeline.core.errors import ManifestError, PipelineError
 from pipeline.core.layout import campaign_stamp, run_outputs, settings_stamp
 from pipeline.core.manifest import MANIFEST_NAME, Campaign, Run, load_campaign, run_slug
+from pipeline.core.schemas import schema_version
 
 #: The CLI module of each stage; a stage's sources are the project modules it imports,
 #: followed transitively (imports inside functions included), plus its package data.
@@ -272,7 +273,8 @@ def _plain(value: Any, root: Path) -> Any:
 
 def _canonical(doc: Mapping[str, Any]) -> str:
     # Key order is the manifest's (the order of bodies or thrusters is meaningful).
-    return json.dumps(doc, indent=1, ensure_ascii=False) + "\n"
+    stamp = {"schema_version": schema_version("settings"), **doc}
+    return json.dumps(stamp, indent=1, ensure_ascii=False) + "\n"
 
 
 def run_settings(campaign: Campaign, run: Run, stage: str, root: Path) -> str:

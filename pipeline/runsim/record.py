@@ -16,10 +16,11 @@ import numpy as np
 import pandas as pd
 
 from pipeline.core.frames import RigidTransform
+from pipeline.core.schemas import schema_version
 from pipeline.runsim.document import Fields, TransformRecord
 from pipeline.runsim.events import EventReport
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = schema_version("run_simulation")
 """Version of the ``run_simulation`` record (bumped when its fields change)."""
 
 

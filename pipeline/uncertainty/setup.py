@@ -85,7 +85,7 @@ def setup_run(campaign: Campaign, run: Run, processed: str | Path) -> RunSetup:
         raise PipelineError(sim_path, "no run_simulation record; rebuild it with simulate-run")
     fits = fit_paths(campaign, run, processed)
     template = with_fits(model.load_scenario(run.scenario),
-                         {k: read_json(_need(p)) for k, p in fits.items()}, fits)
+                         {k: read_json(_need(p), "thrust_fit") for k, p in fits.items()}, fits)
     pwm = read_table(_need(o["pwm"])) if "pwm" in o else None
     event = record.event
     inputs = sim_inputs(template, event.event, event.t_event, pwm)

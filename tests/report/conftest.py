@@ -386,7 +386,7 @@ def build(root: Path) -> Fixture:
         if run.kind == "thrust":
             kl, kq = (3.123e-2, 2.52e-4) if run.vehicle == "standard" else (2.9e-2, 2.3e-4)
             fit = _fit(run.name, run.vehicle, kl, kq, seed=10 + i)
-            write_json(d / "thrust_fit.json", fit, prov)
+            write_json(d / "thrust_fit.json", fit, prov, kind="thrust_fit")
             t = np.arange(0, 350, 1 / 200)
             pwm = np.where(t < 20, 1500.0, 1520.0 + 20 * np.floor((t - 20) / 30).clip(0, 9))
             n = pwm - 1500
@@ -417,7 +417,7 @@ def build(root: Path) -> Fixture:
         write_table(d / "sim.parquet", sim, prov, {"modules": ["A", "B"], "joints": ["rod"]})
         write_table(d / "mocap_filtered.parquet", meas, prov, {"absolute_start": 1.7e9})
         comp = _comparison(run.name, run.kind, seed=i, t_event=t_event)
-        write_json(d / "comparison.json", comp, prov)
+        write_json(d / "comparison.json", comp, prov, kind="comparison")
         comparisons[run.name] = comp
     def table(kind: str, unit: str) -> dict:
         names = [n for n, c in comparisons.items() if c["kind"] == kind]
@@ -440,7 +440,7 @@ def build(root: Path) -> Fixture:
                             "R2": f["R2"]} for n, f in fits.items()},
     }
     write_json(processed / CAMPAIGN / "summary.json", summary,
-               Provenance("fixture", (str(raw / "campaign.toml"),)))
+               Provenance("fixture", (str(raw / "campaign.toml"),)), kind="summary")
     return Fixture(root, raw / "campaign.toml", processed, comparisons, fits, summary)
 
 
