@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import re
 
-G0 = 9.80665  #: standard gravity, m/s^2
+from model.params import G_STANDARD
+
+G0 = G_STANDARD  #: standard gravity, m/s^2 (defined once, in model.params)
 FORCE_UNITS: dict[str, float] = {
     "N": 1.0,
     "kgf": G0,

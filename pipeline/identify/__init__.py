@@ -1,11 +1,14 @@
 """Identification: module parameters fitted to a campaign's run-matched simulations.
 
 - :mod:`~pipeline.identify.settings`: the manifest's ``[identify]`` table, parsed and checked;
-- :mod:`~pipeline.identify.defaults`: the free parameters and the split when it names none;
+- :mod:`~pipeline.identify.free`: the free parameters resolved against the campaign's models
+  (start values, bounds, priors, units, the runs each one moves);
 - :mod:`~pipeline.identify.problem`: one run's weighted residual for given parameter values;
 - :mod:`~pipeline.identify.pool`: the runs' simulations in forked worker processes;
 - :mod:`~pipeline.identify.fit`: the bounded least squares with the identifiability check;
 - :mod:`~pipeline.identify.covariance`: the autocorrelation-corrected covariance;
+- :mod:`~pipeline.identify.campaign`: a campaign's problems from its processed outputs, the
+  fit, and every run simulated and compared again with the identified parameters;
 - :mod:`~pipeline.identify.vehicles`: identified vehicle files;
 - :mod:`~pipeline.identify.document`: the identification JSON.
 

@@ -33,11 +33,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from model.params import G_STANDARD
 from pipeline.core.errors import IngestError
 from pipeline.core.forceunits import FORCE_UNITS
 from pipeline.core.manifest import LoadCellCalibration, PwmSchedule
 
-STANDARD_GRAVITY = 9.80665  # m/s^2, kg -> N for the cells' rating
 NEUTRAL_TOLERANCE_US = 0.5
 #: N per unit of a cell channel (``units``); counts are scaled by ``scale`` instead
 CELL_UNIT_N = FORCE_UNITS
@@ -207,7 +207,7 @@ def loadcell_table(t: np.ndarray, pwm: np.ndarray, raw: np.ndarray,
         columns[f"cell_{i + 1}"] = cells[i]
     columns["thrust"] = cells.sum(axis=0)
     table = pd.DataFrame(columns)
-    rating_n = cal.rating_kg * STANDARD_GRAVITY if cal.rating_kg is not None else None
+    rating_n = cal.rating_kg * G_STANDARD if cal.rating_kg is not None else None
     over = None
     if rating_n is not None:
         with np.errstate(invalid="ignore"):

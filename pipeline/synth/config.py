@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+from model.params import G_STANDARD
 from pipeline.core.errors import PipelineError
 
 
@@ -166,4 +167,4 @@ class SynthConfig:
     @property
     def loadcell_scale_n(self) -> float:
         """N per ADC count: rating * g / 2**bits."""
-        return self.loadcell_rating_kg * 9.80665 / 2**self.loadcell_bits
+        return self.loadcell_rating_kg * G_STANDARD / 2**self.loadcell_bits

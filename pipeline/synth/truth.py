@@ -25,12 +25,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from model.params import G_STANDARD
 from pipeline.synth.config import SynthConfig, SynthError
 from pipeline.synth.loadcell import TrueThrust
 
 Array = NDArray[np.float64]
 RHO_WATER = 1000.0  # kg/m^3
-G = 9.80665  # m/s^2
+G = G_STANDARD  # m/s^2
 
 
 def stream(seed: int, name: str) -> np.random.Generator:
