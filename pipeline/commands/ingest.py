@@ -58,9 +58,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     lc.add_argument("--out", type=Path, required=True, help="OUT.parquet or OUT.csv")
     lc.add_argument("--cells", nargs="+", metavar="COLUMN", help="the cell columns")
     lc.add_argument("--units", choices=CELL_UNITS,
-                    help="cell units: counts (with --scale), N, or a force unit kgf, gf, lbf, "
-                         "ozf (default: as every cell's name states, e.g. 'weight[g]' -> gf; "
-                         "else N)")
+                    help="cell units: counts (with --scale), N, or a force unit mN, kgf, gf, "
+                         "lbf, ozf (default: as every cell's name states, e.g. 'weight[g]' -> "
+                         "gf; else N); a unit that contradicts a cell's name is refused")
     lc.add_argument("--scale", nargs="+", type=float, metavar="N_PER_COUNT",
                     help="N per count, one per cell (units counts)")
     lc.add_argument("--offset", nargs="+", type=float, help="subtracted before scaling, per cell")
@@ -236,10 +236,13 @@ def run_loadcell(args: argparse.Namespace) -> int:
     from dataclasses import asdict
 
     from pipeline.core.io import Provenance, check_out
-    from pipeline.ingest.loadcell import read_loadcell
+    from pipeline.ingest.loadcell import check_cell_units, read_loadcell
 
     check_out(args.out, [args.file])
     cal = _loadcell_calibration(args)
+    check_cell_units(cal, args.file, f"--units {cal.units}" if args.units else
+                     f"the default --units {cal.units}",
+                     "give --units {unit}, or leave it out to read the unit the name states")
     table = read_loadcell(args.file, cal)
     _write(args.out, table, Provenance("ingest", (str(args.file),),
                                        {"stream": "loadcell", "loadcell": asdict(cal)}),

@@ -96,7 +96,7 @@ def check_filter_values(values: Mapping[str, Any], error: type[PipelineError]) -
         raise error(None, message, key=name)
 
 
-CELL_UNITS = ("N", "counts", "kgf", "gf", "lbf", "ozf")  # load-cell channel units
+CELL_UNITS = ("N", "mN", "counts", "kgf", "gf", "lbf", "ozf")  # load-cell channel units
 
 
 @dataclass(frozen=True)
@@ -121,8 +121,8 @@ class LoadCellCalibration:
         neutral_command: command of zero thrust in ``command_unit`` (None: ``neutral_pwm_us``
             for us, else the unit's neutral, 0).
 
-    ``units`` may also be a force unit (``kgf``, ``gf``, ``lbf``, ``ozf``): the cells are
-    forces in that unit, converted to N (kgf, gf with g = 9.80665 m/s^2).
+    ``units`` may also be a force unit (``mN``, ``kgf``, ``gf``, ``lbf``, ``ozf``): the cells
+    are forces in that unit, converted to N (kgf, gf with g = 9.80665 m/s^2).
     """
 
     cells: tuple[str, ...] = ("cell_1", "cell_2", "cell_3")
@@ -587,12 +587,14 @@ def _loadcell(t: _Table | None, base: Parsed) -> Parsed:
         "command_full_scale": t.get("command_full_scale", float, cal.command_full_scale),
         "neutral_command": t.get("neutral_command", float, cal.neutral_command),
     }
-    if "units" not in t.data and "cells" in t.data:  # the unit the cells' names state
+    # the unit the cells' names state, when no table (this one or the campaign's) sets one;
+    # new cells drop the unit the campaign's cells stated (else N, the default)
+    if "units" not in t.data and "units" not in origins and "cells" in t.data:
         from pipeline.core.forceunits import force_unit_from_name
 
         stated = {force_unit_from_name(c) for c in values["cells"]}
-        if len(stated) == 1 and None not in stated:
-            values["units"] = stated.pop()
+        values["units"] = (stated.pop() if len(stated) == 1 and None not in stated
+                           else LoadCellCalibration().units)
     if values["command_unit"] != "us" and "neutral_pwm_us" in t.data:
         raise t.fail("neutral_pwm_us", f"is in us; with command_unit = "
                                        f"{values['command_unit']!r} give neutral_command")

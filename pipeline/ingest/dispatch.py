@@ -270,8 +270,14 @@ def ingest_run(campaign: Any, run_name: str, stream: str) -> RunIngest:
     else:
         from dataclasses import asdict
 
-        from pipeline.ingest.loadcell import read_loadcell
+        from pipeline.ingest.loadcell import check_cell_units, read_loadcell
 
+        units = campaign.origins(run.name, "loadcell").get("units")
+        key = units.key if units is not None else "loadcell.units"
+        check_cell_units(run.loadcell, path,
+                         units.describe() if units is not None else
+                         f'the default units = "{run.loadcell.units}" ({key} not set)',
+                         f'set {key} = "{{unit}}" or rename the column')
         table = read_loadcell(path, run.loadcell, run.pwm_schedule)
         meta = dict(table.attrs.get("metadata", {}))
         params["loadcell"] = asdict(run.loadcell)

@@ -8,7 +8,9 @@ The log is a CSV file with a header line. Its columns (named by the manifest's
   ``command_full_scale``, duty cycle percent or rpm: :mod:`pipeline.core.command`), or none:
   then the run's ``[runs.X.pwm_schedule]`` gives it (:func:`pwm_from_schedule`);
 - k cell channels (``cells``), in raw counts (``units = "counts"``), N, or a force unit
-  (``kgf``, ``gf``, ``lbf``, ``ozf``: converted to N).
+  (``mN``, ``kgf``, ``gf``, ``lbf``, ``ozf``: converted to N). A cell whose name states
+  another force unit than ``units`` (``weight[g]`` with ``units = "N"``) is refused
+  (:func:`check_cell_units`); raw counts are scaled by the user's own factor and never are.
 
 Calibration, per cell i: ``F_i = (raw_i - offset_i) * scale_i`` for counts,
 ``F_i = (raw_i - offset_i) * u`` otherwise (u: N per unit, 1 for N). Tare: the mean of each
@@ -34,7 +36,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.core.errors import IngestError
-from pipeline.core.forceunits import FORCE_UNITS
+from pipeline.core.forceunits import FORCE_UNITS, unit_contradiction
 from pipeline.core.manifest import LoadCellCalibration, PwmSchedule
 
 STANDARD_GRAVITY = 9.80665  # m/s^2, kg -> N for the cells' rating
@@ -168,6 +170,27 @@ def tare_segment(t: np.ndarray, pwm: np.ndarray, neutral_pwm_us: float,
     return mask, "detected"
 
 
+CELL_UNITS_REMEDY = 'set units = "{unit}" or rename the column'
+
+
+def check_cell_units(cal: LoadCellCalibration, path: str | Path | None,
+                     declared_by: str | None = None, remedy: str = CELL_UNITS_REMEDY) -> None:
+    """IngestError when a cell's name states a force unit other than ``cal.units``
+    (``weight[g]`` read in N would be 102 times too large).
+
+    Args:
+        cal: the rig (its cells and units).
+        path: the log, for the message.
+        declared_by: what set ``units``, as the user wrote it (``loadcell.units = "N"``,
+            ``--units N``); default ``units = "<units>"``.
+        remedy: what to do, ``{unit}`` the unit the name states.
+    """
+    message = unit_contradiction(cal.cells, cal.units,
+                                 declared_by or f'units = "{cal.units}"', remedy)
+    if message is not None:
+        raise IngestError(path, message)
+
+
 def loadcell_table(t: np.ndarray, pwm: np.ndarray, raw: np.ndarray,
                    cal: LoadCellCalibration, path: str | Path | None = None,
                    metadata: dict[str, Any] | None = None) -> pd.DataFrame:
@@ -181,6 +204,7 @@ def loadcell_table(t: np.ndarray, pwm: np.ndarray, raw: np.ndarray,
         path: the log, for error messages.
         metadata: extra metadata to record (time and PWM sources, absolute start).
     """
+    check_cell_units(cal, path)
     k = raw.shape[0]
     offset = np.asarray(cal.offset or (0.0,) * k, dtype=float)[:, None]
     if cal.units == "counts":

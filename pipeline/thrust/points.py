@@ -18,7 +18,7 @@ import pandas as pd
 
 from pipeline.core.command import CommandUnit
 from pipeline.core.errors import ThrustFitError
-from pipeline.core.forceunits import FORCE_UNITS, G0, force_unit_from_name
+from pipeline.core.forceunits import FORCE_UNITS, G0, force_unit_from_name, unit_contradiction
 
 __all__ = ["FORCE_UNITS", "G0", "PWM_PLAUSIBLE_US", "ThrustPoints", "check_pwm_plausible",
            "points_from_table", "unit_from_name"]
@@ -108,8 +108,8 @@ def points_from_table(
         table: one row per point.
         pwm_column: command column; default: the one column whose name contains "pwm".
         force_column: force column; default: the one column named like force/thrust.
-        force_unit: ``N``, ``kgf``, ``gf``, ``lbf`` or ``ozf``; default: stated by the
-            column name.
+        force_unit: ``N``, ``mN``, ``kgf``, ``gf``, ``lbf`` or ``ozf``; default: stated by
+            the column name; one that contradicts the name is refused.
         source: file name for error messages.
         command: the command's unit (default us).
 
@@ -120,6 +120,12 @@ def points_from_table(
     pcol = _pick(cols, pwm_column, [r"pwm"], "PWM", source, "--pwm-column")
     fcol = _pick(cols, force_column, [r"force", r"thrust", r"weight"], "force", source,
                  "--force-column")
+    if force_unit is not None:
+        wrong = unit_contradiction([fcol], force_unit, f"--force-unit {force_unit}",
+                                   "give --force-unit {unit}, or leave it out to read the "
+                                   "unit the name states")
+        if wrong is not None:
+            raise ThrustFitError(source, wrong)
     unit = force_unit or unit_from_name(fcol)
     if unit is None:
         raise ThrustFitError(source, f"the unit of column {fcol!r} is not stated in its name "

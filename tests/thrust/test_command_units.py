@@ -273,7 +273,8 @@ _WORD = st.text(alphabet=st.sampled_from("abcdefhijklmopqrstuvwxyzABCDEFHIJKLMOP
                 min_size=3, max_size=12).filter(
     lambda w: w.lower().replace(" ", "") not in _UNIT_WORDS)
 _UNIT_WORDS = {"kgf", "gf", "lbf", "ozf", "grams", "gram", "pounds", "pound", "ounce",
-               "ounces", "newton", "newtons", "kilogram", "kilograms", "lbs"}
+               "ounces", "newton", "newtons", "kilogram", "kilograms", "lbs", "millinewton",
+               "millinewtons"}
 
 
 @given(word=_WORD, unit=st.sampled_from(sorted(FORCE_UNITS)),
