@@ -26,7 +26,7 @@ from typing import Any
 
 from pipeline.core.command import COMMAND_UNITS, CommandUnit
 from pipeline.core.errors import PipelineError, ThrustFitError
-from pipeline.core.forceunits import FORCE_UNITS
+from pipeline.core.forceunits import FORCE_UNITS, unit_contradiction, unit_note
 from pipeline.core.manifest import (
     DEADBAND_FORMS,
     OFFSET_MODES,
@@ -106,6 +106,7 @@ OPTIONS = {
     "command_full_scale": ("--command-full-scale", "command_full_scale"),
     "scale": ("--cell-scale", "cell_scale"),
     "offset_counts": ("--cell-offset", "cell_offset"),
+    "vehicle_mass_kg": ("--vehicle-mass-kg", "vehicle_mass_kg"),
 }
 
 
@@ -209,7 +210,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--force-unit", choices=tuple(FORCE_UNITS),
                    help="unit of the force column (default: as its name states, e.g. "
                         "'Thrust (kgf)', 'weight[g]', 'thrust_N'; N for the cell_k and thrust "
-                        "columns of logs)")
+                        "columns of logs); a unit that contradicts the name is refused")
     g.add_argument("--time-column", default="t", help="time column of a log, s (default: t)")
     g.add_argument("--sample-rate-hz", dest="sample_rate", type=float, default=None,
                    metavar="HZ", help="a log without a time column: its rate, Hz (t = i / rate)")
@@ -236,6 +237,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--mean-window", type=int, default=None, metavar="N",
                    help="the old spelling, in samples (500 at 200 Hz is 2.5 s)")
     _add_fit_options(p, "the table's metadata, else 1500", "the built-in defaults")
+    p.add_argument("--vehicle-mass-kg", type=float, default=None, metavar="KG",
+                   help="the vehicle's mass: warn when the fitted thrust peaks above "
+                        "10 times its weight (a force unit wrong)")
     p.set_defaults(func=run_thrust)
 
     q = sub.add_parser(
@@ -305,9 +309,16 @@ def _fit_params(opts: Any) -> dict[str, Any]:
 
 
 def _write(args: argparse.Namespace, doc: dict[str, Any], inputs: list[str],
-           params: dict[str, Any]) -> None:
+           params: dict[str, Any], vehicle_mass_kg: float | None = None) -> None:
+    """Check the fit's plausibility (its warnings join the document's), then write it and
+    the figure when asked."""
     from pipeline.core.io import Provenance, write_bytes, write_json
+    from pipeline.thrust.plausibility import plausibility
 
+    check = plausibility(doc, vehicle_mass_kg)
+    doc["plausibility"] = check.as_dict()
+    if check.warnings:
+        doc["warnings"] = [*(doc.get("warnings") or []), *check.warnings]
     prov = Provenance("thrust", tuple(inputs), params)
     blob = None
     if args.figure is not None:
@@ -436,6 +447,9 @@ def _run_thrust(args: argparse.Namespace) -> int:
 
     path: Path = args.input
     source = str(path)
+    mass = getattr(args, "vehicle_mass_kg", None)
+    if mass is not None and not mass > 0:
+        raise ThrustFitError(None, f"must be positive, got {mass:g} kg", key="vehicle_mass_kg")
     kind, df = _detect_kind(path, args)
     meta = df.attrs.get("metadata") or {}
     command = _command(args, meta)
@@ -456,6 +470,8 @@ def _run_thrust(args: argparse.Namespace) -> int:
         except IngestError as err:
             raise ThrustFitError(path, err.message) from err
         notes += list(stand.notes)
+        if args.force_unit is not None:
+            _check_force_unit([stand.columns["thrust"]], args.force_unit, source)
         if args.neutral is None:
             notes.append(f"neutral {STAND_NEUTRAL_US:g} us: the zero throttle of a one-way "
                          f"hobby ESC; give --neutral-pwm-us for another")
@@ -468,7 +484,7 @@ def _run_thrust(args: argparse.Namespace) -> int:
                                source_sha256=sha256_file(path), notes=tuple(notes),
                                extra=extra)
             _write(args, doc, [source], {"kind": "stand", "columns": stand.columns,
-                                         "fit": _fit_params(cal.options)})
+                                         "fit": _fit_params(cal.options)}, mass)
             return 0
         df = stand.table  # a time series: one force channel in N
         kind_log = LoadCellCalibration(cells=("thrust",), units="N", time_column="t",
@@ -483,10 +499,13 @@ def _run_thrust(args: argparse.Namespace) -> int:
         extra["columns"] = cols
         if warning:
             extra["warnings"] = [warning]
+        if args.force_unit is None:
+            notes += [n for n in (unit_note([cols["force_column"]], cols["force_unit"],
+                                            "--force-unit"),) if n]
         doc = fit_document(cal, vehicle=args.vehicle, source=source,
-                           source_sha256=sha256_file(path), extra=extra)
+                           source_sha256=sha256_file(path), notes=tuple(notes), extra=extra)
         params = {"kind": kind, "columns": cols, "fit": _fit_params(cal.options)}
-        _write(args, doc, [source], params)
+        _write(args, doc, [source], params, mass)
         return 0
     if args.mean_window is not None and args.mean_window_s is not None:
         raise ThrustFitError(None, "give the window once: --mean-window-s (s) or the old "
@@ -524,6 +543,9 @@ def _run_thrust(args: argparse.Namespace) -> int:
         else:
             cal_ = _log_calibration(args, df, source, neutral, command, unit_from_name,
                                     cell_columns)
+            if args.force_unit is None and cal_.units != "counts":
+                notes += [n for n in (unit_note(cal_.cells, cal_.units, "--force-unit"),)
+                          if n]
         series = series_from_log(df, source=source, calibration=cal_, filter_params=filt,
                                  pwm_tolerance_us=fit.pwm_tolerance_us)
     cal, plateaus, params = _fit_series(series, fit, neutral, source)
@@ -534,7 +556,7 @@ def _run_thrust(args: argparse.Namespace) -> int:
     doc = fit_document(cal, plateaus=plateaus, vehicle=args.vehicle, source=source,
                        source_sha256=sha256_file(path), notes=(*series.notes, *notes),
                        extra=extra)
-    _write(args, doc, [source], params)
+    _write(args, doc, [source], params, mass)
     return 0
 
 
@@ -570,6 +592,7 @@ def _log_calibration(args: argparse.Namespace, df: Any, source: str, neutral: fl
         units = "counts"
     elif args.force_unit is not None:
         units = args.force_unit
+        _check_force_unit(cells, units, source)
     elif len(stated) == 1 and None not in stated:
         units = stated.pop()  # as the names state (weight[g] -> gf)
     elif stated - {None}:
@@ -590,6 +613,15 @@ def _log_calibration(args: argparse.Namespace, df: Any, source: str, neutral: fl
             neutral_command=neutral)
     except PipelineError as err:
         raise ThrustFitError(None, err.message, key=err.key) from err
+
+
+def _check_force_unit(columns: list[str], unit: str, source: str) -> None:
+    """ThrustFitError when a force column's name states another unit than --force-unit."""
+    message = unit_contradiction(columns, unit, f"--force-unit {unit}",
+                                 "give --force-unit {unit}, or leave it out to read the unit "
+                                 "the name states")
+    if message is not None:
+        raise ThrustFitError(source, message)
 
 
 def _run_origins(campaign: Any, run: Any, args: argparse.Namespace) -> dict[str, Any]:
@@ -655,14 +687,45 @@ def _run_thrust_run(args: argparse.Namespace, campaign: Any, run: Any) -> int:
     cal, plateaus, params = _fit_series(series, fit, neutral, source)
     meta = series.metadata or {}
     extra = {"input_kind": "filtered",
-             "loadcell": {k: meta.get(k) for k in ("rating_kg", "resolution_n", "neutral_pwm")
-                          if k in meta},
+             "loadcell": {k: meta.get(k) for k in ("rating_kg", "resolution_n", "neutral_pwm",
+                                                   "units") if k in meta},
              "command": command.as_dict(neutral)}
-    doc = fit_document(cal, plateaus=plateaus, run=run.name, vehicle=args.vehicle or run.vehicle,
-                       source=source, source_sha256=sha256_file(args.input), notes=series.notes,
+    notes = list(series.notes)
+    if "units" not in campaign.origins(run.name, "loadcell"):
+        notes += [n for n in (unit_note(run.loadcell.cells, run.loadcell.units,
+                                        f"runs.{run.name}.loadcell.units or loadcell.units"),)
+                  if n]
+    vehicle = args.vehicle or run.vehicle
+    mass, vehicle_file, why = _vehicle_mass_kg(campaign, vehicle)
+    if why:
+        notes.append(why)
+    doc = fit_document(cal, plateaus=plateaus, run=run.name, vehicle=vehicle,
+                       source=source, source_sha256=sha256_file(args.input), notes=tuple(notes),
                        extra=extra)
-    _write(args, doc, [source, str(campaign.manifest)], {"run": run.name, **params})
+    inputs = [source, str(campaign.manifest), *([str(vehicle_file)] if vehicle_file else [])]
+    _write(args, doc, inputs, {"run": run.name, **params}, mass)
     return 0
+
+
+def _vehicle_mass_kg(campaign: Any, vehicle: str | None
+                     ) -> tuple[float | None, Path | None, str | None]:
+    """(mass kg, the file it was read from, why there is none) of a thrust run's vehicle:
+    its parameter file's ``mass``, read alone so that a file written only to name the
+    vehicle serves; the plausibility check against the vehicle's weight needs nothing else."""
+    import tomllib
+
+    v = campaign.vehicles.get(vehicle) if vehicle else None
+    if v is None:
+        return None, None, None
+    skip = "the fit is not checked against the vehicle's weight"
+    try:
+        mass = tomllib.loads(Path(v.params).read_text(encoding="utf-8")).get("mass")
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None, None, f"vehicle {vehicle!r}: {v.params} is not readable TOML; {skip}"
+    if isinstance(mass, bool) or not isinstance(mass, (int, float)) or not mass > 0:
+        return None, Path(v.params), (f"vehicle {vehicle!r}: {v.params} states no positive "
+                                      f"mass; {skip}")
+    return float(mass), Path(v.params), None
 
 
 def run_thrust_figure(args: argparse.Namespace) -> int:

@@ -330,8 +330,12 @@ def run_sections(data: RunData) -> list[Section]:
         extra = [t for t in (tables.alternatives_table(data.fit),
                              tables.hysteresis_table(data.fit)) if t is not None]
         notes = tuple(str(n) for n in data.fit.get("notes") or [] if isinstance(n, str))
+        # the fit's warnings (an implausible curve, a log fitted point by point) above it
+        warned = tuple(str(w) for w in data.fit.get("warnings") or [] if isinstance(w, str))
         model = data.fit.get("model")
-        return [Section("thrust", "Thrust characteristic", tuple(fit_tables), (view,),
+        return [*([Section("thrust-warnings", "Warnings", items=warned, css="warnings")]
+                  if warned else []),
+                Section("thrust", "Thrust characteristic", tuple(fit_tables), (view,),
                         text=f"Model: {model}" if isinstance(model, str) else "",
                         items=notes),
                 Section("models", "Models and hysteresis", tuple(extra),

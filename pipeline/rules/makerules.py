@@ -445,7 +445,12 @@ class _Generator:
                 self.rule(o["loadcell_filtered"], [o["loadcell"], stamp("filter")], "filter",
                           f"filter-run {mq} {rq} --stream loadcell --in {_q(o['loadcell'])} "
                           f"--out {_q(o['loadcell_filtered'])}")
-                self.rule(o["fit"], [o["loadcell_filtered"], stamp("thrust")], "thrust",
+                # the fit is checked against its vehicle's weight (the file's mass)
+                weighed = ([self.name(campaign.vehicles[run.vehicle].params,
+                                      f"vehicles.{run.vehicle}.params", campaign.manifest)]
+                           if run.vehicle in campaign.vehicles else [])
+                self.rule(o["fit"], [o["loadcell_filtered"], stamp("thrust"), *weighed],
+                          "thrust",
                           f"thrust-run {mq} {rq} --in {_q(o['loadcell_filtered'])} "
                           f"--out {_q(o['fit'])}")
                 summary_deps.append(o["fit"])

@@ -171,14 +171,16 @@ def test_thrust_run_from_the_manifest(cli, tmp_path: Path, schedule: bool) -> No
     assert (status, err) == (0, "")
     doc = json.loads(out.read_text())
     assert doc["run"] == "thrust_standard" and doc["vehicle"] == "standard"
-    assert doc["loadcell"] == {"rating_kg": 18.0, "resolution_n": 0.05, "neutral_pwm": 1500.0}
+    assert doc["loadcell"] == {"rating_kg": 18.0, "resolution_n": 0.05, "neutral_pwm": 1500.0,
+                              "units": "N"}
     assert doc["K_L"] == pytest.approx(RIG.K_L, rel=0.1)
     assert doc["K_Q"] == pytest.approx(RIG.K_Q, rel=0.1)
     assert [p["pwm"] for p in doc["plateaus"]] == list(RIG.levels)
     assert doc["tare"]["role"] == "plateau"  # the filtered table keeps the ingest's tare
     assert ("schedule" in doc["notes"][0]) is schedule
     inputs = [Path(i["path"]).name for i in doc["provenance"]["inputs"]]
-    assert inputs == ["loadcell_filtered.parquet", "campaign.toml"]
+    # the vehicle's file too: the fit is checked against the vehicle's weight
+    assert inputs == ["loadcell_filtered.parquet", "campaign.toml", "standard.toml"]
     # the same file through the standalone command gives the same curve
     out2 = tmp_path / "standalone.json"
     if not schedule:
