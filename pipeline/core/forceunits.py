@@ -50,6 +50,15 @@ def _norm(text: str) -> str:
     return re.sub(r"[\s._\-]", "", text.lower())
 
 
+def _spelled(text: str) -> str | None:
+    """The unit one part of a name spells, case aside except for the prefix of ``mN``:
+    ``MN`` is meganewtons, never a load cell's unit, so it states none."""
+    word = _norm(text)
+    if word == "mn" and text.strip()[:1] == "M":
+        return None
+    return _SPELLINGS.get(word)
+
+
 def force_unit_from_name(column: str) -> str | None:
     """The force unit a column name states (``Force (Kg f)`` -> ``kgf``), or None.
 
@@ -61,7 +70,7 @@ def force_unit_from_name(column: str) -> str | None:
     name = str(column).replace("\ufeff", "").strip()
     inside = re.findall(r"[\[(]([^\])]*)[\])]", name)
     if inside:
-        units = [_SPELLINGS.get(_norm(part)) for part in inside]
+        units = [_spelled(part) for part in inside]
         return next((u for u in reversed(units) if u is not None), None)
     words = [w for w in re.split(r"[\s_\-]+", name) if w]
     if len(words) == 1:  # a name that is a unit: only the explicit force spellings
@@ -72,7 +81,7 @@ def force_unit_from_name(column: str) -> str | None:
             joined = _SPELLINGS.get(_norm(words[-2]) + "f")
             if joined is not None:
                 return joined
-        return _SPELLINGS.get(_norm(words[-1]))
+        return _spelled(words[-1])
     return None
 
 

@@ -56,10 +56,10 @@ files = ["log.csv"]
 
 
 def _campaign(root: Path, *, cell: str = "weight[g]", units: str = "", run_table: str = "",
-              log: pd.DataFrame | None = None) -> Path:
+              log: pd.DataFrame | None = None, mass: float | None = CF_MASS_KG) -> Path:
     """A Crazyflie thrust campaign over the fixture log (its force column named ``cell``)."""
     root.mkdir(parents=True, exist_ok=True)
-    (root / "cf.toml").write_text(f"name = 'cf'\nmass = {CF_MASS_KG}\n")
+    (root / "cf.toml").write_text("name = 'cf'\n" + ("" if mass is None else f"mass = {mass}\n"))
     if log is None and cell == "weight[g]":
         shutil.copy(FILE, root / "log.csv")
     else:
@@ -160,6 +160,16 @@ def test_a_cell_stating_no_unit_is_read_in_the_stated_default(tmp_path: Path, ca
     assert "cf.toml" in [Path(i["path"]).name for i in doc["provenance"]["inputs"]]
     page = _page(manifest)
     assert 'id="s-thrust-warnings"' in page and "times the vehicle&#39;s weight" in page
+
+
+def test_a_vehicle_without_a_mass_is_not_weighed_and_says_so(tmp_path: Path, capsys):
+    manifest = _campaign(tmp_path, cell="load", mass=None)
+    status, out = _build(manifest)
+    assert status == 0, capsys.readouterr().err
+    doc = json.loads(out["fit"].read_text())
+    assert doc["plausibility"]["weight_n"] is None and not doc.get("warnings")
+    assert any("cf.toml states no positive mass; the fit is not checked against the "
+               "vehicle's weight" in n for n in doc["notes"]), doc["notes"]
 
 
 def test_a_log_of_noise_only_warns_that_the_curve_is_noise(tmp_path: Path, capsys):

@@ -59,8 +59,8 @@ def test_a_name_stating_the_declared_unit_is_fine(column, declared):
     "torque_Nm", "Torque (N·m)", "Torque (N⋅m)", "Torque [Nm]", "Nm", "torque_N_m",
     # N as a word or a count, not a unit
     "N", "N_samples", "cell_N_raw", "N thrust", "thrust (N samples)", "Number",
-    # no unit at all
-    "thrust", "load", "weight", "Force",
+    # no unit at all; MN (meganewtons) is no load cell's, not mN
+    "thrust", "load", "weight", "Force", "thrust_MN", "Force [MN]",
 ])
 def test_names_stating_no_force_unit_never_trip_the_check(column):
     assert force_unit_from_name(column) is None, column
