@@ -240,9 +240,13 @@ def run_loadcell(args: argparse.Namespace) -> int:
 
     check_out(args.out, [args.file])
     cal = _loadcell_calibration(args)
-    check_cell_units(cal, args.file, f"--units {cal.units}" if args.units else
-                     f"the default --units {cal.units}",
-                     "give --units {unit}, or leave it out to read the unit the name states")
+    if args.units:
+        check_cell_units(cal, args.file, f"--units {cal.units}",
+                         "give --units {unit}, or leave it out to read the unit the name states")
+    else:  # the names state different units (or some none): N, the default, for all
+        check_cell_units(cal, args.file, f"the default --units {cal.units}",
+                         "the cells' names state different units, or some none: rename "
+                         "them to state one")
     table = read_loadcell(args.file, cal)
     _write(args.out, table, Provenance("ingest", (str(args.file),),
                                        {"stream": "loadcell", "loadcell": asdict(cal)}),

@@ -247,3 +247,15 @@ def test_an_option_contradicting_the_name_is_one_line(tmp_path: Path, capsys, ar
     declared = args[args.index("--force-unit" if "--force-unit" in args else "--units") + 1]
     assert Path(args[1]).name in line and f"declares {UNIT_WORDS[declared]}" in line, line
     assert not out.exists()
+
+
+def test_cells_stating_different_units_are_refused_without_a_declared_one(tmp_path: Path,
+                                                                          capsys):
+    log = tmp_path / "mixed.csv"
+    log.write_text("t,pwm,a[g],b_N\n0.0,1500,1.0,1.0\n0.1,1500,1.0,1.0\n")
+    out = tmp_path / "out.parquet"
+    assert main(["ingest", "loadcell", str(log), "--cells", "a[g]", "b_N", "--out",
+                 str(out)]) == 2
+    line = _one_error(capsys.readouterr().err)
+    assert "mixed.csv" in line and "'a[g]' states grams-force" in line
+    assert "names state different units" in line and not out.exists()
