@@ -76,7 +76,7 @@ def test_good_manifest_parses(tmp_path):
 @pytest.mark.parametrize(
     ("old", "new", "match"),
     [
-        ('kind = "hydrostatic"', 'kind = "hydrostatic"\ncolour = "red"', r"unknown key runs\.hs1\.colour"),
+        ('kind = "hydrostatic"', 'kind = "hydrostatic"\ncolour = "red"', r"runs\.hs1\.colour: unknown key; see docs"),
         ('kind = "hydrostatic"', 'kind = "static"', r"runs\.hs1\.kind: must be one of"),
         ('release_time_s = 3.0', 'release_time_s = "soon"', r"runs\.hs1\.release_time_s: expected float"),
         ('release_time_s = 3.0', 'release_time = 3.0', r"runs\.hs1\.release_time: renamed to release_time_s"),
@@ -172,7 +172,7 @@ def test_fit_settings_merge_campaign_and_run(tmp_path):
         ('pwm_range_us = [1500, 1540]', 'pwm_range_us = [1540, 1500]', r"fit\.pwm_range_us = \[1540, 1500\]: needs lo < hi"),
         ('pwm_range_us = [1500, 1540]', 'pwm_range_us = [1500]', r"fit\.pwm_range_us: expected 2 numbers, got 1"),
         ('trim_s = [2.0, 1.0]', 'trim_s = [-1.0]', r"fit\.trim_s = \[-1\.0\]: must be >= 0 s"),
-        ('trim_s = [2.0, 1.0]', 'trim = [2.0]', r"unknown key runs\.thrust_std\.fit\.trim;"),
+        ('trim_s = [2.0, 1.0]', 'trim = [2.0]', r"runs\.thrust_std\.fit\.trim: unknown key \(did you mean `trim_s`\?\); see docs"),
         ('min_dwell_s = 8', 'min_dwell_s = 0', r"^.*: fit\.min_dwell_s = 0: must be positive"),
         ('weighted = false', 'weighted = "no"', r"fit\.weighted: expected bool"),
         ('[runs.thrust_std.fit]', '[runs.hs1.fit]\nreverse = "joint"\n[runs.thrust_std.fit]',
@@ -210,3 +210,69 @@ def test_errors_name_the_manifest_as_the_caller_named_it(tmp_path, monkeypatch):
         load_campaign("c")
     assert info.value.path == "c/campaign.toml"
     assert info.value.message == "filter.mocap_cutoff_hz = 0: must be positive, got 0 Hz"
+
+
+def test_every_unknown_key_is_named_at_once_with_the_closest_known_key(tmp_path):
+    text = (GOOD.replace("scale = [0.01, 0.01, 0.01]",
+                         "scale = [0.01, 0.01, 0.01]\ncomand_full_scale = 65535")
+            .replace('bodies = { A = "/A/pose", B = "/B/pose" }',
+                     'bodys = { A = "/A/pose", B = "/B/pose" }')
+            .replace("dwell_s = 30.0", "dwell_s = 30.0\nwobble = 3")
+            + '[identify]\ntrainig = ["hs1"]\n')
+    with pytest.raises(ManifestError) as info:
+        load_campaign(make_campaign(tmp_path / "c", text))
+    message = info.value.message
+    assert message.startswith("4 unknown keys: ") and "\n" not in message
+    assert "loadcell.comand_full_scale (did you mean `command_full_scale`?)" in message
+    assert "runs.hs1.bodys (did you mean `bodies`?)" in message
+    assert "identify.trainig (did you mean `training`?)" in message
+    # nothing near "wobble" among the schedule's keys: the bare path, no guess
+    assert "runs.thrust_std.pwm_schedule.wobble," in message
+    assert message.index("comand") < message.index("bodys") < message.index("wobble")
+
+
+def test_unknown_keys_reach_into_stage_tables_and_keep_renamed_hints(tmp_path):
+    text = (GOOD.replace("release_time_s = 3.0", "release_time = 3.0")
+            + '[runs.hs1.csv]\ntime_colum = "t"\n'
+            + '[uncertainty.parameters]\n"a.mass" = { dist = "normal", sdd = 1.0 }\n')
+    with pytest.raises(ManifestError) as info:
+        load_campaign(make_campaign(tmp_path / "c", text))
+    message = info.value.message
+    assert "runs.hs1.release_time (renamed to release_time_s)" in message
+    assert "runs.hs1.csv.time_colum (did you mean `time_column`?)" in message
+    assert 'uncertainty.parameters."a.mass".sdd (did you mean `sd`?)' in message
+
+
+def test_the_cli_prints_every_unknown_key_in_one_line_naming_the_file(tmp_path):
+    import subprocess
+    import sys
+
+    text = GOOD.replace("release_time_s = 3.0", "releese_time_s = 3.0\nzzz = 1")
+    path = make_campaign(tmp_path / "c", text)
+    proc = subprocess.run([sys.executable, "-m", "pipeline.cli", "rules", str(tmp_path),
+                           "--out", str(tmp_path / "rules.mk")],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {path}: 2 unknown keys: ")
+    assert "runs.hs1.releese_time_s (did you mean `release_time_s`?)" in lines[0]
+    assert "runs.hs1.zzz;" in lines[0]
+    assert not (tmp_path / "rules.mk").exists()
+
+
+def test_the_key_lists_match_the_settings_the_parser_builds():
+    from dataclasses import fields
+
+    from pipeline.core import keys
+    from pipeline.core.manifest import (
+        RUN_ORIGIN_KEYS,
+        FilterSettings,
+        LoadCellCalibration,
+        ThrustFitSettings,
+    )
+
+    for names, settings in ((keys.FILTER_KEYS, FilterSettings),
+                            (keys.LOADCELL_KEYS, LoadCellCalibration),
+                            (keys.FIT_KEYS, ThrustFitSettings)):
+        assert set(names) == {f.name for f in fields(settings)}
+    assert set(RUN_ORIGIN_KEYS) <= set(keys.RUN_KEYS)

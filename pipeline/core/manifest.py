@@ -16,6 +16,7 @@ from typing import Any
 
 from pipeline.core.command import CommandUnit
 from pipeline.core.errors import ManifestError, Origin, PipelineError
+from pipeline.core.keys import MANIFEST_KEYS, unknown_keys
 
 RUN_KINDS = ("hydrostatic", "hydrodynamic", "thrust", "measurement")
 """Run kinds: a free decay, a thrust step (both simulated and compared), a load-cell thrust
@@ -685,6 +686,26 @@ def _frozen_repeats(t: _Table, bodies: Mapping[str, str]) -> str | dict[str, str
 # --- end of held samples ----------------------------------------------------------------
 
 
+# --- unknown keys: every one of the manifest in one error --------------------------------
+def check_keys(data: Mapping[str, Any], manifest: Path) -> None:
+    """Raise one ManifestError naming every unknown key of a manifest (its full dotted path,
+    the closest known key of its table, or the new name of a key renamed before 1.0)."""
+    found = unknown_keys(data, MANIFEST_KEYS, renamed=RENAMED_KEYS)
+    if not found:
+        return
+    if len(found) == 1:  # key first, as every other error of a manifest
+        one = found[0]
+        if one.renamed is not None:
+            raise ManifestError(manifest, f"{one.path}: renamed to {one.renamed} "
+                                          "(units in the name; see docs/formats.md)")
+        hint = f" (did you mean `{one.closest}`?)" if one.closest else ""
+        raise ManifestError(manifest, f"{one.path}: unknown key{hint}; see docs/formats.md "
+                                      "for the manifest keys")
+    raise ManifestError(manifest, f"{len(found)} unknown keys: "
+                        + ", ".join(u.describe() for u in found)
+                        + "; see docs/formats.md for the manifest keys")
+
+
 def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
          vehicles: Mapping[str, Vehicle], missing: dict[Path, str] | None) -> Run:
     kind = t.get("kind", str, required=True)
@@ -789,6 +810,7 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
         ) from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise ManifestError(shown, f"not valid TOML ({err})") from err
+    check_keys(data, shown)
     root = p.parent
     top = _Table(data, "", shown)
     head = top.sub("campaign")

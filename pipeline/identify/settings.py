@@ -27,10 +27,11 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.core.errors import ManifestError
+from pipeline.core.keys import IDENTIFY_KEYS, IDENTIFY_PARAMETER_KEYS
 
 TABLE = "identify"
-TOP_KEYS = ("training", "validation", "max_evaluations", "correlation_limit", "parameters")
-PARAMETER_KEYS = ("bounds", "start", "prior", "prior_sd")
+TOP_KEYS = IDENTIFY_KEYS
+PARAMETER_KEYS = IDENTIFY_PARAMETER_KEYS
 MOTION_KINDS = ("hydrostatic", "hydrodynamic")
 
 

@@ -36,13 +36,13 @@ import numpy as np
 import pandas as pd
 
 from pipeline.core.errors import IngestError, ManifestError
+from pipeline.core.keys import CSV_KEYS
 
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 POSITION_UNITS = {"m": 1.0, "mm": 1e-3}
 ANGLE_UNITS = ("rad", "deg")
 ROTATIONS = {"quaternion": ("qw", "qx", "qy", "qz"), "euler_zyx": ("roll", "pitch", "yaw")}
-KEYS = ("time_column", "time_unit", "position_unit", "angle_unit", "rotation", "delimiter",
-        "min_repeats", "columns")
+KEYS = CSV_KEYS
 
 
 @dataclass(frozen=True)

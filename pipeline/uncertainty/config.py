@@ -27,14 +27,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from pipeline.core.errors import ManifestError
+from pipeline.core.keys import UNCERTAINTY_KEYS, UNCERTAINTY_STATED_KEYS
 from pipeline.core.manifest import Campaign
 
 ENGINES = ("pool", "dask")
 DISTRIBUTIONS = ("uniform", "normal")
 SHARED = ("fit", "identified")
-TOP_KEYS = {"samples", "seed", "engine", "scheduler", "chunk", "bootstrap",
-            "morris_trajectories", "runs", "parameters"}
-STATED_KEYS = {"dist", "rel", "sd", "low", "high"}
+TOP_KEYS = set(UNCERTAINTY_KEYS)
+STATED_KEYS = set(UNCERTAINTY_STATED_KEYS)
 
 
 @dataclass(frozen=True)

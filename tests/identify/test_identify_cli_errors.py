@@ -115,7 +115,7 @@ def test_a_run_kind_with_no_motion_to_fit(camp, capsys):
 
 def test_an_unknown_key(camp, capsys):
     line = fails(camp, capsys, '[identify]\ntrainig = ["decay_1"]\n')
-    assert "identify.trainig" in line and "unknown key" in line
+    assert "identify.trainig: unknown key (did you mean `training`?)" in line
 
 
 def test_a_prior_without_its_sd(camp, capsys):

@@ -46,8 +46,6 @@ def _campaign(tmp_path, table: str):
     ('"sphere.K_p" = "posterior"',
      r'uncertainty.parameters."sphere.K_p": unknown distribution \'posterior\''),
     ('"sphere.K_p" = { dist = "normal" }', r'"sphere.K_p".sd: a normal distribution needs sd'),
-    ('"sphere.K_p" = { dist = "uniform", rel = 0.3, width = 2 }',
-     r'"sphere.K_p".width: unknown key'),
     ('"sphere.linear_damping.K_p" = "fit"', r'"fit" applies to a thruster'),
     ('"nodot" = { dist = "uniform", rel = 0.3 }', r'"nodot": name a parameter VEHICLE.PATH'),
 ])
@@ -61,6 +59,17 @@ def test_bad_distributions_name_the_key(tmp_path, table, match):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: {manifest}: uncertainty.")
+
+
+def test_an_unknown_key_of_a_distribution_fails_the_manifest(tmp_path):
+    manifest = _campaign(tmp_path, '"sphere.K_p" = { dist = "uniform", rel = 0.3, width = 2 }')
+    with pytest.raises(ManifestError, match=r'uncertainty\.parameters\."sphere\.K_p"\.width: '
+                                            r'unknown key;'):
+        load_campaign(manifest)
+    campaign = load_campaign(_campaign(tmp_path, '"a.mass" = { dist = "normal", sd = 1.0 }\n'))
+    with pytest.raises(ManifestError, match=r'"a\.mass"\.width: unknown key'):
+        parse_config(campaign, {"parameters": {"a.mass": {"dist": "normal", "sd": 1.0,
+                                                          "width": 2}}})
 
 
 def test_unknown_top_key_and_engine(tmp_path):
