@@ -276,3 +276,14 @@ def test_the_key_lists_match_the_settings_the_parser_builds():
                             (keys.FIT_KEYS, ThrustFitSettings)):
         assert set(names) == {f.name for f in fields(settings)}
     assert set(RUN_ORIGIN_KEYS) <= set(keys.RUN_KEYS)
+
+
+def test_a_thrust_run_needs_no_vehicle_and_naming_one_attaches_it(tmp_path):
+    stand = """
+    [runs.cf21]
+    kind = "thrust"
+    files = ["thrust.csv"]
+    """
+    c = load_campaign(make_campaign(tmp_path / "stand", stand, files=("thrust.csv",)))
+    assert c.vehicles == {} and c.run("cf21").vehicle is None
+    assert load_campaign(make_campaign(tmp_path / "c")).run("thrust_std").vehicle == "standard"

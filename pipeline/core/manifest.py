@@ -781,8 +781,6 @@ def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
                                      "a model set kind = 'hydrostatic' or 'hydrodynamic'")
         if not run.bodies:
             raise t.fail("bodies", "name the tracked bodies, e.g. bodies = { A = '/A/pose' }")
-    if kind == "thrust" and run.vehicle is None:
-        raise t.fail("vehicle", "a thrust run names the vehicle it measured")
     return run
 
 

@@ -12,10 +12,11 @@ import dataclasses
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 from pipeline.report import latex
 from pipeline.report.latex import TexColumn, best_scale, escape, unit_tex
-from pipeline.report.tables import Table, latex_symbol
+from pipeline.report.tables import Column, Table, latex_symbol
 
 #: Thrust models by name (pipeline.thrust) -> the paper's equation.
 MODEL_EQUATIONS = {"K_L n + K_Q |n| n": "(34)", "K |n| n": "(33)"}
@@ -93,15 +94,24 @@ def mse_runs(table: Table, label: str, hydrodynamic: bool = False) -> str:
 
 
 def _thrust_labels(table: Table) -> tuple[Table, list[str]]:
-    """Thrust rows labelled by vehicle (numbered when a vehicle has several fits, ``,
-    reverse`` for the fit to n < 0), the paper's row as ``Paper``; and notes on the labels."""
+    """Thrust rows labelled by vehicle, or by run when it names none (numbered when a
+    vehicle has several fits, ``, reverse`` for the fit to n < 0), the paper's row as
+    ``Paper``; and notes on the labels."""
+    if table.columns[0].key != "vehicle":  # no fit names a vehicle: the label column first
+        table = dataclasses.replace(
+            table, columns=(Column("vehicle", "Vehicle", fmt="text"), *table.columns),
+            rows=tuple(("", *r) for r in table.rows))
     keys = [c.key for c in table.columns]
     veh, run = keys.index("vehicle"), keys.index("run")
     forward = [r for i, r in enumerate(table.rows)
                if i not in table.emphasis and "(reverse" not in str(r[run])]
     count: dict[str, int] = {}
+
+    def fit_label(r: tuple[Any, ...]) -> str:  # the vehicle, or the run when it names none
+        return str(r[veh]) if r[veh] else str(r[run])
+
     for r in forward:
-        count[str(r[veh])] = count.get(str(r[veh]), 0) + 1
+        count[fit_label(r)] = count.get(fit_label(r), 0) + 1
     seen: dict[str, int] = {}
     labels: dict[str, str] = {}
     rows, named = [], []
@@ -110,18 +120,19 @@ def _thrust_labels(table: Table) -> tuple[Table, list[str]]:
         if i in table.emphasis:
             label = "Paper"
         elif "(reverse" in name:
-            label = labels.get(name.split(" (reverse")[0], str(r[veh])) + ", reverse"
+            label = labels.get(name.split(" (reverse")[0], fit_label(r)) + ", reverse"
         else:
-            v = str(r[veh])
+            v = fit_label(r)
             seen[v] = seen.get(v, 0) + 1
             label = f"{v} {seen[v]}" if count[v] > 1 else v
             labels[name] = label
-            named.append(f"{label} = {name}")
+            if label != name:
+                named.append(f"{label} = {name}")
         rows.append((*r[:veh], label, *r[veh + 1:]))
     notes = [f"Runs: {'; '.join(named)}." if named else "",
              "Reverse: the fit to n < 0." if any("(reverse" in str(r[run])
                                                for r in table.rows) else "",
-             "Paper: its Table IV."]
+             "Paper: its Table IV." if table.emphasis else ""]
     return dataclasses.replace(table, rows=tuple(rows)), [escape(n) for n in notes if n]
 
 
@@ -140,7 +151,9 @@ def thrust_column(table: Table) -> str:
 
 
 def thrust_full(table: Table) -> str:
-    """Every thrust fit with 95 % intervals, points and the model preferred, both columns."""
+    """Every thrust fit with 95 % intervals, points and the model preferred, both columns
+    (no run column when no fit names a vehicle: the fits are labelled by run already)."""
+    per_run = table.columns[0].key != "vehicle"
     t, notes = _thrust_labels(table)
     keys = [c.key for c in t.columns]
     run, pref = keys.index("run"), keys.index("preferred")
@@ -148,7 +161,8 @@ def thrust_full(table: Table) -> str:
                   MODEL_EQUATIONS.get(str(r[pref]), r[pref]) if r[pref] else None,
                   *r[pref + 1:]) for r in t.rows)
     t = dataclasses.replace(t, rows=rows)
-    cols = [TexColumn("vehicle", header="Fit"), TexColumn("run", header="Run"),
+    cols = [TexColumn("vehicle", header="Fit"),
+            *([] if per_run else [TexColumn("run", header="Run")]),
             TexColumn("K_L", header="$K_L$", uncertainty="K_L_se"),
             TexColumn("K_L_ci95", header=r"95\,\% CI"),
             TexColumn("K_Q", header="$K_Q$", uncertainty="K_Q_se"),
@@ -159,7 +173,7 @@ def thrust_full(table: Table) -> str:
              r"(units of the last digit); CI: 95\,\% interval; $n$: plateaus fitted; Model: the "
              r"one preferred by AIC, (34) $K_L n + K_Q|n|n$ or (33) $K|n|n$.", *notes]
     return latex.booktabs(t, "tab:thrust-full", True, cols,
-                          caption="Thrust fits per vehicle (cf. Table IV)", notes=notes)
+                          caption=table.title, notes=notes)
 
 
 def joint_loads(table: Table) -> str:
@@ -224,7 +238,7 @@ def exports(tables: Mapping[str, Table | None], parameter_tables: Sequence[Table
                                       hydrodynamic=True), "MSE of the thrust steps, m^2"))
     if tables.get("thrust") is not None:
         out.append(TexExport("table_thrust.tex", thrust_column(tables["thrust"]),
-                             "Table IV layout per vehicle"))
+                             "Table IV layout per vehicle (or run)"))
         out.append(TexExport("table_thrust_full.tex", thrust_full(tables["thrust"]),
                              "Thrust fits with 95 % intervals and model choice"))
     if tables.get("joint_loads") is not None:

@@ -457,8 +457,13 @@ def runs_table(cdata: CampaignData) -> Table:
         setup = run.vehicle or (_show_path(run.scenario, c.root) if run.scenario else "")
         rows.append((run.name, run.kind, ", ".join(f.name for f in run.files), setup, mse,
                      joint, notes))
+    drop = set()
     if not any(r.kind in ("hydrostatic", "hydrodynamic") for r in c.runs.values()):
-        keep = [i for i, col in enumerate(cols) if col.key not in ("mse", "joint")]
+        drop |= {"mse", "joint"}
+    if not any(row[3] for row in rows):  # no scenario, no vehicle (a thrust stand alone)
+        drop.add("setup")
+    if drop:
+        keep = [i for i, col in enumerate(cols) if col.key not in drop]
         cols = tuple(cols[i] for i in keep)
         rows = [tuple(row[i] for i in keep) for row in rows]
     return Table("runs", "Runs of the campaign", cols, tuple(rows))
@@ -652,9 +657,10 @@ def campaign_page(cdata: CampaignData, prov: ProvenanceView,
     thrust_figures = []
     if cdata.fits:
         fig = thrust_curve_figure(vehicle_fits(cdata), figures.COLUMN_WIDTH_IN)
+        per = thrust_tables.fits_per(cdata.fits)  # vehicle, or run on a thrust stand alone
         thrust_figures.append(figure_view(
-            fig, "fig-thrust", "Thrust against PWM for every vehicle",
-            "Thrust characteristic per vehicle: plateau means with 95 % error bars, fitted "
+            fig, "fig-thrust", f"Thrust against PWM for every {per}",
+            f"Thrust characteristic per {per}: plateau means with 95 % error bars, fitted "
             "curves of eq. 34 with their 95 % bands, residuals (cf. Fig. 7).", "narrow",
             data=thrust_tables.figure_table(vehicle_fits(cdata)),
             data_name=f"{c.root.name}-thrust.csv"))
@@ -792,7 +798,8 @@ def paper_figures(cdata: CampaignData, runs: Sequence[RunData],
     if cdata.fits:
         def thrust() -> list[Export]:
             inputs = [cdata.where[r] for r in cdata.fits]
-            desc = "Thrust characteristic per vehicle (cf. Fig. 7), column width"
+            desc = (f"Thrust characteristic per {thrust_tables.fits_per(cdata.fits)} "
+                    "(cf. Fig. 7), column width")
             figs = exports("fig_thrust", thrust_curve_figure(vehicle_fits(cdata),
                                                              figures.COLUMN_WIDTH_IN),
                            desc, inputs)

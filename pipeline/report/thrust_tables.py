@@ -37,6 +37,19 @@ def _opt(doc: Mapping[str, Any], key: str) -> float | None:
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
 
 
+def fit_vehicle(fit: Mapping[str, Any]) -> str | None:
+    """The vehicle a thrust fit measured, or None when its run names none (a thrust-stand
+    campaign needs no vehicle)."""
+    vehicle = fit.get("vehicle")
+    return str(vehicle) if vehicle else None
+
+
+def fits_per(fits: Mapping[str, Mapping[str, Any]]) -> str:
+    """How a campaign's thrust fits are told apart in captions: ``"vehicle"`` when one names
+    a vehicle, else ``"run"``."""
+    return "vehicle" if any(fit_vehicle(doc) for doc in fits.values()) else "run"
+
+
 def command_symbol(fit: Mapping[str, Any]) -> str:
     """The unit of a fit's command values as written beside them (``us`` when unstated)."""
     unit = str((fit.get("command") or {}).get("unit") or "us")
@@ -46,6 +59,9 @@ def command_symbol(fit: Mapping[str, Any]) -> str:
 def thrust_fit_table(fits: Mapping[str, Mapping[str, Any]],
                      where: Mapping[str, str] | None = None, paper: bool = True) -> Table:
     """Table IV per vehicle: K_L, K_Q with standard errors and 95 % intervals, R^2, RMSE.
+
+    When no fit names a vehicle (a thrust-stand campaign) the table has no vehicle column
+    and is captioned per run.
 
     Args:
         fits: thrust run name -> thrust_fit.json document.
@@ -76,11 +92,11 @@ def thrust_fit_table(fits: Mapping[str, Mapping[str, Any]],
         Column("preferred", "Preferred model", fmt="text"),
     )
     rows: list[tuple[Any, ...]] = []
-    for run, doc in sorted(fits.items(), key=lambda kv: (str(kv[1].get("vehicle", "")), kv[0])):
+    for run, doc in sorted(fits.items(), key=lambda kv: (fit_vehicle(kv[1]) or "", kv[0])):
         src = where.get(run, run)
         plateaus = doc.get("plateaus")
         rows.append((
-            str(doc.get("vehicle", "")), run,
+            fit_vehicle(doc), run,
             _num(doc, "K_L", src), _num(doc, "K_L_se", src, False), _pair(doc, "K_L_ci95"),
             _num(doc, "K_Q", src), _num(doc, "K_Q_se", src, False), _pair(doc, "K_Q_ci95"),
             _num(doc, "R2", src), _num(doc, "rmse", src, False),
@@ -91,7 +107,7 @@ def thrust_fit_table(fits: Mapping[str, Mapping[str, Any]],
         if isinstance(rev, Mapping):
             rsrc = f"{src}: reverse"
             rows.append((
-                str(doc.get("vehicle", "")), f"{run} (reverse, n < 0)",
+                fit_vehicle(doc), f"{run} (reverse, n < 0)",
                 _num(rev, "K_L", rsrc), _num(rev, "K_L_se", rsrc, False), _pair(rev, "K_L_ci95"),
                 _num(rev, "K_Q", rsrc), _num(rev, "K_Q_se", rsrc, False), _pair(rev, "K_Q_ci95"),
                 _num(rev, "R2", rsrc), _num(rev, "rmse", rsrc, False), None, None,
@@ -109,8 +125,11 @@ def thrust_fit_table(fits: Mapping[str, Mapping[str, Any]],
                   f"K_L in {lin}, K_Q in {quad}; the paper's values (N/us) are not shown.",)
     for run, doc in sorted(fits.items()):
         notes += tuple(f"{run}: {w}" for w in doc.get("warnings") or () if isinstance(w, str))
-    return Table("thrust_fits", "Thrust fits per vehicle (cf. Table IV)", cols, tuple(rows),
-                 notes, frozenset(emphasis))
+    if fits_per(fits) == "run":  # no vehicle named: nothing to say in that column
+        cols = cols[1:]
+        rows = [(r[1] or r[0], *r[2:]) for r in rows]  # the paper's row: its name as the run
+    return Table("thrust_fits", f"Thrust fits per {fits_per(fits)} (cf. Table IV)", cols,
+                 tuple(rows), notes, frozenset(emphasis))
 
 
 def figure_table(fits: Mapping[str, Mapping[str, Any]], table_id: str = "thrust-figure"

@@ -140,6 +140,28 @@ def test_thrust_fit_table_shows_a_separate_reverse_curve(labweek):
     assert t.column("K_L")[1] == 0.02
 
 
+def test_thrust_fits_naming_no_vehicle_are_told_apart_by_run(labweek):
+    from pipeline.report import paper_tables
+
+    fits = {name: {k: v for k, v in doc.items() if k != "vehicle"}
+            for name, doc in labweek.fits.items()}
+    t = tables.thrust_fit_table(fits)
+    assert t.title == "Thrust fits per run (cf. Table IV)"
+    assert [c.key for c in t.columns][:2] == ["run", "K_L"]  # no empty vehicle column
+    assert t.column("run") == ["thrust_small", "thrust_standard", "paper (Table IV)"]
+    column = paper_tables.thrust_column(t)
+    assert "\nthrust\\_small & " in column and "Runs:" not in column
+    full = paper_tables.thrust_full(t)
+    assert "thrust\\_small & thrust\\_small" not in full and "per run" in full
+    # one fit naming its vehicle keeps the column (and the other fit its run as label)
+    fits["thrust_small"] = labweek.fits["thrust_small"]
+    mixed = tables.thrust_fit_table(fits, paper=False)
+    assert mixed.title == "Thrust fits per vehicle (cf. Table IV)"
+    assert mixed.column("vehicle") == [None, "small"]
+    assert "\nthrust\\_standard & " in paper_tables.thrust_column(mixed)
+    assert "\nsmall & " in paper_tables.thrust_column(mixed)
+
+
 def test_thrust_fit_without_coefficient_names_the_file():
     with pytest.raises(ReportError, match=r"fit\.json: missing number 'K_Q'"):
         tables.thrust_fit_table({"r": {"vehicle": "v", "K_L": 0.1, "R2": 0.9}},
