@@ -260,22 +260,25 @@ def test_the_cli_prints_every_unknown_key_in_one_line_naming_the_file(tmp_path):
     assert not (tmp_path / "rules.mk").exists()
 
 
-def test_the_key_lists_match_the_settings_the_parser_builds():
-    from dataclasses import fields
+def test_the_schema_holds_every_key_the_parser_reads():
+    """A key read by the parser but missing from the schema would be refused as unknown."""
+    import re
+    from pathlib import Path
 
-    from pipeline.core import keys
-    from pipeline.core.manifest import (
-        RUN_ORIGIN_KEYS,
-        FilterSettings,
-        LoadCellCalibration,
-        ThrustFitSettings,
-    )
+    from pipeline.core import keys, manifest
 
-    for names, settings in ((keys.FILTER_KEYS, FilterSettings),
-                            (keys.LOADCELL_KEYS, LoadCellCalibration),
-                            (keys.FIT_KEYS, ThrustFitSettings)):
-        assert set(names) == {f.name for f in fields(settings)}
-    assert set(RUN_ORIGIN_KEYS) <= set(keys.RUN_KEYS)
+    def names(schema):
+        for key, sub in schema.items():
+            yield key
+            if isinstance(sub, keys.Each):
+                yield from names(sub.keys)
+            elif sub is not None:
+                yield from names(sub)
+
+    source = Path(manifest.__file__).read_text()
+    read = set(re.findall(r'(?:\.get|\.sub|_str_list|_float_list|_pair|_str_map)\('
+                          r'(?:\w+, )?"(\w+)"', source))
+    assert len(read) > 40 and read <= set(names(manifest.MANIFEST_KEYS))
 
 
 def test_a_thrust_run_needs_no_vehicle_and_naming_one_attaches_it(tmp_path):

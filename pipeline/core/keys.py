@@ -3,7 +3,9 @@ closest known key.
 
 The lists below are the one place the manifest's keys are written: the manifest parser
 (:mod:`pipeline.core.manifest`) and the stages that read their own tables (``[identify]``,
-``[uncertainty]``, ``[runs.X.csv]``) take theirs from here.
+``[uncertainty]``, ``[runs.X.csv]``) take theirs from here. The keys of the settings tables
+(``filter``, ``loadcell``, ``fit``) are the fields of their dataclasses, which
+:func:`manifest_schema` is given.
 
 A schema says which keys each table takes: a mapping key -> what its value is, where a value
 of ``None`` is not looked into (a scalar, a list, or a table whose keys are names such as
@@ -105,17 +107,9 @@ def _walk(data: Mapping[str, Any], schema: Schema, where: str, table: str,
             yield from _walk(value, sub, path, key, renamed)
 
 
-
 # --- the manifest's keys -----------------------------------------------------------------
 CAMPAIGN_KEYS = ("name", "description", "synthetic")
 VEHICLE_KEYS = ("params", "description")
-FILTER_KEYS = ("order", "mocap_cutoff_hz", "loadcell_cutoff_hz", "mean_window_s",
-               "mocap_mean_window", "max_gap_s", "resample_hz")
-LOADCELL_KEYS = ("cells", "units", "scale", "offset", "sample_rate_hz", "time_column",
-                 "pwm_column", "rating_kg", "resolution_n", "neutral_pwm_us", "tare_s",
-                 "command_unit", "command_full_scale", "neutral_command")
-FIT_KEYS = ("reverse", "deadband_us", "deadband_form", "offset", "weighted", "pwm_range_us",
-            "trim_s", "min_dwell_s", "pwm_tolerance_us")
 SCHEDULE_KEYS = ("start_s", "levels_pwm_us", "start_pwm_us", "stop_pwm_us", "step_pwm_us",
                  "return", "dwell_s")
 RUN_KEYS = ("kind", "files", "scenario", "time_source", "release_time_s", "onset_time_s",
@@ -135,18 +129,22 @@ def _table(keys: tuple[str, ...], **inner: Schema | Each) -> Schema:
     return {**dict.fromkeys(keys), **inner}
 
 
-MANIFEST_KEYS: Schema = _table(
-    ("campaign", "vehicles", "filter", "loadcell", "fit", "runs", "identify", "uncertainty"),
-    campaign=_table(CAMPAIGN_KEYS),
-    vehicles=Each(_table(VEHICLE_KEYS)),
-    filter=_table(FILTER_KEYS),
-    loadcell=_table(LOADCELL_KEYS),
-    fit=_table(FIT_KEYS),
-    runs=Each(_table(RUN_KEYS, loadcell=_table(LOADCELL_KEYS), filter=_table(FILTER_KEYS),
-                     fit=_table(FIT_KEYS), pwm_schedule=_table(SCHEDULE_KEYS),
-                     csv=_table(CSV_KEYS))),  # bodies, thrust_fits, csv.columns: names
-    identify=_table(IDENTIFY_KEYS, parameters=Each(_table(IDENTIFY_PARAMETER_KEYS))),
-    # an uncertainty parameter is "fit", "identified" or a table (a stated distribution)
-    uncertainty=_table(UNCERTAINTY_KEYS, parameters=Each(_table(UNCERTAINTY_STATED_KEYS))),
-)
-"""What each table of a campaign manifest takes (docs/formats.md)."""
+def manifest_schema(filter_keys: tuple[str, ...], loadcell_keys: tuple[str, ...],
+                    fit_keys: tuple[str, ...]) -> Schema:
+    """What each table of a campaign manifest takes (docs/formats.md), given the keys of the
+    settings tables (campaign-wide and per run)."""
+    filt, cell, fit = _table(filter_keys), _table(loadcell_keys), _table(fit_keys)
+    return _table(
+        ("campaign", "vehicles", "filter", "loadcell", "fit", "runs", "identify",
+         "uncertainty"),
+        campaign=_table(CAMPAIGN_KEYS),
+        vehicles=Each(_table(VEHICLE_KEYS)),
+        filter=filt, loadcell=cell, fit=fit,
+        runs=Each(_table(RUN_KEYS, loadcell=cell, filter=filt, fit=fit,
+                         pwm_schedule=_table(SCHEDULE_KEYS),
+                         csv=_table(CSV_KEYS))),  # bodies, thrust_fits, csv.columns: names
+        identify=_table(IDENTIFY_KEYS, parameters=Each(_table(IDENTIFY_PARAMETER_KEYS))),
+        # an uncertainty parameter is "fit", "identified" or a table (a stated distribution)
+        uncertainty=_table(UNCERTAINTY_KEYS,
+                           parameters=Each(_table(UNCERTAINTY_STATED_KEYS))),
+    )

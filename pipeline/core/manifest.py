@@ -10,13 +10,13 @@ import math
 import re
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 from pipeline.core.command import CommandUnit
 from pipeline.core.errors import ManifestError, Origin, PipelineError
-from pipeline.core.keys import MANIFEST_KEYS, unknown_keys
+from pipeline.core.keys import manifest_schema, unknown_keys
 
 RUN_KINDS = ("hydrostatic", "hydrodynamic", "thrust", "measurement")
 """Run kinds: a free decay, a thrust step (both simulated and compared), a load-cell thrust
@@ -687,6 +687,11 @@ def _frozen_repeats(t: _Table, bodies: Mapping[str, str]) -> str | dict[str, str
 
 
 # --- unknown keys: every one of the manifest in one error --------------------------------
+MANIFEST_KEYS = manifest_schema(*(tuple(f.name for f in fields(settings)) for settings in
+                                  (FilterSettings, LoadCellCalibration, ThrustFitSettings)))
+"""What each table of a manifest takes (:mod:`pipeline.core.keys`)."""
+
+
 def check_keys(data: Mapping[str, Any], manifest: Path) -> None:
     """Raise one ManifestError naming every unknown key of a manifest (its full dotted path,
     the closest known key of its table, or the new name of a key renamed before 1.0)."""
