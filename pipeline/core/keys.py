@@ -135,8 +135,9 @@ def manifest_schema(filter_keys: tuple[str, ...], loadcell_keys: tuple[str, ...]
     settings tables (campaign-wide and per run)."""
     filt, cell, fit = _table(filter_keys), _table(loadcell_keys), _table(fit_keys)
     return _table(
+        # truth: a generated campaign's truth file, shown beside the identified values
         ("campaign", "vehicles", "filter", "loadcell", "fit", "runs", "identify",
-         "uncertainty"),
+         "uncertainty", "truth"),
         campaign=_table(CAMPAIGN_KEYS),
         vehicles=Each(_table(VEHICLE_KEYS)),
         filter=filt, loadcell=cell, fit=fit,
