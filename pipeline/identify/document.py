@@ -11,6 +11,7 @@ from pipeline.core.errors import CompareError
 from pipeline.core.io import read_json
 from pipeline.identify.campaign import Identification
 from pipeline.identify.covariance import Z95
+from pipeline.identify.fit import CostTerms
 
 METHOD = ("bounded nonlinear least squares (scipy.optimize.least_squares, trf) over the "
           "run-matched simulations of all training runs at once; residual: measured minus "
@@ -20,6 +21,12 @@ METHOD = ("bounded nonlinear least squares (scipy.optimize.least_squares, trf) o
           "autocorrelation time (Geyer; filtered, correlated residuals), 95 % interval "
           "estimate +- 1.96 sd; a parameter not excited or moving with another at |r| above "
           "the limit is held at its prior (else start) value")
+
+
+def _terms(t: CostTerms) -> dict[str, Any]:
+    """The cost's terms per row (docs/formats.md, identification JSON)."""
+    return {"residuals": t.residuals, "residual_rms": t.residual_rms,
+            "priors": t.priors, "prior_rms": t.prior_rms, "rms": t.rms}
 
 
 def _mse(c: Any) -> dict[str, Any]:
@@ -102,6 +109,7 @@ def identification_document(ident: Identification, vehicle_files: Mapping[str, s
         "singular_values": fit.singular_values.tolist(),
         "cost": fit.cost,
         "start_cost": fit.start_cost,
+        "whitened_residuals": {"start": _terms(fit.start_terms), "final": _terms(fit.terms)},
         "iterations": fit.evaluations,
         "jacobians": fit.jacobians,
         "simulations": fit.simulations,

@@ -43,6 +43,51 @@ STEP = 1e-3  # forward-difference step, times the parameter's scale
 
 
 @dataclass(frozen=True)
+class CostTerms:
+    """The cost's two sums, ``cost = 0.5 (residual_sumsq + prior_sumsq)``, with their counts,
+    so that a cost can be read per row.
+
+    Attributes:
+        residuals: weighted run residual rows (compared samples times fitted channels, over
+            the training runs). residual_sumsq: their sum of squares (in noise levels^2).
+        priors: prior rows ``(x - mean) / sd``. prior_sumsq: their sum of squares (prior sd^2).
+    """
+
+    residuals: int
+    residual_sumsq: float
+    priors: int
+    prior_sumsq: float
+
+    @property
+    def cost(self) -> float:
+        """0.5 times the sum of squares of every row."""
+        return 0.5 * (self.residual_sumsq + self.prior_sumsq)
+
+    @property
+    def residual_rms(self) -> float:
+        """RMS of the weighted run residuals, noise levels (1: residuals at the noise level)."""
+        return float(np.sqrt(self.residual_sumsq / self.residuals)) if self.residuals else 0.0
+
+    @property
+    def prior_rms(self) -> float:
+        """RMS of the prior rows, prior sd (0 without priors)."""
+        return float(np.sqrt(self.prior_sumsq / self.priors)) if self.priors else 0.0
+
+    @property
+    def rms(self) -> float:
+        """RMS over every row, ``sqrt(2 cost / (residuals + priors))``."""
+        rows = self.residuals + self.priors
+        return float(np.sqrt(2.0 * self.cost / rows)) if rows else 0.0
+
+
+def cost_terms(run_residuals: Sequence[np.ndarray], prior_rows: np.ndarray) -> CostTerms:
+    """The :class:`CostTerms` of the stacked weighted run residuals and prior rows."""
+    r = np.concatenate([np.ravel(e) for e in run_residuals]) if run_residuals else np.zeros(0)
+    p = np.ravel(prior_rows)
+    return CostTerms(int(r.size), float(r @ r), int(p.size), float(p @ p))
+
+
+@dataclass(frozen=True)
 class FitResult:
     """The identification's numbers.
 
@@ -55,6 +100,8 @@ class FitResult:
         singular_values: of the scaled Jacobian at the solution (fitted parameters).
         cost: final cost, 0.5 sum of squared weighted residuals and prior rows.
         start_cost: the same at the start values.
+        terms, start_terms: the two costs split into run residuals and prior rows, with
+            their counts (:class:`CostTerms`).
         evaluations: residual evaluations of the least squares. jacobians: Jacobians.
         simulations: simulations run. message: the optimiser's.
         elapsed_s: wall time of the fit, s.
@@ -68,6 +115,8 @@ class FitResult:
     singular_values: np.ndarray
     cost: float
     start_cost: float
+    terms: CostTerms
+    start_terms: CostTerms
     evaluations: int
     jacobians: int
     simulations: int
@@ -124,6 +173,10 @@ class Objective:
         x = self.full(z)
         return np.array([(x[j] - self.params[j].prior[0]) / self.params[j].prior[1]  # type: ignore[index]
                          for j in self.priors])
+
+    def terms(self, z: np.ndarray) -> CostTerms:
+        """The cost at ``z`` split into run residuals and prior rows."""
+        return cost_terms(self.runs(z), self.prior_rows(z))
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
         r = np.concatenate([*self.runs(z), self.prior_rows(z)])
@@ -256,6 +309,7 @@ def identify(problems: Sequence[RunProblem], params: Sequence[FreeParameter],
                            key="parameters")
     obj = Objective(problems, params, x, active, pool, progress, t0)
     start_cost = 0.5 * float(np.sum(obj(x[active]) ** 2))
+    start_terms = obj.terms(x[active])
     jacs = obj.run_jacobians(x[active])
     evals, jacs_n = 0, 0
     result = None
@@ -289,7 +343,7 @@ def identify(problems: Sequence[RunProblem], params: Sequence[FreeParameter],
     J = np.vstack([*jacs, obj.prior_jacobian()])
     scale = np.array([scale_of(params[j]) for j in active])
     sv = np.linalg.svd(J * scale, compute_uv=False)
-    r = np.concatenate([*obj.runs(x[active]), obj.prior_rows(x[active])])
-    return FitResult(tuple(params), x, tuple(active), held, cov, sv, 0.5 * float(r @ r),
-                     start_cost, evals, jacs_n, pool.simulations, str(result.message),
-                     time.monotonic() - t0)
+    terms = obj.terms(x[active])
+    return FitResult(tuple(params), x, tuple(active), held, cov, sv, terms.cost,
+                     start_cost, terms, start_terms, evals, jacs_n, pool.simulations,
+                     str(result.message), time.monotonic() - t0)
