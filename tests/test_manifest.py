@@ -105,6 +105,17 @@ def test_bad_manifests_name_the_key(tmp_path, old, new, match):
         load_campaign(path)
 
 
+def test_the_truth_key_names_a_file_no_computation_needs(tmp_path):
+    """Top-level ``truth`` (a generated campaign's truth file): resolved beside the manifest;
+    only the identification page reads it, so a missing file is no manifest error here
+    (that page names it, tests/identify/test_truth_key.py), a wrong type is."""
+    c = load_campaign(make_campaign(tmp_path / "c1", 'truth = "truth.toml"\n' + GOOD))
+    assert c.truth == (tmp_path / "c1/truth.toml").resolve() and not c.truth.exists()
+    assert load_campaign(make_campaign(tmp_path / "c2")).truth is None
+    with pytest.raises(ManifestError, match=r"truth: expected str, got int"):
+        load_campaign(make_campaign(tmp_path / "c3", "truth = 1\n" + GOOD))
+
+
 def test_not_toml_and_missing_manifest(tmp_path):
     bad = tmp_path / "b"
     bad.mkdir()

@@ -371,6 +371,8 @@ class Campaign:
         vehicles: vehicle name -> Vehicle.
         runs: run name -> Run, in manifest order.
         identify: the raw ``[identify]`` table (checked by pipeline.identify.settings).
+        truth: a generated campaign's truth file (top-level ``truth``), or None; read only
+            by the identification page, beside the estimates.
     """
 
     name: str
@@ -384,6 +386,7 @@ class Campaign:
     uncertainty: Mapping[str, Any] | None = field(default=None, compare=False)
     # --- identify: the raw [identify] table, parsed and checked by pipeline.identify.settings
     identify: Mapping[str, Any] | None = None  # None: no [identify] table, no identification
+    truth: Path | None = None
 
     def runs_of_kind(self, *kinds: str) -> list[Run]:
         """The runs of the given kinds, in manifest order."""
@@ -836,6 +839,7 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
     identify = top.data.get("identify")
     if identify is not None and not isinstance(identify, Mapping):
         raise ManifestError(shown, "identify: expected a table ([identify])")
+    truth = _truth_file(top, root)
     top.finish()
     # hostile corpus (#15 item 5): two runs must not write the same files (their slugs)
     slugs: dict[str, str] = {}
@@ -855,7 +859,16 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
         name=name, root=root, manifest=p, description=description, synthetic=synthetic,
         vehicles=vehicles, runs=runs, uncertainty=uncertainty,
         identify=None if identify is None else dict(identify),
+        truth=truth,
     )
+
+
+def _truth_file(top: _Table, root: Path) -> Path | None:
+    """Top-level ``truth``: a generated campaign's truth file. Only the identification page
+    reads it (pipeline.report.truth), so that page alone checks that it exists and parses:
+    a missing or broken truth never stops a computation."""
+    name = top.get("truth", str, None)
+    return None if name is None else (root / name).resolve()
 
 
 def load_run_campaign(path: str | Path, run_name: str) -> tuple[Campaign, Run]:
