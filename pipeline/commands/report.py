@@ -221,6 +221,13 @@ def identify_page(args: argparse.Namespace) -> int:
         return 0
     doc = identified.read(path)
     inputs = [campaign.manifest, path]
+    truth, truth_note = None, ""
+    if campaign.truth is not None:  # a generated campaign's truth, beside the estimates
+        from pipeline.report.truth import campaign_truth, truth_summary
+
+        truth = campaign_truth(campaign.truth, campaign.manifest, doc["parameters"])
+        truth_note = truth_summary(truth)
+        inputs.append(campaign.truth)
     overlays = []
     for name in doc["validation_runs"]:
         series = identified.validation_series(campaign, name, str(args.processed), base)
@@ -245,9 +252,10 @@ def identify_page(args: argparse.Namespace) -> int:
         campaign=campaign, prov=_view(prov, command), stem=campaign.root.name,
         method=doc.get("method", ""), training=", ".join(doc["training_runs"]),
         validation=", ".join(doc["validation_runs"]) or "none",
-        cost=f"{doc.get('start_cost', 0):.6g} -> {doc.get('cost', 0):.6g}",
+        cost_facts=identified.cost_facts(doc), truth_summary=truth_note,
         evaluations=doc.get("iterations", ""),
-        parameter_table=identified.parameter_table(doc), mse_table=identified.mse_table(doc),
+        parameter_table=identified.parameter_table(doc, truth),
+        mse_table=identified.mse_table(doc),
         correlation=corr, overlays=overlays)
     write_text(args.out, html, prov)
     return 0

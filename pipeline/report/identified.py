@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.report.table import Column, Table
+from pipeline.report.truth import TruthComparison
 
 #: Values the paper states for a parameter (Tables I and III), by vehicle path; the demo's
 #: vehicle files take them from there (model/scenarios/vehicles, synth/lab.toml).
@@ -27,27 +28,65 @@ def identification_path(processed_campaign: Path) -> Path:
     return processed_campaign / "identify" / "identification.json"
 
 
-def parameter_table(doc: Mapping[str, Any]) -> Table:
-    """Vehicle-file value, identified value, 95 % interval, paper value, status."""
+def parameter_table(doc: Mapping[str, Any],
+                    truth: Mapping[str, TruthComparison] | None = None) -> Table:
+    """Vehicle-file value, identified value, 95 % interval, paper value, status; with
+    ``truth`` (a generated campaign's, :mod:`pipeline.report.truth`) also the truth, the
+    estimate's error in its sd and whether the interval holds it (a dash where a parameter
+    has none)."""
     rows = []
     for p in doc["parameters"]:
         path = p["name"].split(".", 1)[1] if not p["name"].startswith("runs.") else ""
         paper = PAPER_VALUES.get(path) if p["scope"] == "vehicle" else None
         ci = tuple(p["ci95"]) if p.get("ci95") else None
         status = p["status"] + (f" ({p['note']})" if p.get("note") else "")
-        rows.append((p["name"], p["unit"], p["nominal"], p["estimate"], ci, p.get("sd"),
-                     paper, status))
+        row: tuple[Any, ...] = (p["name"], p["unit"], p["nominal"], p["estimate"], ci,
+                                p.get("sd"))
+        if truth is not None:
+            t = truth.get(p["name"])
+            row += (None, None, None) if t is None else (t.truth, t.z, t.holds)
+        rows.append((*row, paper, status))
+    truth_columns = () if truth is None else (
+        Column("truth", "Truth"), Column("z", "z", digits=3),
+        Column("holds", "Truth in 95 %", fmt="bool"))
+    truth_notes = () if truth is None else (
+        "Truth: the generated campaign's (the file the manifest's truth key names), shown "
+        "here only, never used by the fit; z = (identified - truth) / sd; a dash: no truth "
+        "for the parameter (alignment and initial-attitude corrections, thrust scales, "
+        "vehicle-wide misalignments) or, for z, a held parameter.",)
     return Table("identified-parameters", "Identified parameters",
                  (Column("name", "Parameter", fmt="text"), Column("unit", "Unit", fmt="text"),
                   Column("nominal", "Vehicle file"), Column("estimate", "Identified"),
                   Column("ci95", "95 % interval", fmt="interval"),
-                  Column("sd", "Std. dev."), Column("paper", "Paper"),
+                  Column("sd", "Std. dev."), *truth_columns, Column("paper", "Paper"),
                   Column("status", "Status", fmt="text")),
                  tuple(rows), notes=(
                      "95 % interval: estimate +- 1.96 sd, sd from the sandwich covariance "
                      "(each channel's information divided by its residual's autocorrelation "
                      "time); a held parameter stays at its "
-                     "prior (else vehicle-file) value.", *conflict_notes(doc)))
+                     "prior (else vehicle-file) value.", *truth_notes, *conflict_notes(doc)))
+
+
+def cost_facts(doc: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """(label, text) of the fit's cost, start -> final: the whitened residuals' rms with
+    their number n (each residual (measured - simulated) / its channel's noise level, so 1
+    is at the noise), the prior rows' rms, and the raw cost (docs/formats.md)."""
+    raw = f"{doc.get('start_cost', 0):.6g} → {doc.get('cost', 0):.6g}"
+    w = doc.get("whitened_residuals")
+    if not w:  # a document written before the cost was split into its terms
+        return [("Cost", raw)]
+    s, f = w["start"], w["final"]
+    out = [("Whitened residual rms",
+            f"{s['residual_rms']:.3g} → {f['residual_rms']:.3g} (n = {f['residuals']:,} "
+            "residuals: the training runs' compared samples times fitted channels, each "
+            "(measured - simulated) / the channel's noise level; 1: at the noise level)")]
+    if s["priors"] or f["priors"]:
+        out.append(("Prior rows rms",
+                    f"{s['prior_rms']:.3g} → {f['prior_rms']:.3g} prior sd (n = {f['priors']}: "
+                    "(value - prior mean) / prior sd)"))
+    out.append(("Cost", f"{raw} (half the sum of squares of the whitened residuals and "
+                        "prior rows)"))
+    return out
 
 
 def conflict_notes(doc: Mapping[str, Any]) -> tuple[str, ...]:
