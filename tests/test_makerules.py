@@ -325,6 +325,28 @@ def test_a_missing_scenario_parameter_file_names_the_scenario_key(project):
     built(project)
 
 
+def test_a_truth_file_rebuilds_the_identification_page_only(project):
+    """The manifest's truth (shown beside the identified estimates) feeds that page alone:
+    editing it rebuilds the page, not the identification; a missing file is named with the
+    key, and only the page is attempted."""
+    manifest = project / "raw/c1/campaign.toml"
+    manifest.write_text('truth = "truth.toml"\n' + manifest.read_text())
+    truth = project / "raw/c1/truth.toml"
+    truth.write_text("[vehicles.standard]\nlinear_damping_factor = [1, 1, 1, 1, 1, 1]\n")
+    built(project)
+    calls(project)
+    touch_later(truth)
+    built(project)
+    assert calls(project) == ["c1 report-identify"]
+    truth.unlink()
+    r = make(project)
+    assert ("error: raw/c1/truth.toml: file not found (named by truth in "
+            "raw/c1/campaign.toml)") in r.stderr
+    # only the page is attempted (the real report-identify then fails with the same line,
+    # tests/identify/test_truth_key.py); nothing else depends on the file
+    assert calls(project) == ["c1 report-identify"]
+
+
 def test_an_unparsable_manifest_fails_its_campaign_only(project):
     (project / "raw/c2").mkdir()
     (project / "raw/c2/campaign.toml").write_text("[runs.x\nkind = 1\n")

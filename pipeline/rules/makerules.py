@@ -512,7 +512,10 @@ class _Generator:
         index = f"{rdir}/index.html"
         if identified:  # --- identify: its page, linked from the campaign page
             ipage = f"{rdir}/identify.html"
-            self.rule(ipage, identified, "report",
+            # a generated campaign's truth, shown beside the estimates: the page's alone
+            truth = ([self.name(campaign.truth, "truth", campaign.manifest)]
+                     if campaign.truth is not None else [])
+            self.rule(ipage, [*identified, *truth], "report",
                       f"report-identify {mq} --processed {_q(processed)} --out {_q(ipage)}")
             identified = [*identified, ipage]
         self.rule(index, [summary, *paper_deps, *bands, *qualities, *pages, *identified[:1]],
