@@ -12,7 +12,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Write CAMPAIGN_DIR as the paper's lab would have recorded it: free-decay "
         "runs (ROS1 bags), thruster-step runs (ROS2 bags, mcap and sqlite3), load-cell logs "
         "(CSV), campaign.toml, the model's vehicle and scenario files, truth.toml (the "
-        "truth, never read by the pipeline) and README.md. The folder is written atomically; "
+        "truth; no computation reads it, the manifest's truth key shows it beside the "
+        "identified estimates) and README.md. The folder is written atomically; "
         "the same seed gives byte-identical files.",
     )
     p.add_argument("campaign_dir", type=Path, metavar="CAMPAIGN_DIR",

@@ -3,7 +3,8 @@
 ``generate_campaign(path, seed, config=None)`` writes raw/<campaign> as the paper's lab
 would have recorded it (ROS1/ROS2 bags, load-cell CSV logs, campaign.toml, the model's
 vehicle and scenario files), plus truth.toml (every truth parameter and injected
-artifact; the pipeline never reads it) and README.md. See ``reconflab synth``.
+artifact; no computation reads it, the identification page shows it beside the
+estimates) and README.md. See ``reconflab synth``.
 """
 
 from __future__ import annotations

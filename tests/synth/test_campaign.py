@@ -40,6 +40,8 @@ def test_manifest_is_accepted_by_load_campaign(small_campaign: Path, truth: dict
     c = load_campaign(small_campaign)
     assert c.synthetic is True
     assert c.name == "demo"
+    # the truth beside the identified estimates (the identification page only)
+    assert c.truth == (small_campaign / "truth.toml").resolve() and c.truth.is_file()
     assert set(c.vehicles) == {"sphere", "standard", "small"}
     kinds = [r.kind for r in c.runs.values()]
     assert kinds.count("hydrostatic") == SynthConfig.small().hydrostatic_runs
