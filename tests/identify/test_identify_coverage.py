@@ -97,3 +97,19 @@ def test_no_estimate_conflicts_with_its_prior_when_the_model_is_right(decays, st
                            estimate_notes(float(c.fit.x[j]), p.bounds, p.prior, p.unit)), p.name
     assert priors >= 4 * 1 + 4 * 6  # each decay's initial roll, each step's six alignments
     print(f"largest |estimate - prior| / prior sd over {priors} priors: {z_max:.2f}")
+
+
+@pytest.mark.slow
+def test_with_the_model_right_the_whitened_residual_rms_ends_near_one(decays, steps):
+    """The page's normalised cost: each residual over its channel's noise level (the held
+    segment's sd), so a right model ends at the noise, rms ~ 1 (the sd of about 90
+    correlated held samples is itself uncertain by some 15 %, hence 0.5..1.5; these eight
+    measured 0.88..1.15), and starts well above it (the nominal damping is 10-40 % off)."""
+    for c in (*decays, *steps):
+        final, start = c.fit.terms, c.fit.start_terms
+        print(f"whitened residual rms {start.residual_rms:.3g} -> {final.residual_rms:.3g} "
+              f"(n = {final.residuals})")
+        assert final.residuals == start.residuals > 0
+        assert 0.5 < final.residual_rms < 1.5, final
+        assert start.residual_rms > 2 * final.residual_rms, (start, final)
+        assert final.cost == pytest.approx(c.fit.cost, rel=1e-12)
