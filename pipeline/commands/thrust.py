@@ -30,6 +30,7 @@ from pipeline.core.forceunits import FORCE_UNITS
 from pipeline.core.manifest import (
     DEADBAND_FORMS,
     OFFSET_MODES,
+    OUTLIER_ACTIONS,
     REVERSE_MODES,
     ThrustFitSettings,
 )
@@ -102,6 +103,7 @@ OPTIONS = {
     "order": ("--order", "order"),
     "mean_window": ("--mean-window", "mean_window"),
     "mean_window_s": ("--mean-window-s", "mean_window_s"),
+    "outliers": ("--outliers", "outliers"),
     "command_unit": ("--command-unit", "command_unit"),
     "command_full_scale": ("--command-full-scale", "command_full_scale"),
     "scale": ("--cell-scale", "cell_scale"),
@@ -159,6 +161,10 @@ def _add_fit_options(p: argparse.ArgumentParser, neutral_default: str, defaults:
                    default=None,
                    help="command jitter within one plateau, in the command unit (default: "
                         "2 us, 2 counts, 0.2 %%, 50 rpm)")
+    g.add_argument("--outliers", choices=OUTLIER_ACTIONS, default=None,
+                   help="a plateau the outlier test flags (studentized residual, Bonferroni "
+                        "at 5 %%, docs/formats.md): keep it (flagged) or exclude it and refit "
+                        "(default: keep)")
     g.add_argument("--vehicle", help="vehicle name recorded in the fit")
     g.add_argument("--figure", type=Path, metavar="FIG.svg|pdf|png",
                    help="also draw the fit (points, curve with 95 %% band, residuals)")
@@ -173,6 +179,7 @@ def _fit(args: argparse.Namespace, base: ThrustFitSettings) -> ThrustFitSettings
         "weighted": None if args.unweighted is None else not args.unweighted,
         "min_dwell_s": args.min_dwell,
         "pwm_tolerance_us": args.pwm_tolerance,
+        "outliers": args.outliers,
     }
     if args.deadband is not None:
         given["deadband_us"] = _deadband(args.deadband)
@@ -282,8 +289,10 @@ def _options(fit: ThrustFitSettings, neutral: float, is_log: bool) -> Any:
                       deadband_form=fit.deadband_form, weighted=fit.weighted, offset=offset)
 
 
-def _fit_series(series: Any, fit: ThrustFitSettings, neutral: float, source: str
-                ) -> tuple[Any, Any, dict[str, Any]]:
+def _fit_series(series: Any, fit: ThrustFitSettings, neutral: float, source: str,
+                symbol: str = "us") -> tuple[Any, Any, dict[str, Any], dict[str, Any]]:
+    """(calibration, plateaus, provenance parameters, the checks' document keys)."""
+    from pipeline.thrust.checks import review_fit
     from pipeline.thrust.fit import fit_calibration
     from pipeline.thrust.plateaus import detect_plateaus, tare_reference
     from pipeline.thrust.series import check_mean_window
@@ -291,13 +300,35 @@ def _fit_series(series: Any, fit: ThrustFitSettings, neutral: float, source: str
     settings = _settings(fit, series.settle_s)
     window = check_mean_window(series, fit.min_dwell_s, fit.pwm_tolerance_us, source)
     plateaus = detect_plateaus(series.t, series.pwm, series.force, settings, source)
-    cal = fit_calibration(plateaus.points(), _options(fit, neutral, True), source,
-                          tare_reference(plateaus, series.metadata))
+    tare = tare_reference(plateaus, series.metadata)
+    options = _options(fit, neutral, True)
+    cal = fit_calibration(plateaus.points(), options, source, tare)
+    cal, review = review_fit(cal, lambda pts: fit_calibration(pts, options, source, tare),
+                             plateaus, action=fit.outliers, tare=tare, rows=len(series.t),
+                             unit=symbol)
     params = {"plateaus": vars(settings), "fit": _fit_params(cal.options),
-              "filter_settle_s": series.settle_s}
+              "filter_settle_s": series.settle_s, "outliers": fit.outliers}
     if window is not None:
         params["mean_window"] = window
-    return cal, plateaus, params
+    return cal, plateaus, params, review.document()
+
+
+def _with_checks(extra: dict[str, Any], checks: dict[str, Any]) -> dict[str, Any]:
+    """``extra`` with the checks' keys; their warnings after any already there (the key
+    is left out when there is none)."""
+    warnings = [*extra.get("warnings", ()), *checks.get("warnings", ())]
+    out = {**extra, **{k: v for k, v in checks.items() if k != "warnings"}}
+    if warnings:
+        out["warnings"] = warnings
+    return out
+
+
+def _table_checks(cal: Any, symbol: str) -> dict[str, Any]:
+    """The checks of a table of points: its minimums only (no plateaus to test)."""
+    from pipeline.thrust.checks import review_fit
+
+    _, review = review_fit(cal, lambda pts: cal, None, unit=symbol)
+    return review.document()
 
 
 def _fit_params(opts: Any) -> dict[str, Any]:
@@ -466,7 +497,7 @@ def _run_thrust(args: argparse.Namespace) -> int:
             cal = fit_calibration(pts, _options(fit, neutral, False), source)
             doc = fit_document(cal, vehicle=args.vehicle, source=source,
                                source_sha256=sha256_file(path), notes=tuple(notes),
-                               extra=extra)
+                               extra=_with_checks(extra, _table_checks(cal, command.symbol)))
             _write(args, doc, [source], {"kind": "stand", "columns": stand.columns,
                                          "fit": _fit_params(cal.options)})
             return 0
@@ -483,6 +514,7 @@ def _run_thrust(args: argparse.Namespace) -> int:
         extra["columns"] = cols
         if warning:
             extra["warnings"] = [warning]
+        extra = _with_checks(extra, _table_checks(cal, command.symbol))
         doc = fit_document(cal, vehicle=args.vehicle, source=source,
                            source_sha256=sha256_file(path), extra=extra)
         params = {"kind": kind, "columns": cols, "fit": _fit_params(cal.options)}
@@ -526,14 +558,14 @@ def _run_thrust(args: argparse.Namespace) -> int:
                                     cell_columns)
         series = series_from_log(df, source=source, calibration=cal_, filter_params=filt,
                                  pwm_tolerance_us=fit.pwm_tolerance_us)
-    cal, plateaus, params = _fit_series(series, fit, neutral, source)
+    cal, plateaus, params, checks = _fit_series(series, fit, neutral, source, command.symbol)
     params = {"kind": kind, **params}
     if kind != "filtered":  # as applied: the window in seconds resolved at the log's rate
         params["filter"] = (((series.metadata or {}).get("filter") or {}).get("parameters")
                             or filt.as_dict())
     doc = fit_document(cal, plateaus=plateaus, vehicle=args.vehicle, source=source,
                        source_sha256=sha256_file(path), notes=(*series.notes, *notes),
-                       extra=extra)
+                       extra=_with_checks(extra, checks))
     _write(args, doc, [source], params)
     return 0
 
@@ -652,7 +684,7 @@ def _run_thrust_run(args: argparse.Namespace, campaign: Any, run: Any) -> int:
     if (args.pwm_tolerance is None and command.unit != "us"
             and "pwm_tolerance_us" not in campaign.origins(run.name, "fit")):
         fit = replace(fit, pwm_tolerance_us=command.tolerance)
-    cal, plateaus, params = _fit_series(series, fit, neutral, source)
+    cal, plateaus, params, checks = _fit_series(series, fit, neutral, source, command.symbol)
     meta = series.metadata or {}
     extra = {"input_kind": "filtered",
              "loadcell": {k: meta.get(k) for k in ("rating_kg", "resolution_n", "neutral_pwm")
@@ -660,7 +692,7 @@ def _run_thrust_run(args: argparse.Namespace, campaign: Any, run: Any) -> int:
              "command": command.as_dict(neutral)}
     doc = fit_document(cal, plateaus=plateaus, run=run.name, vehicle=args.vehicle or run.vehicle,
                        source=source, source_sha256=sha256_file(args.input), notes=series.notes,
-                       extra=extra)
+                       extra=_with_checks(extra, checks))
     _write(args, doc, [source, str(campaign.manifest)], {"run": run.name, **params})
     return 0
 

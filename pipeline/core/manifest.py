@@ -195,6 +195,7 @@ class PwmSchedule:
 
 REVERSE_MODES = ("auto", "joint", "separate")
 OFFSET_MODES = ("auto", "fit", "none")
+OUTLIER_ACTIONS = ("keep", "exclude")  # what a fit does with an outlying plateau
 DEADBAND_FORMS = ("shifted", "zeroed")  # the same forms as model.params.DEADBAND_FORMS
 
 
@@ -204,7 +205,8 @@ def fit_value_problems(values: Mapping[str, Any]) -> dict[str, str]:
     (:class:`pipeline.thrust.fit.FitOptions`): one set of rules, by name; other names are
     not checked here."""
     out = {}
-    choices = {"reverse": REVERSE_MODES, "deadband_form": DEADBAND_FORMS}
+    choices = {"reverse": REVERSE_MODES, "deadband_form": DEADBAND_FORMS,
+               "outliers": OUTLIER_ACTIONS}
     if isinstance(values.get("offset"), str):  # the stage's offset is a bool
         choices["offset"] = OFFSET_MODES
     for name, allowed in choices.items():
@@ -251,6 +253,8 @@ class ThrustFitSettings:
             settling of the filtered force).
         min_dwell_s: shortest PWM plateau, s.
         pwm_tolerance_us: PWM jitter within one plateau, us.
+        outliers: a plateau the outlier test flags (pipeline.thrust.outliers): ``"keep"``
+            (in the fit, flagged) or ``"exclude"`` (the fit redone without it).
     """
 
     reverse: str = "auto"
@@ -262,6 +266,7 @@ class ThrustFitSettings:
     trim_s: tuple[float, float] | None = None
     min_dwell_s: float = 5.0
     pwm_tolerance_us: float = 2.0
+    outliers: str = "keep"
 
     def __post_init__(self) -> None:
         for name, message in self.problems().items():
@@ -625,6 +630,7 @@ def _fit_settings(t: _Table | None, base: Parsed) -> Parsed:
         "trim_s": _pair(t, "trim_s", fit.trim_s, (1, 2)),
         "min_dwell_s": t.get("min_dwell_s", float, fit.min_dwell_s),
         "pwm_tolerance_us": t.get("pwm_tolerance_us", float, fit.pwm_tolerance_us),
+        "outliers": t.get("outliers", str, fit.outliers),
     }
     t.finish()
     origins = {**origins, **t.origins}
