@@ -32,6 +32,7 @@ from pipeline.report import (
     quality,
     sensitivity,
     tables,
+    thrust_checks,
     thrust_tables,
 )
 from pipeline.report import paper_tables as paper_tables_tex
@@ -328,14 +329,19 @@ def run_sections(data: RunData) -> list[Section]:
         fit_tables = [tables.thrust_fit_table({data.run.name: data.fit}, {data.run.name: src}),
                       tables.plateau_table(data.fit, src)]
         extra = [t for t in (tables.alternatives_table(data.fit),
-                             tables.hysteresis_table(data.fit)) if t is not None]
+                             thrust_checks.levels_table(data.fit, src),
+                             thrust_checks.outlier_table(data.fit)) if t is not None]
         notes = tuple(str(n) for n in data.fit.get("notes") or [] if isinstance(n, str))
         model = data.fit.get("model")
-        return [Section("thrust", "Thrust characteristic", tuple(fit_tables), (view,),
+        checks = thrust_checks.check_items(data.fit)
+        return [*([Section("checks", "Check before use", items=checks, css="warnings")]
+                  if checks else []),
+                Section("thrust", "Thrust characteristic", tuple(fit_tables), (view,),
                         text=f"Model: {model}" if isinstance(model, str) else "",
                         items=notes),
-                Section("models", "Models and hysteresis", tuple(extra),
-                        text="" if extra else "The fit compared no other models.")]
+                Section("models", "Models, hysteresis and outliers", tuple(extra),
+                        text=thrust_checks.updown_text(data.fit)
+                        or ("" if extra else "The fit compared no other models."))]
     comp = data.comparison
     assert comp is not None  # load_run reads it for every motion run
 

@@ -56,7 +56,8 @@ class Review:
                 "action": self.action, "alpha": t.alpha, "reference": t.reference,
                 "sd_source": t.sd_source, "method": t.method(),
                 "thresholds": t.thresholds,
-                "scatter": {k: {"a_n2": a, "b": b} for k, (a, b) in t.scatter.items()},
+                "scatter": {k: {"form": form, "tau2": tau2}
+                            for k, (form, tau2) in t.scatter.items()},
                 "flagged": list(t.flagged),
                 "excluded": [_row(p, t) for p in self.excluded],
                 "plateaus": [_row(p, t) for p in t.plateaus],

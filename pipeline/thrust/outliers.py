@@ -18,8 +18,10 @@ coincide: r_i / (1 - h_ii) has variance s_i^2 / (1 - h_ii)). A plateau is an out
 |z_i| exceeds the two-sided Bonferroni threshold q(1 - alpha / (2 m)) over the m plateaus
 tested, so that a clean log flags any plateau with probability at most alpha = 0.05
 (:data:`ALPHA`). q is the normal quantile when the total standard deviations are given
-(the rig's component treated as known), Student's t with the fit's dof = points -
-parameters when they come from the fit's own scatter (:func:`scatter_sd`).
+(the rig's component treated as known). When they come from the fit's own scatter
+(:func:`scatter_sd`, the fallback), z_i is the externally studentized (leave-one-out)
+residual of :func:`deleted_z` and q is Student's t with dof = the plateaus informing the
+scatter - 1 - parameters (:func:`_dof`).
 
 The tare's observation of the offset (a point of the fit, no plateau) keeps its own se and
 is neither tested nor counted in m.
@@ -36,6 +38,7 @@ import numpy as np
 from pipeline.thrust.fit import QUADRATIC, TARE_LABEL, Calibration, CurveFit, design_matrix
 from pipeline.thrust.points import ThrustPoints
 
+FORMS = ("constant", "proportional")  #: the fallback's forms of tau^2 g_i (as the rig's REML)
 ALPHA = 0.05  #: family-wise false-alarm probability of the test over all plateaus of a curve
 CHI2_1_MEDIAN = 0.45493642311957283  #: median of chi-square with 1 dof (the MAD condition)
 CLIP = 6.6348966010212145  #: chi-square(1) 0.99 quantile: squared residuals clipped here
@@ -53,11 +56,13 @@ class PlateauResidual:
         index: the plateau's index (its label among the fit points).
         curve: ``"both"``, ``"forward"`` or ``"reverse"``.
         pwm: its command.
-        residual: mean minus the curve refitted with weights 1/sd^2, N.
+        residual: mean minus the curve refitted with weights 1/sd^2 (all plateaus), N.
         se: its own standard error, N.
-        sd: its total standard deviation sqrt(se^2 + tau^2), N.
+        sd: its total standard deviation sqrt(se^2 + tau^2), N (from the scatter: the
+            component estimated without this plateau).
         leverage: h_ii of that fit.
-        z: studentized residual r / (sd sqrt(1 - h)).
+        z: studentized residual r / (sd sqrt(1 - h)) (from the scatter: leave-one-out,
+            :func:`deleted_z`).
         outlier: |z| above the threshold.
     """
 
@@ -83,8 +88,9 @@ class OutlierTest:
         thresholds: curve -> the |z| threshold used.
         reference: ``"normal"`` (total sd given) or ``"student-t"`` (from the scatter).
         sd_source: where the total standard deviations came from.
-        scatter: curve -> (a, b) of the fallback component tau^2 = a + b f^2 (N^2, 1), or
-            empty when the standard deviations were given.
+        scatter: curve -> (form, tau^2) of the fallback component tau^2 g_i (tau^2 in N^2
+            for ``"constant"``, 1 for ``"proportional"``), or empty when the standard
+            deviations were given.
     """
 
     alpha: float
@@ -92,7 +98,7 @@ class OutlierTest:
     thresholds: dict[str, float]
     reference: str
     sd_source: str
-    scatter: dict[str, tuple[float, float]]
+    scatter: dict[str, tuple[str, float]]
 
     @property
     def flagged(self) -> tuple[int, ...]:
@@ -110,7 +116,7 @@ class OutlierTest:
 
 def wls_leverage(design: np.ndarray, y: np.ndarray, sd: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(residuals y - A x, leverages h_ii, fitted A x) of min sum ((y - A x) / sd)^2."""
+    """(residuals y - A x, leverages h_ii, x) of min sum ((y - A x) / sd)^2."""
     a = np.asarray(design, dtype=float)
     w = 1.0 / np.asarray(sd, dtype=float)
     aw = a * w[:, None]
@@ -118,8 +124,7 @@ def wls_leverage(design: np.ndarray, y: np.ndarray, sd: np.ndarray
     scale[scale == 0] = 1.0
     q, r = np.linalg.qr(aw / scale)
     x = np.linalg.solve(r, q.T @ (y * w)) / scale
-    fitted = a @ x
-    return y - fitted, np.sum(q * q, axis=1), fitted
+    return y - a @ x, np.sum(q * q, axis=1), x
 
 
 def bonferroni_threshold(m: int, alpha: float = ALPHA, dof: int | None = None) -> float:
@@ -142,9 +147,19 @@ def _solve_level(excess: Callable[[float], float], hi: float) -> float:
     return float(brentq(excess, 0.0, hi, xtol=1e-14 * hi, rtol=1e-12))
 
 
+def _upper(u: np.ndarray, shape: np.ndarray) -> float | None:
+    """A starting upper bound of the level s (None: no row has a positive shape)."""
+    pos = shape > 1e-12 * float(np.max(shape, initial=0.0))
+    if not np.any(pos):
+        return None
+    return float(np.max(u[pos] / shape[pos]))
+
+
 def _median_level(u: np.ndarray, se2: np.ndarray, shape: np.ndarray) -> float:
     """s with median(u / (se^2 + s shape)) = the chi-square(1) median (the MAD condition)."""
-    hi = float(np.max(u / np.maximum(shape, 1e-300)))
+    hi = _upper(u, shape)
+    if hi is None:
+        return 0.0
     return _solve_level(lambda s: float(np.median(u / (se2 + s * shape))) - CHI2_1_MEDIAN, hi)
 
 
@@ -152,56 +167,115 @@ def _clipped_level(u: np.ndarray, se2: np.ndarray, shape: np.ndarray) -> float:
     """s with mean(min(u / v, c)) = E min(chi2_1, c), v = se^2 + s shape, c = :data:`CLIP`:
     a winsorized mean, nearly as efficient as the plain mean on clean data and moved by an
     outlier at most as much as by a residual at c."""
-    hi = float(np.max(u / np.maximum(shape, 1e-300)))
+    hi = _upper(u, shape)
+    if hi is None:
+        return 0.0
     return _solve_level(
         lambda s: float(np.mean(np.minimum(u / (se2 + s * shape), CLIP))) - CLIPPED_MEAN, hi)
 
 
-def scatter_sd(design: np.ndarray, y: np.ndarray, se: np.ndarray, tested: np.ndarray,
-               iterations: int = 8) -> tuple[np.ndarray, tuple[float, float]]:
-    """The total standard deviations from the fit's own scatter (fallback for the rig's
-    variance component): sd_i^2 = se_i^2 + a + b f_i^2, f_i the fitted thrust.
+def _shape(form: str, curve: np.ndarray) -> np.ndarray:
+    """g_i of the component tau^2 g_i: 1 (constant) or f_i^2 (proportional)."""
+    return np.ones_like(curve) if form == "constant" else curve**2
 
-    u_i = r_i^2 / (1 - h_ii) has expectation sd_i^2 in the fit weighted by 1/sd^2. Start:
-    a constant component from the median (MAD) condition median(u_i / sd_i^2) = 0.4549
-    (the chi-square(1) median), which no minority of outliers can move. Then, iterated with
-    the weights 1/sd^2: the shape (a, b) >= 0 by non-negative least squares of
-    min(u_i, c sd_i^2) - se_i^2 on [1, f_i^2] (relative residuals), c = 6.63 the
-    chi-square(1) 0.99 quantile, and its level by the winsorized mean
-    mean(min(u_i / sd_i^2, c)) = E min(chi2_1, c) = 0.9819. Only the ``tested`` rows
-    (plateaus) enter; the others keep sd = se.
+
+def scatter_sd(design: np.ndarray, y: np.ndarray, se: np.ndarray, tested: np.ndarray,
+               form: str, curve_columns: int = 2, iterations: int = 5,
+               start: float | None = None) -> tuple[np.ndarray, float, float]:
+    """The total standard deviations from the fit's own scatter (the fallback for the
+    rig's variance component): sd_i^2 = se_i^2 + tau^2 g_i, g_i = 1 (``"constant"``) or
+    f_i^2 (``"proportional"``, f_i the fitted curve without the offset, the first
+    ``curve_columns`` columns of the design).
+
+    u_i = r_i^2 / (1 - h_ii) has expectation sd_i^2 in the fit weighted by 1/sd^2. tau^2
+    starts from the median (MAD) condition median(u_i / sd_i^2) = 0.4549 (the chi-square(1)
+    median), which a minority of outliers cannot move, and is then refined, iterating the
+    weights 1/sd^2, by the winsorized mean mean(min(u_i / sd_i^2, c)) = E min(chi2_1, c) =
+    0.9819, c = 6.63 the chi-square(1) 0.99 quantile (nearly the plain mean's efficiency,
+    an outlier counting at most c). Only the ``tested`` rows (plateaus) enter; the others
+    keep sd = se. ``start``: a tau^2 to start from instead (the winsorized steps only).
 
     Returns:
-        (sd per row, N; (a, b) in N^2 and 1).
+        (sd per row, N; tau^2; the clipped log-likelihood
+        -1/2 sum(log sd_i^2 + min(u_i / sd_i^2, c)) that compares the forms).
     """
-    from scipy.optimize import nnls
-
     se2 = np.asarray(se, dtype=float) ** 2
-    sd = np.sqrt(se2)
     t = np.asarray(tested, dtype=bool)
-    a = b = 0.0
-    for it in range(iterations):
-        r, h, fitted = wls_leverage(design, y, sd)
+    a = np.asarray(design, dtype=float)
+    floor = 1e-24 * max(float(np.max(y * y)), 1.0)
+    sd = np.sqrt(np.maximum(se2, floor))
+    tau2 = 0.0
+    if start is not None:
+        tau2 = start
+        r, h, x = wls_leverage(a, y, sd)
+        sd[t] = np.sqrt(np.maximum(se2[t] + tau2 * _shape(form, a[:, :curve_columns]
+                                                           @ x[:curve_columns])[t], floor))
+    for it in range(iterations + 1):
+        r, h, x = wls_leverage(a, y, sd)
         u = (r**2 / np.maximum(1.0 - h, 1e-12))[t]
-        f2 = fitted[t] ** 2
-        s2 = se2[t]
-        if it == 0:
-            a, b = _median_level(u, s2, np.ones_like(u)), 0.0
-        else:
-            cur = s2 + a + b * f2
-            target = np.minimum(u, CLIP * cur) - s2
-            cols = np.column_stack([np.ones_like(f2), f2]) / cur[:, None]
-            (a, b), _ = nnls(cols, target / cur)
-            shape = a + b * f2
-            if np.all(shape <= 0):
-                a = b = 0.0
-            else:
-                k = _clipped_level(u, s2, np.maximum(shape, 0.0))
-                a, b = a * k, b * k
-        new = np.sqrt(se2)
-        new[t] = np.sqrt(s2 + a + b * f2)
-        sd = new
-    return sd, (float(a), float(b))
+        g = _shape(form, a[:, :curve_columns] @ x[:curve_columns])[t]
+        if it == iterations:
+            break
+        level = _median_level if it == 0 and start is None else _clipped_level
+        tau2 = level(u, se2[t], g)
+        sd = np.sqrt(np.maximum(se2, floor))
+        sd[t] = np.sqrt(np.maximum(se2[t] + tau2 * g, floor))
+    v = sd[t] ** 2
+    loglik = -0.5 * float(np.sum(np.log(v) + np.minimum(u / v, CLIP)))
+    return sd, tau2, loglik
+
+
+def choose_form(design: np.ndarray, y: np.ndarray, se: np.ndarray, tested: np.ndarray,
+                curve_columns: int = 2) -> tuple[str, np.ndarray, float]:
+    """The fallback's form of larger clipped log-likelihood (one parameter each, so no
+    penalty decides): (form, sd, tau^2)."""
+    best = None
+    for form in FORMS:
+        sd, tau2, loglik = scatter_sd(design, y, se, tested, form, curve_columns)
+        if best is None or loglik > best[3]:
+            best = (form, sd, tau2, loglik)
+    assert best is not None
+    return best[0], best[1], best[2]
+
+
+def deleted_z(design: np.ndarray, y: np.ndarray, se: np.ndarray, tested: np.ndarray,
+              form: str, curve_columns: int = 2, start: float | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Leave-one-out z of each tested row when the sd come from the scatter: without row
+    i, tau^2 by :func:`scatter_sd` (the given form) and the curve x_(i) by weights
+    1/sd^2; then z_i = (y_i - A_i x_(i)) / sqrt(sd_i^2 + A_i Cov(x_(i)) A_i^T), sd_i^2 =
+    se_i^2 + tau^2 g_i. An outlier thus inflates neither the scatter it is measured against
+    nor the curve. ``start``: tau^2 of all rows, where each fit without a row starts (two
+    winsorized steps from there).
+
+    Returns:
+        (z, sd_i) per row (NaN for the rows not tested).
+    """
+    a = np.asarray(design, dtype=float)
+    se = np.asarray(se, dtype=float)
+    z = np.full(len(y), np.nan)
+    sds = np.full(len(y), np.nan)
+    for i in np.flatnonzero(tested):
+        keep = np.arange(len(y)) != i
+        sd, tau2, _ = scatter_sd(a[keep], y[keep], se[keep], tested[keep], form, curve_columns,
+                                 *((2, start) if start is not None else ()))
+        w = 1.0 / sd
+        q, r = np.linalg.qr(a[keep] * w[:, None])
+        x = np.linalg.solve(r, q.T @ (y[keep] * w))
+        row = np.linalg.solve(r.T, a[i])  # Cov(x) = (R^T R)^-1: row^T row = a C a^T
+        g = _shape(form, np.array([a[i, :curve_columns] @ x[:curve_columns]]))[0]
+        sds[i] = math.sqrt(se[i] ** 2 + tau2 * g)
+        z[i] = (y[i] - float(a[i] @ x)) / math.sqrt(sds[i] ** 2 + float(row @ row))
+    return z, sds
+
+
+def _dof(sd: np.ndarray, se: np.ndarray, tested: np.ndarray, params: int) -> float:
+    """Degrees of freedom of the scatter behind a leave-one-out z: each plateau informs
+    tau^2 by its share (tau^2 g_i / sd_i^2)^2 (1 where the rig's spread dominates, 0 where
+    its own se does, as a plateau at zero thrust in the proportional form), less the
+    parameters and the plateau left out; at least 1."""
+    share = np.clip(1.0 - (se[tested] / sd[tested]) ** 2, 0.0, 1.0) ** 2
+    return max(float(np.sum(share)) - params - 1.0, 1.0)
 
 
 def _side_design(cal: Calibration, side: CurveFit) -> np.ndarray:
@@ -233,7 +307,7 @@ def outlier_test(cal: Calibration, total_sd: TotalSd | np.ndarray | None = None,
                                                          strict=True)}
     out: list[PlateauResidual] = []
     thresholds: dict[str, float] = {}
-    scatter: dict[str, tuple[float, float]] = {}
+    scatter: dict[str, tuple[str, float]] = {}
     for side in sides:
         pts = side.points
         labels = np.asarray(pts.labels)
@@ -242,9 +316,8 @@ def outlier_test(cal: Calibration, total_sd: TotalSd | np.ndarray | None = None,
         tested = labels != TARE_LABEL
         design = _side_design(cal, side)
         if total_sd is None:
-            if pts.se is None:  # no se at all: the unweighted scatter is the sd
-                se = np.zeros(len(pts))
-            sd, scatter[side.side] = scatter_sd(design, pts.force, np.maximum(se, 0.0), tested)
+            form, sd, tau2 = choose_form(design, pts.force, np.maximum(se, 0.0), tested)
+            scatter[side.side] = (form, tau2)
         elif callable(total_sd):
             sd = np.asarray(total_sd(pts), dtype=float)
         else:
@@ -253,10 +326,15 @@ def outlier_test(cal: Calibration, total_sd: TotalSd | np.ndarray | None = None,
         sd = np.maximum(sd, 1e-12 * max(float(np.max(np.abs(pts.force))), 1.0))
         r, h, _ = wls_leverage(design, pts.force, sd)
         m = int(tested.sum())
-        dof = len(pts) - design.shape[1]
-        crit = bonferroni_threshold(m, alpha, None if total_sd is not None else max(dof, 1))
+        if total_sd is None:  # leave-one-out: one point and its dof fewer
+            z, sd_i = deleted_z(design, pts.force, np.maximum(se, 0.0), tested, form,
+                                start=tau2)
+            sd = np.where(tested, sd_i, sd)
+            crit = bonferroni_threshold(m, alpha, _dof(sd, se, tested, design.shape[1]))
+        else:
+            z = r / (sd * np.sqrt(np.maximum(1.0 - h, 1e-12)))
+            crit = bonferroni_threshold(m, alpha)
         thresholds[side.side] = crit
-        z = r / (sd * np.sqrt(np.maximum(1.0 - h, 1e-12)))
         for i in np.flatnonzero(tested):
             out.append(PlateauResidual(
                 index=int(labels[i]), curve=side.side, pwm=float(pts.pwm[i]),
@@ -268,6 +346,7 @@ def outlier_test(cal: Calibration, total_sd: TotalSd | np.ndarray | None = None,
         alpha=alpha, plateaus=tuple(sorted(out, key=lambda p: (p.index, p.curve))),
         thresholds=thresholds, reference="normal" if given else "student-t",
         sd_source=("the rig's plateau-to-plateau variance component, given" if given else
-                   "tau^2 = a + b f^2 from the fit's own scatter: MAD start, "
-                   "winsorized (clipped) squared residuals"),
+                   "tau^2 g_i from the fit's own scatter, g = 1 or f^2 (the form of larger "
+                   "clipped likelihood), tau^2 by the MAD then a winsorized mean of the "
+                   "squared residuals, each plateau's z leave-one-out"),
         scatter=scatter)
