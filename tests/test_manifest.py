@@ -144,6 +144,7 @@ reverse = "joint"
 deadband_us = "auto"
 pwm_range_us = [1500, 1540]
 trim_s = [2.0, 1.0]
+outliers = "exclude"
 
 [runs.thrust_two]
 kind = "thrust"
@@ -158,6 +159,7 @@ def test_fit_settings_merge_campaign_and_run(tmp_path):
     assert (one.reverse, one.deadband_us, one.pwm_range_us, one.trim_s) == (
         "joint", "auto", (1500.0, 1540.0), (2.0, 1.0))
     assert (one.weighted, one.min_dwell_s) == (False, 8.0)  # from the campaign's [fit]
+    assert (one.outliers, two.outliers) == ("exclude", "keep")
     assert (two.reverse, two.deadband_us, two.weighted, two.min_dwell_s) == ("auto", 0.0, False, 8.0)
     assert c.run("hs1").fit == two  # the campaign's settings (a hydrostatic run fits nothing)
 
@@ -174,6 +176,7 @@ def test_fit_settings_merge_campaign_and_run(tmp_path):
         ('trim_s = [2.0, 1.0]', 'trim_s = [-1.0]', r"fit\.trim_s = \[-1\.0\]: must be >= 0 s"),
         ('trim_s = [2.0, 1.0]', 'trim = [2.0]', r"unknown key runs\.thrust_std\.fit\.trim;"),
         ('min_dwell_s = 8', 'min_dwell_s = 0', r"^.*: fit\.min_dwell_s = 0: must be positive"),
+        ('outliers = "exclude"', 'outliers = "drop"', r"runs\.thrust_std\.fit\.outliers = \"drop\": must be one of keep, exclude"),
         ('weighted = false', 'weighted = "no"', r"fit\.weighted: expected bool"),
         ('[runs.thrust_std.fit]', '[runs.hs1.fit]\nreverse = "joint"\n[runs.thrust_std.fit]',
          r"runs\.hs1\.fit: only thrust runs fit a thrust curve; this is a hydrostatic run"),

@@ -70,7 +70,7 @@ class Review:
 def _row(p: PlateauResidual, test: OutlierTest) -> dict[str, Any]:
     return {"index": p.index, "curve": p.curve, "pwm": p.pwm, "residual": p.residual,
             "se": p.se, "sd": p.sd, "leverage": p.leverage, "z": p.z,
-            "threshold": test.thresholds[p.curve], "outlier": p.outlier}
+            "threshold": p.threshold, "outlier": p.outlier}
 
 
 def _worst(test: OutlierTest) -> list[PlateauResidual]:
@@ -128,7 +128,7 @@ def review_fit(cal: Calibration, refit: Callable[[ThrustPoints], Calibration],
                                 f"they are kept")
         for p in worst:
             what = "excluded from the fit" if excluded else "kept in the fit"
-            told = _describe(p, direction.get(p.index, "?"), test.thresholds[p.curve], unit)
+            told = _describe(p, direction.get(p.index, "?"), p.threshold, unit)
             warnings.append(f"{told} (Bonferroni over the plateaus at alpha {test.alpha:g}): "
                             f"an outlier, {what} (fit.outliers = \"{action}\")")
     updown = None

@@ -23,6 +23,13 @@ tested, so that a clean log flags any plateau with probability at most alpha = 0
 residual of :func:`deleted_z` and q is Student's t with dof = the plateaus informing the
 scatter - 1 - parameters (:func:`_dof`).
 
+Several outliers (stepwise, as Rosner's generalized ESD): the plateau of largest |z| above
+the threshold is flagged and the rest tested again without it, until none exceeds it (m
+stays the number of plateaus tested at first). A single pass also flags the neighbours a
+far outlier pulls the curve towards (a plateau at zero thrust has the smallest sd of all):
+with one plateau 7 sd high at 1520 us, a single pass flagged a second plateau in 29 of 100
+generated logs, the stepwise test in 4 (the 5 % it allows).
+
 The tare's observation of the offset (a point of the fit, no plateau) keeps its own se and
 is neither tested nor counted in m.
 """
@@ -63,6 +70,7 @@ class PlateauResidual:
         leverage: h_ii of that fit.
         z: studentized residual r / (sd sqrt(1 - h)) (from the scatter: leave-one-out,
             :func:`deleted_z`).
+        threshold: the |z| threshold of the pass that tested it.
         outlier: |z| above the threshold.
     """
 
@@ -74,6 +82,7 @@ class PlateauResidual:
     sd: float
     leverage: float
     z: float
+    threshold: float
     outlier: bool
 
 
@@ -285,6 +294,28 @@ def _side_design(cal: Calibration, side: CurveFit) -> np.ndarray:
     return a
 
 
+def _pass(design: np.ndarray, y: np.ndarray, se: np.ndarray, tested: np.ndarray,
+          given: np.ndarray | None, m: int, alpha: float
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float,
+                     tuple[str, float] | None]:
+    """One pass of the test on the rows of a fit: (r, sd, h, z, threshold, the fallback's
+    (form, tau^2) or None when the sd are given)."""
+    if given is None:
+        form, sd, tau2 = choose_form(design, y, se, tested)
+    else:
+        sd = given
+    sd = np.where(tested, sd, se)  # the tare's observation: its own se
+    sd = np.maximum(sd, 1e-12 * max(float(np.max(np.abs(y))), 1.0))
+    r, h, _ = wls_leverage(design, y, sd)
+    if given is None:  # leave-one-out: one point and its dof fewer
+        z, sd_i = deleted_z(design, y, se, tested, form, start=tau2)
+        sd = np.where(tested, sd_i, sd)
+        return r, sd, h, z, bonferroni_threshold(m, alpha, _dof(sd, se, tested,
+                                                                design.shape[1])), (form, tau2)
+    z = r / (sd * np.sqrt(np.maximum(1.0 - h, 1e-12)))
+    return r, sd, h, z, bonferroni_threshold(m, alpha), None
+
+
 def outlier_test(cal: Calibration, total_sd: TotalSd | np.ndarray | None = None,
                  alpha: float = ALPHA) -> OutlierTest:
     """Test every plateau of the calibration (see the module docstring).
@@ -311,36 +342,40 @@ def outlier_test(cal: Calibration, total_sd: TotalSd | np.ndarray | None = None,
     for side in sides:
         pts = side.points
         labels = np.asarray(pts.labels)
-        se = (np.asarray(pts.se, dtype=float) if pts.se is not None
+        se = (np.maximum(np.asarray(pts.se, dtype=float), 0.0) if pts.se is not None
               else np.zeros(len(pts)))
         tested = labels != TARE_LABEL
         design = _side_design(cal, side)
-        if total_sd is None:
-            form, sd, tau2 = choose_form(design, pts.force, np.maximum(se, 0.0), tested)
-            scatter[side.side] = (form, tau2)
-        elif callable(total_sd):
-            sd = np.asarray(total_sd(pts), dtype=float)
-        else:
-            sd = np.array([by_label.get(int(lab), se[i]) for i, lab in enumerate(labels)])
-        sd = np.where(tested, sd, se)  # the tare's observation: its own se
-        sd = np.maximum(sd, 1e-12 * max(float(np.max(np.abs(pts.force))), 1.0))
-        r, h, _ = wls_leverage(design, pts.force, sd)
+        given = None
+        if callable(total_sd):
+            given = np.asarray(total_sd(pts), dtype=float)
+        elif total_sd is not None:
+            given = np.array([by_label.get(int(lab), se[i]) for i, lab in enumerate(labels)])
         m = int(tested.sum())
-        if total_sd is None:  # leave-one-out: one point and its dof fewer
-            z, sd_i = deleted_z(design, pts.force, np.maximum(se, 0.0), tested, form,
-                                start=tau2)
-            sd = np.where(tested, sd_i, sd)
-            crit = bonferroni_threshold(m, alpha, _dof(sd, se, tested, design.shape[1]))
-        else:
-            z = r / (sd * np.sqrt(np.maximum(1.0 - h, 1e-12)))
-            crit = bonferroni_threshold(m, alpha)
+        rows = np.ones(len(pts), dtype=bool)  # in the fit of this pass
+        found: dict[int, tuple[float, ...]] = {}  # row -> (r, sd, h, z, threshold)
+        while True:
+            r, sd, h, z, crit, fallback = _pass(design[rows], pts.force[rows], se[rows],
+                                                tested[rows], given if given is None
+                                                else given[rows], m, alpha)
+            idx = np.flatnonzero(rows)
+            last = {int(i): (r[k], sd[k], h[k], z[k], crit) for k, i in enumerate(idx)}
+            if fallback is not None and not found:
+                scatter[side.side] = fallback
+            cand = [k for k, i in enumerate(idx) if tested[i] and math.isfinite(z[k])]
+            worst = max(cand, key=lambda k: abs(z[k]), default=None)
+            # flag the worst and test the rest without it (no room left: stop)
+            if worst is None or abs(z[worst]) <= crit or rows.sum() - 1 <= design.shape[1] + 1:
+                break
+            found[int(idx[worst])] = last[int(idx[worst])]
+            rows[idx[worst]] = False
         thresholds[side.side] = crit
         for i in np.flatnonzero(tested):
+            ri, sdi, hi, zi, ci = found.get(int(i)) or last[int(i)]
             out.append(PlateauResidual(
                 index=int(labels[i]), curve=side.side, pwm=float(pts.pwm[i]),
-                residual=float(r[i]), se=float(se[i]), sd=float(sd[i]),
-                leverage=float(h[i]), z=float(z[i]),
-                outlier=bool(math.isfinite(z[i]) and abs(z[i]) > crit)))
+                residual=float(ri), se=float(se[i]), sd=float(sdi), leverage=float(hi),
+                z=float(zi), threshold=float(ci), outlier=int(i) in found))
     given = total_sd is not None
     return OutlierTest(
         alpha=alpha, plateaus=tuple(sorted(out, key=lambda p: (p.index, p.curve))),
