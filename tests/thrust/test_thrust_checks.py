@@ -319,3 +319,28 @@ def test_enough_points_and_tare_give_no_warning():
     pwm, y = plateau_means(np.random.default_rng([2304, 2]))
     m = check_minimums(_cal(pwm, y))
     assert m.warnings == () and m.curves == {"both": (21, 3, 18)}
+
+
+def test_the_run_page_puts_the_checks_first(cli, tmp_path: Path, motor_start_log: Path):
+    """The thrust run's page: a "Check before use" list of the warnings (here the excluded
+    motor-start plateau) above the fit, the up/down sentence above the hysteresis table."""
+    from pipeline.core.manifest import Run
+    from pipeline.report.inputs import RunData
+    from pipeline.report.render import run_sections
+
+    out = tmp_path / "f.json"
+    assert cli("thrust", motor_start_log, "--out", out, "--outliers", "exclude") == (0, "")
+    doc = json.loads(out.read_text())
+    sections = run_sections(RunData(run=Run("t", "thrust", (Path("t.csv"),)), files={},
+                                    fit=doc))
+    first = sections[0]
+    assert (first.id, first.css) == ("checks", "warnings")
+    assert any("plateau 1 (1520 us, up)" in i and "excluded from the fit" in i
+               for i in first.items)
+    models = next(s for s in sections if s.id == "models")
+    assert [t.id for t in models.tables] == ["thrust_models", "hysteresis", "outliers"]
+    assert models.text == doc["updown"]["sentence"]
+    # a clean fit has no such list
+    clean = {k: v for k, v in doc.items() if k not in ("warnings", "updown")}
+    assert run_sections(RunData(run=Run("t", "thrust", (Path("t.csv"),)), files={},
+                                fit=clean))[0].id == "thrust"
