@@ -1,6 +1,6 @@
 """The checks of a thrust fit that looks fine and may not be: outlying plateaus (kept or
 excluded as the manifest says), a systematic up/down difference, and the stated minimums
-of plateaus, tare samples and rows (:mod:`outliers`, :mod:`hysteresis`, :mod:`minimums`).
+of plateaus, tare samples and rows (:mod:`outliers`, :mod:`updown`, :mod:`minimums`).
 
 ``[fit] outliers = "keep"`` (default): a flagged plateau stays in the fit and is flagged
 on the page and in the document. ``"exclude"``: the fit is redone once without the
@@ -20,11 +20,11 @@ import numpy as np
 from pipeline.core.errors import ThrustFitError
 from pipeline.core.manifest import OUTLIER_ACTIONS
 from pipeline.thrust.fit import Calibration
-from pipeline.thrust.hysteresis import UpDown, updown_difference
 from pipeline.thrust.minimums import Minimums, check_minimums, plateau_rows
 from pipeline.thrust.outliers import OutlierTest, PlateauResidual, TotalSd, outlier_test
 from pipeline.thrust.plateaus import PlateauSet, TareReference
 from pipeline.thrust.points import ThrustPoints
+from pipeline.thrust.updown import UpDown, updown_difference
 
 
 @dataclass(frozen=True)

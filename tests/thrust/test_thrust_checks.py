@@ -17,11 +17,11 @@ from qc_synth import SE_N, UP_DOWN, plateau_means, staircase_log, thrust_n, tota
 
 from pipeline.thrust.checks import review_fit
 from pipeline.thrust.fit import FitOptions, fit_calibration
-from pipeline.thrust.hysteresis import updown_difference
 from pipeline.thrust.minimums import MIN_TARE_SAMPLES, check_minimums
 from pipeline.thrust.outliers import bonferroni_threshold, outlier_test
 from pipeline.thrust.plateaus import Plateau
 from pipeline.thrust.points import ThrustPoints
+from pipeline.thrust.updown import updown_difference
 
 OPTS = FitOptions(offset=True)
 
