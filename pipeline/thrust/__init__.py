@@ -2,8 +2,10 @@
 
 Stages (pure functions): :mod:`series` (a load-cell table or raw log as a filtered
 thrust series), :mod:`plateaus` (PWM plateaus and their statistics), :mod:`fit`
-(weighted least squares, deadband, model comparison), :mod:`document` (the thrust-fit
-JSON contract of docs/formats.md) and :mod:`figure` (the Fig.-7-style comparison).
+(weighted least squares, deadband, model comparison), :mod:`checks` (outlying plateaus
+by :mod:`outliers`, the up/down difference by :mod:`updown`, the stated minimums by
+:mod:`minimums`), :mod:`document` (the thrust-fit JSON contract of docs/formats.md) and
+:mod:`figure` (the Fig.-7-style comparison).
 """
 
 from __future__ import annotations
