@@ -322,10 +322,13 @@ def outlier_test(cal: Calibration, total_sd: TotalSd | np.ndarray | None = None,
 
     Args:
         cal: the calibration; its curves' points carry the plateaus' se.
-        total_sd: the per-plateau total standard deviation sqrt(se_i^2 + tau_i^2), N: an
-            array aligned with ``cal.points`` (the plateaus as given to the fit), or a
-            callable taking one curve's points and returning one value per point; None:
-            estimated from the fit's own scatter (:func:`scatter_sd`).
+        total_sd: the per-plateau total standard deviation sqrt(se_i^2 + tau_i^2), N (the
+            rig's variance component goes in here): an array aligned with ``cal.points``
+            (the plateaus as given to the fit, labels = plateau indices), or a callable
+            taking one curve's points (``side.points``: the tare's observation, label
+            :data:`~pipeline.thrust.fit.TARE_LABEL`, among them; its value is replaced by
+            its own se) and returning one value per point; None: estimated from the fit's
+            own scatter (:func:`scatter_sd`, the fallback).
         alpha: family-wise level per curve.
     """
     sides = [cal.forward] + ([cal.reverse] if cal.reverse is not None else [])
