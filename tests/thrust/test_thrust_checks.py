@@ -344,3 +344,21 @@ def test_the_run_page_puts_the_checks_first(cli, tmp_path: Path, motor_start_log
     clean = {k: v for k, v in doc.items() if k not in ("warnings", "updown")}
     assert run_sections(RunData(run=Run("t", "thrust", (Path("t.csv"),)), files={},
                                 fit=clean))[0].id == "thrust"
+
+
+def test_an_exclusion_that_leaves_too_few_levels_keeps_the_plateaus_and_says_so():
+    from pipeline.core.errors import ThrustFitError
+    from pipeline.thrust.plateaus import PlateauSet
+
+    pwm, y = plateau_means(np.random.default_rng([2304, 3]), shift=(4, 1.0))  # 7.7 sd
+    cal = _cal(pwm, y)
+    plateaus = PlateauSet(_plateaus(pwm, y), 1.0, False, 200.0, ())
+
+    def refuse(points):
+        raise ThrustFitError("log", "3 point(s) at 3 distinct PWM level(s)")
+
+    final, review = review_fit(cal, refuse, plateaus, action="exclude")
+    assert final is cal and review.excluded == () and review.test.flagged == (4,)
+    assert review.warnings[0] == ("the outlying plateaus could not be excluded (3 point(s) "
+                                  "at 3 distinct PWM level(s)); they are kept")
+    assert "kept in the fit" in review.warnings[1]
