@@ -159,7 +159,7 @@ def test_a_cell_stating_no_unit_is_read_in_the_stated_default(tmp_path: Path, ca
     assert "times the vehicle's weight" in doc["warnings"][0]
     assert "cf.toml" in [Path(i["path"]).name for i in doc["provenance"]["inputs"]]
     page = _page(manifest)
-    assert 'id="s-thrust-warnings"' in page and "times the vehicle&#39;s weight" in page
+    assert 'id="s-checks"' in page and "times the vehicle&#39;s weight" in page
 
 
 def test_a_vehicle_without_a_mass_is_not_weighed_and_says_so(tmp_path: Path, capsys):
