@@ -3,19 +3,18 @@ Figs. 5 and 6 and the thrust characteristic of Fig. 7, as deterministic SVG and 
 
 Determinism: SVG ids come from ``svg.hashsalt`` (fixed per figure), dates are left out of
 the metadata, so the same data gives the same bytes. Long 250 Hz series are reduced for
-plotting only (the metrics come from comparison.json, never from the plot) to the min/max
-envelope of the columns a 300 dpi print of the panel has (:func:`envelope`): every peak
-stays drawn.
+plotting only (the metrics come from comparison.json, never from the plot) to the M4
+envelope of the panel's pixel columns (:mod:`pipeline.report.decimate`): a page's figure at
+the screen's 96 px per inch, a paper's at 300 dpi; every peak stays drawn.
 """
 
 from __future__ import annotations
 
-import base64
 import io
-import math
 import threading
 from collections.abc import Mapping, Sequence
 from typing import Any
+from urllib.parse import quote
 
 import matplotlib as mpl
 import numpy as np
@@ -25,14 +24,14 @@ from matplotlib.ticker import MaxNLocator
 
 from model.rotation import quat_multiply, rotation_matrix, rpy_from_quat
 from pipeline.core.errors import ReportError
+from pipeline.report import decimate
 
 #: Two-column paper sizes, inches (IEEE: 3.5 in column, 7.16 in full text width).
 COLUMN_WIDTH_IN = 3.5
 FULL_WIDTH_IN = 7.16
-#: Most vertices a plotted series keeps (min and max of MAX_POINTS / 2 columns).
-MAX_POINTS = 1200
-#: Columns per inch a plotted series is reduced to (a 300 dpi print shows no more).
-PLOT_DPI = 300
+#: Columns the paper's figure data keep per series (:func:`table_rows`): the envelope of a
+#: 300 dpi print of a full-width panel. A page's data files keep every sample.
+PRINT_TABLE_COLUMNS = 600
 POSITIONS = ("x", "y", "z")
 ANGLES = ("roll", "pitch", "yaw")
 #: Smallest y span of a panel (m, deg): rounding noise is not drawn as a signal.
@@ -58,42 +57,10 @@ _RC = {
 }
 
 
-def envelope(y: np.ndarray, columns: int) -> np.ndarray:
-    """Indices of ``y`` that draw the same line at ``columns`` columns (plots only).
-
-    The samples are cut into at most ``columns`` consecutive chunks; of each chunk the
-    smallest and the largest finite sample are kept (in their order), so every extreme the
-    figure can show survives, and the first and last samples are always kept. A chunk with
-    missing values (NaN) keeps its first NaN too, so a gap stays a break in the line.
-    Series of at most ``2 * columns`` samples are kept whole.
-    """
-    y = np.asarray(y, float)
-    n = len(y)
-    if n <= 2 * max(columns, 1):
-        return np.arange(n)
-    size = math.ceil(n / columns)
-    chunks = math.ceil(n / size)
-    pad = chunks * size - n
-    bad = ~np.isfinite(y)
-    lo = np.pad(np.where(bad, np.inf, y), (0, pad), constant_values=np.inf)
-    hi = np.pad(np.where(bad, -np.inf, y), (0, pad), constant_values=-np.inf)
-    start = np.arange(chunks) * size
-    keep = [start + np.argmin(lo.reshape(chunks, size), axis=1),
-            start + np.argmax(hi.reshape(chunks, size), axis=1), np.array([0, n - 1])]
-    if bad.any():
-        holes = np.pad(bad, (0, pad)).reshape(chunks, size)
-        rows = np.flatnonzero(holes.any(axis=1))
-        keep.append(start[rows] + np.argmax(holes[rows], axis=1))
-    idx = np.unique(np.concatenate(keep))
-    return idx[idx < n]
-
-
-def plot_columns(ax: Any, dpi: float = PLOT_DPI) -> int:
-    """How many columns of ``dpi`` an axes spans (what a line in it can show), at most
-    ``MAX_POINTS / 2``."""
-    fig = ax.get_figure()
-    width_in = ax.get_position().width * fig.get_figwidth()
-    return max(1, min(MAX_POINTS // 2, math.ceil(width_in * dpi)))
+def table_rows(v: np.ndarray, columns: int | None) -> np.ndarray:
+    """The samples of ``v`` a figure's data table holds: every one (``columns`` None) or
+    those of its envelope at ``columns`` columns (:func:`pipeline.report.decimate.envelope`)."""
+    return np.arange(len(v)) if columns is None else decimate.envelope(v, columns)
 
 
 def _is_identity(q: Sequence[float], t: Sequence[float]) -> bool:
@@ -180,9 +147,10 @@ BAND_STYLE = {"color": "#D55E00", "lw": 0}
 
 
 def _shade_bands(ax: Any, bands: pd.DataFrame, key: str, unit: str, drawn: np.ndarray,
-                 window: tuple[float, float]) -> list[Any]:
+                 window: tuple[float, float], dpi: float) -> list[Any]:
     """Shade the 5-95 % and 25-75 % bands of ``key`` (deg for angles, put on the same turn
-    as the drawn simulation) over the window; returns the artists."""
+    as the drawn simulation) over the window, as an image on a screen's figure
+    (:func:`pipeline.report.decimate.raster`); returns the artists."""
     t = bands["t"].to_numpy(float)
     keep = (t >= window[0]) & (t <= window[1])
     if not keep.any():
@@ -194,11 +162,12 @@ def _shade_bands(ax: Any, bands: pd.DataFrame, key: str, unit: str, drawn: np.nd
         if np.isfinite(drawn).any():
             turn = np.round((drawn[np.isfinite(drawn)][0] - q[5][0]) / 360.0) * 360.0
             q = {p: v + turn for p, v in q.items()}
-    idx = envelope(q[95], plot_columns(ax))
+    idx = decimate.union(q.values(), decimate.columns(ax, dpi), t)
+    raster = decimate.raster(dpi)
     return [ax.fill_between(t[idx], q[5][idx], q[95][idx], alpha=0.18, zorder=0,
-                            label="5–95 %", **BAND_STYLE),
+                            label="5–95 %", rasterized=raster, **BAND_STYLE),
             ax.fill_between(t[idx], q[25][idx], q[75][idx], alpha=0.32, zorder=0,
-                            label="25–75 %", **BAND_STYLE)]
+                            label="25–75 %", rasterized=raster, **BAND_STYLE)]
 
 
 def readable_angles_deg(s: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -291,7 +260,8 @@ def _overlay_skeleton(width: float) -> tuple[Figure, list[list[Any]]]:
 def overlay_figure(aligned: pd.DataFrame, sim: pd.DataFrame, body: str,
                    window: tuple[float, float], width: float = FULL_WIDTH_IN,
                    title: str | None = None, source: str = "sim.parquet",
-                   reuse: bool = False, bands: pd.DataFrame | None = None) -> Figure:
+                   reuse: bool = False, bands: pd.DataFrame | None = None,
+                   dpi: float = decimate.SCREEN_DPI) -> Figure:
     """Figs. 5/6 for one module: x, y, z (m) and roll, pitch, yaw (deg) of measurement and
     simulation over the compared window, each with a residual panel (measured - simulated);
     with ``bands`` (the uncertainty stage's bands/<run>.parquet: ``t`` in sim time and per
@@ -299,6 +269,8 @@ def overlay_figure(aligned: pd.DataFrame, sim: pd.DataFrame, body: str,
     bands are shaded under the simulation.
 
     Args:
+        dpi: the resolution the figure is shown at (its lines keep the envelope of that
+            many columns per inch: :data:`pipeline.report.decimate.PRINT_DPI` for print).
         reuse: draw into this thread's overlay figure of that width, made on first use
             and kept: only the lines' data, the axis limits and the title are replaced, so
             the 12 panels, their ticks and texts are not built again (~0.3 s of CPU per
@@ -338,11 +310,11 @@ def overlay_figure(aligned: pd.DataFrame, sim: pd.DataFrame, body: str,
             if unit == "deg":
                 s, m = readable_angles_deg(s, m)
                 wrapped = bool(np.isnan(s).any() and np.isfinite(s).any())
-            cols = plot_columns(ax)
+            cols = decimate.columns(ax, dpi)
             key = f"{body}.{ch}"
             if bands is not None and f"{key}.q05" in bands and not wrapped:
-                shaded.extend(_shade_bands(ax, bands, key, unit, s, (lo, hi)))
-            dm, ds = envelope(m, cols), envelope(s, cols)
+                shaded.extend(_shade_bands(ax, bands, key, unit, s, (lo, hi), dpi))
+            dm, ds = decimate.envelope(m, cols, tm), decimate.envelope(s, cols, ts)
             measured.set_data(tm[dm], m[dm])
             simulated.set_data(ts[ds], s[ds])
             ax.relim()
@@ -351,7 +323,7 @@ def overlay_figure(aligned: pd.DataFrame, sim: pd.DataFrame, body: str,
             res = np.interp(ts, tm, m, left=np.nan, right=np.nan) - s
             if unit == "deg":
                 res = (res + 180.0) % 360.0 - 180.0
-            dr = envelope(res, cols)
+            dr = decimate.envelope(res, cols, ts)
             residual.set_data(ts[dr], res[dr])
             if zero is not None:
                 zero.remove()
@@ -409,10 +381,11 @@ def thrust_figure(fits: Mapping[str, Mapping[str, Any]], width: float = COLUMN_W
 
 
 def svg_bytes(fig: Figure, salt: str) -> bytes:
-    """The figure as SVG with ids salted by ``salt`` and no date: same data, same bytes."""
+    """The figure as SVG with ids salted by ``salt`` and no date: same data, same bytes;
+    rasterized artists (a page's bands) at :data:`pipeline.report.decimate.RASTER_DPI`."""
     buf = io.BytesIO()
     with mpl.rc_context({**_RC, "svg.hashsalt": salt}):
-        fig.savefig(buf, format="svg", metadata={"Date": None})
+        fig.savefig(buf, format="svg", metadata={"Date": None}, dpi=decimate.RASTER_DPI)
     return buf.getvalue()
 
 
@@ -442,6 +415,12 @@ def pdf_and_svg_bytes(fig: Figure, salt: str) -> tuple[bytes, bytes]:
         return pdf_bytes(fig), svg_bytes(fig, salt)
 
 
+#: What an SVG's text keeps unescaped in a data: URI: printable ASCII but what a URL (``%``,
+#: ``#``) or an HTML attribute (``"``, ``'``, ``&``, ``<``, ``>``) would read otherwise.
+_URI_SAFE = "".join(chr(c) for c in range(0x20, 0x7F) if chr(c) not in "%#\"'&<>")
+
+
 def svg_data_uri(svg: bytes) -> str:
-    """A ``data:image/svg+xml;base64,...`` URI for an ``<img>`` (self-contained page)."""
-    return "data:image/svg+xml;base64," + base64.b64encode(svg).decode("ascii")
+    """A ``data:image/svg+xml`` URI for an ``<img>`` (a figure inside its page): the SVG's
+    text percent-encoded where it must be, about a quarter smaller than base64."""
+    return "data:image/svg+xml;charset=utf-8," + quote(svg.decode("utf-8"), safe=_URI_SAFE)

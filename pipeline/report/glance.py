@@ -19,7 +19,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from pipeline.compare.result import Comparison
-from pipeline.report import figures
+from pipeline.report import decimate, figures
 from pipeline.report.table import Column, Table
 
 #: Okabe & Ito (2008), "Color Universal Design": distinct under the common colour-vision
@@ -68,26 +68,27 @@ def channel_series(aligned: pd.DataFrame, sim: pd.DataFrame, channels: Sequence[
 
 def small_multiple(run: str, kind: str, series: Mapping[str, tuple[np.ndarray, ...]],
                    bands: pd.DataFrame | None = None,
-                   identified: Mapping[str, tuple[np.ndarray, ...]] | None = None) -> Figure:
+                   identified: Mapping[str, tuple[np.ndarray, ...]] | None = None,
+                   dpi: float = decimate.SCREEN_DPI) -> Figure:
     """One run's primary channels: a free decay's angles against time (with ``bands``, the
     uncertainty stage's 5-95 % band shaded under the simulation), a thrust step's path seen
-    from above (x against y of each body)."""
+    from above (x against y of each body); each series drawn as its envelope at ``dpi``
+    columns per inch (:mod:`pipeline.report.decimate`)."""
     fig, ax = _small_figure()
     with mpl.rc_context(figures._RC):
+        cols = decimate.columns(ax, dpi)
         if kind == "hydrodynamic":
             bodies = sorted({ch.split(".", 1)[0] for ch in series})
             for b in bodies:
                 _, mx, _, sx = series[f"{b}.x"]
                 _, my, _, sy = series[f"{b}.y"]
-                cols = figures.plot_columns(ax)
-                i = np.union1d(figures.envelope(mx, cols), figures.envelope(my, cols))
-                j = np.union1d(figures.envelope(sx, cols), figures.envelope(sy, cols))
+                i, j = decimate.union((mx, my), cols), decimate.union((sx, sy), cols)
                 ax.plot(my[i], mx[i], **MEASURED)
                 ax.plot(sy[j], sx[j], **SIMULATED)
                 if identified and f"{b}.x" in identified:
                     _, _, _, ix = identified[f"{b}.x"]
                     _, _, _, iy = identified[f"{b}.y"]
-                    k = np.union1d(figures.envelope(ix, cols), figures.envelope(iy, cols))
+                    k = decimate.union((ix, iy), cols)
                     ax.plot(iy[k], ix[k], **IDENTIFIED)
             ax.set_xlabel("y (m)", labelpad=1)
             ax.set_ylabel("x (m)", labelpad=1)
@@ -100,15 +101,17 @@ def small_multiple(run: str, kind: str, series: Mapping[str, tuple[np.ndarray, .
                     lo, hi = (np.degrees(np.unwrap(bands[f"{ch}.q{p:02d}"].to_numpy(float)))
                               for p in (5, 95))
                     turn = np.round((s[0] - lo[keep][0]) / 360.0) * 360.0 if keep.any() else 0
-                    ax.fill_between(t[keep], lo[keep] + turn, hi[keep] + turn, alpha=0.22,
-                                    lw=0, color=SIMULATED["color"], zorder=0)
-                cols = figures.plot_columns(ax)
-                i, j = figures.envelope(m, cols), figures.envelope(s, cols)
+                    tb, lo, hi = t[keep], lo[keep] + turn, hi[keep] + turn
+                    b = decimate.union((lo, hi), cols, tb)
+                    ax.fill_between(tb[b], lo[b], hi[b], alpha=0.22, lw=0,
+                                    color=SIMULATED["color"], zorder=0,
+                                    rasterized=decimate.raster(dpi))
+                i, j = decimate.envelope(m, cols, tm), decimate.envelope(s, cols, ts)
                 ax.plot(tm[i], m[i], **MEASURED)
                 ax.plot(ts[j], s[j], **SIMULATED)
                 if identified and ch in identified:
                     _, _, ti, si = identified[ch]
-                    k = figures.envelope(si, cols)
+                    k = decimate.envelope(si, cols, ti)
                     ax.plot(ti[k], si[k], **IDENTIFIED)
             ax.set_xlabel("t (s)", labelpad=1)
             names = sorted({ch.split(".", 1)[1] for ch in series})
@@ -122,9 +125,10 @@ def small_multiple(run: str, kind: str, series: Mapping[str, tuple[np.ndarray, .
 def small_multiple_table(run: str, series: Mapping[str, tuple[np.ndarray, ...]],
                          identified: Mapping[str, tuple[np.ndarray, ...]] | None = None
                          ) -> Table:
-    """The small multiple's data: per channel the measured and simulated samples drawn (and
-    the simulation with the identified parameters, when there is one)."""
-    table = series_table(f"glance-{run}", f"Run {run}: primary channels as drawn", series)
+    """The small multiple's data: per channel every measured and simulated sample of the
+    compared window (and the simulation with the identified parameters, when there is
+    one)."""
+    table = series_table(f"glance-{run}", f"Run {run}: primary channels, every sample", series)
     if not identified:
         return table
     extra = series_table("x", "x", {ch: (v[2], v[3], v[2], v[3])
@@ -134,19 +138,22 @@ def small_multiple_table(run: str, series: Mapping[str, tuple[np.ndarray, ...]],
 
 
 def series_table(table_id: str, title: str,
-                 series: Mapping[str, tuple[np.ndarray, ...]]) -> Table:
-    """Measured and simulated series as drawn (min/max envelope), one row per sample:
-    channel (with its unit), source, t (s), value."""
+                 series: Mapping[str, tuple[np.ndarray, ...]],
+                 columns: int | None = None) -> Table:
+    """Measured and simulated series of a figure, one row per sample: channel (with its
+    unit), source, t (s), value; every sample (``columns`` None) or the envelope of
+    ``columns`` columns (:func:`pipeline.report.figures.table_rows`)."""
     cols = (Column("channel", "Channel", fmt="text"), Column("source", "Source", fmt="text"),
             Column("t", "t", "s", digits=7), Column("value", "Value", fmt="sig", digits=7))
     rows = []
     for ch, (tm, m, ts, s) in series.items():
         unit = "deg" if ch.split(".", 1)[1] in figures.ANGLES else "m"
         for label, t, v in (("measured", tm, m), ("simulated", ts, s)):
-            for k in figures.envelope(v, figures.MAX_POINTS // 4):
+            for k in figures.table_rows(v, columns):
                 rows.append((f"{ch} ({unit})", label, float(t[k]), float(v[k])))
+    what = "every sample" if columns is None else "min/max envelope"
     return Table(table_id, title, cols, tuple(rows),
-                 notes=("sim time (s); angles in deg, positions in m; min/max envelope",))
+                 notes=(f"sim time (s); angles in deg, positions in m; {what}",))
 
 
 def mse_chart(comparisons: Mapping[str, Comparison], paper: Sequence[float],

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.report import decimate
 from pipeline.report.table import Column, Table
 
 #: Values the paper states for a parameter (Tables I and III), by vehicle path; the demo's
@@ -141,19 +142,26 @@ def correlation_figure(doc: Mapping[str, Any]) -> Any:
 
 def overlay_figure(run: str, channels: Sequence[str], units: Sequence[str], tau: np.ndarray,
                    measured: np.ndarray, nominal: np.ndarray, identified: np.ndarray,
-                   width_in: float = 6.5) -> Any:
-    """Measured, nominal and identified fitted channels of one run against sim time."""
+                   width_in: float = 6.5, dpi: float = decimate.SCREEN_DPI) -> Any:
+    """Measured, nominal and identified fitted channels of one run against sim time, each
+    drawn as its envelope at ``dpi`` columns per inch (:mod:`pipeline.report.decimate`)."""
     from matplotlib.figure import Figure
 
     k = len(channels)
     fig = Figure(figsize=(width_in, 1.8 * k + 0.6))
     axes = fig.subplots(k, 1, sharex=True, squeeze=False)[:, 0]
+    tau = np.asarray(tau, float)
     for j, ax in enumerate(axes):
         scale, unit = (np.degrees(1.0), "deg") if units[j] == "rad" else (1.0, "m")
-        ax.plot(tau, measured[:, j] * scale, color="0.2", lw=1.2, label="measured")
-        ax.plot(tau, nominal[:, j] * scale, color="tab:red", lw=1.0, ls="--",
-                label="nominal")
-        ax.plot(tau, identified[:, j] * scale, color="tab:blue", lw=1.0, label="identified")
+        cols = decimate.columns(ax, dpi)
+        for values, style in ((measured, {"color": "0.2", "lw": 1.2, "label": "measured"}),
+                              (nominal, {"color": "tab:red", "lw": 1.0, "ls": "--",
+                                         "label": "nominal"}),
+                              (identified, {"color": "tab:blue", "lw": 1.0,
+                                            "label": "identified"})):
+            v = np.asarray(values, float)[:, j] * scale
+            i = decimate.envelope(v, cols, tau)
+            ax.plot(tau[i], v[i], **style)
         ax.set_ylabel(f"{channels[j]} ({unit})", fontsize=8)
     axes[0].legend(fontsize=7, loc="upper right")
     axes[0].set_title(f"{run}: measured, nominal and identified simulation")

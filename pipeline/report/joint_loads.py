@@ -20,7 +20,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from pipeline.core.errors import ReportError
-from pipeline.report import figures
+from pipeline.report import decimate, figures
 from pipeline.report.table import Column, Table
 
 FORCES = ("fx", "fy", "fz")
@@ -100,31 +100,31 @@ def peaks_table(run_peaks: Sequence[Peak], source: str = "sim.parquet") -> Table
         "joint point, in A's body frame; t is simulation time (0 at release or onset).",))
 
 
-def _plot_indices(s: pd.DataFrame, columns: int) -> np.ndarray:
-    """The samples the figure draws: the union of every series' min/max envelope."""
-    idx = [figures.envelope(s[c].to_numpy(), columns) for c in SERIES[1:]]
-    return np.unique(np.concatenate(idx)) if idx else np.arange(len(s))
-
-
-def plotted_table(sim: pd.DataFrame, run_slug: str, source: str = "sim.parquet") -> Table:
-    """The figure's data as a table (its CSV): the plotted samples of every joint."""
+def plotted_table(sim: pd.DataFrame, run_slug: str, source: str = "sim.parquet",
+                  columns: int | None = None) -> Table:
+    """The figure's data as a table (its CSV): every sample of every joint (``columns``:
+    only the union of each series' envelope at that many columns)."""
     cols = [Column("joint", "Joint", fmt="text")]
     cols += [Column(c, {"F": "|F|", "M": "|M|"}.get(c, c), UNITS[c], digits=6) for c in SERIES]
     rows = []
-    columns = figures.MAX_POINTS // 2
     for j in joints_of(sim):
         s = series(sim, j, source)
-        for i in _plot_indices(s, columns):
-            rows.append((j, *(float(s[c].iat[i]) for c in SERIES)))
-    return Table(f"joint-loads-{run_slug}", "Joint loads as plotted", tuple(cols), tuple(rows),
-                 notes=("min/max envelope of each series (every peak kept)",))
+        keep = (np.arange(len(s)) if columns is None else
+                decimate.union((s[c].to_numpy() for c in SERIES[1:]), columns))
+        values = s[list(SERIES)].to_numpy(float)[keep]
+        rows.extend((j, *map(float, v)) for v in values)
+    what = ("every sample" if columns is None
+            else "min/max envelope of each series (every peak kept)")
+    title = "Joint loads" if columns is None else "Joint loads as plotted"
+    return Table(f"joint-loads-{run_slug}", title, tuple(cols), tuple(rows),
+                 notes=(what,))
 
 
 def figure(sim: pd.DataFrame, width: float = figures.FULL_WIDTH_IN, title: str | None = None,
-           source: str = "sim.parquet") -> Figure:
+           source: str = "sim.parquet", dpi: float = decimate.SCREEN_DPI) -> Figure:
     """Two panels over the run: force (N) and moment (N m) of every joint, the components
-    (thin) and the magnitude (thick black; dashed for a second joint), decimated to the
-    min/max envelope a 300 dpi print shows (:func:`pipeline.report.figures.envelope`)."""
+    (thin) and the magnitude (thick black; dashed for a second joint), each drawn as its
+    envelope at ``dpi`` columns per inch (:mod:`pipeline.report.decimate`)."""
     joints = joints_of(sim)
     if not joints:
         raise ReportError(source, "the simulated table has no joint-load columns")
@@ -139,13 +139,13 @@ def figure(sim: pd.DataFrame, width: float = figures.FULL_WIDTH_IN, title: str |
             t = s["t"].to_numpy()
             ls = styles[k % len(styles)]
             for ax, comps, mag in ((ax_f, FORCES, "F"), (ax_m, MOMENTS, "M")):
-                cols = figures.plot_columns(ax)
+                cols = decimate.columns(ax, dpi)
                 for c in comps:
                     v = s[c].to_numpy()
-                    i = figures.envelope(v, cols)
+                    i = decimate.envelope(v, cols, t)
                     ax.plot(t[i], v[i], color=COLORS[c], lw=0.7, ls=ls, label=f"{j}.{c}")
                 v = s[mag].to_numpy()
-                i = figures.envelope(v, cols)
+                i = decimate.envelope(v, cols, t)
                 ax.plot(t[i], v[i], color="black", lw=1.2, ls=ls, label=f"{j} |{mag}|")
         ax_f.set_ylabel("force (N)")
         ax_m.set_ylabel("moment (N m)")

@@ -17,7 +17,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from pipeline.report import figures
+from pipeline.report import decimate, figures
 from pipeline.report.table import Column, Table
 
 RAW_STYLE = {"color": "#9aa7b8", "lw": 0.6}
@@ -90,19 +90,21 @@ def intervals_table(doc: Mapping[str, Any], source: str) -> Table | None:
 def plotted(table: pd.DataFrame, body: str, column: str, cols: int) -> tuple[np.ndarray,
                                                                          np.ndarray]:
     """(t, value) of one channel as drawn: m for positions, wrapped deg for angles,
-    decimated to its min/max envelope (:func:`pipeline.report.figures.envelope`)."""
+    decimated to its envelope at ``cols`` columns (:func:`pipeline.report.decimate.envelope`)."""
     t = table["t"].to_numpy(dtype=float)
     v = table[f"{body}.{column}"].to_numpy(dtype=float)
     if column in figures.ANGLES:
         v = figures.wrap_with_breaks(np.degrees(v))
-    i = figures.envelope(v, cols)
+    i = decimate.envelope(v, cols, t)
     return t[i], v[i]
 
 
 def trajectory_figure(raw: pd.DataFrame, filtered: pd.DataFrame, body: str,
-                      width: float = figures.FULL_WIDTH_IN, title: str | None = None) -> Figure:
+                      width: float = figures.FULL_WIDTH_IN, title: str | None = None,
+                      dpi: float = decimate.SCREEN_DPI) -> Figure:
     """x, y, z (m) and roll, pitch, yaw (deg, wrapped) of one body over the run: the
-    ingested samples (light) under the filtered signal (dark)."""
+    ingested samples (light) under the filtered signal (dark), each drawn as its envelope
+    at ``dpi`` columns per inch."""
     with mpl.rc_context(figures._RC):
         fig = Figure(figsize=(width, width * 0.48))
         gs = fig.add_gridspec(2, 3, left=0.08, right=0.985, bottom=0.11, top=0.86,
@@ -113,7 +115,7 @@ def trajectory_figure(raw: pd.DataFrame, filtered: pd.DataFrame, body: str,
             for j, ch in enumerate(names):
                 ax = fig.add_subplot(gs[row, j], sharex=first)
                 first = first or ax
-                cols = figures.plot_columns(ax)
+                cols = decimate.columns(ax, dpi)
                 ax.plot(*plotted(raw, body, ch, cols), label="ingested", **RAW_STYLE)
                 ax.plot(*plotted(filtered, body, ch, cols), label="filtered",
                         **FILTERED_STYLE)
@@ -132,15 +134,12 @@ def trajectory_figure(raw: pd.DataFrame, filtered: pd.DataFrame, body: str,
     return fig
 
 
-def plotted_table(raw: pd.DataFrame, filtered: pd.DataFrame, body: str, run_slug: str,
-                  width: float = figures.FULL_WIDTH_IN) -> Table:
-    """The figure's filtered series as drawn (its CSV beside it): t (s), x, y, z (m), roll,
-    pitch, yaw (deg, wrapped), at the figure's envelope of each channel."""
-    cols = max(1, figures.MAX_POINTS // 2)
+def plotted_table(raw: pd.DataFrame, filtered: pd.DataFrame, body: str, run_slug: str
+                  ) -> Table:
+    """The figure's filtered series (its CSV beside it), every sample: t (s), x, y, z (m),
+    roll, pitch, yaw (deg, wrapped)."""
     t = filtered["t"].to_numpy(dtype=float)
-    keep = np.unique(np.concatenate([figures.envelope(
-        filtered[f"{body}.{c}"].to_numpy(dtype=float), cols)
-        for c in (*figures.POSITIONS, *figures.ANGLES)]))
+    keep = np.arange(t.size)
     columns = [Column("t", "t", "s", digits=7)]
     columns += [Column(c, c, "m", digits=6) for c in figures.POSITIONS]
     columns += [Column(c, c, "deg", digits=6) for c in figures.ANGLES]
@@ -149,5 +148,5 @@ def plotted_table(raw: pd.DataFrame, filtered: pd.DataFrame, body: str, run_slug
     values += [figures.wrapped_deg(np.degrees(
         filtered[f"{body}.{c}"].to_numpy(dtype=float)[keep])) for c in figures.ANGLES]
     rows = tuple(tuple(float(v[i]) for v in values) for i in range(keep.size))
-    return Table(f"trajectory-{run_slug}-{body}", f"Filtered pose of {body} as plotted",
-                 tuple(columns), rows, notes=("min/max envelope of each channel",))
+    return Table(f"trajectory-{run_slug}-{body}", f"Filtered pose of {body}",
+                 tuple(columns), rows, notes=("every filtered sample",))

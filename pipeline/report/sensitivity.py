@@ -17,21 +17,22 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from pipeline.core.posetable import EULER_AXES, POSITION_AXES
-from pipeline.report import figures
+from pipeline.report import decimate, figures
 from pipeline.report.table import Column, Table
 
 CHANNELS = (*POSITION_AXES, *EULER_AXES)
 ANGLES = EULER_AXES
-BAND_POINTS = 200  # samples drawn per band (evenly decimated; the bands are smooth)
 
 
 def bands_figure(bands: pd.DataFrame, body: str, title: str,
-                 width: float = figures.FULL_WIDTH_IN) -> Figure:
+                 width: float = figures.FULL_WIDTH_IN,
+                 dpi: float = decimate.SCREEN_DPI) -> Figure:
     """One module's six channels: the 5-95 % and 25-75 % bands, the median of the
-    simulations and the measurement (m; angles in deg), in sim time."""
-    step = max(1, -(-len(bands) // BAND_POINTS))
-    bands = bands.iloc[::step]
+    simulations and the measurement (m; angles in deg), in sim time; each series drawn as
+    its envelope at ``dpi`` columns per inch, the bands as an image on a screen
+    (:mod:`pipeline.report.decimate`)."""
     t = bands["t"].to_numpy(float)
+    raster = decimate.raster(dpi)
     with mpl.rc_context(figures._RC):
         fig = Figure(figsize=(width, 0.62 * width), layout="constrained")
         axes = fig.subplots(2, 3, sharex=True)
@@ -40,10 +41,15 @@ def bands_figure(bands: pd.DataFrame, body: str, title: str,
             q = {p: bands[f"{body}.{ch}.q{p:02d}"].to_numpy(float) * k
                  for p in (5, 25, 50, 75, 95)}
             m = bands[f"{body}.{ch}.measured"].to_numpy(float) * k
-            ax.fill_between(t, q[5], q[95], color="#9ecae1", lw=0, label="5-95 %")
-            ax.fill_between(t, q[25], q[75], color="#4292c6", lw=0, label="25-75 %")
-            ax.plot(t, q[50], color="#08306b", lw=0.7, label="median")
-            ax.plot(t, m, color="#d94801", lw=0.7, label="measured")
+            cols = decimate.columns(ax, dpi)
+            for lo, hi, color, label in ((5, 95, "#9ecae1", "5-95 %"),
+                                         (25, 75, "#4292c6", "25-75 %")):
+                i = decimate.union((q[lo], q[hi]), cols, t)
+                ax.fill_between(t[i], q[lo][i], q[hi][i], color=color, lw=0, label=label,
+                                rasterized=raster, antialiased=False)
+            for v, color, label in ((q[50], "#08306b", "median"), (m, "#d94801", "measured")):
+                i = decimate.envelope(v, cols, t)
+                ax.plot(t[i], v[i], color=color, lw=0.7, label=label)
             ax.set_title(f"{ch} ({'deg' if ch in ANGLES else 'm'})", fontsize=7)
             ax.tick_params(labelsize=6)
         for ax in axes[1]:

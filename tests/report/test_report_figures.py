@@ -15,7 +15,7 @@ from matplotlib.figure import Figure
 from model import rotation
 from pipeline.core.errors import ReportError
 from pipeline.core.manifest import load_campaign
-from pipeline.report import figures
+from pipeline.report import decimate, figures
 from pipeline.report.inputs import load_run
 
 
@@ -74,33 +74,6 @@ def test_alignment_of_a_missing_body_names_the_column(run1):
         figures.align_measured(run1.measured, ["C"], run1.comparison.to_document(), "c.json")
 
 
-@given(st.integers(1, 50_000), st.integers(1, 600), st.integers(0, 2**32 - 1))
-def test_envelope_keeps_the_extremes_and_the_ends(n, columns, seed):
-    """Of every chunk the min and max survive (so each column of the plot shows the same
-    span), with the first and last samples, and at most two points per column (+ ends)."""
-    rng = np.random.default_rng(seed)
-    y = np.cumsum(rng.normal(size=n)) + 50.0 * (rng.random(n) < 0.001)   # walk + spikes
-    idx = figures.envelope(y, columns)
-    assert idx[0] == 0 and idx[-1] == n - 1
-    assert np.all(np.diff(idx) > 0)                                     # in time order
-    assert len(idx) <= max(n if n <= 2 * columns else 0, 2 * columns + 2)
-    assert y[idx].min() == y.min() and y[idx].max() == y.max()
-    size = math.ceil(n / columns)
-    for a in range(0, n, size) if n > 2 * columns else ():
-        chunk = y[a:a + size]
-        kept = y[idx[(idx >= a) & (idx < a + size)]]
-        assert kept.min() == chunk.min() and kept.max() == chunk.max()
-
-
-def test_envelope_keeps_a_gap_as_a_break():
-    y = np.sin(np.linspace(0, 20, 10_000))
-    y[4000:4100] = np.nan
-    idx = figures.envelope(y, 100)
-    assert np.isnan(y[idx]).any()                            # the line still breaks there
-    assert np.nanmax(y[idx]) == np.nanmax(y) and np.nanmin(y[idx]) == np.nanmin(y)
-    assert len(figures.envelope(np.full(5000, np.nan), 10)) >= 2
-
-
 def test_overlay_draws_the_extremes_of_a_spiky_measurement(run1):
     """A one-sample spike in the measured roll is still drawn after the reduction."""
     meas = run1.measured.copy()
@@ -130,9 +103,33 @@ def test_overlay_svg_is_deterministic_and_salted(run1):
     text = a.decode()
     assert "<dc:date>" not in text
     assert text.count("<g id=\"axes_") == 12                        # 6 channels + residuals
-    # reduced: no line holds more than MAX_POINTS vertices
+    # reduced: no line holds more than the 4 samples per pixel column of the widest panel
+    widest = max(decimate.columns(ax, decimate.SCREEN_DPI) for ax in
+                 figures.overlay_figure(al, run1.sim, "A", (0.0, 30.0)).axes)
     for d in re.findall(r'<path d="([^"]+)"', text):
-        assert d.count(" L ") < figures.MAX_POINTS + 10
+        assert d.count(" L ") < 4 * widest + 10
+
+
+def test_a_pages_bands_are_an_image_and_the_papers_stay_vector(run1):
+    """On a page the 5-95 % and 25-75 % bands are rasterized inside the vector figure (the
+    SVG backend writes a polygon vertex by vertex); the paper's figure keeps them vector,
+    and both keep the lines vector."""
+    al = figures.align_measured(run1.measured, ["A"], run1.comparison.to_document())
+    t = run1.sim["t"].to_numpy(float)
+    rng = np.random.default_rng(20260115)  # seed used only here
+    bands = pd.DataFrame({"t": t, **{f"A.{ch}.q{q:02d}": run1.sim[f"A.{ch}"].to_numpy(float)
+                                     + 0.01 * k + 0.001 * rng.normal(size=t.size)
+                                     for ch in (*figures.POSITIONS, *figures.ANGLES)
+                                     for q, k in ((5, -2), (25, -1), (50, 0), (75, 1),
+                                                  (95, 2))}})
+    page = figures.svg_bytes(figures.overlay_figure(al, run1.sim, "A", (0.0, 30.0),
+                                                    bands=bands), "s").decode()
+    assert page.count("<image") == 6 and "data:image/png;base64," in page
+    paper = figures.overlay_figure(al, run1.sim, "A", (0.0, 30.0), bands=bands,
+                                   dpi=decimate.PRINT_DPI)
+    pdf, svg = figures.pdf_and_svg_bytes(paper, "s")
+    assert "<image" not in svg.decode() and b"/Subtype /Image" not in pdf
+    assert svg.decode().count("FillBetweenPolyCollection") == 12   # 2 bands x 6 panels
 
 
 def test_overlay_outside_the_window_is_an_error(run1):

@@ -80,8 +80,10 @@ def test_figure_has_two_panels_with_units_and_keeps_every_peak():
     assert moment.get_xlabel() == "t (s)"
     fx = force.get_lines()[0]
     assert len(fx.get_xdata()) < 2000 and max(fx.get_ydata()) == 50.0
-    data = joint_loads.plotted_table(sim, "r")
-    assert len(data.rows) < len(sim) and max(data.column("fx")) == 50.0
+    data = joint_loads.plotted_table(sim, "r")             # the page's CSV: every sample
+    assert len(data.rows) == len(sim) and max(data.column("fx")) == 50.0
+    paper = joint_loads.plotted_table(sim, "r", columns=600)   # the paper's: its envelope
+    assert len(paper.rows) < len(sim) and max(paper.column("fx")) == 50.0
 
 
 def test_fixture_rod_moment_at_rest_is_b_bg_sin45(labweek):
@@ -121,10 +123,11 @@ def test_run_page_has_the_section_table_and_csv(built):
     page = (built / "runs" / "hydrostatic_2.html").read_text(encoding="utf-8")
     assert '<h2 id="s-joint-loads">Joint loads</h2>' in page
     assert 'data-table="joint-peaks"' in page and 'id="fig-joint-loads"' in page
-    m = re.search(r'download="hydrostatic_2-joint-loads.csv" href="data:text/csv;charset=utf-8,'
-                  r'([^"]+)"', page)
+    m = re.search(r'download="hydrostatic_2-joint-loads.csv" href="([^"]+)"', page)
     assert m, "no CSV of the plotted joint loads"
-    rows = list(csv.reader(io.StringIO(unquote(m.group(1)))))
+    assert m.group(1) == "csv/hydrostatic_2/hydrostatic_2-joint-loads.csv"   # beside the page
+    text = (built / "runs" / unquote(m.group(1))).read_text(encoding="utf-8")
+    rows = list(csv.reader(io.StringIO(text)))
     assert rows[0] == ["Joint", "t (s)", "fx (N)", "fy (N)", "fz (N)", "|F| (N)", "mx (N m)",
                        "my (N m)", "mz (N m)", "|M| (N m)"]
     assert {r[0] for r in rows[1:]} == {"rod"}

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from pipeline.report import latex
+from pipeline.report import decimate, latex
 from pipeline.report.sensitivity import (
     bands_figure,
     bodies_of,
@@ -47,12 +47,18 @@ def test_figures_draw_the_bands_the_indices_and_the_mse_draws():
         for q, k in ((5, -2), (25, -1), (50, 0), (75, 1), (95, 2)):
             cols[f"A.{ch}.q{q:02d}"] = np.sin(t) + 0.01 * k
         cols[f"A.{ch}.measured"] = np.sin(t)
+    cols["A.x.measured"][1234] = 3.0                        # one spike: drawn all the same
     b = pd.DataFrame(cols)
     assert bodies_of(b) == ["A"]
     fig = bands_figure(b, "A", "hs1")
     ax = fig.axes[0]
     assert len(ax.collections) == 2 and len(ax.lines) == 2  # two bands, median, measured
-    assert len(ax.lines[1].get_xdata()) <= 200
+    # the measured line: the envelope of the panel's pixel columns (every extreme kept)
+    assert len(ax.lines[1].get_xdata()) <= 4 * decimate.columns(ax, decimate.SCREEN_DPI)
+    assert ax.lines[1].get_ydata().max() == 3.0
+    assert all(c.get_rasterized() for c in ax.collections)   # the bands: an image on a page
+    paper = bands_figure(b, "A", "hs1", dpi=decimate.PRINT_DPI)
+    assert not any(c.get_rasterized() for c in paper.axes[0].collections)
     f = indices_figure("hs1", _doc()["runs"]["hs1"])
     assert f is not None and len(f.axes[0].patches) == 2 * len(GROUPS)
     assert indices_figure("hs1", {"sobol": {"mse.primary": None}}) is None
