@@ -81,6 +81,17 @@ def _provenance(stage: str, inputs: list[Path], params: dict[str, Any]) -> Any:
     return _recorded_class()(base.stage, base.inputs, base.parameters, base.record())
 
 
+def write_page(out: Path, render: Any, provenance: Any) -> None:
+    """Render a page (``render()`` returns its HTML) collecting its CSVs, then write them
+    beside it and the page (:mod:`pipeline.report.pagefiles`): nothing is written when
+    rendering fails."""
+    from pipeline.report import pagefiles
+
+    with pagefiles.collecting(out) as files:
+        html = render()
+    pagefiles.write(out, html, files, provenance)
+
+
 def _view(prov: Any, command: str) -> Any:
     from pipeline.report.inputs import upstream
     from pipeline.report.render import provenance_view
@@ -90,7 +101,6 @@ def _view(prov: Any, command: str) -> Any:
 
 
 def run_page(args: argparse.Namespace) -> int:
-    from pipeline.core.io import write_text
     from pipeline.core.manifest import load_campaign
     from pipeline.report.inputs import load_run
     from pipeline.report.render import run_nav
@@ -103,13 +113,12 @@ def run_page(args: argparse.Namespace) -> int:
     command = _command(args, args.run)
     prov = _provenance("report-run", [campaign.manifest, *data.files.values()],
                        {"run": run.name, "processed": str(args.processed), "command": command})
-    html = render(campaign, data, _view(prov, command), run_nav(campaign, run))
-    write_text(args.out, html, prov)
+    view = _view(prov, command)
+    write_page(args.out, lambda: render(campaign, data, view, run_nav(campaign, run)), prov)
     return 0
 
 
 def campaign_page(args: argparse.Namespace) -> int:
-    from pipeline.core.io import write_text
     from pipeline.core.manifest import load_campaign
     from pipeline.report.inputs import load_campaign_data, load_run
     from pipeline.report.render import campaign_page as render
@@ -127,9 +136,10 @@ def campaign_page(args: argparse.Namespace) -> int:
     from pipeline.report.identified import identification_path
 
     ident = identification_path(Path(args.processed) / campaign.root.name).exists()
-    html = render(cdata, _view(prov, command), run_data=runs,
-                  identify_href="identify.html" if ident else None)
-    write_text(args.out, html, prov)
+    view = _view(prov, command)
+    write_page(args.out, lambda: render(cdata, view, run_data=runs,
+                                        identify_href="identify.html" if ident else None),
+               prov)
     return 0
 
 
@@ -190,7 +200,6 @@ def failed_stage_page(args: argparse.Namespace, campaign: Any, document: Path,
                       title: str) -> bool:
     """When a campaign-wide stage's document is missing because its last attempt failed,
     write the page that says so (a whole page, with provenance) and return True."""
-    from pipeline.core.io import write_text
     from pipeline.core.status import read_status, status_path
     from pipeline.report.render import environment
 
@@ -200,15 +209,14 @@ def failed_stage_page(args: argparse.Namespace, campaign: Any, document: Path,
     command = _command(args)
     prov = _provenance(f"report-{st.stage}", [campaign.manifest, status_path(document)],
                        {"processed": str(args.processed), "command": command})
-    html = environment().get_template("failed.html").render(
-        campaign=campaign, title=title, status=st, prov=_view(prov, command),
-        stem=campaign.root.name)
-    write_text(args.out, html, prov)
+    view = _view(prov, command)
+    # through write_page: the CSVs of the page it replaces go with it
+    write_page(args.out, lambda: environment().get_template("failed.html").render(
+        campaign=campaign, title=title, status=st, prov=view, stem=campaign.root.name), prov)
     return True
 
 
 def identify_page(args: argparse.Namespace) -> int:
-    from pipeline.core.io import write_text
     from pipeline.core.manifest import load_campaign
     from pipeline.report import identified
     from pipeline.report.render import environment, figure_view
@@ -241,13 +249,13 @@ def identify_page(args: argparse.Namespace) -> int:
     command = _command(args)
     prov = _provenance("report-identify", inputs, {"processed": str(args.processed),
                                                     "command": command})
-    html = environment().get_template("identify.html").render(
-        campaign=campaign, prov=_view(prov, command), stem=campaign.root.name,
+    view = _view(prov, command)
+    write_page(args.out, lambda: environment().get_template("identify.html").render(
+        campaign=campaign, prov=view, stem=campaign.root.name,
         method=doc.get("method", ""), training=", ".join(doc["training_runs"]),
         validation=", ".join(doc["validation_runs"]) or "none",
         cost=f"{doc.get('start_cost', 0):.6g} -> {doc.get('cost', 0):.6g}",
         evaluations=doc.get("iterations", ""),
         parameter_table=identified.parameter_table(doc), mse_table=identified.mse_table(doc),
-        correlation=corr, overlays=overlays)
-    write_text(args.out, html, prov)
+        correlation=corr, overlays=overlays), prov)
     return 0

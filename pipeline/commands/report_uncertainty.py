@@ -21,7 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.commands.report import failed_stage_page
+    from pipeline.commands.report import failed_stage_page, write_page
     from pipeline.core.errors import PipelineError
     from pipeline.core.io import Provenance, read_json, read_table, write_text
     from pipeline.core.manifest import load_campaign
@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     for table in (indices, summary):
         write_text(export / f"{table.id}.tex", latex.booktabs(table, wide=True), prov)
         write_text(export / f"{table.id}.csv", table.to_csv(), prov)
-    html = environment().get_template("sensitivity.html").render(
+    write_page(args.out, lambda: environment().get_template("sensitivity.html").render(
         campaign=campaign.name, method=doc.get("method", ""), summary=summary, indices=indices,
         mse=figure_view(mse_figure(doc["runs"]), "mse-distributions",
                         "MSE distributions", "Primary MSE of every draw (box 25-75 %, "
@@ -63,6 +63,5 @@ def run(args: argparse.Namespace) -> int:
         sections=page_sections(doc, bands, figure_view),
         prov=provenance_view(prov.record(), "reconflab report-uncertainty "
                              f"{args.manifest} --processed {args.processed} --out {args.out}"),
-    )
-    write_text(args.out, html, prov)
+    ), prov)
     return 0

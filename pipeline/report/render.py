@@ -3,8 +3,10 @@ report tables and figures.
 
 Manifest text (run names, notes, topics, descriptions) only ever reaches the templates as
 values, so the environment escapes it; the one piece of trusted markup is the templates
-themselves. Figures are embedded as ``data:`` SVG images and tables as ``data:`` CSV
-links, so a page is one self-contained file that opens from file:// with no network.
+themselves. Figures are embedded as ``data:`` SVG images (decimated to what the screen
+resolves, :mod:`pipeline.report.decimate`); the CSV of every table and figure is a file
+beside the page (:mod:`pipeline.report.pagefiles`), so a page and its ``csv/`` folder open
+from file:// with no network.
 """
 
 from __future__ import annotations
@@ -24,13 +26,16 @@ import jinja2
 from pipeline.compare.paper import PAPER_TABLE_II
 from pipeline.core.manifest import Campaign, Run
 from pipeline.report import (
+    decimate,
     figures,
     glance,
     identified,
     joint_loads,
     latex,
+    pagefiles,
     quality,
     sensitivity,
+    svgpack,
     tables,
     thrust_tables,
 )
@@ -159,6 +164,14 @@ def csv_uri(table: Table) -> str:
     return "data:text/csv;charset=utf-8," + quote(table.to_csv(), safe="")
 
 
+def csv_href(table: Table, name: str) -> str:
+    """The download link of ``table`` as the file ``name``: a relative link to that file
+    beside the page while it renders inside :func:`pipeline.report.pagefiles.collecting`,
+    else (a page rendered alone) a :func:`csv_uri`."""
+    files = pagefiles.current()
+    return csv_uri(table) if files is None else files.add(name, table.to_csv())
+
+
 @functools.cache
 def environment() -> jinja2.Environment:
     """The template environment: autoescape on for every template and string."""
@@ -170,7 +183,7 @@ def environment() -> jinja2.Environment:
         lstrip_blocks=False,
         keep_trailing_newline=True,
     )
-    env.filters["csv_uri"] = csv_uri
+    env.filters["csv_href"] = csv_href
     return env
 
 
@@ -186,8 +199,9 @@ def table_html(table: Table, csv_name: str, links: Mapping[int, str] | None = No
 
 def figure_view(fig: Any, fig_id: str, alt: str, caption: str, css: str = "",
                 data: Table | None = None, data_name: str = "") -> FigureView:
-    """Render a matplotlib figure to an embedded SVG view (ids salted by ``fig_id``)."""
-    svg = figures.svg_bytes(fig, fig_id)
+    """Render a matplotlib figure to an embedded SVG view (ids salted by ``fig_id``), packed
+    for the screen (:func:`pipeline.report.svgpack.pack`)."""
+    svg = svgpack.pack(figures.svg_bytes(fig, fig_id))
     w, h = fig.get_size_inches()
     return FigureView(fig_id, figures.svg_data_uri(svg), alt, caption,
                       round(w * PX_PER_IN), round(h * PX_PER_IN), css, data, data_name)
@@ -200,8 +214,8 @@ def overlay_bodies(data: RunData) -> list[str]:
 
 
 def overlay_figure(data: RunData, body: str, width: float = figures.FULL_WIDTH_IN,
-                   reuse: bool = False) -> Any:
-    """Figs. 5 and 6 for one module of a compared run (``reuse``: see
+                   reuse: bool = False, dpi: float = decimate.SCREEN_DPI) -> Any:
+    """Figs. 5 and 6 for one module of a compared run (``reuse``, ``dpi``: see
     :func:`pipeline.report.figures.overlay_figure`; render it before the next one)."""
     # the figures read the comparison's document (time and frame alignment, window)
     comp = data.comparison.to_document() if data.comparison else {}
@@ -211,12 +225,13 @@ def overlay_figure(data: RunData, body: str, width: float = figures.FULL_WIDTH_I
     return figures.overlay_figure(aligned, data.sim, body, window, width,
                                   title=f"Module {body}: measured and simulated",
                                   source=str(data.files.get("sim", "sim.parquet")),
-                                  reuse=reuse, bands=data.bands)
+                                  reuse=reuse, bands=data.bands, dpi=dpi)
 
 
-def overlay_table(data: RunData, body: str) -> Table:
+def overlay_table(data: RunData, body: str, columns: int | None = None) -> Table:
     """The overlay's data: measured and simulated x, y, z (m) and roll, pitch, yaw (deg) of
-    one module over the compared window, as drawn."""
+    one module over the compared window, every sample (``columns``: only the envelope of
+    that many columns, :func:`pipeline.report.figures.table_rows`)."""
     assert data.comparison is not None and data.sim is not None and data.measured is not None
     comp = data.comparison.to_document()
     src = str(data.files.get("comparison", "comparison.json"))
@@ -224,8 +239,9 @@ def overlay_table(data: RunData, body: str) -> Table:
     window = figures.compared_window(comp, data.sim["t"].to_numpy(float))
     channels = [f"{body}.{c}" for c in (*figures.POSITIONS, *figures.ANGLES)]
     return glance.series_table(f"overlay-{data.run.slug}-{body}",
-                               f"Module {body}: measured and simulated, as drawn",
-                               glance.channel_series(aligned, data.sim, channels, window))
+                               f"Module {body}: measured and simulated",
+                               glance.channel_series(aligned, data.sim, channels, window),
+                               columns)
 
 
 def overlay_figures(data: RunData, width: float = figures.FULL_WIDTH_IN) -> list[tuple[str, Any]]:
@@ -380,11 +396,12 @@ def run_sections(data: RunData) -> list[Section]:
     return sections
 
 
-def joint_loads_figure(data: RunData, width: float = figures.FULL_WIDTH_IN) -> Any:
+def joint_loads_figure(data: RunData, width: float = figures.FULL_WIDTH_IN,
+                       dpi: float = decimate.SCREEN_DPI) -> Any:
     """The joint loads of a motion run over its simulation (:func:`joint_loads.figure`)."""
     assert data.sim is not None
     return joint_loads.figure(data.sim, width, title=f"Run {data.run.name}: joint loads",
-                              source=str(data.files.get("sim", "sim.parquet")))
+                              source=str(data.files.get("sim", "sim.parquet")), dpi=dpi)
 
 
 def joint_loads_section(data: RunData) -> Section | None:
@@ -779,12 +796,13 @@ def paper_figures(cdata: CampaignData, runs: Sequence[RunData],
 
     def overlay(data: RunData, body: str) -> list[Export]:
         # rendered at once, so the worker's one overlay figure is refilled (reuse)
-        fig = overlay_figure(data, body, figures.FULL_WIDTH_IN, reuse=True)
+        fig = overlay_figure(data, body, figures.FULL_WIDTH_IN, reuse=True,
+                             dpi=decimate.PRINT_DPI)
         stem = f"fig_overlay_{data.run.slug}_{body}"
         desc = f"Run {data.run.name}: module {body}, measured and simulated (cf. Figs. 5, 6)"
         inputs = [str(p) for p in data.files.values()]
         figs = exports(stem, fig, desc, inputs)
-        csv = overlay_table(data, body).to_csv().encode("utf-8")
+        csv = overlay_table(data, body, figures.PRINT_TABLE_COLUMNS).to_csv().encode("utf-8")
         return [*figs, Export(f"{stem}.csv", csv, "figure data",
                               f"{desc}: the plotted series as CSV", tuple(inputs))]
 
@@ -820,10 +838,11 @@ def joint_loads_exports(data: RunData, exports: Callable[..., list[Export]]) -> 
     desc = (f"Joint loads of run {data.run.name} (largest peak |F| of the campaign), "
             "N and N m")
     sim = str(data.files.get("sim", "sim.parquet"))
-    figs = exports("fig_joint_loads", joint_loads_figure(data, figures.FULL_WIDTH_IN), desc,
-                   [sim])
+    figs = exports("fig_joint_loads", joint_loads_figure(data, figures.FULL_WIDTH_IN,
+                                                         decimate.PRINT_DPI), desc, [sim])
     assert data.sim is not None
-    csv = joint_loads.plotted_table(data.sim, data.run.slug, sim).to_csv()
+    csv = joint_loads.plotted_table(data.sim, data.run.slug, sim,
+                                    figures.PRINT_TABLE_COLUMNS).to_csv()
     return [*figs, Export("fig_joint_loads.csv", csv.encode("utf-8"), "figure data",
                           f"{desc}: the plotted series as CSV", (sim,))]
 

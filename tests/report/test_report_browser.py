@@ -142,7 +142,8 @@ def test_csv_download_from_the_page(browser, built, labweek):
     with v.page.expect_download() as info:
         link.click()
     text = Path(info.value.path()).read_text(encoding="utf-8")
-    assert text == unquote(link.get_attribute("href").split(",", 1)[1])
+    beside = built / "runs" / unquote(link.get_attribute("href"))     # a file beside the page
+    assert text == beside.read_text(encoding="utf-8")
     lines = text.strip().splitlines()
     assert lines[0] == "Channel,Unit,MSE,RMSE,RMSE (deg)"
     first = lines[1].split(",")
@@ -175,7 +176,9 @@ def _csv_of(v: Visit, selector: str) -> list[list[str]]:
     import io
 
     href = v.page.locator(selector).first.get_attribute("href")
-    return list(csv.reader(io.StringIO(unquote(href.split(",", 1)[1]))))
+    page = Path(unquote(v.page.url.removeprefix("file://")))
+    text = (page.parent / unquote(href)).read_text(encoding="utf-8")
+    return list(csv.reader(io.StringIO(text)))
 
 
 def test_campaign_page_opens_with_figures_and_never_scrolls_sideways(browser, built, labweek):

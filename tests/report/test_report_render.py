@@ -175,7 +175,7 @@ def test_navigation_between_pages(index_html, xss_html, labweek):
 def test_figures_are_embedded_and_nothing_is_fetched(index_html, xss_html):
     for page in (index_html, xss_html):
         srcs = re.findall(r'<img src="([^"]+)"', page)
-        assert srcs and all(s.startswith("data:image/svg+xml;base64,") for s in srcs)
+        assert srcs and all(s.startswith("data:image/svg+xml;charset=utf-8,") for s in srcs)
         assert not re.search(r'(src|href)="(https?:)?//', page)
         assert "<link" not in page
     assert len(re.findall(r"<img ", xss_html)) == 3   # one overlay per module, joint loads
