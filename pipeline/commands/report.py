@@ -21,9 +21,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         help="the processed/ folder (default: %(default)s)")
     p = sub.add_parser(
         "report-run", parents=[common], help="the HTML page of one run",
-        description="Write the self-contained HTML page of RUN (overlays, alignment, joint "
-        "check, metrics; thrust runs: the thrust curve and its fit) to OUT, normally "
-        "reports/<campaign>/runs/<run>.html.")
+        description="Write the HTML page of RUN (overlays, alignment, joint check, "
+        "metrics; thrust runs: the thrust curve and its fit) to OUT, normally "
+        "reports/<campaign>/runs/<run>.html, and the CSV of each of its tables and figures "
+        "beside it in csv/<run>/ (the page needs that folder, no network).")
     p.add_argument("run", help="the run's name in the manifest")
     p.add_argument("--out", type=Path, required=True, help="the page to write (.html)")
     p.set_defaults(func=run_page)
@@ -31,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "report-campaign", parents=[common], help="the campaign's index page",
         description="Write the campaign page (runs, vehicles, thrust fits, the MSE table "
         "beside the paper's Table II, parameter tables, links to the run pages) to OUT, "
-        "normally reports/<campaign>/index.html.")
+        "normally reports/<campaign>/index.html, and its CSVs beside it in csv/index/.")
     p.add_argument("--out", type=Path, required=True, help="the page to write (.html)")
     p.set_defaults(func=campaign_page)
     p = sub.add_parser(
