@@ -16,9 +16,12 @@ values = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
 with_gaps = st.one_of(values, st.just(math.nan))
 
 
-def _columns(x: np.ndarray, buckets: int) -> np.ndarray:
-    """The column of each sample, as the envelope splits them (x finite)."""
-    lo, span = x.min(), x.max() - x.min()
+def _columns(x: np.ndarray, buckets: int, drawn: np.ndarray | None = None) -> np.ndarray:
+    """The column of each sample (x finite): the columns split the span of the samples
+    drawn (``drawn``: a mask, default all), as a plot's axis spans its line's finite
+    points."""
+    span_of = x if drawn is None or not drawn.any() else x[drawn]
+    lo, span = span_of.min(), span_of.max() - span_of.min()
     if span == 0:
         return np.zeros(x.size, int)
     return np.minimum(((x - lo) * (buckets / span)).astype(int), buckets - 1)
@@ -54,7 +57,8 @@ def test_every_column_keeps_its_extremes_and_the_gaps_stay_gaps(y, buckets, by_t
         return
     kept = np.zeros(y.size, bool)
     kept[idx] = True
-    col = _columns(np.arange(y.size, dtype=float) if x is None else x, buckets)
+    col = _columns(np.arange(y.size, dtype=float) if x is None else x, buckets,
+                   np.isfinite(y))
     for start, stop in _stretches(y):
         # within a stretch between gaps, each column: the same min and max, first and last
         for c in np.unique(col[start:stop]):
@@ -120,3 +124,26 @@ def test_union_draws_every_series():
     idx = union((a, b), 20)
     assert set(envelope(a, 20)) | set(envelope(b, 20)) == set(idx)
     assert len(union((), 20)) == 0
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 50_000), st.integers(1, 700), st.integers(0, 2**32 - 1))
+def test_a_long_walk_with_spikes_keeps_each_columns_min_and_max(n, buckets, seed):
+    """Long series (a 250 Hz run is 15 000 samples a minute) at any panel width: per pixel
+    column the drawn samples span exactly what the full series spans."""
+    rng = np.random.default_rng(seed)
+    y = np.cumsum(rng.normal(size=n)) + 50.0 * (rng.random(n) < 0.001)   # walk + spikes
+    t = np.arange(n) / 250.0
+    idx = envelope(y, buckets, t)
+    assert idx[0] == 0 and idx[-1] == n - 1
+    col = _columns(t, buckets)
+    full_lo = np.full(buckets, np.inf)
+    full_hi = np.full(buckets, -np.inf)
+    np.minimum.at(full_lo, col, y)
+    np.maximum.at(full_hi, col, y)
+    kept_lo = np.full(buckets, np.inf)
+    kept_hi = np.full(buckets, -np.inf)
+    np.minimum.at(kept_lo, col[idx], y[idx])
+    np.maximum.at(kept_hi, col[idx], y[idx])
+    assert np.array_equal(kept_lo, full_lo) and np.array_equal(kept_hi, full_hi)
+    assert len(idx) <= max(4 * buckets, min(n, 4 * buckets))
