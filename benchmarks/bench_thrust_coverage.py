@@ -22,6 +22,25 @@ the same logs:
 Run: ``.venv/bin/python benchmarks/bench_thrust_coverage.py [--logs N]`` (N per shape,
 default 100: 600 logs, ~6 min). Prints coverage and the mean 95 % width of K_L per shape and
 overall; writes benchmarks/results/thrust_coverage.json.
+
+``--spread``: the rig that drifts (tests/thrust/spread_synth.py: each plateau's thrust times
+1 + N(0, s), s = 0, 1 and 3 %, a spread proportional to the force; the same rig, 30 s tare
+and 1525..1700 us staircase as above, full logs through ingest, filter, plateaus and fit).
+Per setting ``--logs`` logs (default 500) with seeds 7_310_000 + 1000 k + i (k = 0, 1, 2
+the setting, i < logs; no test or other benchmark uses 7_310_000-7_319_999), the level
+1600 us held out of each. Methods on the same logs:
+
+- ``component``: the fit of today (pipeline/thrust/variance.py: the rig's variance
+  component by REML, GLS, Kenward-Roger, Student's t on Satterthwaite's df) and its
+  prediction interval of the held-out level;
+- ``chi2_scaled``: the weighted fit before it (covariance scaled by chi2 / dof, Student's t
+  on dof), its "prediction" x^T C x + (chi2 / dof) se^2 for comparison.
+
+Reported per setting and method: the coverage of K_L, K_Q and of the held-out level's 95 %
+interval, with the pass band 95 % +- 3 binomial sd (92.1-97.9 % at 500), and the MC sd of
+the estimates over their mean reported sd (pass band 0.85-1.18), and how often each form
+was chosen ("none": tau^2 at its bound 0; counted, never dropped). Writes
+benchmarks/results/thrust_spread_coverage.json. ~0.5 s per log on this machine.
 """
 
 from __future__ import annotations
@@ -84,12 +103,101 @@ def fits(shape: str, seed: int) -> dict[str, tuple[np.ndarray, np.ndarray, np.nd
     return out
 
 
+SPREADS = (0.0, 0.01, 0.03)
+SPREAD_SEED0 = 7_310_000
+SPREAD_RESULTS = HERE / "results" / "thrust_spread_coverage.json"
+
+
+def spread_case(spread: float, seed: int) -> dict[str, dict[str, np.ndarray | str]]:
+    """{method: {est, sd, hit (K_L, K_Q, held-out level), form}} of one drifting-rig log."""
+    from scipy import stats
+    from spread_synth import HELD_OUT_US, K_L, K_Q, spread_plateaus
+
+    from pipeline.thrust.fit import (
+        QUADRATIC,
+        FitOptions,
+        design_matrix,
+        fit_calibration,
+        weighted_lstsq,
+        with_tare,
+    )
+
+    plateaus, tare = spread_plateaus(spread, seed)
+    pts = plateaus.points()
+    opts = FitOptions(offset=True, holdout_pwm_us=HELD_OUT_US)
+    cal = fit_calibration(pts, opts, None, tare)
+    q = cal.forward.quadratic
+    held = cal.holdout.points[0]
+    true = np.array([K_L, K_Q])
+    out = {"component": {
+        "est": q.values[:2], "sd": q.se[:2],
+        "hit": np.r_[(q.ci95[:2, 0] <= true) & (true <= q.ci95[:2, 1]), held.inside],
+        "form": q.component.form}}
+    fitted, _ = with_tare(pts.select(cal.used), opts, tare)
+    a, names = design_matrix(fitted.pwm, 1500.0, 0.0, "shifted", QUADRATIC, True)
+    w = weighted_lstsq(a, fitted.force, 1.0 / fitted.se**2, names)
+    row, _ = design_matrix(np.array([held.pwm]), 1500.0, 0.0, "shifted", QUADRATIC, True)
+    var = float(row[0] @ w.cov @ row[0]) + w.chi2_red * held.se**2
+    inside = abs(held.measured - float(row[0] @ w.values)) <= (
+        stats.t.ppf(0.975, w.dof) * np.sqrt(var))
+    out["chi2_scaled"] = {
+        "est": w.values[:2], "sd": w.se[:2],
+        "hit": np.r_[(w.ci95[:2, 0] <= true) & (true <= w.ci95[:2, 1]), inside],
+        "form": "-"}
+    return out
+
+
+def spread_main(logs: int) -> None:
+    """The --spread study (module docstring)."""
+    t0 = time.perf_counter()
+    band = 3.0 * np.sqrt(0.95 * 0.05 / logs)
+    result: dict[str, dict[str, dict[str, object]]] = {}
+    print(f"{'spread':>6} {'method':<12} {'logs':>5} {'K_L %':>6} {'K_Q %':>6} "
+          f"{'held %':>7} {'sd K_L':>7} {'sd K_Q':>7} {'pass':>5}  forms / seeds")
+    for k, spread in enumerate(SPREADS):
+        seeds = range(SPREAD_SEED0 + 1000 * k, SPREAD_SEED0 + 1000 * k + logs)
+        cases = [spread_case(spread, seed) for seed in seeds]
+        result[f"{spread:g}"] = {}
+        for m in ("component", "chi2_scaled"):
+            est = np.array([c[m]["est"] for c in cases])
+            sd = np.array([c[m]["sd"] for c in cases])
+            hit = np.array([c[m]["hit"] for c in cases], dtype=float).mean(axis=0)
+            ratio = est.std(axis=0, ddof=1) / sd.mean(axis=0)
+            forms: dict[str, int] = {}
+            for c in cases:
+                forms[str(c[m]["form"])] = forms.get(str(c[m]["form"]), 0) + 1
+            ok = bool(np.all(np.abs(hit - 0.95) <= band)
+                      and np.all((ratio >= 0.85) & (ratio <= 1.18)))
+            result[f"{spread:g}"][m] = {
+                "logs": logs, "seeds": [seeds.start, seeds.stop - 1],
+                "coverage": {"K_L": hit[0], "K_Q": hit[1], "held_out": hit[2]},
+                "sd_ratio": {"K_L": ratio[0], "K_Q": ratio[1]}, "forms": forms,
+                "pass": ok}
+            print(f"{100 * spread:>5.0f}% {m:<12} {logs:>5} {100 * hit[0]:>6.1f} "
+                  f"{100 * hit[1]:>6.1f} {100 * hit[2]:>7.1f} {ratio[0]:>7.3f} "
+                  f"{ratio[1]:>7.3f} {'yes' if ok else 'NO':>5}  {forms} / "
+                  f"{seeds.start}-{seeds.stop - 1}", flush=True)
+    SPREAD_RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    SPREAD_RESULTS.write_text(json.dumps(
+        {"settings": result, "band": [0.95 - band, 0.95 + band], "sd_ratio_band": [0.85, 1.18],
+         "elapsed_s": time.perf_counter() - t0}, indent=2) + "\n")
+    print(f"pass bands: coverage {100 * (0.95 - band):.1f}-{100 * (0.95 + band):.1f} %, "
+          f"sd ratio 0.85-1.18; results: {SPREAD_RESULTS} ({time.perf_counter() - t0:.0f} s)")
+
+
 def main() -> None:
     from tare_synth import K_L, K_Q, SHAPES
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--logs", type=int, default=100, help="logs per shape")
+    ap.add_argument("--logs", type=int, default=None,
+                    help="logs per shape (default 100) or per spread setting (default 500)")
+    ap.add_argument("--spread", action="store_true",
+                    help="the drifting-rig study (0, 1, 3 %% plateau spread; see above)")
     args = ap.parse_args()
+    if args.spread:
+        spread_main(args.logs or 500)
+        return
+    args.logs = args.logs or 100
     true = np.array([K_L, K_Q])
     t0 = time.perf_counter()
     table: dict[str, dict[str, dict[str, float]]] = {}

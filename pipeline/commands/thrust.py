@@ -102,6 +102,7 @@ OPTIONS = {
     "order": ("--order", "order"),
     "mean_window": ("--mean-window", "mean_window"),
     "mean_window_s": ("--mean-window-s", "mean_window_s"),
+    "holdout_pwm_us": ("--holdout-pwm-us", "holdout"),
     "command_unit": ("--command-unit", "command_unit"),
     "command_full_scale": ("--command-full-scale", "command_full_scale"),
     "scale": ("--cell-scale", "cell_scale"),
@@ -159,6 +160,10 @@ def _add_fit_options(p: argparse.ArgumentParser, neutral_default: str, defaults:
                    default=None,
                    help="command jitter within one plateau, in the command unit (default: "
                         "2 us, 2 counts, 0.2 %%, 50 rpm)")
+    g.add_argument("--holdout-pwm-us", dest="holdout", type=float, default=None,
+                   metavar="US",
+                   help="leave the plateaus at this PWM level out of the fit and predict "
+                        "them with their 95 %% prediction interval (default: none)")
     g.add_argument("--vehicle", help="vehicle name recorded in the fit")
     g.add_argument("--figure", type=Path, metavar="FIG.svg|pdf|png",
                    help="also draw the fit (points, curve with 95 %% band, residuals)")
@@ -173,6 +178,7 @@ def _fit(args: argparse.Namespace, base: ThrustFitSettings) -> ThrustFitSettings
         "weighted": None if args.unweighted is None else not args.unweighted,
         "min_dwell_s": args.min_dwell,
         "pwm_tolerance_us": args.pwm_tolerance,
+        "holdout_pwm_us": args.holdout,
     }
     if args.deadband is not None:
         given["deadband_us"] = _deadband(args.deadband)
@@ -279,7 +285,8 @@ def _options(fit: ThrustFitSettings, neutral: float, is_log: bool) -> Any:
     offset = {"auto": is_log, "fit": True, "none": False}[fit.offset]
     return FitOptions(neutral_pwm_us=neutral, pwm_range_us=fit.pwm_range_us,
                       reverse=fit.reverse, deadband_us=fit.deadband_us,
-                      deadband_form=fit.deadband_form, weighted=fit.weighted, offset=offset)
+                      deadband_form=fit.deadband_form, weighted=fit.weighted, offset=offset,
+                      holdout_pwm_us=fit.holdout_pwm_us)
 
 
 def _fit_series(series: Any, fit: ThrustFitSettings, neutral: float, source: str

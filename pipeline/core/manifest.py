@@ -227,6 +227,9 @@ def fit_value_problems(values: Mapping[str, Any]) -> dict[str, str]:
     for name in ("min_dwell_s", "pwm_tolerance_us"):
         if name in values and not values[name] > 0:
             out[name] = f"must be positive, got {values[name]}"
+    held = values.get("holdout_pwm_us")
+    if held is not None and not math.isfinite(held):
+        out["holdout_pwm_us"] = f"must be finite, got {held}"
     if "neutral_pwm_us" in values and not math.isfinite(values["neutral_pwm_us"]):
         out["neutral_pwm_us"] = f"must be finite, got {values['neutral_pwm_us']}"
     return out
@@ -251,6 +254,9 @@ class ThrustFitSettings:
             settling of the filtered force).
         min_dwell_s: shortest PWM plateau, s.
         pwm_tolerance_us: PWM jitter within one plateau, us.
+        holdout_pwm_us: a PWM level left out of the fit and predicted with its 95 %
+            prediction interval, to check the curve and its band on data it was not fitted
+            to (None: every level fitted).
     """
 
     reverse: str = "auto"
@@ -262,6 +268,7 @@ class ThrustFitSettings:
     trim_s: tuple[float, float] | None = None
     min_dwell_s: float = 5.0
     pwm_tolerance_us: float = 2.0
+    holdout_pwm_us: float | None = None
 
     def __post_init__(self) -> None:
         for name, message in self.problems().items():
@@ -625,6 +632,7 @@ def _fit_settings(t: _Table | None, base: Parsed) -> Parsed:
         "trim_s": _pair(t, "trim_s", fit.trim_s, (1, 2)),
         "min_dwell_s": t.get("min_dwell_s", float, fit.min_dwell_s),
         "pwm_tolerance_us": t.get("pwm_tolerance_us", float, fit.pwm_tolerance_us),
+        "holdout_pwm_us": t.get("holdout_pwm_us", float, fit.holdout_pwm_us),
     }
     t.finish()
     origins = {**origins, **t.origins}

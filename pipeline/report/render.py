@@ -322,10 +322,14 @@ def run_sections(data: RunData) -> list[Section]:
         fig = thrust_curve_figure({label: data.fit}, figures.COLUMN_WIDTH_IN, src)
         view = figure_view(fig, "fig-thrust", f"Thrust against PWM for {label}",
                            "Plateau means with 95 % error bars, the fitted curve of eq. 34 "
-                           "with its 95 % band, and the residuals (cf. Fig. 7).", "narrow",
+                           "with its 95 % band, the 95 % prediction band of a new plateau "
+                           "(dotted; with the rig's plateau-to-plateau variance), a held-out "
+                           "level (open diamond) and the residuals (cf. Fig. 7).", "narrow",
                            data=thrust_tables.figure_table({label: data.fit}),
                            data_name=f"{data.run.slug}-thrust.csv")
         fit_tables = [tables.thrust_fit_table({data.run.name: data.fit}, {data.run.name: src}),
+                      *(t for t in (thrust_tables.variance_table(data.fit),
+                                    thrust_tables.holdout_table(data.fit)) if t is not None),
                       tables.plateau_table(data.fit, src)]
         extra = [t for t in (tables.alternatives_table(data.fit),
                              tables.hysteresis_table(data.fit)) if t is not None]

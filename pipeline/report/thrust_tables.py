@@ -199,3 +199,64 @@ def hysteresis_table(fit: Mapping[str, Any]) -> Table | None:
     rows = tuple((_opt(h, "pwm"), _opt(h, "up"), _opt(h, "down"), _opt(h, "difference"))
                  for h in hyst if isinstance(h, Mapping))
     return Table("hysteresis", "Hysteresis between up and down steps", cols, rows)
+
+
+def variance_table(fit: Mapping[str, Any]) -> Table | None:
+    """The rig's plateau-to-plateau variance component beside the sensor noise, per branch
+    (form, tau with its 95 % profile interval, the share of the plateaus' scatter that is
+    the rig), or None when the fit has none (unweighted)."""
+    branches = [("both" if not fit.get("reverse") else "forward", fit)]
+    if isinstance(fit.get("reverse"), Mapping):
+        branches.append(("reverse", fit["reverse"]))
+    rows = []
+    for name, b in branches:
+        vc = b.get("variance_component")
+        if not isinstance(vc, Mapping):
+            continue
+        ci = _pair(vc, "tau_ci95")
+        unit = {"constant": "N", "proportional": "% of the force"}.get(str(vc.get("form")), "")
+        scale = 100.0 if vc.get("form") == "proportional" else 1.0
+        tau = _opt(vc, "tau")
+        lo_hi = (vc.get("tau_ci95") or [None, None]) if ci is None else ci
+        lo = lo_hi[0] * scale if isinstance(lo_hi[0], (int, float)) else None
+        hi = lo_hi[1] * scale if isinstance(lo_hi[1], (int, float)) else None
+        share = _opt(vc, "rig_share")
+        df = vc.get("df") if isinstance(vc.get("df"), Mapping) else {}
+        rows.append((name, str(vc.get("form", "")),
+                     None if tau is None else tau * scale, unit,
+                     (lo, hi) if lo is not None and hi is not None else None,
+                     None if share is None else 100.0 * share,
+                     _opt(df, "K_L"), _opt(df, "K_Q"), _opt(b, "chi2_red")))
+    if not rows:
+        return None
+    cols = (Column("branch", "Curve", fmt="text"), Column("form", "Form", fmt="text"),
+            Column("tau", "τ", digits=3), Column("tau_unit", "τ in", fmt="text"),
+            Column("tau_ci95", "τ 95 % CI", fmt="interval", digits=3),
+            Column("rig_share", "Rig share of the scatter", "%", fmt="fixed", digits=1),
+            Column("df_K_L", "df K_L", fmt="fixed", digits=1),
+            Column("df_K_Q", "df K_Q", fmt="fixed", digits=1),
+            Column("chi2_red", "χ²/dof", fmt="fixed", digits=2))
+    return Table("thrust_variance", "Plateau-to-plateau variance of the rig", cols,
+                 tuple(rows),
+                 ("Each plateau mean's variance is its own sensor se² plus the rig's τ² "
+                  "(constant) or (τ f)² (proportional to the force), τ estimated by REML; "
+                  "rig share: the mean over plateaus of τ²g / (se² + τ²g). K_L and K_Q and "
+                  "their intervals use these variances (Student's t on the df shown).",))
+
+
+def holdout_table(fit: Mapping[str, Any]) -> Table | None:
+    """The held-out level: measured, predicted with its 95 % prediction interval, inside or
+    not; None when no level was held out."""
+    held = fit.get("holdout")
+    if not isinstance(held, Mapping) or not held.get("points"):
+        return None
+    cols = (Column("pwm", "PWM", command_symbol(fit), fmt="fixed", digits=1),
+            Column("measured", "Measured", "N"), Column("predicted", "Predicted", "N"),
+            Column("pi95", "95 % prediction interval", "N", fmt="interval", digits=4),
+            Column("inside", "Inside", fmt="bool"))
+    rows = tuple((_opt(h, "pwm"), _opt(h, "measured"), _opt(h, "predicted"),
+                  _pair(h, "pi95"), bool(h.get("inside")))
+                 for h in held["points"] if isinstance(h, Mapping))
+    return Table("thrust_holdout", "Held-out level, predicted", cols, rows,
+                 ("The level's plateaus were left out of the fit (holdout_pwm_us) and "
+                  "predicted: curve + the rig's component + the plateau's own se.",))

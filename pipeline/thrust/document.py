@@ -9,7 +9,10 @@ Additions beyond the minimal contract: ``deadband_form``, ``deadband_range``, ``
 ``covariance`` (for the 95 % band), ``levels`` (plateaus grouped by PWM), ``points``,
 ``uncertainty`` (how the standard errors were obtained), ``tare`` (the zero reference of a
 load-cell log and its part in the fit: ``role`` plateau / observation / exact, ``se_n``, the
-segment, the overlapping plateaus; null for a table of points) and ``notes``.
+segment, the overlapping plateaus; null for a table of points), ``variance_component`` (the
+rig's plateau-to-plateau spread beside the sensor noise, per branch; null when unweighted),
+``prediction_band`` (95 % band of a new plateau per branch), ``holdout`` (a level left out
+and predicted, or null) and ``notes``.
 """
 
 from __future__ import annotations
@@ -40,10 +43,98 @@ TARE_MODEL = {
     "exact": "unweighted: the tare taken as exact (its error not propagated)",
 }
 
+COEFFICIENTS_WEIGHTED = (
+    "GLS with var_i = se_i^2 + the rig's plateau-to-plateau variance component "
+    "(variance_component; REML), Kenward-Roger covariance, not scaled by chi2_red; 95 % "
+    "intervals from Student's t with Satterthwaite's degrees of freedom")
+COEFFICIENTS_UNWEIGHTED = (
+    "covariance scaled by the residual variance (chi2_red); 95 % intervals from Student's t "
+    "with dof = points - parameters")
+
 MODEL_TEXT = {
     "shifted": "f = K_L m + K_Q |m| m, m = sign(n) max(|n| - deadband, 0), n = PWM - neutral",
     "zeroed": "f = K_L n + K_Q |n| n for |n| > deadband, 0 inside, n = PWM - neutral",
 }
+
+
+FORM_TEXT = {
+    "none": "none: the plateaus scatter as their own noise says (tau = 0)",
+    "constant": "constant: var_i = se_i^2 + tau^2, tau in N",
+    "proportional": "proportional to the force: var_i = se_i^2 + (tau f_i)^2, tau a "
+                    "fraction of the force",
+}
+
+
+def variance_component(fit: LinearFit) -> dict[str, Any] | None:
+    """The rig's plateau-to-plateau variance component of a fit (docs/formats.md), or None
+    for an unweighted fit."""
+    comp = fit.component
+    if comp is None:
+        return None
+    lo, hi = comp.tau_ci95
+    return {
+        "form": comp.form, "description": FORM_TEXT[comp.form],
+        "tau": comp.tau, "tau_ci95": [lo, hi if np.isfinite(hi) else None],
+        "tau_unit": "N" if comp.form == "constant" else "fraction of the force"
+                    if comp.form == "proportional" else None,
+        "rig_share": comp.rig_share,
+        "reml_loglik": {k: f.loglik for k, f in comp.fits.items()},
+        "tau_by_form": {k: float(np.sqrt(f.tau2)) for k, f in comp.fits.items()},
+        "df": {n: float(d) for n, d in zip(comp.names, comp.df, strict=True)},
+        "chi2": comp.chi2,
+        "method": "REML of tau^2 per form (constant, proportional to the force); the "
+                  "proportional form unless the constant one's REML log-likelihood is "
+                  "higher by more than 2; none when tau^2 = 0; GLS with Kenward-Roger "
+                  "covariance, Student's t on Satterthwaite's df; tau_ci95 from the "
+                  "profile REML likelihood",
+    }
+
+
+def prediction_band(side: CurveFit, cal: Calibration, pwm: np.ndarray) -> dict[str, Any]:
+    """The 95 % prediction band of a new plateau (offset-corrected like the drawn points)
+    of one branch on a PWM grid: the curve's uncertainty, the rig's component and the
+    sensor se of a new plateau (the median of the fitted plateaus')."""
+    from pipeline.thrust.fit import design_matrix, prediction
+
+    opts = cal.options
+    pts = side.points
+    plateau = np.asarray(pts.labels) != TARE_LABEL
+    se_new = (float(np.median(pts.se[plateau])) if pts.se is not None and plateau.any()
+              else 0.0)
+    rows, _ = design_matrix(pwm, opts.neutral_pwm_us, cal.deadband, opts.deadband_form,
+                            QUADRATIC, opts.offset)
+    _, half, df = prediction(side.quadratic, rows, se_new)
+    return {"pwm": [float(v) for v in pwm], "half95": [float(v) for v in half],
+            "df": [float(v) for v in df], "se_new_n": se_new}
+
+
+def _bands(cal: Calibration) -> dict[str, Any]:
+    """{"both" | "forward" | "reverse": band} over each branch's fitted PWM range."""
+    out = {}
+    for side in (cal.forward, cal.reverse):
+        if side is None or len(side.points) == 0:
+            continue
+        lo, hi = float(side.points.pwm.min()), float(side.points.pwm.max())
+        held = cal.holdout.points if cal.holdout is not None else ()
+        lo = min([lo, *(h.pwm for h in held)])
+        hi = max([hi, *(h.pwm for h in held)])
+        if cal.reverse is not None:
+            neutral = cal.options.neutral_pwm_us
+            lo, hi = (max(lo, neutral), hi) if side is cal.forward else (lo, min(hi, neutral))
+        out[side.side] = prediction_band(side, cal, np.linspace(lo, hi, 41))
+    return out
+
+
+def _holdout(cal: Calibration) -> dict[str, Any] | None:
+    if cal.holdout is None:
+        return None
+    return {"pwm": cal.holdout.pwm_us, "points": [
+        {"point": h.label, "pwm": h.pwm, "measured": h.measured, "se": h.se,
+         "predicted": h.predicted, "pi95": [h.predicted - h.half95, h.predicted + h.half95],
+         "df": h.df, "inside": h.inside} for h in cal.holdout.points],
+        "method": "the level's plateaus left out of the fit; predicted mean (offset "
+                  "included) with the 95 % prediction interval: curve + rig component + "
+                  "the plateau's own se"}
 
 
 def _coefficients(fit: LinearFit) -> dict[str, Any]:
@@ -57,7 +148,8 @@ def _coefficients(fit: LinearFit) -> dict[str, Any]:
     out["offset_se"] = fit.se_of("offset") if has_offset else None
     out.update({"R2": fit.r2, "rmse": fit.rmse, "chi2_red": fit.chi2_red, "dof": fit.dof,
                 "aic": fit.aic,
-                "covariance": {"params": list(fit.names), "matrix": fit.cov.tolist()}})
+                "covariance": {"params": list(fit.names), "matrix": fit.cov.tolist()},
+                "variance_component": variance_component(fit)})
     return out
 
 
@@ -149,6 +241,8 @@ def fit_document(
         "tare": _tare(cal),
         "alternatives": _alternatives(fwd),
         "preferred": fwd.preferred,
+        "prediction_band": _bands(cal),
+        "holdout": _holdout(cal),
     }
     residuals = _residuals(fwd)
     if cal.reverse is not None:
@@ -156,12 +250,13 @@ def fit_document(
         residuals += [r for r in _residuals(cal.reverse) if r["point"] not in seen]
     doc["residuals"] = sorted(residuals, key=lambda r: r["point"])
     used = {lab for lab, u in zip(cal.points.labels, cal.used, strict=True) if u}
+    held = {h.label for h in cal.holdout.points} if cal.holdout is not None else set()
     if plateaus is not None:
         doc["plateaus"] = [
             {"pwm": p.pwm, "mean": p.mean, "std": p.std, "se": p.se, "samples": p.samples,
              "n_eff": p.n_eff, "t_step": p.t_step, "t_start": p.t_start, "t_end": p.t_end,
              "t_stop": p.t_stop, "direction": p.direction, "index": p.index,
-             "used": p.index in used}
+             "used": p.index in used, "held_out": p.index in held}
             for p in plateaus.plateaus]
         doc["levels"] = [vars(level) for level in group_levels(plateaus.plateaus)]
         doc["hysteresis"] = [vars(h) for h in hysteresis(plateaus.plateaus)]
@@ -172,8 +267,8 @@ def fit_document(
             "tau_int_samples": plateaus.tau_samples,
             "tau_estimated": plateaus.tau_estimated,
             "sample_rate_hz": plateaus.sample_rate_hz,
-            "coefficients": "covariance scaled by chi2_red; 95 % intervals from Student's t "
-                            "with dof = points - parameters",
+            "coefficients": COEFFICIENTS_WEIGHTED if fwd.quadratic.component is not None
+                            else COEFFICIENTS_UNWEIGHTED,
         }
         notes = [*notes, *(f"plateau dropped: {d}" for d in plateaus.dropped)]
     else:
@@ -181,15 +276,15 @@ def fit_document(
         doc["plateaus"] = [
             {"pwm": float(p), "mean": float(f), "std": None,
              "se": None if pts.se is None else float(pts.se[i]), "samples": None,
-             "index": int(lab), "used": bool(u)}
+             "index": int(lab), "used": bool(u), "held_out": int(lab) in held}
             for i, (p, f, lab, u) in enumerate(zip(pts.pwm, pts.force, pts.labels, cal.used,
                                                    strict=True))]
         doc["levels"] = None
         doc["hysteresis"] = []
         doc["uncertainty"] = {
             "se_method": "none given: unweighted",
-            "coefficients": "covariance scaled by the residual variance (chi2_red); 95 % "
-                            "intervals from Student's t with dof = points - parameters",
+            "coefficients": COEFFICIENTS_WEIGHTED if fwd.quadratic.component is not None
+                            else COEFFICIENTS_UNWEIGHTED,
         }
     doc["notes"] = list(notes)
     if extra:

@@ -2,8 +2,11 @@
 
 Each fit is a thrust-fit document (docs/formats.md): its used points with 95 % error bars
 (1.96 plateau standard errors, when known), the fitted eq. 34 curve with its 95 %
-confidence band (from the document's covariance and Student's t with its ``dof``) and,
-below, the residuals. Points are drawn offset-corrected (curve + residual), so that a
+confidence band (from the document's covariance and Student's t with its ``dof``), the
+95 % prediction band of a new plateau (dotted: the curve's uncertainty, the rig's
+plateau-to-plateau component and a plateau's sensor noise; the document's
+``prediction_band``), a held-out level (open diamond, with its prediction interval as a
+bar) and, below, the residuals. Points are drawn offset-corrected (curve + residual), so that a
 fitted tare offset does not separate them from their curve.
 """
 
@@ -42,6 +45,30 @@ def _band(doc: Mapping[str, Any], branch: Mapping[str, Any], pwm: np.ndarray) ->
     from scipy.special import stdtrit
 
     return float(stdtrit(int(dof), 0.975)) * np.sqrt(np.maximum(var, 0.0))
+
+
+def _prediction_band(doc: Mapping[str, Any], branch: Mapping[str, Any]
+                     ) -> tuple[np.ndarray, np.ndarray] | None:
+    """(PWM grid, half-width N) of the 95 % prediction band of a new plateau on the branch
+    (the document's ``prediction_band``), or None when the document has none."""
+    bands = doc.get("prediction_band") or {}
+    key = "reverse" if branch is not doc else ("forward" if doc.get("reverse") else "both")
+    band = bands.get(key)
+    if not band or not band.get("pwm"):
+        return None
+    return np.asarray(band["pwm"], dtype=float), np.asarray(band["half95"], dtype=float)
+
+
+def held_out_points(doc: Mapping[str, Any]) -> tuple[np.ndarray, ...]:
+    """The held-out plateaus (offset-corrected like the drawn points): command, measured N,
+    predicted N, 95 % prediction half-width N."""
+    held = (doc.get("holdout") or {}).get("points") or []
+    off = float(doc.get("offset") or 0.0)
+    x = np.array([h["pwm"] for h in held], dtype=float)
+    y = np.array([h["measured"] - off for h in held], dtype=float)
+    p = np.array([h["predicted"] - off for h in held], dtype=float)
+    half = np.array([(h["pi95"][1] - h["pi95"][0]) / 2.0 for h in held], dtype=float)
+    return x, y, p, half
 
 
 def _branches(doc: Mapping[str, Any], lo: float, hi: float
@@ -92,6 +119,16 @@ def figure_data(fits: Mapping[str, Mapping[str, Any]] | Sequence[tuple[str, Mapp
             rows += [(label, kind, float(grid[i]), float(f[i]),
                       float(half[i]) if half is not None else None)
                      for i in range(0, grid.size, step)]
+            pb = _prediction_band(doc, branch)
+            if pb is not None:
+                fp = curve_from_document(doc, pb[0], branch if doc.get("reverse") else None)
+                rows += [(label, "prediction band", float(a), float(b), float(h))
+                         for a, b, h in zip(pb[0], fp, pb[1], strict=True)]
+        hx, hy, hp, hh = held_out_points(doc)
+        rows += [(label, "held out: measured", float(a), float(b), None)
+                 for a, b in zip(hx, hy, strict=True)]
+        rows += [(label, "held out: predicted", float(a), float(b), float(h))
+                 for a, b, h in zip(hx, hp, hh, strict=True)]
     return rows
 
 
@@ -147,6 +184,17 @@ def thrust_figure(
             half = _band(doc, branch, grid) if band else None
             if half is not None:
                 ax.fill_between(grid, f - half, f + half, color=color, alpha=0.2, lw=0)
+            pb = _prediction_band(doc, branch) if band else None
+            if pb is not None:
+                fp = curve_from_document(doc, pb[0], branch if doc.get("reverse") else None)
+                ax.plot(pb[0], fp - pb[1], color=color, lw=0.7, ls=":")
+                ax.plot(pb[0], fp + pb[1], color=color, lw=0.7, ls=":",
+                        label=f"{label}: 95 % prediction band" if not is_reverse else None)
+        hx, hy, hp, hh = held_out_points(doc)
+        if hx.size:
+            ax.errorbar(hx, hp, yerr=hh, fmt="none", color=color, capsize=3, lw=0.8)
+            ax.plot(hx, hy, "D", ms=5, mfc="white", mec=color,
+                    label=f"{label}: held out (bar: its 95 % prediction interval)")
         if axr is not None and x.size:
             axr.errorbar(x, r, yerr=err, fmt="o", ms=3, color=color, capsize=2, lw=1)
     ax.set_ylabel("thrust (N)")

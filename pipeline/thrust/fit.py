@@ -79,7 +79,8 @@ without b covers 95.2 / 95.0 % instead of 65.5 / 81.3 %.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -91,6 +92,7 @@ from pipeline.thrust.points import ThrustPoints
 QUADRATIC = "K_L n + K_Q |n| n"
 CLASSIC = "K |n| n"
 TARE_LABEL = -1  #: the label of the tare's observation of the offset among the fit points
+HOLDOUT_TOLERANCE = 2.0  #: a plateau within this of holdout_pwm_us is held out (command unit)
 
 
 @dataclass(frozen=True)
@@ -113,6 +115,9 @@ class FitOptions:
         zero_sigma: a level counts as zero thrust when within this many standard errors
             of the neutral level (deadband estimate).
         zero_tolerance_n: ... or within this absolute tolerance, N (for charts).
+        holdout_pwm_us: a PWM level left out of the fit and predicted with its 95 %
+            prediction interval (the plateaus within :data:`HOLDOUT_TOLERANCE` of it), or
+            None.
     """
 
     neutral_pwm_us: float = 1500.0
@@ -125,6 +130,7 @@ class FitOptions:
     offset: bool = False
     zero_sigma: float = 3.0
     zero_tolerance_n: float = 1e-9
+    holdout_pwm_us: float | None = None
 
     def __post_init__(self) -> None:
         shared = ("neutral_pwm_us", "pwm_range_us", "reverse", "deadband_us", "deadband_form")
@@ -135,6 +141,9 @@ class FitOptions:
                                  key="reverse_alpha")
         if not self.zero_sigma > 0:
             raise ThrustFitError(None, f"must be > 0, got {self.zero_sigma}", key="zero_sigma")
+        if self.holdout_pwm_us is not None and not math.isfinite(self.holdout_pwm_us):
+            raise ThrustFitError(None, f"must be finite, got {self.holdout_pwm_us}",
+                                 key="holdout_pwm_us")
         if not self.zero_tolerance_n >= 0:
             raise ThrustFitError(None, f"must be >= 0 N, got {self.zero_tolerance_n}",
                                  key="zero_tolerance_n")
@@ -158,6 +167,10 @@ class LinearFit:
         aic: Akaike criterion m ln(chi2/m) + 2 (p + 1) (Gaussian errors, scale unknown).
         residuals: y - A x, N.
         weights: the weights used.
+        component: the rig's variance component
+            (:class:`pipeline.thrust.variance.VarianceModel`) of a weighted fit: then
+            values, cov, se, ci95, chi2 and residuals are its GLS fit's (covariance not
+            scaled by chi2); None for an unweighted fit.
     """
 
     names: tuple[str, ...]
@@ -173,6 +186,7 @@ class LinearFit:
     aic: float
     residuals: np.ndarray
     weights: np.ndarray
+    component: Any = None
 
     def __getitem__(self, name: str) -> float:
         return float(self.values[self.names.index(name)])
@@ -429,6 +443,7 @@ class Calibration:
             enough levels).
         tare: how the tare of a load-cell log entered the fit (None: no tare known, e.g.
             a table of points); see "Tare" in the module docstring.
+        holdout: the held-out level and its prediction (None: none held out).
     """
 
     options: FitOptions
@@ -440,12 +455,80 @@ class Calibration:
     used: np.ndarray = field(repr=False)
     reverse_test: ReverseTest | None = None
     tare: TareUse | None = None
+    holdout: HoldOut | None = None
 
     def thrust(self, pwm: np.ndarray) -> np.ndarray:
         """The fitted curve (no offset), N, at PWM commands (us)."""
         return curve_values(self.forward.quadratic, pwm, self.options.neutral_pwm_us,
                             self.deadband, self.options.deadband_form,
                             None if self.reverse is None else self.reverse.quadratic)
+
+
+@dataclass(frozen=True)
+class HeldOutPoint:
+    """A plateau left out of the fit and predicted.
+
+    Attributes:
+        label: its point label (plateau index).
+        pwm: its PWM, us (command unit).
+        measured: its mean, N (offset included, as measured).
+        se: its sensor standard error, N (None: unknown).
+        predicted: the fit's prediction of it, N (offset included).
+        half95: half-width of the 95 % prediction interval, N.
+        df: the interval's Student-t degrees of freedom.
+    """
+
+    label: int
+    pwm: float
+    measured: float
+    se: float | None
+    predicted: float
+    half95: float
+    df: float
+
+    @property
+    def inside(self) -> bool:
+        return abs(self.measured - self.predicted) <= self.half95
+
+
+@dataclass(frozen=True)
+class HoldOut:
+    """The level held out (``FitOptions.holdout_pwm_us``) and its plateaus' predictions."""
+
+    pwm_us: float
+    points: tuple[HeldOutPoint, ...]
+
+
+def prediction(fit: LinearFit, rows: np.ndarray, se_new: np.ndarray | float = 0.0,
+               level: float = 0.95) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(value, half-width, df) of the prediction interval of a new point's mean at design
+    rows: with the rig's component when the fit has one
+    (:meth:`pipeline.thrust.variance.VarianceModel.prediction`), else (unweighted) the
+    curve's variance plus the residual variance, Student's t on the fit's dof."""
+    rows = np.atleast_2d(np.asarray(rows, dtype=float))
+    if fit.component is not None:
+        return fit.component.prediction(rows, se_new, level)
+    from scipy.special import stdtrit
+
+    var = np.einsum("ij,jk,ik->i", rows, fit.cov, rows) + fit.chi2_red
+    df = np.full(rows.shape[0], float(fit.dof))
+    return rows @ fit.values, stdtrit(fit.dof, 0.5 + level / 2.0) * np.sqrt(var), df
+
+
+def _predict_held(cal: Calibration, held: ThrustPoints) -> HoldOut:
+    opts = cal.options
+    m = effective_n(held.pwm, opts.neutral_pwm_us, cal.deadband, opts.deadband_form)
+    out = []
+    for i in range(len(held)):
+        side = cal.reverse if cal.reverse is not None and m[i] < 0 else cal.forward
+        rows, _ = design_matrix(held.pwm[i:i + 1], opts.neutral_pwm_us, cal.deadband,
+                                opts.deadband_form, QUADRATIC, opts.offset)
+        se = None if held.se is None else float(held.se[i])
+        mean, half, df = prediction(side.quadratic, rows, se or 0.0)
+        out.append(HeldOutPoint(int(held.labels[i]), float(held.pwm[i]),
+                                float(held.force[i]), se, float(mean[0]), float(half[0]),
+                                float(df[0])))
+    return HoldOut(float(opts.holdout_pwm_us), tuple(out))
 
 
 def curve_values(fit: LinearFit, pwm: np.ndarray, neutral: float, deadband: float,
@@ -486,6 +569,23 @@ def _weights(pts: ThrustPoints, opts: FitOptions, source: str) -> tuple[np.ndarr
     return 1.0 / np.maximum(pts.se, floor) ** 2, True
 
 
+def with_component(fit: LinearFit, design: np.ndarray, pts: ThrustPoints, weights: np.ndarray,
+                   curve_columns: int, shared_var: float) -> LinearFit:
+    """The weighted fit redone with the rig's plateau-to-plateau variance component
+    (:mod:`pipeline.thrust.variance`): GLS with var_i = se_i^2 + tau^2 g_i, intervals from
+    Student's t on Satterthwaite's df; R^2 and AIC stay those of the weighted fit (the
+    model comparison), the RMSE is of the new residuals."""
+    from pipeline.thrust.variance import fit_component
+
+    plateau = np.asarray(pts.labels) != TARE_LABEL
+    comp = fit_component(design, pts.force, 1.0 / np.sqrt(weights), fit.names, plateau,
+                         curve_columns, shared_var)
+    chi2 = comp.chi2
+    return replace(fit, values=comp.values, cov=comp.cov, se=comp.se, ci95=comp.ci95,
+                   chi2=chi2, chi2_red=chi2 / fit.dof, residuals=comp.residuals,
+                   rmse=float(np.sqrt(np.mean(comp.residuals ** 2))), component=comp)
+
+
 def _fit_side(side: str, pts: ThrustPoints, opts: FitOptions, deadband: float,
               source: str, shared_var: float = 0.0) -> CurveFit:
     _check_levels(side, pts, opts, source)
@@ -495,8 +595,10 @@ def _fit_side(side: str, pts: ThrustPoints, opts: FitOptions, deadband: float,
         a, names = design_matrix(pts.pwm, opts.neutral_pwm_us, deadband, opts.deadband_form,
                                  model, opts.offset)
         where = f"{source} ({side} curve, {model})"
-        fits[model] = weighted_lstsq(a, pts.force, w, names, where,
-                                     shared_var if weighted else 0.0)
+        fit = weighted_lstsq(a, pts.force, w, names, where, shared_var if weighted else 0.0)
+        if weighted:
+            fit = with_component(fit, a, pts, w, 2 if model == QUADRATIC else 1, shared_var)
+        fits[model] = fit
     return CurveFit(side=side, points=pts, quadratic=fits[QUADRATIC], classic=fits[CLASSIC],
                     weighted=weighted)
 
@@ -523,6 +625,16 @@ def fit_calibration(points: ThrustPoints, options: FitOptions,
     if options.pwm_range_us is not None:
         lo, hi = options.pwm_range_us
         used = (points.pwm >= lo) & (points.pwm <= hi)
+    held = None
+    if options.holdout_pwm_us is not None:
+        near = used & (np.abs(points.pwm - options.holdout_pwm_us) <= HOLDOUT_TOLERANCE)
+        if not near.any():
+            levels = ", ".join(f"{v:g}" for v in np.unique(np.round(points.pwm[used], 1)))
+            raise ThrustFitError(source, f"no plateau within {HOLDOUT_TOLERANCE:g} of "
+                                         f"{options.holdout_pwm_us:g} to hold out (levels: "
+                                         f"{levels})", key="holdout_pwm_us")
+        held = points.select(near)
+        used = used & ~near
     pts = points.select(used)
     if len(pts) == 0:
         raise ThrustFitError(source, f"no points inside --range {options.pwm_range_us[0]:g}:"
@@ -536,13 +648,15 @@ def fit_calibration(points: ThrustPoints, options: FitOptions,
     separate = options.reverse == "separate" or (
         options.reverse == "auto" and test is not None and test.p < options.reverse_alpha)
     if not separate:
-        return Calibration(options, deadband, estimate, _fit_side("both", pts, options,
-                                                                   deadband, source, shared),
-                           None, points, used, test, tare_use)
-    m = effective_n(pts.pwm, options.neutral_pwm_us, deadband, options.deadband_form)
-    fwd = _fit_side("forward", pts.select(m >= 0), options, deadband, source, shared)
-    rev = _fit_side("reverse", pts.select(m <= 0), options, deadband, source, shared)
-    return Calibration(options, deadband, estimate, fwd, rev, points, used, test, tare_use)
+        fwd, rev = _fit_side("both", pts, options, deadband, source, shared), None
+    else:
+        m = effective_n(pts.pwm, options.neutral_pwm_us, deadband, options.deadband_form)
+        fwd = _fit_side("forward", pts.select(m >= 0), options, deadband, source, shared)
+        rev = _fit_side("reverse", pts.select(m <= 0), options, deadband, source, shared)
+    cal = Calibration(options, deadband, estimate, fwd, rev, points, used, test, tare_use)
+    if held is not None:
+        cal = replace(cal, holdout=_predict_held(cal, held))
+    return cal
 
 
 @dataclass(frozen=True)
