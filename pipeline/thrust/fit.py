@@ -15,12 +15,15 @@ of the thruster's curve. A tare error shifts every plateau alike, so the plateau
 are correlated; without b the 95 % intervals covered the truth in only 80-88 % of the
 generated logs' trials, with b in 95-96 %.
 
-Uncertainty: the points' standard errors set the relative weights w = 1/se^2; the
-covariance is always scaled by the reduced chi-square (chi^2 / dof), so that the overall
-scale comes from the scatter about the fit. This keeps the intervals honest when the
-plateau standard errors are only known up to a factor (autocorrelated, filtered samples)
-and when the model itself is imperfect (a chart that is not exactly eq. 34). The 95 %
-intervals use Student's t with dof = points - parameters.
+Uncertainty: weighted fits carry the rig's plateau-to-plateau variance component beside
+each plateau's own standard error (:mod:`pipeline.thrust.variance`: var_i = se_i^2 + tau^2
+or se_i^2 + (tau f_i)^2, tau by REML, GLS with the Kenward-Roger covariance, Student's t on
+Satterthwaite's df). Before, the covariance was scaled by the reduced chi-square; but a
+spread that grows with the force is no constant factor: on 400 generated logs whose
+plateaus sit off the curve by 1 + N(0, 3 %), K_Q's 95 % interval covered the truth in 87 %.
+Unweighted fits (tables of points without standard errors) keep the scaling: with no
+sensor noise the residual variance is all there is. ``FitOptions.holdout_pwm_us`` leaves
+a level out of the fit and predicts it (:func:`prediction`).
 
 Tare (issue #15): a load-cell log is tared by subtracting the mean of its no-thrust
 segment, T_hat = T + e_t, from every sample. A plateau mean is then
@@ -57,11 +60,12 @@ D + s_t^2 1 1^T. Before, such a fit took the tare as exact and the tare plateau 
 independent zero point: its intervals covered in 65.5 % (K_L) and 81.3 % (K_Q) of the
 benchmark's 600 logs (95.2 / 95.0 % now).
 s_t^2 = sigma_lr^2 / N_t (the tare is a plain mean of N_t raw samples; the filter keeps
-the long-run variance sigma_lr^2), from the plateau se's noise model, so the chi2 / dof
-scaling of the covariance applies to it like to the plateaus (one common factor, not a
-second one), and it adds one point and one degree of freedom to Student's t.
+the long-run variance sigma_lr^2), from the plateau se's noise model like the plateaus'
+own se (it carries no rig component: the tare is no plateau of the staircase), and it
+adds one point and one degree of freedom.
 
-Measured (benchmarks/bench_thrust_coverage.py, 600 logs of six shapes from
+Measured before the variance component (the numbers below are of the chi2-scaled fit;
+benchmarks/bench_thrust_coverage.py, 600 logs of six shapes from
 tests/thrust/tare_synth.py; benchmarks/README.md): with b fitted the coverage of the 95 %
 intervals was 95.5 / 95.2 % (K_L / K_Q) before this change and is 95.2 / 95.2 % after; the
 tare-first shape alone drew 91 / 92 % of 100 logs (92.5 / 94 % of seeds 0-199, where the
