@@ -45,6 +45,7 @@ from pipeline.synth.truth import (
 
 BODIES = ("A", "B")
 PWM_TOPIC = "/thrusters/pwm"
+HOLDOUT_PWM_US = 1600.0  #: the level the up-down thrust run holds out of its fit
 HYDROSTATIC_EQUILIBRIUM_DEG = -45.0  # A's roll at rest with B rolled +90 deg (equal spheres)
 
 
@@ -510,6 +511,10 @@ def _thrust_logs(root: Path, seed: int, config: SynthConfig, truths: dict[str, V
                           "forward staircase: ")
                 + f"{len(levels)} PWM levels held {config.thrust_dwell_s:g} s after "
                   f"{config.thrust_tare_s:g} s of no thrust for taring"}
+        if doc["reverse"] and HOLDOUT_PWM_US in levels:
+            # one level left out and predicted, so that the page shows the curve and its
+            # prediction band tested on plateaus they were not fitted to
+            info["fit"] = {"holdout_pwm_us": HOLDOUT_PWM_US}
         out[run] = (doc, info)
         start_ns += 1800 * 1_000_000_000
     return rig_doc, out
@@ -577,6 +582,9 @@ def _manifest(name: str, seed: int, config: SynthConfig, lab: Lab, rig: dict[str
                       f"pwm_channels = {_tv(info['pwm_channels'])}",
                       f"thrust_fits = {_tv(info['thrust_fits'])}"]
         lines += [f"notes = {_tv(info['notes'])}", ""]
+        if info.get("fit"):
+            lines += [f"[runs.{run}.fit]",
+                      *(f"{k} = {_tv(v)}" for k, v in info["fit"].items()), ""]
     lines += _identify_table([r for r, _ in runs])
     lines += DEMO_UNCERTAINTY
     return "\n".join(lines)
