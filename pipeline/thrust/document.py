@@ -84,7 +84,7 @@ def variance_component(fit: LinearFit) -> dict[str, Any] | None:
         "chi2": comp.chi2,
         "method": "REML of tau^2 per form (constant, proportional to the force); the "
                   "proportional form unless the constant one's REML log-likelihood is "
-                  "higher by more than 2; none when tau^2 = 0; GLS with Kenward-Roger "
+                  "higher by more than 1; none when tau^2 = 0; GLS with Kenward-Roger "
                   "covariance, Student's t on Satterthwaite's df; tau_ci95 from the "
                   "profile REML likelihood",
     }

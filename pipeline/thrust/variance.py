@@ -24,15 +24,18 @@ inverse REML information I = 1/2 tr(P G P G) (P the REML projection, G = diag g)
 
 The form chosen by the data: the proportional form (what voltage sag and temperature do to
 a rig: they scale the force) unless the constant form's maximised l_R exceeds it by more
-than :data:`CONSTANT_MARGIN` = 2 (a likelihood ratio of e^2 = 7.4, "clearly better"; both
-forms have one parameter, so this is AIC with a margin); "none" when the chosen form's
-REML estimate is tau^2 = 0 (the boundary). With 8 or 9 plateaus the two forms' likelihoods
-often differ by less than one unit: choosing the larger one (margin 0) picked the constant
-form for 10-15 % of the generated logs whose spread is proportional, and there K_Q's
-standard error is too small (MC sd / mean se 1.25 in those logs, 1.18 over all of them);
-averaging the forms by Akaike weights made K_L's interval too wide (sd ratio 0.81). With
-the margin, 0-4 % of those logs take the constant form and the ratios are 1.05-1.09
-(tests/thrust/test_thrust_spread.py, benchmarks/bench_thrust_coverage.py). The reported
+than :data:`CONSTANT_MARGIN` = 1 (both forms have one parameter, so this is AIC with a
+margin of 2); "none" when the chosen form's REML estimate is tau^2 = 0 (the boundary).
+With 8 or 9 plateaus the two forms' likelihoods often differ by less than one unit, and
+the wrong form costs: on plateau sets drawn with a proportional spread of 1 and 3 % (300
+per setting, spread_synth.spread_points, one level held out), the larger likelihood
+(margin 0) took the constant form for 9-16 % of them and left the MC sd of K_L, K_Q over
+their mean se at 1.18-1.20; margin 1: 1.06-1.12, margin 2: 1.03-1.09. On sets with a
+constant spread of 0.1 and 0.3 N (150 each), margin 0 covered K_L, K_Q in 95-98 %, margin 1
+in 89-95 % (sd ratios 0.97-1.07), margin 2 in 82-93 % (sd ratios up to 1.3). Averaging the
+forms by Akaike weights instead made K_L's interval too wide (sd ratio 0.81). Margin 1 is
+the compromise; the full-size run is benchmarks/bench_thrust_coverage.py --spread
+(benchmarks/README.md). The reported
 ``form`` comes with its tau and its 95 % profile interval (l_R within
 chi2_1(0.95) / 2 = 1.92 of its maximum, g held at the fit).
 
@@ -56,7 +59,7 @@ from scipy import optimize, stats
 FORMS = ("none", "constant", "proportional")
 DF_MAX = 1e6  #: Satterthwaite df is capped here (the normal quantile)
 PROFILE_DROP = 0.5 * 3.841458820694124  #: chi2_1(0.95) / 2, the 95 % profile interval
-CONSTANT_MARGIN = 2.0  #: l_R units by which the constant form must beat the proportional
+CONSTANT_MARGIN = 1.0  #: l_R units by which the constant form must beat the proportional
 
 
 def _cov(diag: np.ndarray, shared_var: float) -> np.ndarray:
@@ -380,7 +383,11 @@ def standardized_residuals(model: VarianceModel) -> np.ndarray:
 
     ``component_i^2`` is the rig's variance at the point (``model.component_var``; 0 for
     the tare's observation); a plateau that the rig's drift and its own noise explain is
-    within about +-2. The residual is against the fit that includes the point, so the
-    statistic is slightly shrunk towards 0 at high-leverage points.
+    within about +-2. The values are in the order of the fitted points: for a thrust fit,
+    ``cal.forward.quadratic.component`` (and ``cal.reverse``'s) with the labels of
+    ``cal.forward.points`` (:data:`pipeline.thrust.fit.TARE_LABEL` for the tare's
+    observation). The residual is against the fit that includes the point, so the
+    statistic is shrunk towards 0 at high-leverage points, and an outlier also inflates
+    tau; a leave-one-out test refits without the point (:func:`fit_component` on the rest).
     """
     return model.residuals / np.sqrt(model.se_points ** 2 + model.component_var)
