@@ -210,3 +210,13 @@ def test_errors_name_the_manifest_as_the_caller_named_it(tmp_path, monkeypatch):
         load_campaign("c")
     assert info.value.path == "c/campaign.toml"
     assert info.value.message == "filter.mocap_cutoff_hz = 0: must be positive, got 0 Hz"
+
+
+def test_holdout_level_is_a_fit_setting(tmp_path):
+    text = FIT.replace('trim_s = [2.0, 1.0]', 'trim_s = [2.0, 1.0]\nholdout_pwm_us = 1520')
+    c = load_campaign(make_campaign(tmp_path / "c", text))
+    assert c.run("thrust_std").fit.holdout_pwm_us == 1520.0
+    assert c.run("thrust_two").fit.holdout_pwm_us is None
+    bad = FIT.replace('trim_s = [2.0, 1.0]', 'trim_s = [2.0, 1.0]\nholdout_pwm_us = "mid"')
+    with pytest.raises(ManifestError, match=r"fit\.holdout_pwm_us: expected"):
+        load_campaign(make_campaign(tmp_path / "d", bad))
