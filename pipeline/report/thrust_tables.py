@@ -127,7 +127,11 @@ def figure_table(fits: Mapping[str, Mapping[str, Any]], table_id: str = "thrust-
     return Table(table_id, "Thrust against command, as drawn", cols,
                  tuple(figure_data(fits)),
                  notes=("plateau: mean of a plateau with its 95 % error bar; fit: the fitted "
-                        "curve (every 50th grid point of the drawn line) with its 95 % band",))
+                        "curve (every 50th grid point of the drawn line) with its 95 % band; "
+                        "prediction band: the 95 % interval of a new plateau (the rig's "
+                        "plateau-to-plateau variance and a plateau's sensor noise included); "
+                        "held out: a level left out of the fit, measured and predicted with "
+                        "its 95 % prediction interval",))
 
 
 def plateau_table(fit: Mapping[str, Any], source: str) -> Table:
