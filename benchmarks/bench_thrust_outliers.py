@@ -4,8 +4,10 @@ Not a speed benchmark (the time per test is printed beside). Each set is 21 plat
 from tests/thrust/qc_synth.py (1500 us start, up to 1700 and down to 1500 in 20 us steps;
 the rig's plateau-to-plateau spread 3 % of the thrust, as the demo's; 0.004 N own se),
 fitted with the offset as a log is. Two sources of the per-plateau total sd: ``given``
-(the true sqrt(se^2 + tau_i^2), normal quantile) and ``fallback`` (from the fit's own
-scatter, leave-one-out z, Student's t). Clean sets give the family-wise false-alarm rate
+(the true sqrt(se^2 + tau_i^2), normal quantile), ``reml`` (the fit's own REML variance
+component, estimated with every plateau in, normal quantile) and ``fallback`` (what the
+pipeline uses: the spread estimated leave-one-out from the fit's scatter, Student's t).
+Clean sets give the family-wise false-alarm rate
 (Bonferroni allows 1 - (1 - 0.05/21)^21 = 4.88 %); sets with plateau 1 (1520 us, the
 motor start) shifted by ``--shift`` N give the power (7 sd at 0.15 N).
 
@@ -36,6 +38,23 @@ def _rate(hits: int, n: int) -> str:
     return f"{hits} / {n} = {100 * p:.1f} % (binomial sd {100 * math.sqrt(p * (1 - p) / n):.1f} %)"
 
 
+def rig_total_sd(cal):
+    """Each point's total standard deviation sqrt(se_i^2 + tau^2 g_i), N, from the rig's
+    variance component the fit estimated (REML, :mod:`pipeline.thrust.variance`), for
+    :func:`pipeline.thrust.outliers.outlier_test`; None when a curve has no component (an
+    unweighted table of points: the test then estimates the spread from the residuals)."""
+    sides = [s for s in (cal.forward, cal.reverse) if s is not None]
+    components = {id(s.points): s.quadratic.component for s in sides}
+    if any(c is None for c in components.values()):
+        return None
+
+    def total(points):
+        comp = components[id(points)]
+        return np.sqrt(comp.se_points ** 2 + comp.component_var)
+
+    return total
+
+
 def main() -> int:
     from qc_synth import SE_N, plateau_means, total_sd
 
@@ -49,15 +68,17 @@ def main() -> int:
     args = ap.parse_args()
     opts = FitOptions(offset=True)
     out: dict[str, dict[str, object]] = {}
-    for source in ("given", "fallback"):
-        n = args.sets if source == "given" else max(args.sets // 3, 1)
+    for source in ("given", "reml", "fallback"):
+        n = args.sets if source != "fallback" else max(args.sets // 3, 1)
         alarms = found = alone = 0
         t0 = time.perf_counter()
         for i in range(n):
             for seed, shift in (([2320, i], None), ([2321, i], (1, args.shift))):
                 pwm, y = plateau_means(np.random.default_rng(seed), shift=shift)
                 cal = fit_calibration(ThrustPoints(pwm, y, np.full(pwm.size, SE_N)), opts)
-                test = outlier_test(cal, total_sd(pwm) if source == "given" else None)
+                sd = (total_sd(pwm) if source == "given" else
+                      rig_total_sd(cal) if source == "reml" else None)
+                test = outlier_test(cal, sd)
                 if shift is None:
                     alarms += bool(test.flagged)
                 else:

@@ -304,3 +304,11 @@ def test_a_thrust_run_needs_no_vehicle_and_naming_one_attaches_it(tmp_path):
     c = load_campaign(make_campaign(tmp_path / "stand", stand, files=("thrust.csv",)))
     assert c.vehicles == {} and c.run("cf21").vehicle is None
     assert load_campaign(make_campaign(tmp_path / "c")).run("thrust_std").vehicle == "standard"
+def test_holdout_level_is_a_fit_setting(tmp_path):
+    text = FIT.replace('trim_s = [2.0, 1.0]', 'trim_s = [2.0, 1.0]\nholdout_pwm_us = 1520')
+    c = load_campaign(make_campaign(tmp_path / "c", text))
+    assert c.run("thrust_std").fit.holdout_pwm_us == 1520.0
+    assert c.run("thrust_two").fit.holdout_pwm_us is None
+    bad = FIT.replace('trim_s = [2.0, 1.0]', 'trim_s = [2.0, 1.0]\nholdout_pwm_us = "mid"')
+    with pytest.raises(ManifestError, match=r"fit\.holdout_pwm_us: expected"):
+        load_campaign(make_campaign(tmp_path / "d", bad))

@@ -230,6 +230,9 @@ def fit_value_problems(values: Mapping[str, Any]) -> dict[str, str]:
     for name in ("min_dwell_s", "pwm_tolerance_us"):
         if name in values and not values[name] > 0:
             out[name] = f"must be positive, got {values[name]}"
+    held = values.get("holdout_pwm_us")
+    if held is not None and not math.isfinite(held):
+        out["holdout_pwm_us"] = f"must be finite, got {held}"
     if "neutral_pwm_us" in values and not math.isfinite(values["neutral_pwm_us"]):
         out["neutral_pwm_us"] = f"must be finite, got {values['neutral_pwm_us']}"
     return out
@@ -256,6 +259,9 @@ class ThrustFitSettings:
         pwm_tolerance_us: PWM jitter within one plateau, us.
         outliers: a plateau the outlier test flags (pipeline.thrust.outliers): ``"keep"``
             (in the fit, flagged) or ``"exclude"`` (the fit redone without it).
+        holdout_pwm_us: a PWM level left out of the fit and predicted with its 95 %
+            prediction interval, to check the curve and its band on data it was not fitted
+            to (None: every level fitted).
     """
 
     reverse: str = "auto"
@@ -268,6 +274,7 @@ class ThrustFitSettings:
     min_dwell_s: float = 5.0
     pwm_tolerance_us: float = 2.0
     outliers: str = "keep"
+    holdout_pwm_us: float | None = None
 
     def __post_init__(self) -> None:
         for name, message in self.problems().items():
@@ -637,6 +644,7 @@ def _fit_settings(t: _Table | None, base: Parsed) -> Parsed:
         "min_dwell_s": t.get("min_dwell_s", float, fit.min_dwell_s),
         "pwm_tolerance_us": t.get("pwm_tolerance_us", float, fit.pwm_tolerance_us),
         "outliers": t.get("outliers", str, fit.outliers),
+        "holdout_pwm_us": t.get("holdout_pwm_us", float, fit.holdout_pwm_us),
     }
     t.finish()
     origins = {**origins, **t.origins}

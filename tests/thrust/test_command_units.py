@@ -228,7 +228,8 @@ def test_report_table_labels_the_coefficients_with_the_command_unit(cli, tmp_pat
     table = thrust_fit_table({"cf": counts})
     units = {c.key: c.unit for c in table.columns}
     assert (units["K_L"], units["K_Q_ci95"]) == ("N/counts", "N/counts^2")
-    assert [r[1] for r in table.rows] == ["cf"]  # the paper's N/us row is left out
+    run = [c.key for c in table.columns].index("run")  # no vehicle named: no vehicle column
+    assert [r[run] for r in table.rows] == ["cf"]  # the paper's N/us row is left out
     assert any("K_L in N/counts" in n for n in table.notes)
     us = {**counts, "command": {"unit": "us"}}
     table = thrust_fit_table({"a": us})
