@@ -154,7 +154,8 @@ def test_filter_run_cutoff_origin(tmp_path: Path, capsys, monkeypatch, bodies: s
     assert main(["ingest-run", str(manifest), "drive", "--stream", "mocap",
                  "--out", str(raw)]) == 0
     line = capsys.readouterr().err.strip()
-    assert line.startswith(f"ingest {raw}: ") and "amcl 1.667 Hz, lost 0, held 0, gaps 1" in line
+    # lost 5: its 3.6 s silence holds 5 of its own 0.6 s samples (the odom rows are none)
+    assert line.startswith(f"ingest {raw}: ") and "amcl 1.667 Hz, lost 5, held 0, gaps 1" in line
     got = main(["filter-run", str(manifest), "drive", "--stream", "mocap", "--in", str(raw),
                 "--out", str(filtered)])
     err = capsys.readouterr().err.strip().splitlines()
@@ -164,5 +165,5 @@ def test_filter_run_cutoff_origin(tmp_path: Path, capsys, monkeypatch, bodies: s
         assert not filtered.exists()
     else:
         assert got == 0 and err[0].startswith(f"filter {filtered}: ")
-        assert "amcl 1.667 Hz, lost 0, held 0, gaps 1 split / 0 bridged, 2 segments, " \
+        assert "amcl 1.667 Hz, lost 5, held 0, gaps 1 split / 0 bridged, 2 segments, " \
                "cutoff lowered to 0.6667 Hz" in err[0]

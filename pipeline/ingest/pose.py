@@ -26,6 +26,7 @@ import pandas as pd
 from model.rotation import continuous_sign, rpy_from_quat, rpy_into
 from pipeline.core.posetable import BODY_COLUMNS, detect_frozen_repeats, finite_rows
 from pipeline.core.threads import ordered_map
+from pipeline.core.timeline import Timeline, own_timeline
 from pipeline.ingest.held import HeldRule
 
 UNIT_TOL = 1e-9
@@ -89,15 +90,22 @@ class BodyTrack:
 
     @property
     def counts(self) -> dict[str, int]:
-        """Sample counts (and the held-sample rule, the native rate) recorded in the pose
-        table's metadata: ``held`` samples repeat the last update and are not ``lost``."""
+        """Sample counts (and the held-sample rule, the native rate, the body's own
+        timeline) recorded in the pose table's metadata. ``lost`` counts the samples lost
+        in the body's own timeline (pipeline/core/timeline.py): ``lost_invalid`` recorded
+        without a pose plus ``lost_missing`` missing between its stamps; ``held`` samples
+        repeat the last update and are not ``lost``."""
         held = int(self.frozen.sum()) if self.frozen is not None else 0
         invalid = int((~self.valid).sum())
         found = held if self.repeats_found is None else int(self.repeats_found)
+        lost = ~self.valid if self.frozen is None else ~self.valid & ~self.frozen
+        own = own_timeline(self.t, lost)
         return {
             "samples": int(self.t.shape[0]),
             "valid": int(self.t.shape[0]) - invalid,
-            "lost": invalid - held,
+            "lost": own.lost,
+            "lost_invalid": own.invalid,
+            "lost_missing": own.missing,
             "held": held,
             "duplicates_dropped": int(self.duplicates),
             "out_of_order_dropped": int(self.out_of_order),
@@ -105,7 +113,18 @@ class BodyTrack:
                                "min_repeats": int(self.min_repeats), "found": found,
                                "dropped_as_held": held, "kept": found - held},
             "rate_hz": native_rate_hz(self.t[self.valid]),
+            **timeline_record(own),
         }
+
+
+def timeline_record(own: Timeline) -> dict[str, Any]:
+    """The body's own timeline as recorded in the pose table's metadata: its first and last
+    recorded sample (s), its nominal period (s), its runs of lost samples and the longest of
+    them (``{start_s, end_s, samples}``, pipeline/core/timeline.py)."""
+    return {"start_s": own.start_s, "end_s": own.end_s, "period_s": own.period_s,
+            "lost_runs": own.runs,
+            "lost_intervals": [{"start_s": r.start_s, "end_s": r.end_s, "samples": r.samples}
+                               for r in own.longest]}
 
 
 def native_rate_hz(t: np.ndarray) -> float | None:
@@ -290,8 +309,9 @@ def pose_table(
     Stamps of different bodies closer than ``tolerance`` (s; default a quarter of the
     smallest nominal period) share a row whose ``t`` is the earliest of them; a body
     without a valid sample in a row is NaN there. ``df.attrs["metadata"]`` is ``metadata``
-    plus ``bodies`` (per body: samples, valid, lost, held, duplicates_dropped,
-    out_of_order_dropped, frozen_repeats (policy, reason, counts) and rate_hz (native),
+    plus ``bodies`` (per body: samples, valid, lost (lost_invalid + lost_missing), held,
+    duplicates_dropped, out_of_order_dropped, frozen_repeats (policy, reason, counts),
+    rate_hz (native) and its own timeline (:func:`timeline_record`),
     merged with any per-body entries already in ``metadata``) and ``time_column`` (what the
     one ``t`` column holds when the bodies' rates differ).
     Readers put ``absolute_start`` (s since the epoch) and ``time_source`` in ``metadata``.

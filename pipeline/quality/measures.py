@@ -6,8 +6,12 @@ table (every sample as recorded) and the filtered one (what the later stages use
 - **rate and jitter**: the rate is 1 / the median spacing of the body's valid samples (Hz);
   the jitter is the standard deviation and the 99th percentile of |spacing − median| over
   the spacings shorter than 1.5 median (longer ones are gaps, counted apart), ms;
-- **lost intervals**: runs of consecutive samples without a valid pose in the ingested table
-  (lost frames, NaN or zeros) with their start, end (s) and length (samples);
+- **lost intervals**: on the body's own timeline (:mod:`pipeline.core.timeline`), not the
+  table's rows (a faster body's rows are none of a slower body's samples): the samples it
+  recorded without a valid pose (NaN or zeros) and those its own stamps imply missing (a
+  spacing over 1.5 of its nominal period), as runs with their start, end (s) and length
+  (samples). Before its first and after its last sample nothing is lost: the recording
+  starts later or ends earlier than the run (``start_s``, ``end_s``);
 - **gaps**: as the filter treated them (interpolated when at most max_gap_s, else the track
   was split there), from the filter's report;
 - **noise floor**: in the stillest window of the filtered track (the window of
@@ -28,11 +32,10 @@ import numpy as np
 import pandas as pd
 
 from pipeline.core.posetable import POSITION_AXES, QUAT_AXES, positions, quaternions
+from pipeline.core.timeline import own_timeline
 
 STILL_WINDOW_S = 2.0
 """Length of the window searched for the noise floor, s."""
-MAX_INTERVALS = 20
-"""Lost intervals listed per body (the longest ones); the count covers all of them."""
 
 
 @dataclass(frozen=True)
@@ -70,13 +73,15 @@ class BodyQuality:
 
     Attributes:
         body: the body's name.
-        samples: rows of the ingested table; valid: those with a valid pose.
-        start_s, end_s: first and last valid sample, s.
+        samples: the body's recorded samples; valid: those with a valid pose.
+        start_s, end_s: the body's first and last recorded sample, s (its recording).
         rate_hz: 1 / median spacing of the valid samples.
         jitter_std_ms, jitter_p99_ms: spread of the spacings around the median, ms.
-        lost: ingested samples without a valid pose; lost_intervals: the runs of them
-            (the :data:`MAX_INTERVALS` longest), lost_interval_count: how many runs.
-        counts: the reader's own counts (lost, frozen, duplicates ...), as recorded.
+        lost: samples lost on the body's own timeline (recorded without a valid pose, or
+            missing between its stamps; held repeats are not lost); lost_intervals: the
+            runs of them (the longest, pipeline.core.timeline.MAX_INTERVALS),
+            lost_interval_count: how many runs.
+        counts: the reader's own counts (lost, held, duplicates ...), as recorded.
         interpolated_gaps, interpolated_s: gaps the filter bridged, and their total, s.
         split_gaps, split_s: gaps too long to bridge (the track was split), total s.
         noise: the noise floor, None when no window of valid samples was found.
@@ -110,13 +115,6 @@ def _valid(table: pd.DataFrame, body: str) -> np.ndarray:
     finite = np.isfinite(x).all(axis=1)
     zero = (x[:, :3] == 0).all(axis=1) | (x[:, 3:] == 0).all(axis=1)
     return finite & ~zero
-
-
-def runs_of(mask: np.ndarray) -> list[tuple[int, int]]:
-    """[start, stop) index pairs of the runs of True in ``mask``."""
-    m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
-    edges = np.flatnonzero(m[1:] != m[:-1])
-    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
 
 
 def spacing_stats(t: np.ndarray) -> tuple[float, float, float]:
@@ -187,6 +185,40 @@ def _wrapped_range_deg(angle_rad: np.ndarray) -> float:
     return float(360.0 - arcs.max())
 
 
+@dataclass(frozen=True)
+class OwnLosses:
+    """What a body lost on its own timeline (module docstring): its recorded samples, its
+    first and last (s), its lost samples, their runs and the longest of them."""
+
+    samples: int
+    start_s: float
+    end_s: float
+    lost: int
+    runs: int
+    intervals: tuple[Interval, ...]
+
+
+def own_losses(valid_t: np.ndarray, counts: Mapping[str, Any]) -> OwnLosses:
+    """The body's losses as the reader recorded them from its own stamps (``counts`` with
+    its timeline: ``period_s``, ``lost_runs``, ``lost_intervals``, pipeline/ingest/pose.py),
+    else from the stamps ``valid_t`` (s) of its valid rows alone: a sample recorded
+    without a pose is then a gap in them, its samples missing."""
+    if "period_s" in counts and "lost_runs" in counts:
+        nan = float("nan")
+        return OwnLosses(
+            int(counts["samples"]), _num(counts.get("start_s"), nan),
+            _num(counts.get("end_s"), nan), int(counts["lost"]), int(counts["lost_runs"]),
+            tuple(Interval(float(iv["start_s"]), float(iv["end_s"]), int(iv["samples"]))
+                  for iv in counts.get("lost_intervals") or ()))
+    own = own_timeline(valid_t, np.zeros(valid_t.shape[0], dtype=bool))
+    return OwnLosses(own.samples, own.start_s, own.end_s, own.lost, own.runs,
+                     tuple(Interval(r.start_s, r.end_s, r.samples) for r in own.longest))
+
+
+def _num(value: Any, default: float) -> float:
+    return default if value is None else float(value)
+
+
 def body_quality(raw: pd.DataFrame, filtered: pd.DataFrame, body: str,
                  ingest_counts: Mapping[str, Any] | None = None,
                  filter_group: Mapping[str, Any] | None = None) -> BodyQuality:
@@ -198,12 +230,9 @@ def body_quality(raw: pd.DataFrame, filtered: pd.DataFrame, body: str,
         filter_group: the filter's report of the body (``metadata["filter"]["groups"]``).
     """
     ok = _valid(raw, body)
-    t = raw["t"].to_numpy(dtype=float)
-    tv = t[ok]
+    tv = raw["t"].to_numpy(dtype=float)[ok]
     rate, jit_std, jit_p99 = spacing_stats(tv)
-    lost_runs = runs_of(~ok)
-    intervals = sorted((Interval(float(t[a]), float(t[b - 1]), b - a) for a, b in lost_runs),
-                       key=lambda iv: (-iv.samples, iv.start_s))[:MAX_INTERVALS]
+    own = own_losses(tv, ingest_counts or {})
     g = filter_group or {}
     okf = _valid(filtered, body)
     pf = positions(filtered, body)[okf]
@@ -212,12 +241,10 @@ def body_quality(raw: pd.DataFrame, filtered: pd.DataFrame, body: str,
                      for k in range(3))
     extent_deg = tuple(_wrapped_range_deg(euler[:, k]) for k in range(3))
     return BodyQuality(
-        body=body, samples=int(t.size), valid=int(ok.sum()),
-        start_s=float(tv[0]) if tv.size else float("nan"),
-        end_s=float(tv[-1]) if tv.size else float("nan"),
+        body=body, samples=own.samples, valid=int(ok.sum()),
+        start_s=own.start_s, end_s=own.end_s,
         rate_hz=rate, jitter_std_ms=jit_std, jitter_p99_ms=jit_p99,
-        lost=int((~ok).sum()), lost_interval_count=len(lost_runs),
-        lost_intervals=tuple(sorted(intervals, key=lambda iv: iv.start_s)),
+        lost=own.lost, lost_interval_count=own.runs, lost_intervals=own.intervals,
         counts=dict(ingest_counts or {}),
         interpolated_gaps=int(g.get("interpolated_gaps", 0)),
         interpolated_s=float(g.get("interpolated_total_s", 0.0)),

@@ -24,6 +24,8 @@ RAW_STYLE = {"color": "#9aa7b8", "lw": 0.6}
 FILTERED_STYLE = {"color": "#0072B2", "lw": 1.0}  # Okabe-Ito blue
 
 QUALITY_COLUMNS = (
+    Column("start", "Starts", "s", fmt="fixed", digits=3),
+    Column("end", "Ends", "s", fmt="fixed", digits=3),
     Column("rate", "Rate", "Hz", digits=4),
     Column("jitter", "Jitter σ", "ms", digits=2),
     Column("jitter_p99", "Jitter p99", "ms", digits=2),
@@ -39,18 +41,46 @@ QUALITY_COLUMNS = (
 
 def _row(q: Mapping[str, Any]) -> tuple[Any, ...]:
     noise = q.get("noise") or {}
-    return (q.get("rate_hz"), q.get("jitter_std_ms"), q.get("jitter_p99_ms"), q.get("valid"),
-            q.get("lost"), q.get("lost_interval_count"), q.get("interpolated_gaps"),
+    return (q.get("start_s"), q.get("end_s"), q.get("rate_hz"), q.get("jitter_std_ms"),
+            q.get("jitter_p99_ms"), q.get("valid"), q.get("lost"), q.get("lost_interval_count"),
+            q.get("interpolated_gaps"),
             q.get("split_gaps"), noise.get("position_rms_mm"), noise.get("attitude_rms_deg"))
 
 
 NOTES = ("Rate: 1 / the median sample spacing; jitter: the spread of the spacings around it "
          "(std and 99th percentile of the deviation; spacings over 1.5 median are gaps).",
-         "Valid: samples with a pose; lost: samples without one, in 'lost runs' intervals; "
-         "bridged / split: gaps the filter interpolated (up to max_gap_s) or split the "
+         "Each body on its own timeline: starts / ends: its first and last recorded "
+         "sample; valid: its samples with a pose; lost: its samples recorded without one "
+         "plus those its own stamps imply missing (a spacing over 1.5 of its median), in "
+         "'lost runs' intervals; before it starts and after it ends nothing is lost. "
+         "Bridged / split: gaps the filter interpolated (up to max_gap_s) or split the "
          "track at.",
          "Noise: RMS of ingested − filtered position (pos.) and attitude angle (att.) in the "
          "stillest 2 s of the run.")
+
+
+def recording_notes(doc: Mapping[str, Any]) -> tuple[str, ...]:
+    """A line per body whose recording starts later or ends earlier than the run's (the
+    first and last sample of any body) by more than one of its periods: it starts at /
+    ends at that time, which is not a loss."""
+    bodies = {b: q for b, q in (doc.get("bodies") or {}).items()
+              if q.get("start_s") is not None and q.get("end_s") is not None}
+    if len(bodies) < 2:
+        return ()
+    first = min(q["start_s"] for q in bodies.values())
+    last = max(q["end_s"] for q in bodies.values())
+    out = []
+    for b, q in bodies.items():
+        period = 1.0 / q["rate_hz"] if q.get("rate_hz") else 0.0
+        said = []
+        if q["start_s"] - first > period:
+            said.append(f"starts at {q['start_s']:.3f} s")
+        if last - q["end_s"] > period:
+            said.append(f"ends at {q['end_s']:.3f} s")
+        if said:
+            out.append(f"{b}: the recording {' and '.join(said)} (the run spans "
+                       f"{first:.3f} to {last:.3f} s); not lost.")
+    return tuple(out)
 
 
 def body_table(doc: Mapping[str, Any], source: str) -> Table:
@@ -58,7 +88,7 @@ def body_table(doc: Mapping[str, Any], source: str) -> Table:
     cols = (Column("body", "Body", fmt="text"), *QUALITY_COLUMNS)
     rows = tuple((b, *_row(q)) for b, q in (doc.get("bodies") or {}).items())
     return Table("quality", "Data quality per body", cols, rows,
-                 notes=(*NOTES, f"From {source}."))
+                 notes=(*NOTES, *recording_notes(doc), f"From {source}."))
 
 
 def campaign_table(qualities: Mapping[str, Mapping[str, Any]]) -> Table | None:
@@ -69,7 +99,9 @@ def campaign_table(qualities: Mapping[str, Mapping[str, Any]]) -> Table | None:
                  for b, q in (doc.get("bodies") or {}).items())
     if not rows:
         return None
-    return Table("quality", "Tracking data quality", cols, rows, notes=NOTES)
+    said = tuple(f"{run}, {line}" for run, doc in qualities.items()
+                 for line in recording_notes(doc))
+    return Table("quality", "Tracking data quality", cols, rows, notes=(*NOTES, *said))
 
 
 def intervals_table(doc: Mapping[str, Any], source: str) -> Table | None:
@@ -83,8 +115,10 @@ def intervals_table(doc: Mapping[str, Any], source: str) -> Table | None:
                  for iv in q.get("lost_intervals") or ())
     if not rows:
         return None
-    return Table("lost-intervals", "Lost intervals (ingested samples without a valid pose)",
-                 cols, rows, notes=(f"The longest 20 per body; from {source}.",))
+    return Table("lost-intervals", "Lost intervals (each body's own samples without a valid "
+                 "pose, or missing between its stamps)", cols, rows,
+                 notes=("The longest 20 per body; a missing sample's time is spread evenly "
+                        f"over its gap; from {source}.",))
 
 
 def plotted(table: pd.DataFrame, body: str, column: str, cols: int) -> tuple[np.ndarray,

@@ -207,7 +207,8 @@ def test_inspect_qtm_names_with_spaces(capsys, tmp_path: Path) -> None:
 def test_inspect_motive_counts(capsys) -> None:
     out, _, _ = _inspect(capsys, SAMPLES["motive"][0])
     line = next(line for line in out if line.strip().startswith("V4Glider  "))
-    assert "53 samples, 120 Hz, span 0.925 s, valid 38, lost 6, held 9" in line
+    # lost: 6 frames without a pose and the 74 the excerpt leaves out (its stamps)
+    assert "53 samples, 120 Hz, span 0.925 s, valid 38, lost 80, held 9" in line
 
 
 def test_inspect_plain_csv(capsys, tmp_path: Path) -> None:

@@ -114,7 +114,8 @@ def test_duplicates_out_of_order_and_frozen(tmp_path: Path, kind: str) -> None:
     assert counts["out_of_order_dropped"] == 2
     assert counts["samples"] == n - 3
     assert counts["held"] == 4
-    assert counts["lost"] == 0
+    # the slots of the dropped samples 10, 20 and 21 are empty in its own timeline
+    assert (counts["lost_invalid"], counts["lost_missing"], counts["lost"]) == (0, 3, 3)
     assert counts["valid"] == n - 3 - 4
     assert np.all(np.diff(df["t"].to_numpy()) > 0)
     frozen_rows = df["t"].to_numpy() > (stamp[24] - T0) / 1e9

@@ -93,7 +93,10 @@ def test_motive_quaternion_rows_by_hand() -> None:
                                rtol=0, atol=1e-12)
     assert same_rotation(quat(t, "V4Glider", 6), [0.998723, -0.048393, 0.012525, -0.007343])
     body = meta["bodies"]["V4Glider"]
-    assert body["lost"] == 6  # frames 80..85
+    # frames 80..85 recorded without a pose, and the 74 frames 123..196 the excerpt leaves
+    # out: its own 120 Hz stamps say they are missing
+    assert (body["lost_invalid"], body["lost_missing"], body["lost"]) == (6, 74, 80)
+    assert body["lost_runs"] == 2
     assert body["samples"] == 53
     # Capture Start Time 2024-04-22 08.22.47.673 PM (read as UTC) + the first time
     assert meta["absolute_start"] == pytest.approx(1713817367.673 + 0.666667, abs=1e-6)
@@ -161,7 +164,7 @@ def test_motive_occluded_cells_are_lost(tmp_path: Path) -> None:
     f = edit(MOTIVE_Q, tmp_path / "occ.csv", 20, ",".join(cells))
     t = read_motive(f)
     assert np.isnan(t.loc[12, ["V4Glider.x", "V4Glider.qw", "V4Glider.yaw"]].to_numpy(float)).all()
-    assert t.attrs["metadata"]["bodies"]["V4Glider"]["lost"] == 7
+    assert t.attrs["metadata"]["bodies"]["V4Glider"]["lost_invalid"] == 7
     assert np.isfinite(pos(t, "V4Glider", 11)).all()
 
 
@@ -375,9 +378,9 @@ def test_held_policy_for_exports() -> None:
     """The real Motive take ends on 9 held copies of its last pose: dropped as held by
     default (an export), kept with frozen_repeats = "keep"."""
     dropped = read_motive(MOTIVE_Q).attrs["metadata"]["bodies"]["V4Glider"]
-    assert (dropped["valid"], dropped["lost"], dropped["held"]) == (38, 6, 9)
+    assert (dropped["valid"], dropped["lost_invalid"], dropped["held"]) == (38, 6, 9)
     kept = read_motive(MOTIVE_Q, frozen="keep").attrs["metadata"]["bodies"]["V4Glider"]
-    assert (kept["valid"], kept["lost"], kept["held"]) == (47, 6, 0)
+    assert (kept["valid"], kept["lost_invalid"], kept["held"]) == (47, 6, 0)
     assert kept["frozen_repeats"]["policy"] == "keep"
     tum = read_mocap(TUM, {"cam": ""}, frozen={"cam": "keep"}).attrs["metadata"]
     assert tum["bodies"]["cam"]["frozen_repeats"]["reason"] == "frozen_repeats.cam"

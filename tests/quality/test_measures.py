@@ -9,9 +9,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from model.rotation import quat_from_rpy, rpy_from_quat
+from pipeline.core.timeline import runs_of
 from pipeline.filter.filtering import FilterParams, filter_pose_table
 from pipeline.quality.document import run_quality
-from pipeline.quality.measures import _wrapped_range_deg, runs_of, spacing_stats
+from pipeline.quality.measures import _wrapped_range_deg, spacing_stats
 from pipeline.report.figures import readable_angles_deg
 
 
@@ -76,7 +77,9 @@ def test_rate_jitter_and_lost_intervals():
     assert q["lost"] == sum(b - a for a, b in lost)
     assert q["lost_interval_count"] == 3
     assert [iv["samples"] for iv in q["lost_intervals"]] == [10, 50, 3]
-    assert q["lost_intervals"][1]["start_s"] == pytest.approx(t[3000])
+    # without the reader's counts a NaN row is a gap in the body's valid stamps: the time of
+    # a missing sample is spread evenly over the gap, within the stamps' jitter of t[3000]
+    assert q["lost_intervals"][1]["start_s"] == pytest.approx(t[3000], abs=5 * jitter_s)
     # 0.1 s and 0.03 s are bridged, 0.5 s is split (max_gap_s = 0.2)
     assert q["interpolated_gaps"] == 2 and q["split_gaps"] == 1
 
