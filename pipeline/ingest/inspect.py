@@ -66,9 +66,13 @@ class Inspection:
         return [f"--body {shlex.quote(s.body)}" for s in self.streams if s.body is not None]
 
     def manifest_lines(self, run: str = "RUN") -> list[str]:
-        """A ``[runs.RUN]`` table (TOML) reading this file's pose streams."""
+        """A ``[runs.RUN]`` table (TOML) reading this file's pose streams: a measurement run
+        (a model run needs a scenario besides)."""
         bodies = [s.body.split("=", 1) for s in self.streams if s.body is not None]
-        out = [f"[runs.{run}]", '# kind = "hydrostatic"   # or hydrodynamic; a scenario too',
+        # a file alone has no model to compare with: a measurement run (data quality) reads
+        # it as it stands, the model runs need a scenario the user writes
+        out = [f"[runs.{run}]",
+               'kind = "measurement"   # or "hydrostatic" / "hydrodynamic" with a scenario',
                f"files = [{_toml(self.path.name)}]"]
         if self.format_given:
             out.append(f"format = {_toml(self.format)}")

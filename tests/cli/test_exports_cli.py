@@ -19,6 +19,7 @@ from _campaign import START_NS, write_hydro_bag, write_qtm
 
 from pipeline.cli import main
 from pipeline.core.io import read_table, sha256_file
+from pipeline.core.manifest import load_campaign
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 SAMPLES = {
@@ -156,6 +157,11 @@ def test_inspect_ros1_bag(capsys, tmp_path: Path) -> None:
     assert "/pwm  std_msgs/msg/Float32MultiArray  40 samples, 10 Hz, span 3.900 s" in text
     assert manifest["runs"]["RUN"]["bodies"] == {"A": "/A/pose", "B": "/B/pose"}
     assert manifest["runs"]["RUN"]["files"] == ["hydro.bag"]
+    # a bag alone has no model: the proposed run is a measurement run, and loads as it stands
+    assert manifest["runs"]["RUN"]["kind"] == "measurement"
+    start = out.index("manifest:")
+    (tmp_path / "campaign.toml").write_text("\n".join(line[2:] for line in out[start + 1:]))
+    assert load_campaign(tmp_path).run("RUN").kind == "measurement"
     table = read_table(_ingest_with(tmp_path, bag, options))
     assert len(table) == 500 and "B.qw" in table
 
