@@ -292,12 +292,16 @@ def test_a_missing_raw_file_fails_its_run_and_the_others_build(project):
         scenario = "hs.toml"
         bodies = { A = "/A/pose", B = "/B/pose" }
         """))
-    (project / "fail-gone").write_text("missing.bag not found")  # what the real ingest says
+    said = "raw/c1/missing.bag: file not found (named by runs.gone.files in raw/c1/campaign.toml)"
+    (project / "fail-gone").write_text(said)  # what the real ingest says
     r = make(project)
     assert r.returncode == 2  # make's last step: a run failed
-    assert ("error: raw/c1/missing.bag: file not found (named by runs.gone.files in "
-            "raw/c1/campaign.toml)") in r.stderr
-    assert "failed: c1/gone (ingest-run): gone: missing.bag not found" in r.stderr
+    # the lines naming the file are the stages' (here every stage of the run fails on it;
+    # the real ones after the ingest say "skipped"): make's rule for the file says nothing
+    errors = [line for line in r.stderr.splitlines() if "missing.bag" in line
+              and not line.startswith("failed: ")]
+    assert errors and all(line == f"error: gone: {said}" for line in errors), r.stderr
+    assert f"failed: c1/gone (ingest-run): gone: {said}" in r.stderr  # the closing list
     got = calls(project)
     for run in ("hs1", "hs2", "hd1", "gone"):
         assert f"c1 report-run {run}" in got  # the failed run's page says what failed

@@ -519,12 +519,23 @@ def _str_map(t: _Table, k: str) -> dict[str, str]:
     return out
 
 
+def shown_file(path: Path, root: Path, manifest: str | Path) -> Path:
+    """``path`` (absolute) as the user names it: beside the manifest as the caller named
+    that (``raw/c/run.bag`` for ``raw/c/campaign.toml``) when it lies in the campaign
+    folder ``root``, else as it is. Errors name files the way make's lines name them."""
+    try:
+        return Path(manifest).parent / path.relative_to(root)
+    except ValueError:
+        return path
+
+
 def _file(t: _Table, k: str, root: Path, value: str,
           missing: dict[Path, str] | None = None) -> Path:
     path = (root / value).resolve()
     if not path.exists():
         if missing is None:
-            raise ManifestError(path, f"file not found (named by {t.key(k)} in {t.manifest})")
+            raise ManifestError(shown_file(path, root, t.manifest),
+                                f"file not found (named by {t.key(k)} in {t.manifest})")
         missing.setdefault(path, t.key(k))
     return path
 
@@ -874,7 +885,9 @@ def load_run_campaign(path: str | Path, run_name: str) -> tuple[Campaign, Run]:
     run = campaign.run(run_name)
     own = f"runs.{run_name}."
     mine = f"vehicles.{run.vehicle}.params" if run.vehicle else own
+    shown = Path(path) / MANIFEST_NAME if Path(path).is_dir() else Path(path)
     for file, key in missing.items():
         if key.startswith(own) or key == mine or not key.startswith(("runs.", "vehicles.")):
-            raise ManifestError(file, f"file not found (named by {key} in {campaign.manifest})")
+            raise ManifestError(shown_file(file, campaign.root, shown),
+                                f"file not found (named by {key} in {shown})")
     return campaign, run

@@ -16,7 +16,9 @@ The campaign pages (summary, index, paper) depend on processed/<c>/.settings/cam
 the whole parsed manifest, and on the vehicle and scenario parameter files they tabulate.
 
 Nothing is skipped silently: every named file gets a rule that fails when the file is missing,
-naming the key that names it; a manifest that cannot be parsed gives its campaign one target,
+naming the key that names it, except a run's raw files: their ingest stage runs and says so
+itself, in one line naming the file and the key (two lines for one file would repeat it); a
+manifest that cannot be parsed gives its campaign one target,
 ``campaign-NAME``, that fails with the manifest's error. The rules call the CLI through
 ``$(RECONFLAB)``.
 """
@@ -339,6 +341,8 @@ class _Generator:
         self.src_vars: dict[str, str] = {}
         self.targets: set[str] = set()
         self.named: dict[str, str] = {}  # file -> "named by KEY in FILE" (its first naming)
+        # ... those the stage reading them reports itself when missing, in the same line
+        self.stage_reported: set[str] = set()
         self.inputs: set[str] = set()  # scenario and module files the rules were made from
         self.absent: set[str] = set()  # ... those of them that were missing
         self.stamps: dict[str, str] = {}
@@ -433,6 +437,7 @@ class _Generator:
         for name, run in campaign.runs.items():
             o = outputs[name]
             raw = [self.name(f, f"runs.{name}.files", campaign.manifest) for f in run.files]
+            self.stage_reported.update(raw)
             rq = _q(name)
 
             def stamp(stage: str, run: Run = run) -> str:
@@ -579,6 +584,11 @@ class _Generator:
         named = []
         for path, how in sorted(self.named.items()):
             if path in self.targets:  # e.g. a fit document that a thrust run writes
+                continue
+            if path in self.stage_reported:
+                # no recipe: missing, it counts as remade, so that its stage runs and says
+                # so in one line (the file, the key, the manifest), recorded for the pages
+                named.append(f"{_esc(path)}:")
                 continue
             fail = _fail(f"error: {path}: file not found ({how})")
             named += [f"{_esc(path)}:", f"\t-@test -e {_q(path)} || {{ {fail}; }}"]

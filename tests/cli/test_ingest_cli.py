@@ -176,6 +176,24 @@ def test_manifest_naming_a_missing_file(capsys, camp, tmp_path):
                    str(out)], out, [manifest], "gone.bag: file not found")
 
 
+def test_a_missing_raw_file_is_named_as_the_manifest_names_it(capsys, camp, tmp_path,
+                                                              monkeypatch):
+    """As make calls it (paths relative to the project root): one line, the file beside the
+    manifest as given, the key and the manifest; no absolute path."""
+    folder = tmp_path / "raw" / "c"
+    folder.mkdir(parents=True)
+    text = (camp / "campaign.toml").read_text().replace('"hydro.bag"', '"gone.bag"')
+    (folder / "campaign.toml").write_text(text)
+    for f in ("v.toml", "s.toml", "run.tsv", "pose.csv", "thrust.csv"):
+        (folder / f).write_bytes((camp / f).read_bytes())
+    monkeypatch.chdir(tmp_path)
+    line = fails(capsys, ["ingest-run", "raw/c/campaign.toml", "hydro", "--stream", "mocap",
+                          "--out", "o.parquet"], tmp_path / "o.parquet",
+                 [folder / "campaign.toml"], "gone.bag")
+    assert line == ("error: raw/c/gone.bag: file not found (named by runs.hydro.files in "
+                    "raw/c/campaign.toml)")
+
+
 def test_bad_out_suffix_and_overwriting_input(capsys, camp, tmp_path):
     out = tmp_path / "o.json"
     fails(capsys, ["ingest", "mocap", str(camp / "run.tsv"), "--out", str(out)], out,
