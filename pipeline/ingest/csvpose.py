@@ -21,8 +21,12 @@ Bodies are the run's ``bodies`` (body name -> column prefix). A channel not name
 unknown bodies or channels and bad values are errors naming the key.
 
 Time: t = time - first time, in s; ``absolute_start`` is the first time in s (meaningful
-when the column holds epoch time). Lost samples (blank, NaN, or an all-zero pose) are
-invalid; frozen repeats are dropped as held samples (``runs.X.frozen_repeats``: drop | keep).
+when the column holds epoch time). A row whose cells of a body are all blank is no sample of
+that body (a CSV of bodies at different rates leaves a slower body's cells blank between its
+samples): what it lost is read from its own stamps (pipeline/core/timeline.py), where a blank
+row of a single-rate file is a missing sample. Samples with some cells blank or NaN, or an
+all-zero pose, are recorded and invalid (lost); frozen repeats are dropped as held samples
+(``runs.X.frozen_repeats``: drop | keep).
 """
 
 from __future__ import annotations
@@ -182,12 +186,16 @@ def read_csv_pose(path: str | Path, spec: CsvPoseSpec,
                 ang = np.deg2rad(ang)
             quat = quat_from_rpy(ang[:, 0], ang[:, 1], ang[:, 2])
             zero_rot = np.all(ang == 0, axis=1)
+        mine = np.isfinite(pos).any(axis=1) | np.isfinite(quat).any(axis=1)
         lost = np.all(pos == 0, axis=1) & zero_rot
         pos[lost] = np.nan
         quat[lost] = np.nan
         rule = held_rule(frozen, body, "csv", frozen_where)
-        tracks.append(track_from_stamps(body, stamps_ns, pos, quat, 0, spec.min_repeats,
-                                        held=rule))
+        if not mine.any():
+            raise IngestError(p, f"body {body} has no valid samples (all blank, NaN or zeros) "
+                                 "in its columns")
+        tracks.append(track_from_stamps(body, stamps_ns[mine], pos[mine], quat[mine], 0,
+                                        spec.min_repeats, held=rule))
         if not tracks[-1].valid.any():
             raise IngestError(p, f"body {body} has no valid samples (all blank, NaN or zeros) "
                                  "in its columns")

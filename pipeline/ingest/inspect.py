@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.core.errors import IngestError
+from pipeline.core.timeline import own_timeline
 
 
 @dataclass(frozen=True)
@@ -213,9 +214,13 @@ def _inspect_csv(path: Path) -> Inspection:
                else "euler_zyx" if all(f"{prefix}.{a}" in cols for a in ("roll", "pitch", "yaw"))
                else "no rotation columns")
         ok = np.isfinite(df[f"{prefix}.x"].to_numpy(dtype=float, na_value=np.nan))
+        # lost on the prefix's own timeline: a blank row is a sample missing from its
+        # stamps, none at all where a faster body's rows lie between its samples
+        lost = own_timeline(t[ok], np.zeros(int(ok.sum()), dtype=bool)).lost if t.size \
+            else int((~ok).sum())
         streams.append(Stream(prefix, rot, len(df), _rate(t) if t.size else None,
                               float(t[0]) if t.size else None, float(t[-1]) if t.size else None,
-                              valid=int(ok.sum()), lost=int((~ok).sum()), held=0,
+                              valid=int(ok.sum()), lost=lost, held=0,
                               body=f"{body_name(prefix)}={prefix}"))
     notes = [f"{len(df)} rows; columns: {', '.join(cols[:30])}" + (" ..." if len(cols) > 30
                                                                   else "")]

@@ -146,3 +146,40 @@ def test_real_multi_rate_bag_loses_nothing():
     # would be counted lost if its losses were read from the table's rows
     assert len(raw) > doc["bodies"]["vicon"]["samples"] + 100
     assert doc["bodies"]["vicon"]["lost"] < 3 and doc["bodies"]["odom"]["lost"] < 3
+
+
+def test_multi_rate_csv_blank_cells_are_no_samples(tmp_path: Path):
+    """A plain CSV of a 100 Hz body and a 2 Hz one: the slow body's cells are blank between
+    its samples (none of them lost); one row of it is blank where a sample was dropped, and
+    the fast body has one blank row (dropped) and one all-zero pose (recorded, no pose)."""
+    import pandas as pd
+
+    from pipeline.ingest.csvpose import CsvPoseSpec, read_csv_pose
+    from pipeline.ingest.inspect import inspect_file
+
+    t = np.arange(1000) / 100.0  # 10 s at 100 Hz
+    cols: dict[str, np.ndarray] = {"t": t}
+    for body in ("F", "S"):
+        for i, a in enumerate("xyz"):
+            cols[f"{body}.{a}"] = np.sin(0.3 * t + i) + 2.0
+        cols[f"{body}.qw"], cols[f"{body}.qx"] = np.cos(0.1 * t), np.sin(0.1 * t)
+        cols[f"{body}.qy"] = cols[f"{body}.qz"] = 0 * t
+    df = pd.DataFrame(cols)
+    slow = [c for c in df.columns if c.startswith("S.")]
+    fast = [c for c in df.columns if c.startswith("F.")]
+    not_slow = np.ones(len(df), dtype=bool)
+    not_slow[::50] = False
+    not_slow[300] = True  # its sample at 3.0 s was dropped
+    df.loc[not_slow, slow] = np.nan
+    df.loc[500, fast] = np.nan  # dropped
+    df.loc[600, fast] = 0.0  # recorded without a pose
+    f = tmp_path / "two.csv"
+    df.to_csv(f, index=False)
+    table = read_csv_pose(f, CsvPoseSpec.from_mapping({"time_column": "t"},
+                                                      {"F": "F", "S": "S"}))
+    meta = table.attrs["metadata"]["bodies"]
+    assert (meta["S"]["samples"], meta["S"]["lost"], meta["S"]["lost_missing"]) == (19, 1, 1)
+    assert meta["S"]["lost_intervals"][0]["start_s"] == pytest.approx(3.0)
+    assert (meta["F"]["lost_invalid"], meta["F"]["lost_missing"], meta["F"]["lost"]) == (1, 1, 2)
+    lost = {s.name: s.lost for s in inspect_file(f).streams}
+    assert lost == {"F": 1, "S": 1}  # inspect reads the x column only: the zeros are valid
