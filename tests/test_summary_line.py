@@ -51,7 +51,9 @@ def test_ingest_and_filter_lines(tmp_path: Path, capsys, monkeypatch, env: str |
     if not printed:
         assert ingest == filt == ""
         return
-    assert ingest == f"ingest {raw}: 400 rows; A 100 Hz, lost 2, held 10, gaps 2\n"
+    # the two blank rows are no sample of A (the pose table's rows are the bodies'
+    # samples): 398 rows, and they are the 2 samples its own stamps say are missing
+    assert ingest == f"ingest {raw}: 398 rows; A 100 Hz, lost 2, held 10, gaps 2\n"
     assert filt == (f"filter {out}: 400 rows at 100 Hz (grid: the stream's nominal rate); A "
                     "100 Hz, lost 2, held 10, gaps 0 split / 2 bridged, 1 segment\n")
 

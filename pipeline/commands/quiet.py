@@ -33,10 +33,16 @@ def _rate(hz: float | None) -> str:
 def ingest_summary(out: object, table: Any, metadata: Mapping[str, Any]) -> str:
     """``ingest OUT: N rows; A 100 Hz, lost 3, held 10, gaps 1; ...`` for a pose table, or
     the rows and rate of another table. Gaps: steps longer than 1.5 of the body's median
-    step between its valid samples."""
+    step between its valid samples; ``, starts at T s`` / ``, ends at T s`` for a body whose
+    recording starts later / ends earlier than the others' (not a loss)."""
     import numpy as np
 
+    from pipeline.core.timeline import late_or_early
+
     bodies = metadata.get("bodies") or {}
+    spans = late_or_early({
+        name: (_num(info.get("start_s")), _num(info.get("end_s")), _num(info.get("period_s")))
+        for name, info in bodies.items() if isinstance(info, Mapping) and "samples" in info})
     parts = []
     for name, info in bodies.items():
         if not isinstance(info, Mapping) or "samples" not in info:
@@ -49,12 +55,20 @@ def ingest_summary(out: object, table: Any, metadata: Mapping[str, Any]) -> str:
             gaps = int(np.sum(dt > 1.5 * np.median(dt))) if len(dt) else 0
         rule = info.get("frozen_repeats") or {}
         kept = f", repeats kept {rule['kept']}" if rule.get("kept") else ""
+        span = spans.get(name)
+        late = "" if span is None or span.starts_s is None else \
+            f", starts at {span.starts_s:.2f} s"
+        early = "" if span is None or span.ends_s is None else f", ends at {span.ends_s:.2f} s"
         parts.append(f"{name} {_rate(info.get('rate_hz'))}, lost {info.get('lost', 0)}, "
-                     f"held {info.get('held', 0)}{kept}, gaps {gaps}")
+                     f"held {info.get('held', 0)}{kept}, gaps {gaps}{late}{early}")
     head = f"ingest {out}: {len(table)} rows"
     if not parts:
         return head + (f", {_rate(_table_rate(table))}" if "t" in table.columns else "")
     return head + "; " + "; ".join(parts)
+
+
+def _num(value: Any) -> float:
+    return float("nan") if value is None else float(value)
 
 
 def _table_rate(table: Any) -> float | None:

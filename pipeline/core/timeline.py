@@ -13,6 +13,7 @@ recording starts later or ends earlier than the run.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -117,3 +118,30 @@ def own_timeline(t: np.ndarray, lost: np.ndarray,
                             int(sizes[i])) for i in keep)
     return Timeline(int(n), float(t[0]), float(t[-1]), period, int(lost.sum()),
                     int(miss.sum()), int(spans.shape[0]), longest)
+
+
+@dataclass(frozen=True)
+class Span:
+    """Where a body's recording lies in the run: ``starts_s`` / ``ends_s`` its first and
+    last sample (s) when it starts later / ends earlier than the run (the first and last
+    sample of any body) by more than one of its periods, else None."""
+
+    starts_s: float | None
+    ends_s: float | None
+
+
+def late_or_early(spans: Mapping[str, tuple[float, float, float]]) -> dict[str, Span]:
+    """The bodies (name -> (first, last sample s, period s)) whose recording starts later
+    or ends earlier than the run's; nothing was lost there (module docstring)."""
+    known = {b: v for b, v in spans.items() if all(np.isfinite(x) for x in v[:2])}
+    if len(known) < 2:
+        return {}
+    first = min(v[0] for v in known.values())
+    last = max(v[1] for v in known.values())
+    out = {}
+    for b, (start, end, period) in known.items():
+        slack = period if np.isfinite(period) else 0.0
+        span = Span(start if start - first > slack else None, end if last - end > slack else None)
+        if span.starts_s is not None or span.ends_s is not None:
+            out[b] = span
+    return out

@@ -17,6 +17,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
+from pipeline.core.timeline import late_or_early
 from pipeline.report import figures
 from pipeline.report.table import Column, Table
 
@@ -62,24 +63,22 @@ NOTES = ("Rate: 1 / the median sample spacing; jitter: the spread of the spacing
 def recording_notes(doc: Mapping[str, Any]) -> tuple[str, ...]:
     """A line per body whose recording starts later or ends earlier than the run's (the
     first and last sample of any body) by more than one of its periods: it starts at /
-    ends at that time, which is not a loss."""
+    ends at that time, which is not a loss (:func:`pipeline.core.timeline.late_or_early`)."""
     bodies = {b: q for b, q in (doc.get("bodies") or {}).items()
               if q.get("start_s") is not None and q.get("end_s") is not None}
-    if len(bodies) < 2:
+    spans = {b: (float(q["start_s"]), float(q["end_s"]),
+                 1.0 / q["rate_hz"] if q.get("rate_hz") else float("nan"))
+             for b, q in bodies.items()}
+    if not spans:
         return ()
-    first = min(q["start_s"] for q in bodies.values())
-    last = max(q["end_s"] for q in bodies.values())
+    first = min(v[0] for v in spans.values())
+    last = max(v[1] for v in spans.values())
     out = []
-    for b, q in bodies.items():
-        period = 1.0 / q["rate_hz"] if q.get("rate_hz") else 0.0
-        said = []
-        if q["start_s"] - first > period:
-            said.append(f"starts at {q['start_s']:.3f} s")
-        if last - q["end_s"] > period:
-            said.append(f"ends at {q['end_s']:.3f} s")
-        if said:
-            out.append(f"{b}: the recording {' and '.join(said)} (the run spans "
-                       f"{first:.3f} to {last:.3f} s); not lost.")
+    for b, span in late_or_early(spans).items():
+        said = ([f"starts at {span.starts_s:.3f} s"] if span.starts_s is not None else []) + \
+            ([f"ends at {span.ends_s:.3f} s"] if span.ends_s is not None else [])
+        out.append(f"{b}: the recording {' and '.join(said)} (the run spans {first:.3f} to "
+                   f"{last:.3f} s); not lost.")
     return tuple(out)
 
 

@@ -87,12 +87,15 @@ def test_multi_rate_run_reports_each_bodys_own_losses(bag: Path, tmp_path: Path,
         args += ["--body", f"{name}=/{name}/pose"]
     assert main(args) == 0
     line = capsys.readouterr().err.strip().splitlines()[-1]
-    for name in BODIES:
-        assert f"{name} " in line and f", lost {_real_lost(name)}, held 0" in line.split(
-            f"; {name} ")[1].split(";")[0]
-
     raw = read_table(out)
     meta = raw.attrs["metadata"]["bodies"]
+    said = {part.split(" ", 1)[0]: part for part in line.split("; ")[1:]}
+    for name in BODIES:
+        assert f", lost {_real_lost(name)}, held 0, " in said[name]
+    assert said["slam"].endswith(f", starts at {meta['slam']['start_s']:.2f} s, ends at "
+                                 f"{meta['slam']['end_s']:.2f} s")
+    assert "starts at" not in said["fast"] + said["pose"]
+    assert "ends at" not in said["fast"] + said["pose"]
     filt = filter_pose_table(raw, FilterParams("mocap", cutoff_hz=0.5, max_gap_s=0.2))
     doc = run_quality(raw, filt, list(BODIES), "multirate")
     for name, (rate, start, end, dropped) in BODIES.items():
