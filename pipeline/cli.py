@@ -90,6 +90,16 @@ def _remove_stale(out: str, inputs: Sequence[str]) -> None:
             os.unlink(f)
 
 
+def shown(line: str) -> str:
+    """``line`` with the paths below the working directory (the project root where make
+    runs) relative to it, as make's own lines and the records name them."""
+    try:
+        base = os.getcwd().rstrip(os.sep) + os.sep
+    except OSError:  # the working directory was removed: leave paths as they are
+        return line
+    return line.replace(base, "") if base != os.sep else line
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit status (0 ok, 2 bad input)."""
     parser = build_parser()
@@ -117,7 +127,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not _is_bad_input(err):
             raise
         where = getattr(err, "path", None) or "<input>"
-        line = f"{where}: {err.message}"  # type: ignore[attr-defined]
+        line = shown(f"{where}: {err.message}")  # type: ignore[attr-defined]
         print(f"error: {line}", file=sys.stderr)
         if out is not None:
             _remove_stale(out, _stage_inputs(args, inputs))

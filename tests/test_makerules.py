@@ -316,12 +316,17 @@ def test_a_missing_raw_file_fails_its_run_and_the_others_build(project):
 
 def test_a_missing_scenario_parameter_file_names_the_scenario_key(project):
     (project / "raw/c1/sphere.toml").unlink()
-    for run in ("hs1", "hs2"):  # the real simulation fails on the missing file
-        (project / f"fail-{run}").write_text("sphere.toml not found")
+    said = ("raw/c1/sphere.toml: file not found (named by modules.A.params in raw/c1/hs.toml); "
+            "check the path")
+    for run in ("hs1", "hs2"):  # the real simulation fails on the missing file, so
+        (project / f"fail-{run}").write_text(said)
     r = make(project)
     assert r.returncode == 2
-    assert ("error: raw/c1/sphere.toml: file not found (named by modules.A.params in "
-            "raw/c1/hs.toml)") in r.stderr
+    # the stages say it (the fake's every stage of the runs); make's rule for it says nothing
+    errors = [line for line in r.stderr.splitlines() if line.startswith("error:")
+              and "sphere.toml" in line]
+    assert errors and all(line in (f"error: hs1: {said}", f"error: hs2: {said}")
+                          for line in errors), r.stderr
     assert "c1 report-run hd1" in calls(project)
     (project / "raw/c1/sphere.toml").write_text("mass = 14.0\n")
     for run in ("hs1", "hs2"):

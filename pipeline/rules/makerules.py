@@ -16,11 +16,12 @@ The campaign pages (summary, index, paper) depend on processed/<c>/.settings/cam
 the whole parsed manifest, and on the vehicle and scenario parameter files they tabulate.
 
 Nothing is skipped silently: every named file gets a rule that fails when the file is missing,
-naming the key that names it, except a run's raw files: their ingest stage runs and says so
-itself, in one line naming the file and the key (two lines for one file would repeat it); a
-manifest that cannot be parsed gives its campaign one target,
-``campaign-NAME``, that fails with the manifest's error. The rules call the CLI through
-``$(RECONFLAB)``.
+naming the key that names it, except a run's raw files, its scenario, the scenario's module
+files and the parameter file of the vehicle it names: the run's stages run and say so
+themselves, in one line naming the
+file and the key (two lines for one file would repeat it); a manifest that cannot be parsed
+gives its campaign one target, ``campaign-NAME``, that fails with the manifest's error. The
+rules call the CLI through ``$(RECONFLAB)``.
 """
 
 from __future__ import annotations
@@ -387,6 +388,9 @@ class _Generator:
             for f in tomls:
                 (self.inputs if f.exists() else self.absent).add(self.rel(f))
             self._scenarios[scenario] = [self.name(n.path, n.key, n.source) for n in named]
+            # the simulation names a missing module file with its key itself
+            self.stage_reported.update(self.rel(n.path) for n in named
+                                       if n.key.endswith(".params"))
         return self._scenarios[scenario]
 
     def broken(self, manifest: Path, err: PipelineError) -> None:
@@ -437,7 +441,11 @@ class _Generator:
         for name, run in campaign.runs.items():
             o = outputs[name]
             raw = [self.name(f, f"runs.{name}.files", campaign.manifest) for f in run.files]
+            # every stage of the run reads its manifest entry first and fails on a missing
+            # file of it, or of the vehicle it names, in one line with the key
             self.stage_reported.update(raw)
+            if run.vehicle in campaign.vehicles:
+                self.stage_reported.add(self.rel(campaign.vehicles[run.vehicle].params))
             rq = _q(name)
 
             def stamp(stage: str, run: Run = run) -> str:
@@ -478,6 +486,7 @@ class _Generator:
                 if run.scenario is not None:
                     scenario = [self.name(run.scenario, f"runs.{name}.scenario",
                                           campaign.manifest), *self.scenario(run.scenario)]
+                    self.stage_reported.add(scenario[0])
                     parameter_files += [scenario[0], *(
                         f for f in scenario[1:] if f.endswith(".toml"))]
                 sim_deps = [o["mocap_filtered"], stamp("simulate"), *scenario]

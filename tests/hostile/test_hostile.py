@@ -365,6 +365,13 @@ def test_broken_run(built, case, tmp_path):
     assert not out.exists() and not Path(f"{out}.provenance.json").exists()
     lines = [x for x in built.make.stderr.splitlines() if x.startswith(f"failed: lab/{case.name} (")]
     assert lines == [f"failed: lab/{case.name} ({case.stage}): {error}"], lines
+    if "file not found (named by " in error:
+        # a file the manifest or a scenario names: said once, by the stage, as make names it
+        file = error.split(":", 1)[0]
+        said = [x for x in built.make.stderr.splitlines()
+                if x.startswith("error:") and Path(x[7:].split(":", 1)[0]).name == Path(file).name]
+        assert said == [f"error: {error}"], said
+        assert file.startswith("raw/lab/"), error
     r = _rerun_stage(root, out, tmp_path)
     assert r.returncode == 2, r.stderr
     msg = [x for x in r.stderr.splitlines() if x.strip()]
