@@ -127,7 +127,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not _is_bad_input(err):
             raise
         where = getattr(err, "path", None) or "<input>"
-        line = shown(f"{where}: {err.message}")  # type: ignore[attr-defined]
+        line = f"{where}: {err.message}"  # type: ignore[attr-defined]
+        if stage is not None:  # its files come from the manifest, resolved: name them as make
+            line = shown(line)
         print(f"error: {line}", file=sys.stderr)
         if out is not None:
             _remove_stale(out, _stage_inputs(args, inputs))
