@@ -1,4 +1,4 @@
-"""`make` killed with SIGKILL at random moments, at full size (#15 item 6).
+"""`make` killed with SIGKILL at random moments, at full size.
 
 The whole small demo campaign (``reconflab synth --small``: seven runs of every kind) is built
 once uninterrupted in a scratch project (the reference, SOURCE_DATE_EPOCH set; its three thrust

@@ -1,4 +1,4 @@
-"""Model speed (issue 3, "Speed"): model.simulate against a dense eq. 16 and MuJoCo.
+"""Model speed (the model's speed target): model.simulate against a dense eq. 16 and MuJoCo.
 
 Measured side by side in one run, repetitions interleaved, medians of CPU time on one core
 (BLAS/OpenMP threads pinned to 1 before numpy loads):
@@ -70,7 +70,7 @@ HYDROSTATIC = ROOT / "model" / "scenarios" / "hydrostatic.toml"
 RESULTS = Path(__file__).resolve().parent / "results" / "bench_model.json"
 CHAIN_SIZES = (2, 4, 8, 16, 32, 64)
 DENSE_MAX_N = 32
-TARGET_S_PER_60S = 0.060  # issue 3: 60 s of the hydrostatic scenario in < 60 ms
+TARGET_S_PER_60S = 0.060  # 60 s of the hydrostatic scenario in < 60 ms
 CB_MASS = 1e-4  # kg, the child body that carries the buoyancy in the MuJoCo model
 G = 9.80665
 FREE = "model integrate, fluid-free bodies"  # the physics MuJoCo integrates

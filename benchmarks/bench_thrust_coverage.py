@@ -1,4 +1,4 @@
-"""Coverage of the thrust fit's 95 % intervals on logs that start with their tare (#15 item 1).
+"""Coverage of the thrust fit's 95 % intervals on logs that start with their tare.
 
 Not a speed benchmark. Each log comes from tests/thrust/tare_synth.py (3 cells at 200 Hz,
 1.2 N white noise per cell, 0.18 N quantisation, a 0.4 s first-order lag, tare offsets of a
@@ -7,7 +7,7 @@ short tare, partial tare, drift, up-down, down staircase) and goes through the p
 ingest, filter, plateau detection and fit with its offset (as ``make`` does). Methods, on
 the same logs:
 
-- ``before``: the fit without the tare reference (main before issue #15);
+- ``before``: the fit without the tare reference (before the tare reference was added);
 - ``after``: with :func:`pipeline.thrust.plateaus.tare_reference` (the tare observes the
   offset when no plateau overlaps it; see pipeline/thrust/fit.py "Tare");
 - ``gls_shared``: the tare plateau left out, the tare as the observation of the offset

@@ -119,7 +119,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_BAD_INPUT
         # "ok" before the attempt: a command killed after its output is in place (SIGKILL
         # skips everything after) leaves the record an uninterrupted run ends with; one
-        # killed before leaves no output, so make runs it again (#15 item 6)
+        # killed before leaves no output, so make runs it again
         write_status(StageStatus(stage, out, "ok"))
     try:
         status = args.func(args)

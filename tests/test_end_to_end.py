@@ -78,7 +78,7 @@ def test_second_make_has_nothing_to_do(project):
 
 
 def test_identification_predicts_the_held_out_decays_and_finds_the_truths_roll_damping(project):
-    """#13 on the demo (its truth has the unmodelled rod): the validation runs' primary MSE
+    """On the demo (its truth has the unmodelled rod): the validation runs' primary MSE
     drops at least 5x, and the pair's roll damping moves toward truth.toml's. What a decay
     measures is the assembly's damping about its swing axis (the modules' K_p and their
     translational damping at the 0.3 m lever arm, tests/identify/assembly_damping.py); its

@@ -1,4 +1,4 @@
-"""Interrupted and concurrent builds (#15 item 6).
+"""Interrupted and concurrent builds.
 
 - A writer killed by SIGKILL in the middle of an atomic write leaves the old file (or none)
   and a hidden temporary that the next write of that file removes; a command killed right

@@ -1,5 +1,5 @@
 """A lab's own data first: a campaign of measurement-only runs from a real recording builds
-with `make campaign-NAME` into a report with no model (#17).
+with `make campaign-NAME` into a report with no model.
 
 The recording is the real Vicon bag of tests/data (rigid-body-motion's test data, MIT): a
 TransformStamped body at 50 Hz and the camera's nav_msgs/Odometry at 200 Hz.

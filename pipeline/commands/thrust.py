@@ -695,7 +695,7 @@ def run_thrust_run(args: argparse.Namespace) -> int:
         with located(args.input, {**_run_origins(campaign, run, args),
                                   **_option_origins(args, args.input)}):
             return _run_thrust_run(args, campaign, run)
-    except ThrustFitError as err:  # what the log holds: blame the raw log (#15 item 5)
+    except ThrustFitError as err:  # what the log holds: blame the raw log
         logs = [f for f in run.files if f.suffix.lower() == ".csv"] or list(run.files)
         if err.path != str(args.input) or err.key is not None or not logs:
             raise

@@ -766,7 +766,7 @@ def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
     filt, filter_origins = _filter_settings(t.sub("filter"), defaults["filter"])
     fit, fit_origins = _fit_settings(fit_table, defaults["fit"])
     bodies = _str_map(t, "bodies")
-    # hostile corpus (#15 item 5): one source tracked as two bodies is a mistake, not a pair
+    # one source tracked as two bodies is a mistake, not a pair
     seen: dict[str, str] = {}
     for body, source in bodies.items():
         if source in seen:
@@ -893,7 +893,7 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
         raise ManifestError(shown, "identify: expected a table ([identify])")
     truth = _truth_file(top, root)
     top.finish()
-    # hostile corpus (#15 item 5): two runs must not write the same files (their slugs)
+    # two runs must not write the same files (their slugs)
     slugs: dict[str, str] = {}
     for rname in runs:
         slug = run_slug(rname)

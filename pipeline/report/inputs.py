@@ -223,7 +223,7 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
     vehicle_errors: dict[str, str] = {}
     for v in campaign.vehicles.values():
         # a missing or unreadable parameter file is shown in the vehicles table with its
-        # error (the runs naming the vehicle fail on it); the page is still built (#15, #17)
+        # error (the runs naming the vehicle fail on it); the page is still built
         if not v.params.exists():
             vehicle_errors[v.name] = f"{v.params}: file not found"
             continue

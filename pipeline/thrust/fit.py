@@ -25,7 +25,7 @@ Unweighted fits (tables of points without standard errors) keep the scaling: wit
 sensor noise the residual variance is all there is. ``FitOptions.holdout_pwm_us`` leaves
 a level out of the fit and predicts it (:func:`prediction`).
 
-Tare (issue #15): a load-cell log is tared by subtracting the mean of its no-thrust
+Tare: a load-cell log is tared by subtracting the mean of its no-thrust
 segment, T_hat = T + e_t, from every sample. A plateau mean is then
 y_i = f(n_i) + e_i - e_t, with e_i its own error (var s_i^2, the autocorrelation-corrected
 se of :mod:`pipeline.thrust.plateaus`) and e_t the tare's error, shared by every plateau:
@@ -71,7 +71,7 @@ intervals was 95.5 / 95.2 % (K_L / K_Q) before this change and is 95.2 / 95.2 % 
 tare-first shape alone drew 91 / 92 % of 100 logs (92.5 / 94 % of seeds 0-199, where the
 oracle fit with the true plateau variances and the normal quantile had 94 / 94.5 % on the
 same logs), the same structure with other seeds (drift, partial tare, down staircase)
-95-97 %: the low tare-first figures (also issue #15's 89 % of 79 seeds) are draws, not the
+95-97 %: the low tare-first figures are draws, not the
 covariance (binomial sd 2.2 % at 100 logs). The
 plateau se of :mod:`pipeline.thrust.plateaus` is 0.96 +- 0.11 of the true one (batch means
 of 10 batches: 0.78, biased low by the filter's correlation), and chi2_red averages

@@ -1,4 +1,4 @@
-"""Messages that match the case (#17 item 6): the command line's advice names options, the
+"""Messages that match the case: the command line's advice names options, the
 manifest's names keys, and both point at docs/formats.md for the keys."""
 
 from __future__ import annotations

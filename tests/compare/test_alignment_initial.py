@@ -1,5 +1,5 @@
 """With ``--alignment initial`` the trajectory fit is only a cross-check: when it cannot be
-computed the comparison still runs, with a note (#17: it used to fail the same way)."""
+computed the comparison still runs, with a note (it used to fail the same way)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""A manifest release/onset time stands when the detection cannot cross-check it (#17)."""
+"""A manifest release/onset time stands when the detection cannot cross-check it."""
 
 from __future__ import annotations
 

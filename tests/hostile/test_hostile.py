@@ -5,7 +5,7 @@ runs of every container and format (ROS1 bag, ROS2 sqlite3 and mcap, QTM TSV, CS
 load-cell log) beside one broken run per data case and per run-level manifest case, and
 runs with hostile names; each manifest-level case is a campaign of its own (plus two
 campaign folders whose names differ only in `-` and `_`). A single `make -k -j2` builds it
-all. Each case then checks the house contract (PREAMBLE, issue 15 item 5):
+all. Each case then checks the house contract (PREAMBLE):
 
 - one line naming the file (and the manifest key where one names it), in the stage's status
   record and in make's output;

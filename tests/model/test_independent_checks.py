@@ -1,4 +1,4 @@
-"""Independent physics checks of the simulator (second review of issue 3).
+"""Independent physics checks of the simulator.
 
 Each test compares the simulator with a law it must obey that is derived here without the
 model's own helpers (model.composite shares kirchhoff/restoring with the simulator, so a

@@ -127,7 +127,7 @@ def test_bad_fit_and_bad_vehicle_file_are_one_line(labweek, tmp_path, capsys):
     assert "'K_Q' must be a number, got str" in _one_error_line(capsys)
     doc["K_Q"] = 2e-4
     fit.write_text(json.dumps(doc))
-    # an unreadable vehicle file no longer stops the campaign pages (#15 item 5, #17 item 2):
+    # an unreadable vehicle file no longer stops the campaign pages:
     # the vehicles table shows it with its error; the runs that simulate with it fail on it
     (manifest.parent / "vehicles" / "small.toml").write_text("mass = [")
     assert main(["report-campaign", str(manifest), "--processed", str(processed),

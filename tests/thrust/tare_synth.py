@@ -1,4 +1,4 @@
-"""Generated thrust-stand logs that begin (or not) with their tare (issue #15 item 1).
+"""Generated thrust-stand logs that begin (or not) with their tare.
 
 The rig of the issue: three cells at 200 Hz, 1.2 N white noise per cell, readings
 quantised to 0.18 N, tare offsets of a few newtons drawn per seed; the thruster follows

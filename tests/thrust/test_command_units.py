@@ -181,7 +181,7 @@ def test_ingest_loadcell_without_the_unit_refuses_the_counts(cli, tmp_path: Path
 
 
 def test_the_old_500_sample_window_at_10_hz_is_refused_with_both_numbers(cli, tmp_path: Path):
-    """#17: at 10 Hz the paper's 500 samples are 50 s, five plateaus of 10 s."""
+    """At 10 Hz the paper's 500 samples are 50 s, five plateaus of 10 s."""
     status, err = cli("thrust", FILE, "--out", tmp_path / "f.json", "--sample-rate-hz", "10",
                       *CF, "--mean-window", "500")
     assert status == 2 and len(err.strip().splitlines()) == 1

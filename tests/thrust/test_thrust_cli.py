@@ -122,7 +122,7 @@ def test_raw_log_end_to_end_with_figure(cli, tmp_path: Path) -> None:
     assert doc["K_L_ci95"][0] < doc["K_L"] < doc["K_L_ci95"][1]
     assert doc["weighted"] is True and doc["offset"] is not None
     assert len(doc["plateaus"]) == len(RIG.levels)
-    # the first plateau (1500 us) is the tare segment: it observes the offset (issue #15)
+    # the first plateau (1500 us) is the tare segment: it observes the offset
     assert doc["tare"]["role"] == "plateau" and doc["tare"]["plateaus"] == [0]
     assert 0 < doc["tare"]["se_n"] < doc["plateaus"][0]["se"] * 1.5
     assert {"pwm", "mean", "std", "se", "samples", "t_start", "t_end", "direction"} <= set(

@@ -1,4 +1,4 @@
-"""The tare of a load-cell log as the fit's zero reference (issue #15 item 1).
+"""The tare of a load-cell log as the fit's zero reference.
 
 Logs from tare_synth (3 cells, 200 Hz, 1.2 N noise per cell, 0.18 N quantisation, 0.4 s
 lag, tare offsets of a few N, 1525..1700 us in 25 us steps held 30 s) through ingest,
