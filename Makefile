@@ -68,19 +68,30 @@ rules_key = rules $(RAW) $(PROCESSED) $(REPORTS): $(shell cksum $(RAW)/*/campaig
 same = $(and $(findstring $1,$2),$(findstring $2,$1))
 update = $(if $(call same,$2,$(file <$1)),,$(shell mkdir -p $(dir $1))$(file >$1,$2))
 
+# Rebuilds go by content: the rules make a raw, scenario, parameter or fit file's consumers
+# depend on its signature, processed/.signatures/<file>.sha256, which SIGN rewrites only when
+# the file's SHA-256 changed (re-hashing only files whose size or mtime moved). It runs once
+# as make reads the rules, standard library only; with -n/-q/-t it writes nothing and names
+# the signatures it would rewrite, which are then forced (pipeline/rules/signatures.py).
+SIGN := $(PYTHON) -I -S pipeline/rules/signatures.py
+sign_failed = $(if $(filter 0,$(.SHELLSTATUS)),,$(error $(SIGN) $(PROCESSED) failed (above)))
+
 ifdef NEED_RULES
 ifdef DRY_RUN
 -include $(RULES)
 $(if $(call same,$(rules_key),$(file <$(RULES_KEY))),,$(info note: $(RULES) is out of date; \
   make -n shows the rules as last generated (a plain make regenerates them)))
+STALE_SIGNATURES := $(shell $(SIGN) $(PROCESSED) --check)$(sign_failed)
+$(if $(STALE_SIGNATURES),$(eval $(STALE_SIGNATURES): FORCE))
 else
 $(call update,$(RULES_KEY),$(rules_key))
 include $(RULES)
+$(shell $(SIGN) $(PROCESSED))$(sign_failed)
 # Also stale when a scenario or module file the rules were made from is gone, one they
 # found missing appeared, or a settings stamp is gone (forced once per make, not in a loop).
 RULES_STALE := $(filter-out $(wildcard $(RULES_INPUTS) $(SETTINGS_STAMPS)),$(RULES_INPUTS) \
   $(SETTINGS_STAMPS))$(wildcard $(RULES_ABSENT))
-$(RULES): $(RULES_KEY) $(wildcard $(RULES_INPUTS)) $(SOURCES) \
+$(RULES): $(RULES_KEY) $(wildcard $(RULES_INPUT_DEPS)) $(SOURCES) \
   $(if $(RULES_STALE),$(if $(MAKE_RESTARTS),,FORCE)) \
   $(if $(MANIFESTS),,$(RAW)/demo/campaign.toml) | $(VENV_STAMP)
 	$(call update,$(RULES_KEY),$(rules_key))

@@ -1,6 +1,7 @@
 """The Makefile and the generated rules (pipeline.rules.makerules), run by real make in a
 scratch project with a stand-in CLI: each change rebuilds exactly what depends on it,
-whatever the mtimes, and nothing is skipped silently."""
+whatever the mtimes, a touched but unchanged file rebuilds nothing, and nothing is skipped
+silently."""
 
 from __future__ import annotations
 
@@ -166,6 +167,13 @@ def touch_later(path: Path) -> None:
     os.utime(path, (future, future))
 
 
+def change_later(path: Path) -> None:
+    """Change ``path``'s content (one more line) and make it newer than everything built."""
+    with open(path, "a") as fh:
+        fh.write("\n")
+    touch_later(path)
+
+
 def edit(path: Path, old: str, new: str, *, old_mtime: bool = True) -> None:
     """Change a file's text, optionally keeping an old mtime (as tar or cp -p would)."""
     text = path.read_text()
@@ -193,20 +201,88 @@ def test_full_build_then_nothing_to_do(project):
     assert calls(project, rules=True) == []  # no command, not even the generator
 
 
-def test_touching_one_raw_file_rebuilds_exactly_its_run(project):
+def test_changing_one_raw_file_rebuilds_exactly_its_run(project):
     built(project, "-j2")
     calls(project)
-    touch_later(project / "raw/c1/hs2.bag")
+    change_later(project / "raw/c1/hs2.bag")
     built(project)
     assert calls(project) == sorted([
         "c1 ingest-run hs2", "c1 filter-run hs2", "c1 quality-run hs2", "c1 simulate-run hs2",
         "c1 compare-run hs2", "c1 report-run hs2", *CAMPAIGN_PAGES, *IDENTIFY])
 
 
+def outputs_state(project: Path) -> dict[str, tuple[int, str]]:
+    """mtime and SHA-256 of every file make wrote (the signatures' stat memo aside: it
+    records the new mtimes)."""
+    return {k: v for k, v in tree(project).items()
+            if k.startswith(("processed/", "reports/")) and not k.endswith("stat.json")
+            and (project / k).is_file()}
+
+
+def targets(project: Path) -> list[str]:
+    """The campaign targets of the generated rules (pages, paper exports, identification)."""
+    text = (project / "processed/rules.mk").read_text()
+    return text.split("\nCAMPAIGN_TARGETS := ", 1)[1].split("\n", 1)[0].split()
+
+
+def test_touching_every_raw_file_unchanged_rebuilds_nothing(project):
+    built(project, "-j2")
+    calls(project, rules=True)
+    before = outputs_state(project)
+    for p in (project / "raw").rglob("*"):  # manifest, raw logs, scenarios, modules, fits
+        touch_later(p)
+    r = make(project)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines() == ["report: reports/c1/index.html"]
+    assert calls(project, rules=True) == []  # no stage, not even the rule generator
+    assert outputs_state(project) == before  # no output rewritten, no mtime moved
+    # make agrees that every target is up to date (`all` itself has a recipe: -q says 1)
+    assert make(project, "-q", *targets(project)).returncode == 0
+    dry = make(project, "-n", *targets(project))
+    assert dry.returncode == 0 and "fake" not in dry.stdout, dry.stdout  # nothing it would run
+    assert calls(project, rules=True) == [] and outputs_state(project) == before
+
+
+def test_one_changed_byte_rebuilds_its_run_whatever_its_mtime(project):
+    bag = project / "raw/c1/hs2.bag"
+    bag.write_text("a")
+    built(project)
+    calls(project)
+    bag.write_text("b")  # same size
+    touch_later(bag)
+    assert make(project, "-q", "reports/c1/runs/hs2.html").returncode != 0
+    assert make(project, "-q", "reports/c1/runs/hs1.html").returncode == 0
+    assert "c1/hs2" in make(project, "-n").stdout
+    built(project)
+    run = ["ingest-run", "filter-run", "quality-run", "simulate-run", "compare-run",
+           "report-run"]
+    assert calls(project) == sorted([*(f"c1 {c} hs2" for c in run), *CAMPAIGN_PAGES,
+                                     *IDENTIFY])
+    sig = project / "processed/.signatures/raw/c1/hs2.bag.sha256"
+    assert sig.read_text() == f"{hashlib.sha256(b'b').hexdigest()}  raw/c1/hs2.bag\n"
+    bag.write_text("c")
+    os.utime(bag, (1e9, 1e9))  # older than every output, as cp -p or tar would leave it
+    built(project)
+    assert calls(project) == sorted([*(f"c1 {c} hs2" for c in run), *CAMPAIGN_PAGES,
+                                     *IDENTIFY])
+    built(project)
+    assert calls(project) == []
+
+
+def test_signatures_of_an_existing_build_keep_it_up_to_date(project):
+    """Outputs built before signatures existed (a tree from an older version) are not
+    rebuilt: the first signatures take their files' mtimes."""
+    built(project)
+    calls(project)
+    shutil.rmtree(project / "processed/.signatures")
+    built(project)
+    assert calls(project) == []
+
+
 def test_thrust_log_rebuilds_the_fit_and_the_runs_that_use_it(project):
     built(project)
     calls(project)
-    touch_later(project / "raw/c1/th1.csv")
+    change_later(project / "raw/c1/th1.csv")
     built(project)
     got = calls(project)
     assert "c1 thrust-run th1" in got and "c1 simulate-run hd1" in got
@@ -223,13 +299,12 @@ def test_odd_run_names_get_safe_targets(project):
 def test_a_scenario_parameter_file_resimulates_the_runs_using_it(project):
     built(project)
     calls(project)
-    touch_later(project / "raw/c1/sphere.toml")  # named by hs.toml (hs1, hs2), not hd.toml
+    change_later(project / "raw/c1/sphere.toml")  # named by hs.toml (hs1, hs2), not hd.toml
     built(project)
     assert calls(project) == sorted([
         *(f"c1 {c}-run {r}" for c in ("simulate", "compare", "report") for r in ("hs1", "hs2")),
         *CAMPAIGN_PAGES, *IDENTIFY])
-    os.utime(project / "raw/c1/sphere.toml", (1e9, 1e9))  # back in the past
-    touch_later(project / "raw/c1/fits/t200.json")  # a thruster's `fit = ...` of hd1's modules
+    change_later(project / "raw/c1/fits/t200.json")  # a thruster's `fit = ...` of hd1's modules
     built(project)
     assert calls(project) == sorted(["c1 simulate-run hd1", "c1 compare-run hd1",
                                      "c1 report-run hd1", *CAMPAIGN_PAGES, *IDENTIFY])
@@ -361,7 +436,7 @@ def test_dry_run_writes_nothing(tmp_path):
     built(project)
     calls(project)
     edit(project / "raw/c1/campaign.toml", 'notes = "first"', 'notes = "second"')
-    touch_later(project / "raw/c1/hs2.bag")
+    change_later(project / "raw/c1/hs2.bag")
     before = tree(project)
     r = make(project, "-n")
     assert r.returncode == 0, r.stderr
@@ -406,8 +481,11 @@ def test_rules_for_named_files(project):
     rules = render_rules([project / "raw/c1/campaign.toml"], project)
     sim = next(line for line in rules.text.splitlines()
                if line.startswith("processed/c1/hd1/sim.parquet:"))
-    for dep in ("raw/c1/hd.toml", "raw/c1/standard.toml", "raw/c1/fits/t200.json",
-                "processed/c1/th1/thrust_fit.json", "processed/c1/hd1/.settings/simulate.json"):
+    for raw in ("raw/c1/hd.toml", "raw/c1/standard.toml", "raw/c1/fits/t200.json"):
+        # a file no rule writes stands as its content signature
+        assert f"processed/.signatures/{raw}.sha256" in sim.split(), raw
+        assert raw not in sim.split(), raw
+    for dep in ("processed/c1/th1/thrust_fit.json", "processed/c1/hd1/.settings/simulate.json"):
         assert dep in sim.split(), dep
     assert "campaign.toml" not in sim  # the settings stamp stands for the manifest
     named, tomls = scenario_files(project / "raw/c1/hd.toml")

@@ -5,7 +5,11 @@ processed/<campaign>/<run>/ depends on
 
 - the files its stage reads: the run's raw files or the upstream outputs, and for the
   simulation and the comparison the scenario and every file it names (module parameter
-  files and their thrusters' ``fit = ...`` documents, see :func:`scenario_files`);
+  files and their thrusters' ``fit = ...`` documents, see :func:`scenario_files`). A file
+  no rule writes (a raw, scenario, parameter or fit file) stands in the rules as its
+  content signature, processed/.signatures/<file>.sha256 (:mod:`pipeline.rules.signatures`,
+  refreshed by the Makefile as it reads the rules): a touched but unchanged file rebuilds
+  nothing;
 - the run's settings stamp of that stage, processed/<c>/<run>/.settings/<stage>.json: the
   canonical JSON of exactly the manifest values the stage uses (the campaign defaults it
   inherits included, :data:`RUN_SETTINGS`). :func:`write_stamps` rewrites a stamp only when
@@ -36,6 +40,7 @@ from typing import Any
 from pipeline.core.errors import ManifestError, PipelineError
 from pipeline.core.layout import campaign_stamp, run_outputs, settings_stamp
 from pipeline.core.manifest import MANIFEST_NAME, Campaign, Run, load_campaign, run_slug
+from pipeline.rules.signatures import list_path, signature_path
 
 #: The CLI module of each stage; a stage's sources are the project modules it imports,
 #: followed transitively (imports inside functions included), plus its package data.
@@ -316,6 +321,17 @@ def write_stamps(stamps: Mapping[str, str]) -> list[str]:
 
 
 @dataclass(frozen=True)
+class _Rule:
+    """One stage rule, rendered once every target is known (a prerequisite that no rule
+    writes becomes its content signature)."""
+
+    target: str
+    deps: tuple[str, ...]
+    stage: str
+    command: str
+
+
+@dataclass(frozen=True)
 class Rules:
     """What ``reconflab rules`` writes.
 
@@ -335,7 +351,7 @@ class _Generator:
         self.keep_going = keep_going
         self.processed = processed
         self.reports = reports
-        self.lines: list[str] = []
+        self.lines: list[str | _Rule] = []
         self.src_vars: dict[str, str] = {}
         self.targets: set[str] = set()
         self.named: dict[str, str] = {}  # file -> "named by KEY in FILE" (its first naming)
@@ -359,13 +375,31 @@ class _Generator:
         uncertainty (:data:`RUN_STAGES`) do not stop make when they fail: their status
         record says so, the campaign pages show it and ``reconflab status`` (make's last
         step) fails."""
-        deps = list(dict.fromkeys(deps))
         self.targets.add(target)
-        self.lines.append(f"{_esc(target)}: {' '.join(_esc(d) for d in deps)} "
-                          f"{self.sources(stage)} | $(VENV_STAMP)")
-        ignore = "-" if stage in RUN_STAGES else ""
-        self.lines.append(f"\t{ignore}$(RECONFLAB) {command}")
-        self.lines.append("")
+        self.lines.append(_Rule(target, tuple(dict.fromkeys(deps)), stage, command))
+
+    def signed(self) -> list[str]:
+        """The files named by manifests and scenarios that no rule writes, sorted."""
+        return sorted(f for f in self.named if f not in self.targets)
+
+    def dep(self, path: str) -> str:
+        """A prerequisite as the rules name it: a signed file by its signature."""
+        if path in self.named and path not in self.targets:
+            return signature_path(self.processed, path)
+        return path
+
+    def rendered(self) -> list[str]:
+        """The rule lines, prerequisites resolved."""
+        out: list[str] = []
+        for item in self.lines:
+            if isinstance(item, str):
+                out.append(item)
+                continue
+            ignore = "-" if item.stage in RUN_STAGES else ""
+            out += [f"{_esc(item.target)}: {' '.join(_esc(self.dep(d)) for d in item.deps)} "
+                    f"{self.sources(item.stage)} | $(VENV_STAMP)",
+                    f"\t{ignore}$(RECONFLAB) {item.command}", ""]
+        return out
 
     def name(self, path: Path, key: str, source: Path) -> str:
         rel = self.rel(path)
@@ -577,11 +611,16 @@ class _Generator:
 
     def render(self) -> str:
         named = []
-        for path, how in sorted(self.named.items()):
-            if path in self.targets:  # e.g. a fit document that a thrust run writes
-                continue
-            fail = _fail(f"error: {path}: file not found ({how})")
-            named += [f"{_esc(path)}:", f"\t-@test -e {_q(path)} || {{ {fail}; }}"]
+        signed = self.signed()  # not e.g. a fit document that a thrust run writes
+        for path in signed:
+            fail = _fail(f"error: {path}: file not found ({self.named[path]})")
+            sig = signature_path(self.processed, path)
+            named += [f"{_esc(path)}:", f"\t-@test -e {_q(path)} || {{ {fail}; }}",
+                      f"{_esc(sig)}: | {_esc(path)}",
+                      f"\t@$(SIGN) {_q(self.processed)} {_q(path)}"]
+        self.stamps[list_path(self.processed)] = "".join(f"{f}\n" for f in signed)
+        rules_deps = [self.dep(f) for f in sorted(self.inputs)]
+        lines = self.rendered()
         out = [
             "# Generated by `reconflab rules` from the campaign manifests; do not edit.",
             "# The Makefile regenerates it when the manifests, the scenario and module files",
@@ -589,12 +628,15 @@ class _Generator:
             "",
             *(f"{var} := {value}" for var, value in sorted(self.src_vars.items())),
             "",
-            *self.lines,
-            "# Every file the manifests and scenarios name: a missing one fails its targets.",
+            *lines,
+            "# Every file the manifests and scenarios name: a missing one fails its targets;",
+            "# its signature (the Makefile refreshes them as it reads these rules) is what",
+            "# its consumers depend on.",
             *named,
             "",
             "# What the Makefile checks to know these rules are current.",
             f"RULES_INPUTS := {' '.join(_esc(f) for f in sorted(self.inputs))}",
+            f"RULES_INPUT_DEPS := {' '.join(_esc(f) for f in rules_deps)}",
             f"RULES_ABSENT := {' '.join(_esc(f) for f in sorted(self.absent))}",
             f"SETTINGS_STAMPS := {' '.join(_esc(f) for f in sorted(self.stamps))}",
             "$(SETTINGS_STAMPS):",
@@ -626,7 +668,7 @@ def campaign_rules(campaign: Campaign, project_root: Path, processed: str = "pro
     its final targets (the pages)."""
     g = _Generator(project_root, processed, reports)
     g.campaign_rules(campaign)
-    return g.lines, g.campaign_targets
+    return g.rendered(), g.campaign_targets
 
 
 def campaign_manifests(raw: Path) -> list[Path]:
