@@ -185,7 +185,14 @@ def edit(path: Path, old: str, new: str, *, old_mtime: bool = True) -> None:
 
 CAMPAIGN_PAGES = ["c1 report-campaign", "c1 report-paper", "c1 summarize"]
 #: the identification and its page: rebuilt when a run's simulation or comparison is
-IDENTIFY = ["c1 identify", "c1 report-identify"]
+# the identification, and the motion runs' pages: each draws its identified simulation
+IDENTIFY = ["c1 identify", "c1 report-identify", "c1 report-run hd1", "c1 report-run hs1",
+            "c1 report-run hs2"]
+
+
+def expected(*commands: str) -> list[str]:
+    """The commands a build should run, once each, sorted as calls() gives them."""
+    return sorted(set(commands))
 
 
 def test_full_build_then_nothing_to_do(project):
@@ -206,9 +213,9 @@ def test_changing_one_raw_file_rebuilds_exactly_its_run(project):
     calls(project)
     change_later(project / "raw/c1/hs2.bag")
     built(project)
-    assert calls(project) == sorted([
+    assert calls(project) == expected(
         "c1 ingest-run hs2", "c1 filter-run hs2", "c1 quality-run hs2", "c1 simulate-run hs2",
-        "c1 compare-run hs2", "c1 report-run hs2", *CAMPAIGN_PAGES, *IDENTIFY])
+        "c1 compare-run hs2", "c1 report-run hs2", *CAMPAIGN_PAGES, *IDENTIFY)
 
 
 def outputs_state(project: Path) -> dict[str, tuple[int, str]]:
@@ -251,20 +258,21 @@ def test_one_changed_byte_rebuilds_its_run_whatever_its_mtime(project):
     bag.write_text("b")  # same size
     touch_later(bag)
     assert make(project, "-q", "reports/c1/runs/hs2.html").returncode != 0
-    assert make(project, "-q", "reports/c1/runs/hs1.html").returncode == 0
+    # hs1's own outputs are current (its page is not: it draws the identification)
+    assert make(project, "-q", "processed/c1/hs1/comparison.json").returncode == 0
     assert "c1/hs2" in make(project, "-n").stdout
     built(project)
     run = ["ingest-run", "filter-run", "quality-run", "simulate-run", "compare-run",
            "report-run"]
-    assert calls(project) == sorted([*(f"c1 {c} hs2" for c in run), *CAMPAIGN_PAGES,
-                                     *IDENTIFY])
+    assert calls(project) == expected(*(f"c1 {c} hs2" for c in run), *CAMPAIGN_PAGES,
+                                      *IDENTIFY)
     sig = project / "processed/.signatures/raw/c1/hs2.bag.sha256"
     assert sig.read_text() == f"{hashlib.sha256(b'b').hexdigest()}  raw/c1/hs2.bag\n"
     bag.write_text("c")
     os.utime(bag, (1e9, 1e9))  # older than every output, as cp -p or tar would leave it
     built(project)
-    assert calls(project) == sorted([*(f"c1 {c} hs2" for c in run), *CAMPAIGN_PAGES,
-                                     *IDENTIFY])
+    assert calls(project) == expected(*(f"c1 {c} hs2" for c in run), *CAMPAIGN_PAGES,
+                                      *IDENTIFY)
     built(project)
     assert calls(project) == []
 
@@ -286,7 +294,9 @@ def test_thrust_log_rebuilds_the_fit_and_the_runs_that_use_it(project):
     built(project)
     got = calls(project)
     assert "c1 thrust-run th1" in got and "c1 simulate-run hd1" in got
-    assert not any(c.endswith(("hs1", "hs2")) for c in got)
+    # the free decays are not redone (their pages are: they draw the new identification)
+    assert [c for c in got if c.endswith(("hs1", "hs2"))] == ["c1 report-run hs1",
+                                                              "c1 report-run hs2"]
 
 
 def test_odd_run_names_get_safe_targets(project):
@@ -301,13 +311,13 @@ def test_a_scenario_parameter_file_resimulates_the_runs_using_it(project):
     calls(project)
     change_later(project / "raw/c1/sphere.toml")  # named by hs.toml (hs1, hs2), not hd.toml
     built(project)
-    assert calls(project) == sorted([
+    assert calls(project) == expected(
         *(f"c1 {c}-run {r}" for c in ("simulate", "compare", "report") for r in ("hs1", "hs2")),
-        *CAMPAIGN_PAGES, *IDENTIFY])
+        *CAMPAIGN_PAGES, *IDENTIFY)
     change_later(project / "raw/c1/fits/t200.json")  # a thruster's `fit = ...` of hd1's modules
     built(project)
-    assert calls(project) == sorted(["c1 simulate-run hd1", "c1 compare-run hd1",
-                                     "c1 report-run hd1", *CAMPAIGN_PAGES, *IDENTIFY])
+    assert calls(project) == expected("c1 simulate-run hd1", "c1 compare-run hd1",
+                                      "c1 report-run hd1", *CAMPAIGN_PAGES, *IDENTIFY)
 
 
 def test_editing_one_runs_note_rebuilds_its_page_and_the_campaign_pages(project):
@@ -325,9 +335,9 @@ def test_editing_one_runs_cutoff_rebuilds_that_run_only(project):
     manifest.write_text(manifest.read_text() + "\n[runs.hs2.filter]\nmocap_cutoff_hz = 4.0\n")
     os.utime(manifest, (1e9, 1e9))
     built(project)
-    assert calls(project) == sorted([
+    assert calls(project) == expected(
         "c1 filter-run hs2", "c1 quality-run hs2", "c1 simulate-run hs2", "c1 compare-run hs2",
-        "c1 report-run hs2", *CAMPAIGN_PAGES, *IDENTIFY])
+        "c1 report-run hs2", *CAMPAIGN_PAGES, *IDENTIFY)
     stamp = project / "processed/c1/hs2/.settings/filter.json"
     assert '"mocap_cutoff_hz": 4.0' in stamp.read_text()
     assert '"mocap_cutoff_hz": 5.0' in (project / "processed/c1/hs1/.settings/filter.json"
@@ -488,6 +498,10 @@ def test_rules_for_named_files(project):
     for dep in ("processed/c1/th1/thrust_fit.json", "processed/c1/hd1/.settings/simulate.json"):
         assert dep in sim.split(), dep
     assert "campaign.toml" not in sim  # the settings stamp stands for the manifest
+    for page in ("hs1", "hd1"):  # it draws the identified simulation: after the identification
+        rule = next(line for line in rules.text.splitlines()
+                    if line.startswith(f"reports/c1/runs/{page}.html:"))
+        assert "processed/c1/identify/identification.json" in rule.split(), page
     named, tomls = scenario_files(project / "raw/c1/hd.toml")
     assert [(n.path.name, n.key) for n in named] == [
         ("standard.toml", "modules.A.params"), ("t200.json", "thrusters[0].fit"),

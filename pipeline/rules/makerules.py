@@ -464,6 +464,9 @@ class _Generator:
         bands = ([f"{processed}/{campaign.root.name}/uncertainty/uncertainty.json"]
                  if campaign.uncertainty is not None else [])
         qualities: list[str] = []  # the campaign page's data-quality table reads them
+        # a motion run's page draws its identified simulation when there is one: after the
+        # identification, or its bytes would depend on the order make -j ran them in
+        identification = self.identification(campaign)
         for name, run in campaign.runs.items():
             o = outputs[name]
             raw = [self.name(f, f"runs.{name}.files", campaign.manifest) for f in run.files]
@@ -529,7 +532,7 @@ class _Generator:
                 summary_deps.append(o["comparison"])
                 page_deps = [o["comparison"], o["sim"], o["mocap_filtered"]]
                 paper_deps += page_deps
-                page_deps = [*page_deps, *bands]
+                page_deps = [*page_deps, *bands, *identification]
                 sims.append(o["sim"])
             page = f"{rdir}/runs/{run.slug}.html"
             self.rule(page, [*page_deps, stamp("report")], "report",
@@ -584,6 +587,14 @@ class _Generator:
         ]
         self.campaign_targets.extend(targets)
 
+    def identification(self, campaign: Campaign) -> list[str]:
+        """The identification document, [] when there is none (no motion runs or no
+        [identify] table in the manifest: identification is asked for by the table)."""
+        if campaign.identify is None or not any(
+                r.kind in ("hydrostatic", "hydrodynamic") for r in campaign.runs.values()):
+            return []
+        return [f"{self.processed}/{campaign.root.name}/identify/identification.json"]
+
     def identify_rule(self, campaign: Campaign, outputs: Mapping[str, Mapping[str, str]],
                       vehicle_files: list[str], parameter_files: list[str]) -> list[str]:
         """The identification's rule (none without motion runs or without an [identify]
@@ -592,7 +603,7 @@ class _Generator:
         vehicle and scenario files, and its settings stamp (the [identify] table and the
         runs' kinds)."""
         motion = [r for r in campaign.runs.values() if r.kind in ("hydrostatic", "hydrodynamic")]
-        if not motion or campaign.identify is None:  # identification is asked for by the table
+        if not self.identification(campaign):
             return []
         deps: list[str] = []
         for run in motion:
@@ -603,7 +614,7 @@ class _Generator:
                     "runs": {r.name: r.kind for r in motion}}
         stamp = self.stamp(f"{self.processed}/{campaign.root.name}/.settings/identify.json",
                            _canonical(settings))
-        target = f"{self.processed}/{campaign.root.name}/identify/identification.json"
+        target = self.identification(campaign)[0]
         self.rule(target, [*deps, stamp, *vehicle_files, *dict.fromkeys(parameter_files)],
                   "identify", f"identify {_q(self.rel(campaign.manifest))} --processed "
                   f"{_q(self.processed)} --out {_q(target)}")
