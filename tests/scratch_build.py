@@ -22,13 +22,23 @@ PROJECT_ROOT = Path(__file__).resolve().parent.parent
 VENV = PROJECT_ROOT / ".venv"
 EPOCH = "1700000000"
 OUTPUT_DIRS = ("processed", "reports")
+#: The signatures' memo of (size, mtime_ns) and hash times: build state that records the
+#: machine's clock, so two builds differ there (pipeline/rules/signatures.py).
+STAT_MEMO = "processed/.signatures/stat.json"
 
 
-def mini_raw(folder: Path, full: bool = False) -> Path:
+#: The identification of ``mini_raw(identify=True)``: the one free decay trains, a few
+#: residual evaluations (seconds, not the demo's minute).
+MINI_IDENTIFY = ('\n[identify]\ntraining = ["hydrostatic_1"]\nvalidation = []\n'
+                 'max_evaluations = 4\n')
+
+
+def mini_raw(folder: Path, full: bool = False, identify: bool = False) -> Path:
     """raw/ with campaign ``mini`` (generated into ``folder`` once, then reused): the small
     synthetic campaign's first free decay and a measurement-only run over its bag, or with
-    ``full`` the whole small campaign (seven runs)."""
-    raw = folder / ("raw_full" if full else "raw")
+    ``full`` the whole small campaign (seven runs); with ``identify`` the one-run campaign
+    also identifies its free decay's parameters (:data:`MINI_IDENTIFY`)."""
+    raw = folder / ("raw_full" if full else "raw_identify" if identify else "raw")
     if (raw / "mini" / "campaign.toml").exists():
         return raw
     tmp = folder / f".{raw.name}.partial"
@@ -43,7 +53,7 @@ def mini_raw(folder: Path, full: bool = False) -> Path:
         text = (f"{head}\n{run}\n\n[runs.tracking]\nkind = \"measurement\"\n"
                 'files = ["hydrostatic_1.bag"]\n'
                 'bodies = { A = "/qualisys/A/pose", B = "/qualisys/B/pose" }\n')
-        (camp / "campaign.toml").write_text(text)
+        (camp / "campaign.toml").write_text(text + (MINI_IDENTIFY if identify else ""))
         for p in camp.iterdir():
             if p.name.startswith(("hydrodynamic_", "thrust_", "hydrostatic_2")):
                 shutil.rmtree(p) if p.is_dir() else p.unlink()
@@ -95,11 +105,12 @@ def kill_group(proc: subprocess.Popen) -> None:
 
 
 def outputs(project: Path) -> dict[str, str]:
-    """SHA-256 of every file below processed/ and reports/, by path relative to the project."""
+    """SHA-256 of every file below processed/ and reports/, by path relative to the project
+    (but :data:`STAT_MEMO`)."""
     found = {}
     for d in OUTPUT_DIRS:
         for p in sorted((project / d).rglob("*")):
-            if p.is_file():
+            if p.is_file() and str(p.relative_to(project)) != STAT_MEMO:
                 found[str(p.relative_to(project))] = hashlib.sha256(p.read_bytes()).hexdigest()
     return found
 

@@ -3,8 +3,12 @@
 The build time every output records comes from SOURCE_DATE_EPOCH when it is set; paths below
 the project root are written relative to it, so that the same campaign built in two folders
 writes the same bytes; figure files carry no date (pipeline/report/figures.py). The end-to-end
-check builds the one-run campaign of tests/scratch_build.py in two scratch projects in
-different folders and compares every file under processed/ and reports/.
+check builds the one-run campaign of tests/scratch_build.py, with its identification, in two
+scratch projects in different folders and compares every file under processed/ and reports/:
+no document records a duration (the identification prints its times on stderr). The one file
+of build state that records the machine's clock, the signatures' stat memo
+(processed/.signatures/stat.json, pipeline/rules/signatures.py), is not a result and is left
+out. The full demo's check is benchmarks/bench_make.py.
 """
 
 from __future__ import annotations
@@ -73,7 +77,7 @@ def test_the_same_outputs_in_two_folders_are_the_same_bytes(tmp_path, monkeypatc
 @pytest.mark.skipif(not (PROJECT_ROOT / ".venv/.installed").exists(),
                     reason="needs the project's .venv (run `make setup`)")
 def test_two_clean_builds_in_different_folders_are_byte_identical(tmp_path_factory):
-    raw = sb.mini_raw(tmp_path_factory.getbasetemp())
+    raw = sb.mini_raw(tmp_path_factory.getbasetemp(), identify=True)
     projects = [sb.scratch_project(tmp_path_factory.mktemp(name) / "lab", raw)
                 for name in ("first", "second")]
     assert projects[0].parent.name != projects[1].parent.name
@@ -81,8 +85,10 @@ def test_two_clean_builds_in_different_folders_are_byte_identical(tmp_path_facto
     for i, project in enumerate(projects):
         r = sb.make(project, worker=i == 0)  # one through the warm worker, one in process
         assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+        assert "identify mini: done in" in r.stderr  # its times: on stderr, not in a file
         builds.append(sb.outputs(project))
     first, second = builds
+    assert all((p / sb.STAT_MEMO).is_file() for p in projects)  # left out of outputs()
     assert sorted(first) == sorted(second)
     assert [p for p in first if first[p] != second[p]] == []
     # what is compared: every stage's output, sidecar and status record, the rules, the
@@ -91,8 +97,13 @@ def test_two_clean_builds_in_different_folders_are_byte_identical(tmp_path_facto
     for part in ("processed/rules.mk", "processed/rules.key", "/.settings/",
                  "processed/mini/hydrostatic_1/sim.parquet", ".status/sim.parquet.json",
                  "reports/mini/index.html", "reports/mini/runs/hydrostatic_1.html",
-                 "reports/mini/paper/MANIFEST.json", ".svg", ".pdf", ".provenance.json"):
+                 "reports/mini/paper/MANIFEST.json", ".svg", ".pdf", ".provenance.json",
+                 "processed/mini/identify/identification.json", "reports/mini/identify.html",
+                 "processed/mini/identify/hydrostatic_1/sim.parquet",
+                 "processed/.signatures/raw/mini/hydrostatic_1.bag.sha256"):
         assert any(part in n for n in names), part
+    ident = json.loads((projects[0] / "processed/mini/identify/identification.json").read_text())
+    assert not [k for k in ident if "time_s" in k or "elapsed" in k], sorted(ident)
     for project in projects:
         text = (project / "reports/mini/index.html").read_text()
         assert "2023-11-14T22:13:20+00:00" in text and str(project) not in text

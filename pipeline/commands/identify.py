@@ -95,7 +95,8 @@ def run(args: argparse.Namespace) -> int:
         write_comparison(d / "comparison.json", redone.comparison, prov)
     doc = identification_document(ident, vehicle_files, settings.correlation_limit)
     doc["campaign"] = campaign.name
-    doc["wall_time_s"] = time.monotonic() - t0
     write_json(out, doc, prov)
-    progress(f"done in {time.monotonic() - t0:.1f} s: {out}")
+    # times go to stderr only: the document is what two builds of the same inputs share
+    progress(f"done in {time.monotonic() - t0:.1f} s (the fit {ident.fit.elapsed_s:.1f} s): "
+             f"{out}")
     return 0

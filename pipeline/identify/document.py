@@ -106,7 +106,6 @@ def identification_document(ident: Identification, vehicle_files: Mapping[str, s
         "jacobians": fit.jacobians,
         "simulations": fit.simulations,
         "optimizer_message": fit.message,
-        "fit_time_s": fit.elapsed_s,
         "training_runs": list(ident.split.training),
         "validation_runs": list(ident.split.validation),
         "channels": [{"run": pr.run, "channel": c, "unit": u, "noise_level": float(s),
