@@ -19,8 +19,26 @@ The baseline runs its CLI as ``python -m pipeline.cli`` from its worktree (this 
 ``reconflab`` script would import this tree). Prints a table of ratios with the date and
 the load average; writes benchmarks/results/bench_make.json.
 
+``--rebuild`` instead times what the README promises, against main's tree (default baseline
+``main``; each tree with its own warm worker, the venv's ``reconflab`` importing that tree),
+the two trees run alternately, ``SOURCE_DATE_EPOCH`` set, each with its own copy of
+/work/main's raw/demo (or a generated one):
+
+- a clean ``make campaign-demo``;
+- a no-op ``make campaign-demo``;
+- ``touch raw/demo/hydrostatic_1.bag`` (content unchanged), then ``make campaign-demo``;
+- this tree only: the bag's content changed (hydrostatic_2.bag's bytes), ``make
+  campaign-demo`` (what it rebuilds is listed), then its bytes restored and make again;
+  then a second clean build.
+
+and checks, for this tree, that the touched rebuild rewrote no file, that the restored
+rebuild and the second clean build are byte-identical with the first clean build (every file
+under processed/ and reports/ but the signatures' stat memo), and that they are. Writes
+benchmarks/results/bench_make_rebuild.json.
+
 Run: .venv/bin/python benchmarks/bench_make.py [--quick] [--repeat N] [--baseline REV]
          [--ingest-repeat N] [--jobs-rounds N]
+     .venv/bin/python benchmarks/bench_make.py --rebuild [--baseline REV] [--repeat N]
 """
 
 from __future__ import annotations
@@ -63,15 +81,17 @@ class Project:
     def __init__(self, name: str, path: Path, cli: str, env: dict[str, str]) -> None:
         self.name, self.path, self.cli, self.env = name, path, cli, env
 
-    def make(self, *args: str, extra_env: dict[str, str] | None = None) -> float:
-        """Wall seconds of ``make ARGS`` (which must succeed)."""
+    def make(self, *args: str, extra_env: dict[str, str] | None = None, check: bool = True
+             ) -> float:
+        """Wall seconds of ``make ARGS`` (which must succeed, with ``check``)."""
         cmd = ["make", "-C", str(self.path), "--no-print-directory", f"VENV={VENV}",
                f"VENV_STAMP={self.path / '.venv-ready'}", f"RECONFLAB={self.cli}", *args]
         t0 = time.perf_counter()
         r = subprocess.run(cmd, env={**self.env, **(extra_env or {})}, capture_output=True,
                            text=True)
         wall = time.perf_counter() - t0
-        if r.returncode != 0:
+        self.last = r
+        if r.returncode != 0 and check:
             raise RuntimeError(f"{self.name}: {' '.join(args)}: {r.stdout[-2000:]}"
                                f"{r.stderr[-2000:]}")
         return wall
@@ -224,6 +244,159 @@ def bench_ingest(projects: list[Project], repeat: int, worker_dir: Path) -> dict
     return times
 
 
+# --- --rebuild: the README's promises, against main ----------------------------------------
+
+EPOCH = "1700000000"
+DEMO_RAW = Path("/work/main/raw/demo")
+STAT_MEMO = "processed/.signatures/stat.json"  # build state that records the clock
+
+
+def tree_state(project: Path) -> dict[str, tuple[str, int]]:
+    """SHA-256 and mtime_ns of every file below processed/ and reports/ (but the memo)."""
+    import hashlib
+
+    found = {}
+    for d in ("processed", "reports"):
+        for f in sorted((project / d).rglob("*")):
+            rel = str(f.relative_to(project))
+            if f.is_file() and rel != STAT_MEMO and rel != "processed/.lock":
+                found[rel] = (hashlib.sha256(f.read_bytes()).hexdigest(), f.stat().st_mtime_ns)
+    return found
+
+
+def differ(a: dict[str, tuple[str, int]], b: dict[str, tuple[str, int]], mtimes: bool = False
+           ) -> list[str]:
+    """Paths whose bytes (and with ``mtimes`` mtimes) or presence differ."""
+    i = slice(None) if mtimes else slice(0, 1)
+    return sorted(p for p in set(a) | set(b) if (a.get(p) or ())[i] != (b.get(p) or ())[i])
+
+
+def rebuild_projects(tmp: Path, baseline: str) -> list[Project]:
+    """This tree (linked) and ``baseline`` (a detached git worktree), each with its demo."""
+    raw = DEMO_RAW if (DEMO_RAW / "campaign.toml").is_file() else tmp / "raw-demo"
+    if raw != DEMO_RAW:
+        subprocess.run([str(VENV / "bin/reconflab"), "synth", str(raw), "--seed", "1"],
+                       env={**os.environ, "PYTHONPATH": str(ROOT)}, check=True,
+                       capture_output=True)
+    new, old = tmp / "new", tmp / "old"
+    new.mkdir()
+    for name in ("Makefile", "pyproject.toml", "model", "pipeline"):
+        (new / name).symlink_to(ROOT / name)
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old), baseline],
+                   check=True, capture_output=True)
+    projects = []
+    for name, path in (("new", new), ("old", old)):
+        workers = tmp / f"w-{name}"
+        workers.mkdir()
+        env = {k: v for k, v in os.environ.items()
+               if not k.startswith(("MAKE", "RECONFLAB_WORKER"))}
+        env.update(PYTHONPATH=str(ROOT if name == "new" else path), SOURCE_DATE_EPOCH=EPOCH,
+                   RECONFLAB_WORKER_DIR=str(workers))
+        (path / "raw").mkdir(exist_ok=True)
+        shutil.copytree(raw, path / "raw" / "demo", copy_function=shutil.copy2)
+        (path / ".venv-ready").touch()
+        projects.append(Project(name, path, str(VENV / "bin/reconflab"), env))
+    return projects
+
+
+def ran(recipe: str) -> str:
+    """``COMMAND RUN`` (or ``COMMAND``) of an echoed ``reconflab COMMAND MANIFEST [RUN] ...``."""
+    words = recipe.split()[1:4]
+    run = words[2].strip("'") if len(words) > 2 and not words[2].startswith("-") else ""
+    return f"{words[0]} {run}".strip()
+
+
+def bench_rebuild(projects: list[Project], repeat: int) -> tuple[dict, dict]:
+    """The timings (case -> project -> seconds per round) and this tree's checks."""
+    times: dict[str, dict[str, list[float]]] = {}
+    checks: dict[str, object] = {}
+    goal = "campaign-demo"
+
+    def timed(case: str, p: Project, check: bool = True) -> None:
+        t = p.make(goal, check=check)
+        times.setdefault(case, {}).setdefault(p.name, []).append(t)
+        print(f"  {p.name} {case}: {t:.2f} s", flush=True)
+
+    new = projects[0]
+    bag = new.path / "raw/demo/hydrostatic_1.bag"
+    for _ in range(repeat):
+        for p in projects:
+            p.make("clean")
+            timed("clean", p)
+        first = tree_state(new.path)
+        for p in projects:
+            timed("no-op", p)
+        for p in projects:
+            os.utime(p.path / "raw/demo/hydrostatic_1.bag")
+            timed("touched, content unchanged", p)
+        checks["touched rewrote (files)"] = differ(first, tree_state(new.path), mtimes=True)
+        original = bag.read_bytes()
+        shutil.copyfile(new.path / "raw/demo/hydrostatic_2.bag", bag)
+        before = tree_state(new.path)
+        # another decay's bytes: a run that builds (a failed run would only fail make's end)
+        timed("one bag's content changed (this tree)", new, check=False)
+        checks["content change: make status"] = new.last.returncode
+        checks["content change ran"] = sorted(
+            ran(line) for line in new.last.stdout.splitlines() if "/reconflab " in line)
+        checks["content change rewrote (files)"] = len(
+            differ(before, tree_state(new.path), mtimes=True))
+        bag.write_bytes(original)
+        timed("its content restored (this tree)", new)
+        checks["restored differs from clean (files)"] = differ(first, tree_state(new.path))
+        new.make("clean")
+        timed("second clean (this tree)", new)
+        checks["second clean differs from first (files)"] = differ(first,
+                                                                     tree_state(new.path))
+        checks["files compared"] = len(first)
+    return times, checks
+
+
+def main_rebuild(args: argparse.Namespace) -> int:
+    started = dt.datetime.now(dt.UTC)
+    load_before = os.getloadavg()
+    tmp = Path(tempfile.mkdtemp(prefix="bench-rebuild-"))
+    baseline = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", args.baseline],
+                              check=True, capture_output=True, text=True).stdout.strip()
+    projects: list[Project] = []
+    try:
+        projects = rebuild_projects(tmp, baseline)
+        times, checks = bench_rebuild(projects, args.repeat)
+    finally:
+        for p in projects:
+            stop_servers(Path(p.env["RECONFLAB_WORKER_DIR"]))
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
+                        str(tmp / "old")], capture_output=True)
+        shutil.rmtree(tmp, ignore_errors=True)
+    load_after = os.getloadavg()
+    head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
+                          capture_output=True, text=True).stdout.strip()
+    print(f"\n`make campaign-demo`, wall s (median of {args.repeat}); old: {baseline} "
+          f"({args.baseline}), new: {head} and its working tree; {os.cpu_count()} cores")
+    print(f"{'case':<42}{'old s':>9}{'new s':>9}{'old/new':>9}")
+    for case, by in times.items():
+        o, n = by.get("old"), statistics.median(by["new"])
+        cells = f"{statistics.median(o):>9.2f}{n:>9.2f}{statistics.median(o) / n:>8.1f}x" \
+            if o else f"{'':>9}{n:>9.2f}"
+        print(f"{case:<42}{cells}")
+    for key, value in checks.items():
+        print(f"{key}: {value if not isinstance(value, list) else (len(value), value[:5])}")
+    print(f"{started.isoformat(timespec='minutes')}, load average (1/5/15 min) "
+          f"{'/'.join(f'{v:.2f}' for v in load_before)} before, "
+          f"{'/'.join(f'{v:.2f}' for v in load_after)} after (a shared machine: the load is "
+          "other work)")
+    from pipeline.core.io import Provenance, write_json
+
+    out = args.out if args.out != RESULTS / "bench_make.json" else \
+        RESULTS / "bench_make_rebuild.json"
+    write_json(out, {"started_utc": started.isoformat(timespec="seconds"),
+                     "baseline": baseline, "head": head, "make_s": times, "checks": checks,
+                     "load_average_before": load_before, "load_average_after": load_after},
+               Provenance("bench_make", parameters={"rebuild": True}))
+    print(f"results: {out}")
+    bad = [k for k, v in checks.items() if "differ" in k or "touched" in k if v]
+    return 1 if bad else 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true",
@@ -234,7 +407,14 @@ def main() -> int:
     parser.add_argument("--jobs-rounds", type=int, default=0, metavar="N",
                         help="also N rounds of clean builds with -j1 vs the default -j")
     parser.add_argument("--out", type=Path, default=RESULTS / "bench_make.json")
+    parser.add_argument("--rebuild", action="store_true",
+                        help="clean, no-op and touched-unchanged make against --baseline "
+                             "(default: main), with this tree's byte-identity checks")
     args = parser.parse_args()
+    if args.rebuild:
+        if args.baseline == "6aa5338":
+            args.baseline = "main"
+        return main_rebuild(args)
     started = dt.datetime.now(dt.UTC)
     load_before = os.getloadavg()
     tmp = Path(tempfile.mkdtemp(prefix="bench-make-"))
