@@ -26,14 +26,14 @@ The list of signed files, one path per line, is ``processed/.signatures/files``,
 
 from __future__ import annotations
 
-import contextlib
-import hashlib
 import json
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Iterable
+
+# hashlib, tempfile and contextlib are imported where used: a make with nothing to do only
+# stats the files, and this process's start is part of every make's time.
 
 SIGNATURES_DIR = ".signatures"
 LIST_NAME = "files"
@@ -86,6 +86,8 @@ def _newest_ns(key: list[object]) -> int:
 
 
 def _file_digest(path: str) -> str:
+    import hashlib
+
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         while block := fh.read(BLOCK):
@@ -97,6 +99,8 @@ def digest(path: str) -> str:
     """SHA-256 of a file's bytes; for a folder, of the names and digests of its files."""
     if not os.path.isdir(path):
         return _file_digest(path)
+    import hashlib
+
     h = hashlib.sha256()
     for f in _files_below(path):
         h.update(f"{os.path.relpath(f, path)}\0{_file_digest(f)}\n".encode())
@@ -114,6 +118,9 @@ def _read(path: str) -> str | None:
 def _write_atomic(path: str, text: str) -> None:
     """Write ``text`` to ``path`` through a hidden temporary file renamed into place (the
     naming of pipeline.core.io's atomic writes)."""
+    import contextlib
+    import tempfile
+
     folder, name = os.path.split(path)
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{name}.{os.getpid()}.", suffix=".tmp", dir=folder)
