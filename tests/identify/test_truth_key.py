@@ -6,7 +6,6 @@ malformed truth file is one line naming the file and the key, exit 2, no page.""
 from __future__ import annotations
 
 import shutil
-import types
 from pathlib import Path
 
 import pytest
@@ -62,14 +61,8 @@ def decay(tmp_path_factory):
 
 
 def _identified(camp: Path, proc: Path, monkeypatch) -> dict[str, bytes]:
-    """Every file ``reconflab identify`` writes, by path, its wall times held at 0 (they
-    are the only bytes two identical fits may differ in)."""
-    import pipeline.commands.identify as command
-    import pipeline.identify.fit as fit
-
-    still = types.SimpleNamespace(monotonic=lambda: 0.0)
-    monkeypatch.setattr(command, "time", still)
-    monkeypatch.setattr(fit, "time", still)
+    """Every file ``reconflab identify`` writes, by path (no timings in them: two identical
+    fits write the same bytes)."""
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
     out = proc / "c" / "identify"
     shutil.rmtree(out, ignore_errors=True)
