@@ -421,14 +421,18 @@ def test_a_missing_scenario_parameter_file_names_the_scenario_key(project):
 
 def test_a_truth_file_rebuilds_the_identification_page_only(project):
     """The manifest's truth (shown beside the identified estimates) feeds that page alone:
-    editing it rebuilds the page, not the identification; a missing file is named with the
-    key, and only the page is attempted."""
+    editing it rebuilds the page, not the identification (touching it rebuilds nothing); a
+    missing file is named with the key, and only the page is attempted."""
     manifest = project / "raw/c1/campaign.toml"
     manifest.write_text('truth = "truth.toml"\n' + manifest.read_text())
     truth = project / "raw/c1/truth.toml"
     truth.write_text("[vehicles.standard]\nlinear_damping_factor = [1, 1, 1, 1, 1, 1]\n")
     built(project)
     calls(project)
+    touch_later(truth)
+    built(project)
+    assert calls(project) == []  # by content: the same bytes rebuild nothing
+    truth.write_text(truth.read_text().replace("[1, 1, 1, 1, 1, 1]", "[1, 1, 2, 1, 1, 1]"))
     touch_later(truth)
     built(project)
     assert calls(project) == ["c1 report-identify"]
