@@ -122,9 +122,8 @@ def test_identification_predicts_the_held_out_decays_and_finds_the_truths_roll_d
         assert abs(k_id - k_match) < 0.2 * abs(0.048 - k_match), (run, k_id, k_match)
 
 
-def test_touching_one_raw_file_rebuilds_only_that_run(project):
-    before = raw_hashes(project)
-    os.utime(project / "raw/demo/hydrostatic_3.bag")  # now: newer than every output
+def _planned(project: Path) -> set[str]:
+    """The stage commands `make -n` would run, as "command run" ("command " campaign-wide)."""
     dry = make(project, "-n")
     assert dry.returncode == 0, dry.stderr
     runs = set()
@@ -132,22 +131,36 @@ def test_touching_one_raw_file_rebuilds_only_that_run(project):
         words = shlex.split(line)
         if words and words[0].endswith("/reconflab"):
             runs.add(f"{words[1]} {words[3] if words[1].endswith('-run') else ''}")
-    assert runs == {
-        "ingest-run hydrostatic_3", "filter-run hydrostatic_3", "quality-run hydrostatic_3",
-        "simulate-run hydrostatic_3",
-        "compare-run hydrostatic_3", "report-run hydrostatic_3", "summarize ",
-        "report-campaign ", "report-paper ",
-        # the sweep reads every comparison (it reuses its finished chunks when they match)
-        "uncertainty ", "report-uncertainty ",
-        "identify ", "report-identify ",  # the identification reads every run's comparison
-        # every compared run's page draws its band of the sweep
-        *(f"report-run {r}" for r in (*(f"hydrostatic_{i}" for i in range(1, 6)),
-                                      "hydrodynamic_identical", "hydrodynamic_small")),
-    }
-    r = make(project)
-    assert r.returncode == 0, r.stderr[-3000:]
+    return runs
+
+
+def test_touching_one_raw_file_rebuilds_nothing_and_changing_it_only_that_run(project):
+    """Rebuilds go by content: a touched but unchanged bag rebuilds nothing; new bytes
+    rebuild exactly what reads it (shown by `make -n`, which writes nothing)."""
+    before = raw_hashes(project)
+    bag = project / "raw/demo/hydrostatic_3.bag"
+    original = bag.read_bytes()
+    os.utime(bag)  # now: newer than every output, the same bytes
+    assert _planned(project) == set()
     assert nothing_to_do(project)
-    assert raw_hashes(project) == before  # raw/ is never written to
+    try:
+        bag.write_bytes((project / "raw/demo/hydrostatic_4.bag").read_bytes())
+        assert _planned(project) == {
+            "ingest-run hydrostatic_3", "filter-run hydrostatic_3",
+            "quality-run hydrostatic_3", "simulate-run hydrostatic_3",
+            "compare-run hydrostatic_3", "report-run hydrostatic_3", "summarize ",
+            "report-campaign ", "report-paper ",
+            # the sweep reads every comparison (it reuses its finished chunks when they match)
+            "uncertainty ", "report-uncertainty ",
+            "identify ", "report-identify ",  # the identification reads every comparison
+            # every compared run's page draws its band of the sweep and its identified run
+            *(f"report-run {r}" for r in (*(f"hydrostatic_{i}" for i in range(1, 6)),
+                                          "hydrodynamic_identical", "hydrodynamic_small")),
+        }
+    finally:
+        bag.write_bytes(original)  # the test's own edit undone (new mtime, the same bytes)
+    assert nothing_to_do(project)
+    assert raw_hashes(project) == before  # raw/ is never written to by the pipeline
 
 
 def test_editing_one_runs_note_rebuilds_only_its_page(project):

@@ -87,3 +87,20 @@ def test_the_first_signatures_are_as_old_as_their_files(tree):
     sg.refresh("processed", ["raw/a.bag", "raw/b"], now_ns=NOW)
     # a later new signature is as new as its writing (its consumers were never built)
     assert os.stat(sg.signature_path("processed", "raw/b")).st_mtime_ns > 10**18
+
+
+def test_signature_names_are_safe_and_distinct_for_hostile_paths():
+    import re
+
+    from pipeline.rules.signatures import signature_path
+
+    paths = ["raw/lab/my file $x #1 it's%.csv", "raw/lab/my file $x #1 it_s%.csv",
+             "raw/lab/../../etc/passwd", "raw/n\u00f6n-ascii \u00f8/a.bag", "/abs/x y.toml"]
+    sigs = [signature_path("processed", p) for p in paths]
+    assert len(set(sigs)) == len(sigs)
+    for sig in sigs:
+        assert sig.startswith("processed/.signatures/") and "/../" not in sig
+        for part in sig.split("/"):
+            assert re.fullmatch(r"[A-Za-z0-9_.+-]+", part), sig
+    assert signature_path("processed", "raw/demo/hydrostatic_1.bag") == \
+        "processed/.signatures/raw/demo/hydrostatic_1.bag.sha256"

@@ -311,6 +311,7 @@ def test_make_falls_back_or_fails_cleanly(fake, tmp_path):
         ".DELETE_ON_ERROR:\n"
         f"s.csv:\n\t{sys.executable} -m pipeline.client {' '.join(SIMULATE[:-1])} $@\n")
     env = fake([frame(b"P", dead_pid()), b"S\x00"])
+    env = {k: v for k, v in env.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
     r = subprocess.run(["make", "--no-print-directory"], cwd=tmp_path, env=env,
                        capture_output=True, text=True, timeout=180)
     assert r.returncode == 2 and r.stderr.startswith(

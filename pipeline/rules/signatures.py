@@ -44,10 +44,30 @@ RACY_NS = 2_000_000_000
 BLOCK = 1 << 20
 
 
+_SAFE_CHARS = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_.+-")
+
+
+def _safe_part(part: str) -> bool:
+    return part not in ("", ".", "..") and all(c in _SAFE_CHARS for c in part)
+
+
 def signature_path(processed: str, path: str) -> str:
-    """The signature file of ``path`` (relative to the project root, or absolute)."""
+    """The signature file of ``path`` (relative to the project root, or absolute).
+
+    It mirrors the path below processed/.signatures when every name in it is safe on disk
+    and in make (letters, digits, ``_ . + -``); otherwise each name has its other characters
+    replaced by ``_`` (``..`` by ``_up``) and the file's name ends in a hash of the whole
+    path, so that two paths never share a signature and nothing leaves the folder."""
     rel = path if not path.startswith("/") else "_abs" + path
-    return f"{processed}/{SIGNATURES_DIR}/{rel}{SUFFIX}"
+    parts = rel.split("/")
+    if all(_safe_part(p) for p in parts):
+        return f"{processed}/{SIGNATURES_DIR}/{rel}{SUFFIX}"
+    import hashlib
+
+    safe = ["_up" if p == ".." else "".join(c if c in _SAFE_CHARS else "_" for c in p)
+            for p in parts if p not in ("", ".")]
+    safe[-1] += "-" + hashlib.sha256(path.encode()).hexdigest()[:16]
+    return f"{processed}/{SIGNATURES_DIR}/{'/'.join(safe)}{SUFFIX}"
 
 
 def list_path(processed: str) -> str:
