@@ -21,7 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.commands.report import failed_stage_page, write_page
+    from pipeline.commands.pages import failed_stage_page, write_page
     from pipeline.core.errors import PipelineError
     from pipeline.core.io import Provenance, read_json, read_table, write_text
     from pipeline.core.manifest import load_campaign

@@ -12,7 +12,7 @@ from urllib.parse import unquote
 
 import pytest
 
-from pipeline.commands.report import write_page
+from pipeline.commands.pages import write_page
 from pipeline.core.io import Provenance
 from pipeline.core.manifest import load_campaign
 from pipeline.report import figures, pagefiles
