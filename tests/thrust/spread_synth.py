@@ -58,18 +58,12 @@ def spread_log(spread: float, seed: int) -> pd.DataFrame:
 
 def spread_plateaus(spread: float, seed: int):
     """The log as the pipeline sees it: (PlateauSet, TareReference | None)."""
-    from pipeline.core.manifest import FilterSettings, LoadCellCalibration
-    from pipeline.filter.filtering import FilterParams
-    from pipeline.thrust import PlateauSettings, detect_plateaus, series_from_log
+    from thrust_synth import log_plateaus
+
     from pipeline.thrust.plateaus import tare_reference
 
-    series = series_from_log(spread_log(spread, seed), source=f"spread {spread} seed {seed}",
-                             calibration=LoadCellCalibration(units="N"),
-                             filter_params=FilterParams.from_settings(FilterSettings(),
-                                                                      "loadcell"))
-    plateaus = detect_plateaus(series.t, series.pwm, series.force,
-                               PlateauSettings(min_trim_s=series.settle_s))
-    return plateaus, tare_reference(plateaus, series.metadata)
+    plateaus, metadata = log_plateaus(spread_log(spread, seed), f"spread {spread} seed {seed}")
+    return plateaus, tare_reference(plateaus, metadata)
 
 
 def spread_points(spread: float, seed: int, se_df: float = 60.0):

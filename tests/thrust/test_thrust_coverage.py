@@ -13,28 +13,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from thrust_synth import Rig, make_log
+from thrust_synth import Rig, log_plateaus, make_log
 
-from pipeline.core.manifest import FilterSettings, LoadCellCalibration
-from pipeline.filter.filtering import FilterParams
-from pipeline.thrust import (
-    FitOptions,
-    PlateauSettings,
-    detect_plateaus,
-    fit_calibration,
-    series_from_log,
-)
+from pipeline.thrust import FitOptions, fit_calibration
 
 TRIALS = 200
 
 
 def _fit(rig: Rig, seed: int):
-    series = series_from_log(make_log(rig, seed), source=f"seed {seed}",
-                             calibration=LoadCellCalibration(units="N"),
-                             filter_params=FilterParams.from_settings(FilterSettings(),
-                                                                      "loadcell"))
-    plateaus = detect_plateaus(series.t, series.pwm, series.force,
-                               PlateauSettings(min_trim_s=series.settle_s))
+    plateaus, _ = log_plateaus(make_log(rig, seed), f"seed {seed}")
     return plateaus, fit_calibration(plateaus.points(), FitOptions(offset=True)).forward
 
 

@@ -64,3 +64,18 @@ def make_log(rig: Rig, seed: int) -> pd.DataFrame:
     for j in range(cells.shape[1]):
         df[f"cell_{j + 1}"] = cells[:, j]
     return df[keep].reset_index(drop=True)
+
+
+def log_plateaus(log: pd.DataFrame, source: str):
+    """A generated log (t, pwm, cell_* in N) as the pipeline sees it: ingest into a series,
+    the load-cell filter, then its plateaus (a PlateauSet) and the series' metadata."""
+    from pipeline.core.manifest import FilterSettings, LoadCellCalibration
+    from pipeline.filter.filtering import FilterParams
+    from pipeline.thrust import PlateauSettings, detect_plateaus, series_from_log
+
+    series = series_from_log(log, source=source, calibration=LoadCellCalibration(units="N"),
+                             filter_params=FilterParams.from_settings(FilterSettings(),
+                                                                      "loadcell"))
+    plateaus = detect_plateaus(series.t, series.pwm, series.force,
+                               PlateauSettings(min_trim_s=series.settle_s))
+    return plateaus, series.metadata
