@@ -6,14 +6,16 @@ and comparison (window, frame alignment) are reused as they are: the scenario si
 rebuilt from the record and the run's inputs (PWM table, thrust fits) without re-detecting
 anything. Once fitted, every training and validation run goes through
 :func:`~pipeline.runsim.simulate.simulate_run` and :func:`~pipeline.compare.compare.compare`
-again with the identified parameters (event refinement, tilt and alignment redone).
+again with the identified parameters (event refinement, tilt and alignment redone), and
+each validation run is predicted once more with its time, frame and initial attitude from
+data that is not its motion (:mod:`pipeline.identify.validation`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +42,7 @@ from pipeline.identify.free import (
 from pipeline.identify.pool import SimulationPool, fork_map
 from pipeline.identify.problem import RunProblem, prepare
 from pipeline.identify.settings import IdentifySettings, ParameterSpec, Split, split_runs
+from pipeline.identify.validation import Calibration, Prediction, calibration, predict
 from pipeline.runsim.inputs import sim_inputs, with_fits
 from pipeline.runsim.record import RunSimulation, run_simulation_of
 from pipeline.runsim.simulate import reference_body, simulate_run
@@ -197,6 +200,8 @@ class Identification:
         problems: the training runs' problems (noise levels, channels).
         before: run -> nominal comparison. after: run -> redone run.
         files: the files read.
+        validation: validation run -> its prediction from data that is not its motion.
+        calibration: the frame calibration those predictions used.
     """
 
     split: Split
@@ -205,6 +210,29 @@ class Identification:
     before: Mapping[str, Comparison]
     after: Mapping[str, Redone]
     files: tuple[str, ...]
+    validation: Mapping[str, Prediction] = field(default_factory=dict)
+    calibration: Calibration | None = None
+
+
+def predict_validation(runs: Mapping[str, RunData], split: Split,
+                       params: Sequence[FreeParameter], x: np.ndarray,
+                       after: Mapping[str, Redone], campaign_name: str,
+                       workers: int | None = None) -> tuple[Calibration, dict[str, Prediction]]:
+    """The validation runs predicted from data that is not their motion, with the frame
+    calibration of the training runs (:mod:`pipeline.identify.validation`)."""
+    cal = calibration({n: after[n].record for n in split.training},
+                      {n: runs[n].run.kind for n in split.training})
+
+    def one(name: str) -> Prediction:
+        d = runs[name]
+        r = d.run
+        template = identified_template(d, params, x)
+        return predict(name, r.kind, template, list(r.bodies), d.measured,
+                       r.release_time_s if r.kind == "hydrostatic" else r.onset_time_s,
+                       d.pwm, joints_of(template), cal, after[name].comparison, campaign_name)
+
+    return cal, dict(zip(split.validation, fork_map(one, split.validation, workers),
+                         strict=True))
 
 
 def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed: str,
@@ -254,8 +282,10 @@ def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed:
     if progress:
         progress(f"redoing {len(names)} run simulations and comparisons")
     redone = fork_map(lambda n: redo(runs[n], params, fit.x, campaign.name), names, workers)
+    after = dict(zip(names, redone, strict=True))
+    cal, predictions = predict_validation(runs, split, params, fit.x, after, campaign.name,
+                                          workers)
     files = tuple(dict.fromkeys(f for d in runs.values() for f in d.files))
     return Identification(split, fit, tuple(problems),
-                          {n: runs[n].comparison for n in names}, dict(zip(names, redone,
-                                                                           strict=True)),
-                          files)
+                          {n: runs[n].comparison for n in names}, after, files,
+                          predictions, cal)

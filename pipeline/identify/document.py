@@ -12,6 +12,7 @@ from pipeline.core.io import read_json
 from pipeline.identify.campaign import Identification
 from pipeline.identify.covariance import Z95
 from pipeline.identify.fit import CostTerms
+from pipeline.identify.validation import validation_document
 
 METHOD = ("bounded nonlinear least squares (scipy.optimize.least_squares, trf) over the "
           "run-matched simulations of all training runs at once; residual: measured minus "
@@ -128,6 +129,8 @@ def identification_document(ident: Identification, vehicle_files: Mapping[str, s
         "mse_before": {r: {**_mse(c), "role": roles[r]} for r, c in ident.before.items()},
         "mse_after": {r: {**_mse(d.comparison), "role": roles[r]}
                       for r, d in ident.after.items()},
+        "validation": validation_document(ident.validation, ident.calibration,
+                                          {r: d.record for r, d in ident.after.items()}),
         "vehicle_files": dict(vehicle_files),
     }
 

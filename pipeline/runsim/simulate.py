@@ -329,7 +329,8 @@ def simulate_run(template: model.Scenario, kind: str, bodies: Sequence[str],
                  pwm: pd.DataFrame | None = None,
                  fits: Mapping[str, Mapping[str, Any]] | None = None,
                  options: SimOptions | None = None,
-                 sources: Sources | None = None) -> SimulatedRun:
+                 sources: Sources | None = None,
+                 given_tilt: tuple[np.ndarray, str] | None = None) -> SimulatedRun:
     """Simulate a run from its measured initial state (module docstring: the steps).
 
     Args:
@@ -342,6 +343,8 @@ def simulate_run(template: model.Scenario, kind: str, bodies: Sequence[str],
         fits: ``MODULE.THRUSTER -> thrust-fit document``.
         options: settings.
         sources: the files of the inputs, named by the errors about their data.
+        given_tilt: ``(R_tilt, method)`` found elsewhere (step 2 skipped), e.g. a validation
+            run's from the campaign's frame calibration (:mod:`pipeline.identify.validation`).
 
     Raises:
         CompareError: bodies not matching, a body missing from the data, no motion, ...
@@ -371,6 +374,8 @@ def simulate_run(template: model.Scenario, kind: str, bodies: Sequence[str],
         held = held_segment(t, event, opts)
         state = measured_state(measured, bodies, reference, event.t_event, held.rest)
         tilt, method, notes = initial_tilt(measured, bodies, kind, mode, held)
+    if given_tilt is not None:
+        tilt, method = given_tilt
     if n_invalid:
         notes.insert(0, f"{n_invalid} measured samples without a finite pose were left out")
     # a static tilt says the modules rest level: started from rest, they start level
