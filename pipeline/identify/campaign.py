@@ -216,12 +216,17 @@ class Identification:
 
 def predict_validation(runs: Mapping[str, RunData], split: Split,
                        params: Sequence[FreeParameter], x: np.ndarray,
-                       after: Mapping[str, Redone], campaign_name: str,
-                       workers: int | None = None) -> tuple[Calibration, dict[str, Prediction]]:
+                       after: Mapping[str, Redone], problems: Sequence[RunProblem],
+                       campaign_name: str, workers: int | None = None
+                       ) -> tuple[Calibration, dict[str, Prediction]]:
     """The validation runs predicted from data that is not their motion, with the frame
-    calibration of the training runs (:mod:`pipeline.identify.validation`)."""
+    calibration of the training runs (:mod:`pipeline.identify.validation`; ``problems``:
+    the training runs', for their static tilts' standard errors)."""
+    tilt_sd = {pr.run: float(np.hypot(pr.nuisance_sd.get("alignment.tilt_x_deg", 0.0),
+                                      pr.nuisance_sd.get("alignment.tilt_y_deg", 0.0)))
+               for pr in problems}
     cal = calibration({n: after[n].record for n in split.training},
-                      {n: runs[n].run.kind for n in split.training})
+                      {n: runs[n].run.kind for n in split.training}, tilt_sd)
 
     def one(name: str) -> Prediction:
         d = runs[name]
@@ -283,8 +288,8 @@ def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed:
         progress(f"redoing {len(names)} run simulations and comparisons")
     redone = fork_map(lambda n: redo(runs[n], params, fit.x, campaign.name), names, workers)
     after = dict(zip(names, redone, strict=True))
-    cal, predictions = predict_validation(runs, split, params, fit.x, after, campaign.name,
-                                          workers)
+    cal, predictions = predict_validation(runs, split, params, fit.x, after, problems,
+                                          campaign.name, workers)
     files = tuple(dict.fromkeys(f for d in runs.values() for f in d.files))
     return Identification(split, fit, tuple(problems),
                           {n: runs[n].comparison for n in names}, after, files,

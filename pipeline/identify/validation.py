@@ -50,6 +50,10 @@ from pipeline.runsim.simulate import SimOptions, simulate_run
 ONSET_S = 0.7
 #: Largest shift of that refinement from the detection, s.
 SEARCH_S = 0.06
+#: Level runs' tilts further apart than this many combined standard errors: frame not shared.
+AGREE_SD = 4.0
+#: ... and than this, deg (the static tilt's model error: modules trimmed level to ~0.05 deg).
+AGREE_FLOOR_DEG = 0.05
 #: The kind whose held segment rests at the level equilibrium (its static tilt is the frame's).
 LEVEL_KIND = "hydrodynamic"
 
@@ -61,23 +65,28 @@ class Calibration:
     Attributes:
         tilt: R_tilt of the shared tracking frame (None: no training run rests level).
         runs: the training runs it is the mean of.
-        spread_deg: largest angle of a run's tilt from the mean, deg (0: one run).
+        spread_deg: largest angle of a run's tilt from the mean, deg (0: one run); when
+            rejected, the angle between the two tilts that disagree.
+        rejected: why the level runs' tilts were not used ("" when they were or there are
+            none).
     """
 
     tilt: np.ndarray | None
     runs: tuple[str, ...]
     spread_deg: float
+    rejected: str = ""
 
     def to_document(self) -> dict:
         """The identification JSON's ``validation.calibration`` block (docs/formats.md)."""
         from pipeline.runsim.record import TiltEstimate
 
         if self.tilt is None:
-            return {"tilt": None, "runs": [], "spread_deg": 0.0, "assumption": ASSUMPTION}
+            return {"tilt": None, "runs": list(self.runs), "spread_deg": self.spread_deg,
+                    "rejected": self.rejected, "assumption": ASSUMPTION}
         tilt = TiltEstimate.of(self.tilt, "")
         return {"tilt": {"quaternion": list(tilt.quaternion), "rpy_deg": list(tilt.rpy_deg),
                          "angle_deg": tilt.angle_deg},
-                "runs": list(self.runs), "spread_deg": self.spread_deg,
+                "runs": list(self.runs), "spread_deg": self.spread_deg, "rejected": "",
                 "assumption": ASSUMPTION}
 
 
@@ -85,14 +94,31 @@ ASSUMPTION = ("the tracking frame is shared by the campaign's runs (the motion-c
               "system was not re-calibrated between them)")
 
 
-def calibration(training: Mapping[str, RunSimulation], kinds: Mapping[str, str]
-                ) -> Calibration:
+def calibration(training: Mapping[str, RunSimulation], kinds: Mapping[str, str],
+                tilt_sd_deg: Mapping[str, float] | None = None) -> Calibration:
     """The frame's tilt from the training runs' simulations (``training``: run -> record,
-    ``kinds``: run -> kind): the mean of the static tilts of those resting level."""
+    ``kinds``: run -> kind): the mean of the static tilts of those resting level, when they
+    agree; ``tilt_sd_deg``: run -> the standard error of its static tilt, deg
+    (:func:`~pipeline.identify.problem.held_nuisance_sd`). Two tilts further apart than
+    :data:`AGREE_SD` times their combined standard error (at least :data:`AGREE_FLOOR_DEG`)
+    say the frame was not shared: no calibration (``rejected`` says why)."""
     level = [r for r, rec in training.items() if kinds[r] == LEVEL_KIND
              and rec.tilt.method.startswith("static")]
     if not level:
         return Calibration(None, (), 0.0)
+    sd = tilt_sd_deg or {}
+    for i, a in enumerate(level):
+        for b in level[i + 1:]:
+            apart = RigidTransform(training[a].tilt.rotation.T @ training[b].tilt.rotation,
+                                   np.zeros(3)).angle_deg
+            limit = max(AGREE_SD * float(np.hypot(sd.get(a, 0.0), sd.get(b, 0.0))),
+                        AGREE_FLOOR_DEG)
+            if apart > limit:
+                return Calibration(None, tuple(level), apart, (
+                    f"the static tilts of the training thrust steps {a} and {b} differ by "
+                    f"{apart:.3f} deg (more than {limit:.3g} deg, {AGREE_SD:g} times their "
+                    "standard error): the tracking frame was not shared, so no tilt is "
+                    "carried over"))
     q = mean_quaternion(np.array([training[r].tilt.quaternion for r in level], dtype=float))
     tilt = RigidTransform.from_quaternion(q, (0.0, 0.0, 0.0)).rotation
     spread = max(RigidTransform(tilt.T @ training[r].tilt.rotation, np.zeros(3)).angle_deg
@@ -213,7 +239,8 @@ def estimated_of(record: RunSimulation, kind: str, cal: Calibration,
     tilt_source = ("the campaign's frame calibration: the training thrust steps' static tilt "
                    f"({', '.join(cal.runs)}; spread {cal.spread_deg:.3f} deg), "
                    "the tracking frame assumed shared" if calibrated_tilt
-                   else f"the run simulation's: {tilt.method}")
+                   else f"the run simulation's: {tilt.method}"
+                   + (f" ({cal.rejected})" if cal.rejected else ""))
     placement = record.initial_state_alignment.transform
     yaw = float(np.degrees(np.arctan2(placement.rotation[1, 0], placement.rotation[0, 0])))
     rpy = RigidTransform.from_quaternion(record.initial_state.quaternion, (0, 0, 0))

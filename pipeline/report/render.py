@@ -33,6 +33,7 @@ from pipeline.report import (
     joint_loads,
     latex,
     pagefiles,
+    paper_identified,
     quality,
     sensitivity,
     svgpack,
@@ -773,10 +774,11 @@ def paper_tables(cdata: CampaignData) -> list[Export]:
     # --- identify: the identified parameters, when the campaign has an identification
     ident = identified.identification_path(cdata.summary_path.parent)
     if ident.exists():
-        table = identified.parameter_table(identified.read(ident))
-        out.append(Export("table_identified.tex", latex.booktabs(
-            table, "tab:identified", wide=True).encode("utf-8"), "table",
-            "Identified parameters with 95 % intervals", (str(ident),)))
+        doc = identified.read(ident)
+        table = identified.parameter_table(doc)
+        out.append(Export("table_identified.tex", paper_identified.identified(doc).encode(
+            "utf-8"), "table", "Identified parameters with their sd, one column; held, "
+            "conditional, not-adequate, bound and prior marks as notes", (str(ident),)))
         out.append(Export("table_identified.csv", table.to_csv().encode("utf-8"), "table",
                           "Identified parameters as CSV", (str(ident),)))
     # --- uncertainty: the Sobol' indices and the MSE distributions, when there is a sweep

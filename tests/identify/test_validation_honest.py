@@ -130,12 +130,16 @@ def test_the_calibration_is_the_mean_static_tilt_of_the_level_runs(runs):
         r, "static: level equilibrium")) for i, r in enumerate(tilts)}
     records["decay"] = sim_a.record  # a free decay's zero tilt is no calibration
     kinds = {"step0": "hydrodynamic", "step1": "hydrodynamic", "decay": "hydrostatic"}
-    cal = V.calibration(records, kinds)
-    assert cal.runs == ("step0", "step1")
+    cal = V.calibration(records, kinds, {"step0": 0.05, "step1": 0.05})
+    assert cal.runs == ("step0", "step1") and not cal.rejected
     assert angle_deg(cal.tilt.T @ axis_angle_matrix([1.0, 0.0, 0.0], math.radians(0.5))) \
         == pytest.approx(0.0, abs=1e-6)
     assert cal.spread_deg == pytest.approx(0.1, abs=1e-6)
     assert V.calibration({"decay": sim_a.record}, {"decay": "hydrostatic"}).tilt is None
+    # 0.2 deg apart, each known to 0.01 deg: two frames, not one (as the demo's runs)
+    apart = V.calibration(records, kinds, {"step0": 0.01, "step1": 0.01})
+    assert apart.tilt is None and "not shared" in apart.rejected
+    assert apart.spread_deg == pytest.approx(0.2, abs=1e-6)
 
 
 def test_a_calibrated_tilt_turns_the_frame_and_the_initial_attitude():
