@@ -25,7 +25,9 @@ deserves. Here a validation run is predicted once more with nothing taken from i
   :data:`SEARCH_S` from the detection: the start of the first swing from rest, whose shape
   the damping hardly sets (on generated decays, tripling a validation run's quadratic damping
   moves this time by under a millisecond, the 3 s refinement's by 5 to 6 ms toward the
-  motion; shorter windows than 0.7 s made the refinement unreliable, by up to 30 ms).
+  motion; shorter windows than 0.7 s made the refinement unreliable, by up to 30 ms, and over
+  0.7 s it still errs by up to 15 ms on some noise draws: the price of not fitting the
+  motion, which the validation MSE then carries).
 
 The MSE of this prediction is the validation MSE; the one of :func:`redo` is kept beside it,
 labelled "alignment fitted on the predicted motion".
@@ -48,8 +50,9 @@ from pipeline.runsim.simulate import SimOptions, simulate_run
 
 #: Motion after a detected start from rest that the release-time refinement sees, s.
 ONSET_S = 0.7
-#: Largest shift of that refinement from the detection, s.
-SEARCH_S = 0.06
+#: Largest shift of that refinement from the detection, s (its grid: a 60th of twice this;
+#: the demo's detector lags a release by up to 63 ms).
+SEARCH_S = 0.1
 #: Level runs' tilts further apart than this many combined standard errors: frame not shared.
 AGREE_SD = 4.0
 #: ... and than this, deg (the static tilt's model error: modules trimmed level to ~0.05 deg).

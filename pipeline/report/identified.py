@@ -126,7 +126,9 @@ def mse_table(doc: Mapping[str, Any]) -> Table:
                  tuple(rows), notes=(
                      "primary: a free decay's decay channels (rad^2), a thrust step's "
                      "positions (m^2); after: the run simulated and compared again with the "
-                     "identified parameters (event, tilt and alignment redone).",))
+                     "identified parameters (event, tilt and alignment redone); for a "
+                     "validation run that is with the alignment fitted on the predicted "
+                     "motion: its validation MSE is in the 'Validation runs' table.",))
 
 
 #: The correlation figure's widest (in): the page's figure width (figure img max-width, 60rem).

@@ -103,7 +103,7 @@ def test_the_alignment_does_not_follow_the_predicted_motion(runs, truth):
     moved_fitted = abs(sim_b.record.event.t_event - sim_a.record.event.t_event)
     moved_honest = abs(honest_b.record.event.t_event - honest_a.record.event.t_event)
     assert moved_fitted > 2e-3
-    assert moved_honest < 2e-4
+    assert moved_honest < 1e-3
     assert honest_b.record.event.t_event == pytest.approx(2.0, abs=2e-3)
     ta = honest_a.comparison.frame_alignment.applied.transform.transform
     tb = honest_b.comparison.frame_alignment.applied.transform.transform
@@ -166,3 +166,26 @@ def test_a_calibrated_tilt_turns_the_frame_and_the_initial_attitude():
     assert angle_deg(frame.T @ r_level) > 0.4
     assert cal.comparison.mse.primary < level.comparison.mse.primary
     assert "calibration" in cal.estimated[1].source
+
+
+def test_the_document_and_the_page_tables_carry_both_mses(runs):
+    from pipeline.report.validation_tables import estimated_table, validation_mse_table
+
+    sim_b, fit_b, honest_b = runs["inertia"]
+    block = V.validation_document({"v": honest_b}, V.Calibration(None, (), 0.0),
+                                  {"v": sim_b.record})
+    entry = block["runs"]["v"]
+    assert entry["mse"]["primary"] == honest_b.comparison.mse.primary
+    assert entry["mse_fitted_alignment"]["primary"] == fit_b.mse.primary
+    assert entry["alignment"] == "initial-pose"
+    doc = {"validation": block, "mse_before": {"v": {"primary": 1e-3}}}
+    table = validation_mse_table(doc)
+    (row,) = table.rows
+    keys = [c.key for c in table.columns]
+    assert row[keys.index("honest")] > row[keys.index("fitted")]
+    assert row[keys.index("dt")] == pytest.approx(
+        1e3 * (sim_b.record.event.t_event - honest_b.record.event.t_event))
+    assert any("fitted on the predicted motion" in c.label for c in table.columns)
+    assert [r[1] for r in estimated_table(doc).rows] == [
+        "event time", "frame tilt", "frame yaw and position", "initial attitude"]
+    assert validation_mse_table({}) is None and estimated_table({}) is None
