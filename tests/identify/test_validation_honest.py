@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 import model
@@ -189,3 +190,32 @@ def test_the_document_and_the_page_tables_carry_both_mses(runs):
     assert [r[1] for r in estimated_table(doc).rows] == [
         "event time", "frame tilt", "frame yaw and position", "initial attitude"]
     assert validation_mse_table({}) is None and estimated_table({}) is None
+
+
+def test_a_thrust_step_takes_its_frame_from_its_segment_before_the_step():
+    """A step of the identical modules (X_u 0.7 times the model's) seen in a frame tilted by
+    0.6 deg and turned: its own static tilt, the PWM step's time, the initial-pose frame."""
+    nominal = scenario("hydrodynamic_identical.toml")
+    vehicle = nominal.modules["A"].name
+    x_u = nominal.modules["A"].linear_damping[0]
+    truth = scenario_with(nominal, {f"{vehicle}.linear_damping.X_u": 0.7 * x_u})
+    m = measured(model.simulate(truth, duration=9.0, rate=RATE), 7303, hold_s=0.0)
+    frame = axis_angle_matrix([0.0, 1.0, 0.0], math.radians(0.6)) @ YAW
+    q_frame = np.tile(quat_from_matrix(frame), (len(m), 1))
+    meas = pose_frame(m["t"].to_numpy(), {
+        b: (positions(m, b) @ frame.T + SHIFT, quat_multiply(q_frame, quaternions(m, b)))
+        for b in BODIES})
+    t = meas["t"].to_numpy()
+    pwm = pd.DataFrame({"t": t, **{k: [sig(x) for x in t] for k, sig in nominal.inputs.items()}})
+    sim = simulate_run(nominal, "hydrodynamic", BODIES, meas, pwm=pwm)
+    fitted = compare(sim.table, meas, BODIES, "hydrodynamic", sim.record.event, (), sim.record,
+                     CompareOptions(), run="s")
+    p = V.predict("s", "hydrodynamic", nominal, BODIES, meas, None, pwm, (),
+                  V.Calibration(np.eye(3), ("other",), 0.0), fitted)
+    assert p.record.event.signal == "pwm"
+    assert p.record.event.t_event == sim.record.event.t_event  # the PWM step, not the motion
+    assert p.record.tilt.method.startswith("static")  # its own, not the calibration's
+    tr = p.comparison.frame_alignment.applied.transform.transform
+    assert angle_deg(frame.T @ tr.rotation) < 0.05
+    assert np.linalg.norm(tr.translation - SHIFT) < 2e-3
+    assert "segment before the step" in p.estimated[2].source
