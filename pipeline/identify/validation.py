@@ -35,6 +35,7 @@ labelled "alignment fitted on the predicted motion".
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -45,7 +46,7 @@ import model
 from pipeline.compare.compare import CompareOptions, JointGeometry, compare
 from pipeline.compare.result import Comparison
 from pipeline.core.frames import RigidTransform, mean_quaternion
-from pipeline.runsim.record import RunSimulation
+from pipeline.runsim.record import RunSimulation, TiltEstimate
 from pipeline.runsim.simulate import SimOptions, simulate_run
 
 #: Motion after a detected start from rest that the release-time refinement sees, s.
@@ -81,8 +82,6 @@ class Calibration:
 
     def to_document(self) -> dict:
         """The identification JSON's ``validation.calibration`` block (docs/formats.md)."""
-        from pipeline.runsim.record import TiltEstimate
-
         if self.tilt is None:
             return {"tilt": None, "runs": list(self.runs), "spread_deg": self.spread_deg,
                     "rejected": self.rejected, "assumption": ASSUMPTION}
@@ -182,8 +181,6 @@ def predict(run: str, kind: str, template: model.Scenario, bodies: Sequence[str]
     """A validation run simulated with the identified ``template`` and compared, its time,
     frame and initial attitude from data that is not its motion (module docstring);
     ``fitted``: the run's comparison by :func:`redo`."""
-    import dataclasses
-
     tilt = None
     if kind != LEVEL_KIND and cal.tilt is not None:
         tilt = (cal.tilt, "calibration: mean static tilt of the training thrust steps "
