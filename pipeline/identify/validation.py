@@ -43,6 +43,7 @@ import numpy as np
 import pandas as pd
 
 import model
+from model.rotation import rotation_matrix
 from pipeline.compare.compare import CompareOptions, JointGeometry, compare
 from pipeline.compare.result import Comparison
 from pipeline.core.frames import RigidTransform, mean_quaternion
@@ -122,7 +123,7 @@ def calibration(training: Mapping[str, RunSimulation], kinds: Mapping[str, str],
                     "standard error): the tracking frame was not shared, so no tilt is "
                     "carried over"))
     q = mean_quaternion(np.array([training[r].tilt.quaternion for r in level], dtype=float))
-    tilt = RigidTransform.from_quaternion(q, (0.0, 0.0, 0.0)).rotation
+    tilt = rotation_matrix(q)
     spread = max(RigidTransform(tilt.T @ training[r].tilt.rotation, np.zeros(3)).angle_deg
                  for r in level)
     return Calibration(tilt, tuple(level), float(spread))
@@ -164,10 +165,8 @@ class Prediction:
         frame rotation (deg) and translation (m), initial attitude (deg)."""
         a = self.comparison.frame_alignment.applied.transform.transform
         b = self.fitted.frame_alignment.applied.transform.transform
-        qa = np.asarray(self.record.initial_state.quaternion, dtype=float)
-        qb = np.asarray(fitted_record.initial_state.quaternion, dtype=float)
-        att = RigidTransform.from_quaternion(qa, (0, 0, 0)).rotation.T @ \
-            RigidTransform.from_quaternion(qb, (0, 0, 0)).rotation
+        att = rotation_matrix(np.asarray(self.record.initial_state.quaternion)).T @ \
+            rotation_matrix(np.asarray(fitted_record.initial_state.quaternion))
         return {"t_event_s": fitted_record.event.t_event - self.record.event.t_event,
                 "frame_deg": RigidTransform(a.rotation.T @ b.rotation, np.zeros(3)).angle_deg,
                 "frame_m": float(np.linalg.norm(b.translation - a.translation)),
