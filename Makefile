@@ -31,7 +31,7 @@ MAKE_LETTERS := $(filter-out -% %=%,$(firstword $(MAKEFLAGS)))
 DRY_RUN := $(if $(findstring n,$(MAKE_LETTERS))$(findstring q,$(MAKE_LETTERS)),yes)
 DRY_RUN := $(if $(findstring t,$(MAKE_LETTERS)),yes,$(DRY_RUN))
 
-# --- One build at a time in a tree (#15 item 6; docs/architecture.md "Interrupted and
+# --- One build at a time in a tree (docs/architecture.md "Interrupted and
 # concurrent builds") ---
 # A goal that writes processed/ or reports/ re-runs this make under `flock -o` on
 # $(PROCESSED)/.lock, so that a second make in the same tree waits for the first (the lock

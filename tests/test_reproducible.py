@@ -1,4 +1,4 @@
-"""Reproducible outputs (#15 item 6): two clean builds are byte-identical, provenance included.
+"""Reproducible outputs: two clean builds are byte-identical, provenance included.
 
 The build time every output records comes from SOURCE_DATE_EPOCH when it is set; paths below
 the project root are written relative to it, so that the same campaign built in two folders

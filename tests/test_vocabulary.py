@@ -4,6 +4,7 @@ keys are defined once and imported everywhere else."""
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -66,3 +67,18 @@ def test_renamed_keys_are_gone_and_the_new_ones_carry_a_unit(table, old):
     assert new in docs
     synth = (ROOT / "pipeline" / "synth" / "campaign.py").read_text(encoding="utf-8")
     assert f'"{old} =' not in synth
+
+
+ISSUE_REFERENCE = re.compile(r"\(#\d+\b|#\d+ item\b|\bissue #?\d+\b|\bticket #?\d+\b", re.I)
+SOURCES = [*sorted((ROOT / "pipeline").rglob("*.py")), *sorted((ROOT / "model").rglob("*.py")),
+           *sorted((ROOT / "tests").rglob("*.py")), *sorted((ROOT / "benchmarks").glob("*.py")),
+           ROOT / "Makefile", *sorted((ROOT / "pipeline").rglob("*.html"))]
+
+
+def test_comments_say_why_not_where_from():
+    """No issue or ticket numbers in the sources: a comment says why, not which ticket."""
+    found = [f"{p.relative_to(ROOT)}:{i}: {line.strip()}" for p in SOURCES
+             if p.name != "test_vocabulary.py"
+             for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
+             if ISSUE_REFERENCE.search(line)]
+    assert not found, "\n".join(found)

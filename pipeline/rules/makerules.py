@@ -442,7 +442,7 @@ class _Generator:
         missing: dict[Path, str] = {}
         try:
             folder = manifest.parent.name
-            if _safe_folder(folder) != folder:  # make's lists split at spaces (#15 item 5)
+            if _safe_folder(folder) != folder:  # make's lists split at spaces
                 raise ManifestError(manifest.parent, "a campaign folder's name must be made of "
                                     "letters, digits, '_', '.' and '-' (it names make targets "
                                     f"and URLs); rename it, e.g. to {_safe_folder(folder)}")
@@ -596,7 +596,7 @@ class _Generator:
             self.rule(sens, [unc], "sensitivity",
                       f"report-uncertainty {mq} --processed {_q(processed)} --out {_q(sens)}")
             targets.append(sens)
-        # one variable per folder: twin-lab and twin_lab must not share one (#15 item 5)
+        # one variable per folder: twin-lab and twin_lab must not share one
         var = "CAMPAIGN_" + re.sub(r"[^A-Za-z0-9]", lambda m: "__" if m.group() == "_"
                                    else f"_{ord(m.group()):x}_", campaign.root.name)
         phony = f"campaign-{campaign.root.name}"
