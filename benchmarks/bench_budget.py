@@ -68,7 +68,7 @@ printf '%s %s %s %q\\n' "$s" "$e" "$rc" "${@: -1}" >> "$RECONFLAB_BUDGET_LOG"
 exit $rc
 """
 
-VERB = re.compile(r"(?:reconflab|pipeline\.cli)['\"]?\s+([a-z][a-z-]*)")
+VERB = re.compile(r"(?:reconflab|pipeline\.cli)[\\'\"]*\s+([a-z][a-z-]*)")
 
 
 def stage_of(command: str) -> str:
