@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from model.errors import ParameterError
+from model.parameters import unit_of
 from model.params import G_STANDARD, SNAME_LINEAR, SNAME_QUADRATIC, ModuleParams
 
 OWNER = "damping rules"
@@ -43,10 +44,8 @@ RULES = {
     "eq. 32": "N_r = K_p / K_|p|p * N_|r|r",
     "input": "given (CFD or the vehicle file)",
 }
-UNITS = {"X_u": "N s/m", "Y_v": "N s/m", "Z_w": "N s/m",
-         "K_p": "N m s/rad", "M_q": "N m s/rad", "N_r": "N m s/rad",
-         "X_uu": "N s^2/m^2", "Y_vv": "N s^2/m^2", "Z_ww": "N s^2/m^2",
-         "K_pp": "N m s^2/rad^2", "M_qq": "N m s^2/rad^2", "N_rr": "N m s^2/rad^2"}
+UNITS = {**{n: unit_of(f"linear_damping.{n}") for n in SNAME_LINEAR},
+         **{n: unit_of(f"quadratic_damping.{n}") for n in SNAME_QUADRATIC}}
 
 
 def _positive(values: tuple[float, ...], what: str, allow_zero: bool = False) -> None:

@@ -48,6 +48,38 @@ THRUSTER_SCALARS = ("K_L", "K_Q", "thrust_scale", "yaw_deg", "pitch_deg")
 RELATIVE_NOMINAL = {"thrust_scale": 1.0, "yaw_deg": 0.0, "pitch_deg": 0.0}
 
 
+ROTATIONAL_AXES = ("K", "M", "N")  # SNAME names of the rotational axes (roll, pitch, yaw)
+#: The unit a name's last part states (``yaw_deg``, ``time_shift_s``, ``shift_x_m``).
+SUFFIX_UNITS = {"deg": "deg", "s": "s", "m": "m"}
+
+
+def unit_of(path: str) -> str:
+    """The unit of a parameter path (the table above; SNAME damping and added mass per
+    translational or rotational axis), or of a name whose last part ends in ``_deg``,
+    ``_s`` or ``_m``; "" when neither says one."""
+    head, _, rest = path.partition(".")
+    rotational = rest[:1] in ROTATIONAL_AXES
+    if head == "mass":
+        return "kg"
+    if head in ("weight", "buoyancy"):
+        return "N"
+    if head == "inertia":
+        return "kg m^2"
+    if head == "added_mass":
+        return "kg m^2" if rotational else "kg"
+    if head == "linear_damping":
+        return "N m s/rad" if rotational else "N s/m"
+    if head == "quadratic_damping":
+        return "N m s^2/rad^2" if rotational else "N s^2/m^2"
+    if head in ("r_g", "r_b"):
+        return "m"
+    key = path.rsplit(".", 1)[-1]
+    named = {"thrust_scale": "1", "K_L": "N/us", "K_Q": "N/us^2", "x": "m", "y": "m", "z": "m"}
+    if key in named:
+        return named[key]
+    return SUFFIX_UNITS.get(key.rsplit("_", 1)[-1], "") if "_" in key else ""
+
+
 def module_paths(params: ModuleParams) -> list[str]:
     """Every parameter path of one module, in file order."""
     out = ["mass", "weight", "buoyancy"]

@@ -66,3 +66,22 @@ def test_renamed_keys_are_gone_and_the_new_ones_carry_a_unit(table, old):
     assert new in docs
     synth = (ROOT / "pipeline" / "synth" / "campaign.py").read_text(encoding="utf-8")
     assert f'"{old} =' not in synth
+
+
+def test_parameter_units_are_spelled_once():
+    """The unit of a parameter name comes from model.parameters.unit_of, nowhere else."""
+    from model.parameters import module_paths, unit_of
+    from model.scenario import load_module
+
+    vehicle = load_module(ROOT / "model" / "scenarios" / "vehicles" / "standard.toml")
+    spelled = {unit_of(p) for p in module_paths(vehicle)} - {"1", "m", "kg", "N", "deg"}
+    for path in sorted([*(ROOT / "pipeline").rglob("*.py"), *(ROOT / "model").rglob("*.py")]):
+        if path.relative_to(ROOT).as_posix() == "model/parameters.py":
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str):
+                plain = node.value.replace("²", "^2")
+                assert plain not in spelled, \
+                    f"{path.relative_to(ROOT)}:{node.lineno} spells {node.value!r}; use " \
+                    "model.parameters.unit_of"

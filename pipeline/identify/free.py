@@ -13,11 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from model.errors import ModelError
-from model.parameters import nominal_value
+from model.parameters import nominal_value, unit_of
 from model.params import ModuleParams
 from pipeline.identify.settings import IdentifySettings, ParameterSpec
 
-ROTATIONAL = {"K", "M", "N"}
 AXIS_OF_ANGLE = {"roll": ("K_p", "K_pp", "xx"), "pitch": ("M_q", "M_qq", "yy"),
                  "yaw": ("N_r", "N_rr", "zz")}
 
@@ -82,30 +81,6 @@ INITIAL_OF_ANGLE = {"roll": "roll_deg", "pitch": "pitch_deg"}
 def is_nuisance(p: FreeParameter) -> bool:
     """Whether ``p`` is a run's alignment or initial-attitude parameter."""
     return p.module is None and p.path.startswith(NUISANCE)
-
-
-def unit_of(path: str) -> str:
-    """The unit of a module path (SNAME damping: per translational / rotational axis)."""
-    head, _, rest = path.partition(".")
-    if head in ("mass",):
-        return "kg"
-    if head in ("weight", "buoyancy"):
-        return "N"
-    if head == "inertia":
-        return "kg m^2"
-    if head == "added_mass":
-        return "kg m^2" if rest[0] in ROTATIONAL else "kg"
-    if head == "linear_damping":
-        return "N m s/rad" if rest[0] in ROTATIONAL else "N s/m"
-    if head == "quadratic_damping":
-        return "N m s^2/rad^2" if rest[0] in ROTATIONAL else "N s^2/m^2"
-    if head in ("r_g", "r_b"):
-        return "m"
-    key = path.rsplit(".", 1)[-1]
-    if head in ("alignment", "initial"):
-        return key.rsplit("_", 1)[-1]
-    return {"yaw_deg": "deg", "pitch_deg": "deg", "thrust_scale": "1", "K_L": "N/us",
-            "K_Q": "N/us^2", "x": "m", "y": "m", "z": "m"}.get(key, "")
 
 
 def default_bounds(path: str, nominal: float) -> tuple[float, float]:

@@ -6,7 +6,8 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 
 import model
-from pipeline.report.table import Column, Table
+from model.parameters import ADDED_MASS, unit_of
+from pipeline.report.table import Column, Table, pretty_unit
 
 #: (row key, symbol as text, LaTeX symbol, unit, getter path)
 _DOF = ("u", "v", "w", "p", "q", "r")
@@ -14,23 +15,25 @@ _AXIS = ("X", "Y", "Z", "K", "M", "N")
 
 
 def _param_rows() -> list[tuple[str, str, str, str]]:
+    def unit(path: str) -> str:
+        return pretty_unit(unit_of(path))
+
     rows = []
     for a, d in zip(_AXIS, _DOF, strict=True):
-        unit = "N s²/m²" if a in "XYZ" else "N m s²/rad²"
         rows.append((f"quadratic_damping.{a}_{d}{d}", f"{a}_|{d}|{d}", rf"${a}_{{|{d}|{d}}}$",
-                     unit))
+                     unit(f"quadratic_damping.{a}_{d}{d}")))
     for a, d in zip(_AXIS, _DOF, strict=True):
-        unit = "N s/m" if a in "XYZ" else "N m s/rad"
-        rows.append((f"linear_damping.{a}_{d}", f"{a}_{d}", rf"${a}_{{{d}}}$", unit))
+        rows.append((f"linear_damping.{a}_{d}", f"{a}_{d}", rf"${a}_{{{d}}}$",
+                     unit(f"linear_damping.{a}_{d}")))
     for i, (a, d) in enumerate(zip(_AXIS, _DOF, strict=True)):
-        unit = "kg" if a in "XYZ" else "kg m²"
-        rows.append((f"added_mass.{i}", f"{a}_{d}̇", rf"${a}_{{\dot{{{d}}}}}$", unit))
+        rows.append((f"added_mass.{i}", f"{a}_{d}̇", rf"${a}_{{\dot{{{d}}}}}$",
+                     unit(f"added_mass.{ADDED_MASS[i]}")))
     for i, ax in enumerate("xyz"):
-        rows.append((f"inertia.{i}", f"I_{ax}{ax}", rf"$I_{{{ax}{ax}}}$", "kg m²"))
-    rows.append(("bg_z", "BG_z = z_b − z_g", r"$\overline{BG}_z$", "m"))
-    rows.append(("mass", "m", "$m$", "kg"))
-    rows.append(("weight", "W", "$W$", "N"))
-    rows.append(("buoyancy", "B", "$B$", "N"))
+        rows.append((f"inertia.{i}", f"I_{ax}{ax}", rf"$I_{{{ax}{ax}}}$",
+                     unit(f"inertia.{ax}{ax}")))
+    rows.append(("bg_z", "BG_z = z_b − z_g", r"$\overline{BG}_z$", unit("r_b.z")))
+    rows += [(k, s, tex, unit(k)) for k, s, tex in
+             (("mass", "m", "$m$"), ("weight", "W", "$W$"), ("buoyancy", "B", "$B$"))]
     return rows
 
 

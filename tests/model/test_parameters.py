@@ -123,3 +123,49 @@ def test_unknown_vehicle_or_module_is_named():
         scenario_with(scenario, module_values={"C": {"mass": 1.0}})
     with pytest.raises(ParameterError, match=r"VEHICLE\.PATH"):
         split_name("linear_damping")
+
+
+def _dimension(unit: str) -> dict[str, int]:
+    """A unit as base exponents (N = kg m s^-2; rad and "1" dimensionless)."""
+    out: dict[str, int] = {}
+    num, _, den = unit.partition("/")
+    for sign, part in ((1, num), (-1, den)):
+        for token in part.split():
+            name, _, power = token.partition("^")
+            base = {"N": {"kg": 1, "m": 1, "s": -2}, "rad": {}, "1": {}}.get(name, {name: 1})
+            for b, e in base.items():
+                out[b] = out.get(b, 0) + sign * e * int(power or 1)
+    return {b: e for b, e in out.items() if e}
+
+
+def _times(*units: str) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for u in units:
+        for b, e in _dimension(u).items():
+            out[b] = out.get(b, 0) + e
+    return {b: e for b, e in out.items() if e}
+
+
+def test_every_path_has_a_unit_that_makes_the_physics_consistent(standard):
+    from model.parameters import unit_of
+
+    assert all(unit_of(p) for p in module_paths(standard))
+    # damping times the axis' velocity (or its square) is the axis' force or moment
+    for axis, speed, load in (("X", "m/s", "N"), ("K", "rad/s", "N m")):
+        lin = unit_of(f"linear_damping.{axis}_{'u' if axis == 'X' else 'p'}")
+        quad = unit_of(f"quadratic_damping.{axis}_{'uu' if axis == 'X' else 'pp'}")
+        assert _times(lin, speed) == _dimension(load)
+        assert _times(quad, speed, speed) == _dimension(load)
+    # added mass times the axis' acceleration, inertia times an angular acceleration
+    assert _times(unit_of("added_mass.X_udot"), "m/s^2") == _dimension("N")
+    assert _times(unit_of("added_mass.N_rdot"), "rad/s^2") == _dimension("N m")
+    assert _times(unit_of("inertia.xy"), "rad/s^2") == _dimension("N m")
+    # the thrust curve f = K_L n + K_Q |n| n with n in us
+    t = standard.thrusters[0].name
+    assert _times(unit_of(f"thrusters.{t}.K_L"), "us") == _dimension("N")
+    assert _times(unit_of(f"thrusters.{t}.K_Q"), "us^2") == _dimension("N")
+    assert unit_of("mass") == "kg" and unit_of("r_b.z") == unit_of(f"thrusters.{t}.position.x")
+    # a name stating its unit: the identification's run-level nuisance parameters
+    assert [unit_of(f"alignment.{k}") for k in ("time_shift_s", "tilt_x_deg", "shift_z_m")] \
+        == ["s", "deg", "m"]
+    assert unit_of("thrusters.T1.thrust_scale") == "1" and unit_of("no_such") == ""
