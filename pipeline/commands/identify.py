@@ -44,11 +44,12 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.core.manifest import load_campaign
     from pipeline.identify.campaign import identify_campaign
     from pipeline.identify.document import identification_document
-    from pipeline.identify.settings import parse_identify
+    from pipeline.identify.settings import IdentifySettings
     from pipeline.identify.vehicles import identified_vehicle_text
 
     campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure
-    settings = parse_identify(campaign.identify or {}, args.manifest)
+    # checked when loaded; without an [identify] table, every default
+    settings = campaign.identify or IdentifySettings(manifest=args.manifest)
     out = args.out or Path(args.processed) / campaign.root.name / "identify" / \
         "identification.json"
     if out.suffix != ".json":
@@ -64,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
     with located(args.manifest):
         ident = identify_campaign(campaign, settings, args.processed, progress, args.workers)
     base = out.parent
-    params = {"manifest": str(args.manifest), "identify": campaign.identify,
+    params = {"manifest": str(args.manifest),
+              "identify": None if campaign.identify is None else campaign.identify.table,
               "processed": args.processed}
     prov = Provenance("identify", ident.files, params)
     # identified vehicle files: every vehicle with a vehicle-wide free parameter

@@ -127,6 +127,7 @@ def _csv_table(pairs: dict[str, str]) -> dict[str, object]:
 
 def run_mocap(args: argparse.Namespace) -> int:
     from pipeline.core.io import Provenance, check_out
+    from pipeline.core.settings_csv import CsvPoseSpec
     from pipeline.ingest.dispatch import mocap_format, read_mocap
 
     check_out(args.out, [args.file])
@@ -145,8 +146,10 @@ def run_mocap(args: argparse.Namespace) -> int:
                                      "column prefix, e.g. --body A=rov for rov.x, rov.y, ...; "
                                      f"`reconflab inspect {args.file}` lists them)")
     csv = _csv_table(_pairs(args.csv, "--csv", args.file)) if args.csv else None
+    spec = (CsvPoseSpec.from_mapping(csv, bodies, "--csv", args.file)
+            if csv is not None and fmt == "csv" else None)
     frozen = _frozen_option(args.frozen_repeats, args.file)
-    table = read_mocap(args.file, bodies, args.time_source, csv, csv_where="--csv",
+    table = read_mocap(args.file, bodies, args.time_source, spec, csv_where="--csv",
                        manifest=args.file, frozen=frozen, frozen_where="--frozen-repeats",
                        fmt=fmt)
     params = {"format": fmt, "bodies": bodies, "time_source": args.time_source}

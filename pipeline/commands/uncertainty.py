@@ -38,13 +38,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from pipeline.core.errors import Origin, PipelineError, located
+    from pipeline.core.errors import ManifestError, Origin, PipelineError, located
     from pipeline.core.io import Provenance, read_json, write_json, write_table
     from pipeline.core.layout import run_outputs
     from pipeline.core.manifest import load_campaign
     from pipeline.core.status import run_failure
     from pipeline.uncertainty.analysis import QUANTILES
-    from pipeline.uncertainty.config import parse_config
     from pipeline.uncertainty.distributions import build_design
     from pipeline.uncertainty.engine import scheduler_address
     from pipeline.uncertainty.layout import (
@@ -57,7 +56,10 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.uncertainty.sweep import run_sweep, sweep_document
 
     campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure
-    config = parse_config(campaign, campaign.uncertainty)
+    config = campaign.uncertainty  # checked when loaded
+    if config is None:
+        raise ManifestError(args.manifest, "no [uncertainty] table; add one with "
+                            "[uncertainty.parameters] (docs/formats.md)")
     if args.samples is not None and args.samples < 2:
         raise PipelineError(args.manifest, f"--samples must be at least 2, got {args.samples}")
     out = args.out or document_path(campaign, args.processed)

@@ -17,6 +17,9 @@ from typing import Any
 from pipeline.core.command import CommandUnit
 from pipeline.core.errors import ManifestError, Origin, PipelineError
 from pipeline.core.keys import manifest_schema, unknown_keys
+from pipeline.core.settings_csv import CsvPoseSpec
+from pipeline.core.settings_identify import IdentifySettings, check_identify_runs, parse_identify
+from pipeline.core.settings_uncertainty import UncertaintyConfig, parse_uncertainty
 
 RUN_KINDS = ("hydrostatic", "hydrodynamic", "thrust", "measurement")
 """Run kinds: a free decay, a thrust step (both simulated and compared), a load-cell thrust
@@ -322,7 +325,9 @@ class Run:
         filter: filter settings (campaign default merged with the run's overrides).
         fit: thrust-curve fit settings of a thrust run (campaign default merged with the
             run's overrides).
-        csv: column mapping and units for plain-CSV motion capture (see docs/formats.md).
+        csv: the column mapping and units of a plain-CSV mocap file (``[runs.X.csv]``,
+            checked: :mod:`pipeline.core.settings_csv`); None: no table (a ``.csv`` file is
+            then read with ``time_column = "t"`` and the prefix columns).
         format: the mocap file's format (``pipeline.ingest.dispatch.FORMATS``; None: by
             the file's suffix and first line).
         frozen_repeats: held-sample policy, ``"drop"`` or ``"keep"`` for every body, or
@@ -347,7 +352,7 @@ class Run:
     loadcell: LoadCellCalibration = field(default_factory=LoadCellCalibration)
     filter: FilterSettings = field(default_factory=FilterSettings)
     fit: ThrustFitSettings = field(default_factory=ThrustFitSettings)
-    csv: Mapping[str, Any] = field(default_factory=dict)
+    csv: CsvPoseSpec | None = None
     format: str | None = None  # mocap format (readers branch); None: by the file
     frozen_repeats: str | Mapping[str, str] | None = None
     notes: str = ""
@@ -383,7 +388,10 @@ class Campaign:
         synthetic: True for generated campaigns (the demo).
         vehicles: vehicle name -> Vehicle.
         runs: run name -> Run, in manifest order.
-        identify: the raw ``[identify]`` table (checked by pipeline.identify.settings).
+        uncertainty: the ``[uncertainty]`` table, checked
+            (:mod:`pipeline.core.settings_uncertainty`); None: no table, no sweep.
+        identify: the ``[identify]`` table, checked (:mod:`pipeline.core.settings_identify`);
+            None: no table, no identification.
         truth: a generated campaign's truth file (top-level ``truth``), or None; read only
             by the identification page, beside the estimates.
     """
@@ -395,10 +403,8 @@ class Campaign:
     synthetic: bool = False
     vehicles: Mapping[str, Vehicle] = field(default_factory=dict)
     runs: Mapping[str, Run] = field(default_factory=dict)
-    # uncertainty: the raw [uncertainty] table (checked by pipeline.uncertainty.config)
-    uncertainty: Mapping[str, Any] | None = field(default=None, compare=False)
-    # --- identify: the raw [identify] table, parsed and checked by pipeline.identify.settings
-    identify: Mapping[str, Any] | None = None  # None: no [identify] table, no identification
+    uncertainty: UncertaintyConfig | None = field(default=None, compare=False)
+    identify: IdentifySettings | None = None
     truth: Path | None = None
 
     def runs_of_kind(self, *kinds: str) -> list[Run]:
@@ -741,6 +747,18 @@ def check_keys(data: Mapping[str, Any], manifest: Path) -> None:
                         + "; see docs/formats.md for the manifest keys")
 
 
+def _csv(t: _Table, kind: str, bodies: Mapping[str, str]) -> CsvPoseSpec | None:
+    """``runs.X.csv``: the column mapping of a plain-CSV mocap file, checked against the
+    run's bodies (None: no table)."""
+    table = t.get("csv", dict, None)
+    if table is None:
+        return None
+    if kind == "thrust":
+        raise t.fail("csv", "maps the columns of a plain-CSV mocap file; a thrust run's "
+                            "load-cell log is described by its loadcell table")
+    return CsvPoseSpec.from_mapping(table, bodies, t.key("csv"), t.manifest)
+
+
 def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
          vehicles: Mapping[str, Vehicle], missing: dict[Path, str] | None) -> Run:
     kind = t.get("kind", str, required=True)
@@ -791,7 +809,7 @@ def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
         loadcell=loadcell,
         filter=filt,
         fit=fit,
-        csv=dict(t.get("csv", dict, {})),
+        csv=_csv(t, kind, bodies),
         format=t.get("format", str, None),
         frozen_repeats=_frozen_repeats(t, bodies),
         notes=t.get("notes", str, ""),
@@ -883,14 +901,16 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
         assert sub is not None
         runs[rname] = _run(rname, sub, root, defaults, vehicles, missing)
     rt.finish()
-    # uncertainty: kept raw here, parsed and checked by pipeline.uncertainty.config
+    kinds = {r.name: r.kind for r in runs.values()}
     ut = top.sub("uncertainty")
-    uncertainty = None if ut is None else ut.data
-    # --- identify: kept raw here (its checks live with the stage: pipeline.identify.settings)
+    uncertainty = None if ut is None else parse_uncertainty(ut.data, shown, kinds)
     top.used.add("identify")
-    identify = top.data.get("identify")
-    if identify is not None and not isinstance(identify, Mapping):
-        raise ManifestError(shown, "identify: expected a table ([identify])")
+    identify = None
+    if "identify" in top.data:
+        if not isinstance(top.data["identify"], Mapping):
+            raise ManifestError(shown, "identify: expected a table ([identify])")
+        identify = parse_identify(top.data["identify"], shown)
+        check_identify_runs(identify, kinds)
     truth = _truth_file(top, root)
     top.finish()
     # two runs must not write the same files (their slugs)
@@ -909,9 +929,7 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
                                            f"{fit_run!r} is not a thrust run")
     return Campaign(
         name=name, root=root, manifest=p, description=description, synthetic=synthetic,
-        vehicles=vehicles, runs=runs, uncertainty=uncertainty,
-        identify=None if identify is None else dict(identify),
-        truth=truth,
+        vehicles=vehicles, runs=runs, uncertainty=uncertainty, identify=identify, truth=truth,
     )
 
 

@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.core.errors import IngestError, ManifestError
+from pipeline.core.settings_csv import CsvPoseSpec
 
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
 STREAMS = ("mocap", "pwm", "loadcell")
@@ -97,7 +98,7 @@ def is_bag(path: str | Path) -> bool:
 
 
 def read_mocap(path: str | Path, bodies: Mapping[str, str], time_source: str = "header",
-               csv: Mapping[str, Any] | None = None, *, csv_where: str = "csv",
+               csv: CsvPoseSpec | None = None, *, csv_where: str = "csv",
                manifest: str | Path = "manifest",
                frozen: str | Mapping[str, str] | None = None,
                frozen_where: str = "frozen_repeats", fmt: str | None = None) -> pd.DataFrame:
@@ -108,8 +109,10 @@ def read_mocap(path: str | Path, bodies: Mapping[str, str], time_source: str = "
         bodies: body name -> topic (bags), QTM body name (.tsv; empty: all bodies) or column
             prefix (.csv).
         time_source: bags only, ``"header"`` or ``"record"``.
-        csv: the ``[runs.X.csv]`` table for .csv files (default ``time_column = "t"``).
-        csv_where, manifest: where ``csv`` came from, for its errors.
+        csv: how to read a .csv file, checked (:class:`~pipeline.core.settings_csv.CsvPoseSpec`:
+            the manifest's ``[runs.X.csv]`` or the command line's ``--csv``); None:
+            ``time_column = "t"`` and the bodies' prefix columns.
+        csv_where, manifest: where ``csv`` came from, for the errors.
         frozen, frozen_where: the held-sample policy (one, or body -> policy; None: by
             source kind, pipeline/ingest/held.py) and how it is named in the metadata.
         fmt: the format (one of :data:`FORMATS`); None: by the file.
@@ -147,10 +150,9 @@ def read_mocap(path: str | Path, bodies: Mapping[str, str], time_source: str = "
         from pipeline.ingest.euroc import read_euroc
 
         return read_euroc(p, dict(bodies) or None, **held)
-    from pipeline.ingest.csvpose import CsvPoseSpec, read_csv_pose
+    from pipeline.ingest.csvpose import read_csv_pose
 
-    spec = CsvPoseSpec.from_mapping(dict(csv or {"time_column": "t"}), bodies, csv_where,
-                                    manifest)
+    spec = csv or CsvPoseSpec.from_mapping({"time_column": "t"}, bodies, csv_where, manifest)
     hint = ("name them with --body NAME=PREFIX or --csv columns.NAME.x=COLUMN"
             if csv_where.startswith("--") else f"map them in the manifest's [{csv_where}.columns]")
     return read_csv_pose(p, spec, **held,
@@ -247,7 +249,7 @@ def ingest_run(campaign: Any, run_name: str, stream: str) -> RunIngest:
             raise ManifestError(manifest, f"runs.{run.name}.format: unknown format {fmt!r}; "
                                           f"use one of {', '.join(FORMATS)} (see docs/formats.md)")
         try:
-            table = read_mocap(path, run.bodies, run.time_source, run.csv or None,
+            table = read_mocap(path, run.bodies, run.time_source, run.csv,
                                csv_where=f"runs.{run.name}.csv", manifest=manifest,
                                frozen=run.frozen_repeats,
                                frozen_where=f"runs.{run.name}.frozen_repeats", fmt=fmt)
@@ -259,8 +261,8 @@ def ingest_run(campaign: Any, run_name: str, stream: str) -> RunIngest:
         meta = dict(table.attrs.get("metadata", {}))
         params.update({"bodies": dict(run.bodies), "time_source": run.time_source,
                        "format": mocap_format(path, fmt)})
-        if run.csv:
-            params["csv"] = dict(run.csv)
+        if run.csv is not None:  # as the manifest wrote it
+            params["csv"] = dict(run.csv.table)
         if run.frozen_repeats is not None:
             params["frozen_repeats"] = run.frozen_repeats
     elif stream == "pwm":

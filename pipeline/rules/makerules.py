@@ -44,6 +44,7 @@ from pipeline.core.errors import ManifestError, PipelineError
 from pipeline.core.layout import campaign_stamp, run_outputs, settings_stamp
 from pipeline.core.manifest import MANIFEST_NAME, Campaign, Run, load_campaign, run_slug
 from pipeline.core.schemas import schema_version
+from pipeline.core.settings_table import Written
 from pipeline.rules.signatures import list_path, signature_path
 
 #: The CLI module of each stage; a stage's sources are the project modules it imports,
@@ -267,7 +268,10 @@ def scenario_files(scenario: Path) -> tuple[list[Named], list[Path]]:
 
 
 def _plain(value: Any, root: Path) -> Any:
-    """Manifest values as JSON values (paths relative to the project root)."""
+    """Manifest values as JSON values (paths relative to the project root); settings parsed
+    from a table of their own are the table as written (:class:`Written`)."""
+    if isinstance(value, Written):
+        return _plain(value.table, root)
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return {f.name: _plain(getattr(value, f.name), root) for f in dataclasses.fields(value)}
     if isinstance(value, Path):

@@ -1,5 +1,6 @@
 """Bad input: one line naming the key (unknown parameter or distribution, "fit" without a
-fit, "identified" without an identification), exit status 2 through the CLI."""
+fit, "identified" without an identification), raised when the manifest is loaded where the
+table alone says it, exit status 2 through the CLI."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from unc_helpers import config, free_decay, scenario
 
 from pipeline.core.errors import ManifestError
 from pipeline.core.manifest import load_campaign
-from pipeline.uncertainty.config import Shared, Stated, parse_config
+from pipeline.uncertainty.config import Shared, Stated, parse_uncertainty
 from pipeline.uncertainty.distributions import RunContext, build_design
 
 FIT = {"K_L": 0.03, "K_Q": 2.5e-4, "covariance": {"params": ["K_L", "K_Q", "offset"], "matrix": [
@@ -51,9 +52,8 @@ def _campaign(tmp_path, table: str):
 ])
 def test_bad_distributions_name_the_key(tmp_path, table, match):
     manifest = _campaign(tmp_path, table)
-    campaign = load_campaign(manifest)
     with pytest.raises(ManifestError, match=match):
-        parse_config(campaign, campaign.uncertainty)
+        load_campaign(manifest)
     proc = subprocess.run([sys.executable, "-m", "pipeline.cli", "uncertainty", str(manifest)],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2
@@ -66,19 +66,20 @@ def test_an_unknown_key_of_a_distribution_fails_the_manifest(tmp_path):
     with pytest.raises(ManifestError, match=r'uncertainty\.parameters\."sphere\.K_p"\.width: '
                                             r'unknown key;'):
         load_campaign(manifest)
-    campaign = load_campaign(_campaign(tmp_path, '"a.mass" = { dist = "normal", sd = 1.0 }\n'))
     with pytest.raises(ManifestError, match=r'"a\.mass"\.width: unknown key'):
-        parse_config(campaign, {"parameters": {"a.mass": {"dist": "normal", "sd": 1.0,
-                                                          "width": 2}}})
+        parse_uncertainty({"parameters": {"a.mass": {"dist": "normal", "sd": 1.0,
+                                                     "width": 2}}}, manifest, {})
 
 
 def test_unknown_top_key_and_engine(tmp_path):
-    campaign = load_campaign(_campaign(tmp_path, '"a.mass" = { dist = "normal", sd = 1.0 }\n'))
-    raw = dict(campaign.uncertainty)
+    manifest = _campaign(tmp_path, '"a.mass" = { dist = "normal", sd = 1.0 }\n')
+    campaign = load_campaign(manifest)
+    raw = dict(campaign.uncertainty.table)
+    kinds = {n: r.kind for n, r in campaign.runs.items()}
     with pytest.raises(ManifestError, match=r"uncertainty\.engine: must be one of pool, dask"):
-        parse_config(campaign, {**raw, "engine": "spark"})
+        parse_uncertainty({**raw, "engine": "spark"}, manifest, kinds)
     with pytest.raises(ManifestError, match=r"uncertainty\.sample: unknown key"):
-        parse_config(campaign, {**raw, "sample": 3})
+        parse_uncertainty({**raw, "sample": 3}, manifest, kinds)
 
 
 def _design(params, sc, fits=None, docs=None, ident=None):
