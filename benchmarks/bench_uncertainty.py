@@ -31,9 +31,9 @@ from unc_helpers import config, design_for, free_decay  # noqa: E402
 import model  # noqa: E402
 from model.parameters import scenario_with  # noqa: E402
 from model.simulation import sample_times  # noqa: E402
+from pipeline.core.settings_uncertainty import Stated  # noqa: E402
 from pipeline.uncertainty.batch import plan_sweep, simulate_values  # noqa: E402
 from pipeline.uncertainty.chunks import ChunkTask  # noqa: E402
-from pipeline.uncertainty.config import Stated  # noqa: E402
 from pipeline.uncertainty.distributions import run_values  # noqa: E402
 from pipeline.uncertainty.engine import run_tasks  # noqa: E402
 from pipeline.uncertainty.outputs import RunTarget  # noqa: E402

@@ -42,9 +42,9 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.core.errors import located
     from pipeline.core.io import Provenance, write_json, write_table, write_text
     from pipeline.core.manifest import load_campaign
+    from pipeline.core.settings_identify import IdentifySettings
     from pipeline.identify.campaign import identify_campaign
     from pipeline.identify.document import identification_document
-    from pipeline.identify.settings import IdentifySettings
     from pipeline.identify.vehicles import identified_vehicle_text
 
     campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure

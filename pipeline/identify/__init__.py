@@ -1,6 +1,7 @@
 """Identification: module parameters fitted to a campaign's run-matched simulations.
 
-- :mod:`~pipeline.identify.settings`: the manifest's ``[identify]`` table, parsed and checked;
+- :mod:`~pipeline.identify.settings`: the split of the runs into training and validation (the
+  ``[identify]`` table is parsed with the manifest: :mod:`pipeline.core.settings_identify`);
 - :mod:`~pipeline.identify.free`: the free parameters resolved against the campaign's models
   (start values, bounds, priors, units, the runs each one moves);
 - :mod:`~pipeline.identify.problem`: one run's weighted residual for given parameter values;

@@ -27,6 +27,7 @@ from pipeline.core.errors import CompareError, located
 from pipeline.core.io import read_json, read_table
 from pipeline.core.layout import run_outputs
 from pipeline.core.manifest import Campaign, Run
+from pipeline.core.settings_identify import IdentifySettings, ParameterSpec
 from pipeline.core.status import run_failure
 from pipeline.identify.fit import FitResult, identify
 from pipeline.identify.free import (
@@ -39,7 +40,7 @@ from pipeline.identify.free import (
 )
 from pipeline.identify.pool import SimulationPool, fork_map
 from pipeline.identify.problem import RunProblem, prepare
-from pipeline.identify.settings import IdentifySettings, ParameterSpec, Split, split_runs
+from pipeline.identify.settings import Split, split_runs
 from pipeline.runsim.inputs import sim_inputs, with_fits
 from pipeline.runsim.record import RunSimulation, run_simulation_of
 from pipeline.runsim.simulate import reference_body, simulate_run

@@ -15,7 +15,7 @@ import numpy as np
 from model.errors import ModelError
 from model.parameters import nominal_value, unit_of
 from model.params import ModuleParams
-from pipeline.identify.settings import IdentifySettings, ParameterSpec
+from pipeline.core.settings_identify import IdentifySettings, ParameterSpec
 
 AXIS_OF_ANGLE = {"roll": ("K_p", "K_pp", "xx"), "pitch": ("M_q", "M_qq", "yy"),
                  "yaw": ("N_r", "N_rr", "zz")}

@@ -6,14 +6,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from pipeline.core.settings_identify import (
-    MOTION_KINDS,
-    IdentifySettings,
-    ParameterSpec,
-    parse_identify,
-)
-
-__all__ = ["IdentifySettings", "ParameterSpec", "Split", "parse_identify", "split_runs"]
+from pipeline.core.settings_identify import MOTION_KINDS, IdentifySettings
 
 
 @dataclass(frozen=True)

@@ -39,17 +39,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.core.errors import IngestError
-from pipeline.core.settings_csv import (
-    ANGLE_UNITS,
-    KEYS,
-    POSITION_UNITS,
-    ROTATIONS,
-    TIME_UNITS,
-    CsvPoseSpec,
-)
-
-__all__ = ["ANGLE_UNITS", "KEYS", "POSITION_UNITS", "ROTATIONS", "TIME_UNITS", "CsvPoseSpec",
-           "read_csv_pose"]
+from pipeline.core.settings_csv import POSITION_UNITS, ROTATIONS, TIME_UNITS, CsvPoseSpec
 
 
 def read_csv_pose(path: str | Path, spec: CsvPoseSpec,

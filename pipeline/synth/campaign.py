@@ -595,8 +595,8 @@ def _manifest(name: str, seed: int, config: SynthConfig, lab: Lab, rig: dict[str
     return "\n".join(lines)
 
 
-# uncertainty: the demo's [uncertainty] table (pipeline/uncertainty/config.py), a sample size
-# that costs seconds; its intervals are wide at this size
+# uncertainty: the demo's [uncertainty] table (pipeline/core/settings_uncertainty.py), a
+# sample size that costs seconds; its intervals are wide at this size
 DEMO_UNCERTAINTY = [
     "[uncertainty]",
     "samples = 16",

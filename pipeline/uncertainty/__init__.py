@@ -2,7 +2,8 @@
 
 In flow order:
 
-- :mod:`~pipeline.uncertainty.config`: the manifest's ``[uncertainty]`` table, parsed;
+- the manifest's ``[uncertainty]`` table, parsed when the manifest is loaded
+  (:mod:`pipeline.core.settings_uncertainty`; ``campaign.uncertainty``);
 - :mod:`~pipeline.uncertainty.distributions`: the distributions as unit factors;
 - :mod:`~pipeline.uncertainty.sampling`: the seeded Sobol' (Saltelli) and Morris designs;
 - :mod:`~pipeline.uncertainty.setup`: each swept run set up once from the processed outputs;

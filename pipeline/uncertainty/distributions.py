@@ -28,7 +28,7 @@ import model
 from model.errors import ParameterError
 from model.parameters import nominal_value, split_name
 from pipeline.core.errors import ManifestError, PipelineError
-from pipeline.uncertainty.config import Shared, Stated, UncertaintyConfig
+from pipeline.core.settings_uncertainty import Shared, Stated, UncertaintyConfig
 
 U_EPS = 1e-12  # factors are clipped to [U_EPS, 1 - U_EPS] before Phi^-1
 

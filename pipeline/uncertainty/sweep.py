@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.core.settings_uncertainty import UncertaintyConfig
 from pipeline.uncertainty.analysis import (
     Bands,
     Indices,
@@ -25,7 +26,6 @@ from pipeline.uncertainty.analysis import (
 )
 from pipeline.uncertainty.batch import simulate_values
 from pipeline.uncertainty.chunks import ChunkStore, ChunkTask, target_fingerprint, task_digest
-from pipeline.uncertainty.config import UncertaintyConfig
 from pipeline.uncertainty.distributions import Design, run_values
 from pipeline.uncertainty.engine import Progress, run_tasks
 from pipeline.uncertainty.outputs import band_rows, evaluate

@@ -13,8 +13,9 @@ import pytest
 import model
 from model.parameters import with_values
 from pipeline.core.errors import ManifestError
+from pipeline.core.settings_identify import parse_identify
 from pipeline.identify.covariance import autocorrelation, geyer, sandwich
-from pipeline.identify.settings import parse_identify, split_runs
+from pipeline.identify.settings import split_runs
 from pipeline.identify.vehicles import identified_vehicle_text
 
 VEHICLES = Path(__file__).resolve().parents[2] / "model" / "scenarios" / "vehicles"

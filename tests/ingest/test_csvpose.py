@@ -8,7 +8,8 @@ import pytest
 
 from model.rotation import quat_from_rpy, rpy_from_quat
 from pipeline.core.errors import IngestError, ManifestError
-from pipeline.ingest.csvpose import CsvPoseSpec, read_csv_pose
+from pipeline.core.settings_csv import CsvPoseSpec
+from pipeline.ingest.csvpose import read_csv_pose
 
 
 def sample(n: int = 300, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

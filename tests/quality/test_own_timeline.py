@@ -157,7 +157,8 @@ def test_multi_rate_csv_blank_cells_are_no_samples(tmp_path: Path):
     the fast body has one blank row (dropped) and one all-zero pose (recorded, no pose)."""
     import pandas as pd
 
-    from pipeline.ingest.csvpose import CsvPoseSpec, read_csv_pose
+    from pipeline.core.settings_csv import CsvPoseSpec
+    from pipeline.ingest.csvpose import read_csv_pose
     from pipeline.ingest.inspect import inspect_file
 
     t = np.arange(1000) / 100.0  # 10 s at 100 Hz

@@ -7,8 +7,8 @@ import sys
 import numpy as np
 from unc_helpers import config, design_for, free_decay, target_of
 
+from pipeline.core.settings_uncertainty import Stated
 from pipeline.uncertainty.chunks import ChunkStore
-from pipeline.uncertainty.config import Stated
 from pipeline.uncertainty.engine import run_tasks
 from pipeline.uncertainty.sampling import designs
 from pipeline.uncertainty.setup import RunSetup

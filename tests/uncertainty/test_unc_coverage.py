@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 from unc_helpers import config, design_for, free_decay
 
+from pipeline.core.settings_uncertainty import Stated
 from pipeline.uncertainty.analysis import bands
 from pipeline.uncertainty.batch import plan_sweep, poses, simulate_values
-from pipeline.uncertainty.config import Stated
 from pipeline.uncertainty.distributions import run_values
 from pipeline.uncertainty.sampling import designs
 

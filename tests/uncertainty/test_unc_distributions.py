@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from unc_helpers import config, scenario
 
-from pipeline.uncertainty.config import Shared, Stated
+from pipeline.core.settings_uncertainty import Shared, Stated
 from pipeline.uncertainty.distributions import RunContext, build_design, run_values
 
 FIT_A = {"K_L": 0.03, "K_Q": 2.5e-4, "covariance": {"params": ["K_L", "K_Q"], "matrix": [

@@ -14,7 +14,7 @@ from unc_helpers import config, free_decay, scenario
 
 from pipeline.core.errors import ManifestError
 from pipeline.core.manifest import load_campaign
-from pipeline.uncertainty.config import Shared, Stated, parse_uncertainty
+from pipeline.core.settings_uncertainty import Shared, Stated, parse_uncertainty
 from pipeline.uncertainty.distributions import RunContext, build_design
 
 FIT = {"K_L": 0.03, "K_Q": 2.5e-4, "covariance": {"params": ["K_L", "K_Q", "offset"], "matrix": [

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 from unc_helpers import config, design_for, free_decay, target_of
 
+from pipeline.core.settings_uncertainty import Stated
 from pipeline.uncertainty.analysis import sobol_indices
 from pipeline.uncertainty.chunks import simulate_chunk
-from pipeline.uncertainty.config import Stated
 from pipeline.uncertainty.distributions import run_values
 from pipeline.uncertainty.sampling import designs, sobol_design
 from pipeline.uncertainty.sweep import _tasks

@@ -10,8 +10,8 @@ import numpy as np
 import model
 from model.rotation import quat_from_rpy
 from model.simulation import sample_times
+from pipeline.core.settings_uncertainty import Shared, Stated, UncertaintyConfig
 from pipeline.uncertainty.batch import plan_sweep
-from pipeline.uncertainty.config import Shared, Stated, UncertaintyConfig
 from pipeline.uncertainty.distributions import RunContext, build_design
 from pipeline.uncertainty.outputs import RunTarget
 
