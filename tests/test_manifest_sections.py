@@ -180,3 +180,21 @@ def test_make_gets_one_failing_target_naming_the_key(tmp_path):
     rules = render_rules([path], tmp_path, keep_going=True)
     assert "identify.correlation_limit: must be in (0, 1), got 1.5" in rules.text
     assert "ingest-run" not in rules.text  # no run of the campaign builds on a broken manifest
+
+
+def test_the_settings_stamps_record_the_tables_as_written(tmp_path):
+    """The stamps say what the manifest says: a default the parser fills in is no edit."""
+    import json
+
+    from pipeline.rules.makerules import run_settings
+
+    c = load_campaign(_manifest(tmp_path, IDENTIFY, UNCERTAINTY, CSV))
+    stamp = json.loads(run_settings(c, c.run("m1"), "ingest-mocap", tmp_path))
+    assert stamp["csv"] == {"time_column": "time", "time_unit": "ms",
+                            "columns": {"A.x": "rov_px"}}
+    assert json.loads(run_settings(c, c.run("hs1"), "ingest-mocap", tmp_path))["csv"] == {}
+    stamps = render_rules([c.manifest], tmp_path).stamps
+    unc = json.loads(next(v for k, v in stamps.items() if k.endswith("uncertainty.json")))
+    assert unc["samples"] == 16 and "seed" not in unc  # written, not the default seed
+    ident = json.loads(next(v for k, v in stamps.items() if k.endswith("identify.json")))
+    assert ident["identify"]["training"] == ["hs1"] and "max_evaluations" not in ident["identify"]

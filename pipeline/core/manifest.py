@@ -352,7 +352,8 @@ class Run:
     loadcell: LoadCellCalibration = field(default_factory=LoadCellCalibration)
     filter: FilterSettings = field(default_factory=FilterSettings)
     fit: ThrustFitSettings = field(default_factory=ThrustFitSettings)
-    csv: CsvPoseSpec | None = None
+    # no table is what the manifest wrote: the settings stamps record an empty one
+    csv: CsvPoseSpec | None = field(default=None, metadata={"stamped_absent": {}})
     format: str | None = None  # mocap format (readers branch); None: by the file
     frozen_repeats: str | Mapping[str, str] | None = None
     notes: str = ""

@@ -273,7 +273,7 @@ def _plain(value: Any, root: Path) -> Any:
     if isinstance(value, Written):
         return _plain(value.table, root)
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _plain(getattr(value, f.name), root) for f in dataclasses.fields(value)}
+        return {f.name: _plain(_stamped(value, f), root) for f in dataclasses.fields(value)}
     if isinstance(value, Path):
         return _rel(value, root)
     if isinstance(value, Mapping):
@@ -281,6 +281,13 @@ def _plain(value: Any, root: Path) -> Any:
     if isinstance(value, (list, tuple)):
         return [_plain(v, root) for v in value]
     return value
+
+
+def _stamped(value: Any, f: dataclasses.Field[Any]) -> Any:
+    """A field's value in a stamp: a section the manifest does not have is stamped as its
+    field says (``metadata["stamped_absent"]``), else as it is."""
+    got = getattr(value, f.name)
+    return f.metadata["stamped_absent"] if got is None and "stamped_absent" in f.metadata else got
 
 
 def _canonical(doc: Mapping[str, Any]) -> str:
@@ -296,7 +303,8 @@ def run_settings(campaign: Campaign, run: Run, stage: str, root: Path) -> str:
     if fields is None:
         doc["entry"] = _plain(run, root)
     else:
-        doc.update({k: _plain(getattr(run, k), root) for k in fields})
+        own = {f.name: f for f in dataclasses.fields(run)}
+        doc.update({k: _plain(_stamped(run, own[k]), root) for k in fields})
     if stage.split("-")[0] in NAMES_CAMPAIGN:
         doc["campaign"] = campaign.name
     if stage == "report":
