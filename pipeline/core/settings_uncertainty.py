@@ -1,4 +1,7 @@
-"""The manifest's ``[uncertainty]`` table, parsed and checked (docs/formats.md).
+"""The manifest's ``[uncertainty]`` table, parsed and checked when the manifest is loaded
+(:func:`pipeline.core.manifest.load_campaign`; docs/formats.md). Whether a named parameter
+exists in the swept runs' models is checked by the stage (pipeline.uncertainty.distributions),
+on the same key.
 
     [uncertainty]
     samples = 32            # Sobol base sample N (a power of two): N (G + 2) simulations per run
@@ -28,7 +31,7 @@ from typing import Any
 
 from pipeline.core.errors import ManifestError
 from pipeline.core.keys import UNCERTAINTY_KEYS, UNCERTAINTY_STATED_KEYS
-from pipeline.core.manifest import Campaign
+from pipeline.core.settings_table import Written
 
 ENGINES = ("pool", "dask")
 DISTRIBUTIONS = ("uniform", "normal")
@@ -66,8 +69,8 @@ class Shared:
 
 
 @dataclass(frozen=True)
-class UncertaintyConfig:
-    """The ``[uncertainty]`` table (module docstring).
+class UncertaintyConfig(Written):
+    """The ``[uncertainty]`` table (module docstring; ``table``: as written, :class:`Written`).
 
     Attributes:
         parameters: the distributions, in manifest order.
@@ -159,16 +162,19 @@ def parse_parameter(name: str, spec: Any, manifest: Any) -> Stated | Shared:
     return Stated(name, dist, rel, sd, low, high)
 
 
-def parse_config(campaign: Campaign, raw: Mapping[str, Any] | None) -> UncertaintyConfig:
+def parse_uncertainty(raw: Any, manifest: Any, kinds: Mapping[str, str]) -> UncertaintyConfig:
     """The checked ``[uncertainty]`` table; errors name ``uncertainty.KEY``.
 
+    Args:
+        raw: the table as written.
+        manifest: the manifest, for the errors.
+        kinds: run -> kind, every run of the campaign in manifest order (``runs`` names
+            motion runs).
+
     Raises:
-        ManifestError: no table, an unknown key, a bad value, an unknown run.
+        ManifestError: an unknown key, a bad value, an unknown run.
     """
-    m = campaign.manifest
-    if raw is None:
-        raise ManifestError(m, "no [uncertainty] table; add one with [uncertainty.parameters] "
-                            "(docs/formats.md)")
+    m = manifest
     if not isinstance(raw, Mapping):
         raise ManifestError(m, "uncertainty: expected a table")
     unknown = sorted(set(raw) - TOP_KEYS)
@@ -190,8 +196,8 @@ def parse_config(campaign: Campaign, raw: Mapping[str, Any] | None) -> Uncertain
         if not isinstance(runs, list) or not all(isinstance(r, str) for r in runs):
             raise _fail(m, "runs", "expected a list of run names")
         for r in runs:
-            if r not in campaign.runs or campaign.runs[r].kind == "thrust":
-                motion = [n for n, x in campaign.runs.items() if x.kind != "thrust"]
+            if r not in kinds or kinds[r] == "thrust":
+                motion = [n for n, k in kinds.items() if k != "thrust"]
                 raise _fail(m, "runs", f"{r!r} is not a motion run (runs: {', '.join(motion)})")
     seed = raw.get("seed", 1)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -201,4 +207,4 @@ def parse_config(campaign: Campaign, raw: Mapping[str, Any] | None) -> Uncertain
         scheduler=scheduler, chunk=_int(raw, "chunk", 64, 1, m),
         bootstrap=_int(raw, "bootstrap", 200, 10, m),
         morris_trajectories=_int(raw, "morris_trajectories", 10, 2, m),
-        runs=None if runs is None else tuple(runs))
+        runs=None if runs is None else tuple(runs), table=dict(raw))
