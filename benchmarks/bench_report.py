@@ -117,7 +117,7 @@ def _cli(argv: list[str], cwd: Path) -> None:
 def build_demo(base: Path) -> tuple[Path, Path]:
     """Generate the demo campaign and run every stage on it with the CLI, under ``base``."""
     sys.path.insert(0, str(ROOT))
-    from pipeline.core.layout import run_outputs
+    from pipeline.core.layout import run_paths
     from pipeline.core.manifest import load_campaign
 
     raw = base / "raw" / "demo"
@@ -128,29 +128,29 @@ def build_demo(base: Path) -> tuple[Path, Path]:
     proc = base / "processed"
     for name, r in c.runs.items():
         if r.kind == "thrust":
-            o = run_outputs(c, r, str(proc))
-            _cli(["ingest-run", man, name, "--stream", "loadcell", "--out", o["loadcell"]], base)
-            _cli(["filter-run", man, name, "--stream", "loadcell", "--in", o["loadcell"],
-                  "--out", o["loadcell_filtered"]], base)
-            _cli(["thrust-run", man, name, "--in", o["loadcell_filtered"], "--out", o["fit"]],
+            o = run_paths(c, r, str(proc))
+            _cli(["ingest-run", man, name, "--stream", "loadcell", "--out", o.loadcell], base)
+            _cli(["filter-run", man, name, "--stream", "loadcell", "--in", o.loadcell,
+                  "--out", o.loadcell_filtered], base)
+            _cli(["thrust-run", man, name, "--in", o.loadcell_filtered, "--out", o.fit],
                  base)
     for name, r in c.runs.items():
         if r.kind == "thrust":
             continue
-        o = run_outputs(c, r, str(proc))
-        _cli(["ingest-run", man, name, "--stream", "mocap", "--out", o["mocap"]], base)
-        _cli(["filter-run", man, name, "--stream", "mocap", "--in", o["mocap"], "--out",
-              o["mocap_filtered"]], base)
+        o = run_paths(c, r, str(proc))
+        _cli(["ingest-run", man, name, "--stream", "mocap", "--out", o.mocap], base)
+        _cli(["filter-run", man, name, "--stream", "mocap", "--in", o.mocap, "--out",
+              o.mocap_filtered], base)
         extra: list[str] = []
-        if "pwm" in o:
-            _cli(["ingest-run", man, name, "--stream", "pwm", "--out", o["pwm"]], base)
-            extra = ["--pwm", o["pwm"]]
+        if o.pwm is not None:
+            _cli(["ingest-run", man, name, "--stream", "pwm", "--out", o.pwm], base)
+            extra = ["--pwm", o.pwm]
         for thruster, fit_run in sorted(r.thrust_fits.items()):
-            extra += ["--fit", f"{thruster}={run_outputs(c, c.runs[fit_run], str(proc))['fit']}"]
-        _cli(["simulate-run", man, name, "--measured", o["mocap_filtered"], *extra,
-              "--out", o["sim"]], base)
-        _cli(["compare-run", man, name, "--sim", o["sim"], "--measured", o["mocap_filtered"],
-              "--out", o["comparison"]], base)
+            extra += ["--fit", f"{thruster}={run_paths(c, c.runs[fit_run], proc).fit}"]
+        _cli(["simulate-run", man, name, "--measured", o.mocap_filtered, *extra,
+              "--out", o.sim], base)
+        _cli(["compare-run", man, name, "--sim", o.sim, "--measured", o.mocap_filtered,
+              "--out", o.comparison], base)
     _cli(["summarize", man, "--processed", proc, "--out", proc / "demo" / "summary.json"], base)
     return man, proc
 

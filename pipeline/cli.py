@@ -22,21 +22,15 @@ from collections.abc import Sequence
 
 from pipeline import __version__, commands
 from pipeline.core.errors import PipelineError
+from pipeline.core.stages import RECORDED
 
 EXIT_BAD_INPUT = 2
 
-#: command -> (its stage, the arguments naming the processed inputs it reads).
+#: command -> (its stage, the arguments naming the processed inputs it reads): the stages
+#: that record their attempts (pipeline.core.stages), the campaign-wide ones included
+#: (reconflab status lists their failures too).
 RUN_STAGES: dict[str, tuple[str, tuple[str, ...]]] = {
-    "ingest-run": ("ingest", ()),
-    "filter-run": ("filter", ("input",)),
-    "quality-run": ("quality", ("raw", "filtered")),
-    "thrust-run": ("thrust", ("input",)),
-    "simulate-run": ("simulate", ("measured", "pwm", "fit")),
-    "compare-run": ("compare", ("sim", "measured")),
-    # the campaign-wide stages: their failure is recorded too (reconflab status lists it)
-    "identify": ("identify", ()),
-    "uncertainty": ("uncertainty", ()),
-}
+    s.command: (s.name, s.arguments) for s in RECORDED}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -25,9 +25,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from pipeline.core.errors import PipelineError
-    from pipeline.core.layout import run_outputs
+    from pipeline.core.layout import campaign_paths
     from pipeline.core.manifest import load_campaign, run_slug
-    from pipeline.core.status import read_status, run_failure
+    from pipeline.core.status import campaign_failures, run_failure
 
     failed = 0
     for manifest in args.manifests:
@@ -43,16 +43,12 @@ def run(args: argparse.Namespace) -> int:
             print(f"failed: {manifest}: {err.path or manifest}: {err.message}", file=sys.stderr)
             failed += 1
             continue
-        processed = Path(args.processed) / campaign.root.name
-        for stage, out in (("identify", processed / "identify" / "identification.json"),
-                           ("uncertainty", processed / "uncertainty" / "uncertainty.json")):
-            st = read_status(out)
-            if st is not None and not st.ok:
-                print(f"failed: {campaign.root.name} ({stage}): {st.error}", file=sys.stderr)
-                failed += 1
-        for name, r in campaign.runs.items():
-            outs = run_outputs(campaign, r, str(args.processed)).values()
-            st = run_failure(outs)
+        paths = campaign_paths(campaign, args.processed)
+        for stage, st in campaign_failures(paths).items():
+            print(f"failed: {campaign.root.name} ({stage}): {st.error}", file=sys.stderr)
+            failed += 1
+        for name, run_paths in paths.runs.items():
+            st = run_failure(run_paths.outputs())
             if st is not None:
                 print(f"failed: {campaign.root.name}/{name} ({st.stage}): {st.error}",
                       file=sys.stderr)

@@ -28,8 +28,9 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.compare.summary import check_fit, summarize
     from pipeline.core.errors import located
     from pipeline.core.io import Provenance, read_json, write_json
-    from pipeline.core.layout import run_outputs
+    from pipeline.core.layout import run_paths
     from pipeline.core.manifest import load_campaign
+    from pipeline.core.stages import MEASUREMENT, THRUST
     from pipeline.core.status import run_failure
     from pipeline.quality.document import check_quality
 
@@ -39,31 +40,33 @@ def run(args: argparse.Namespace) -> int:
     runs, comparisons, fits = {}, {}, {}
     inputs = [str(campaign.manifest)]
     for name, r in campaign.runs.items():
-        outs = run_outputs(campaign, r, str(args.processed))
-        failure = run_failure(outs.values())
+        outs = run_paths(campaign, r, args.processed)
+        failure = run_failure(outs.outputs())
         if failure is not None:
             runs[name] = {"kind": r.kind, "slug": r.slug,
                           "failed": {"stage": failure.stage, "error": failure.error,
                                      "output": failure.output}}
             continue
-        if r.kind == "thrust":
-            doc = read_json(outs["fit"], "thrust_fit")
-            with located(outs["fit"]):
+        if r.kind == THRUST:
+            fit = outs.need("fit")
+            doc = read_json(fit, "thrust_fit")
+            with located(fit):
                 check_fit(doc)
             doc.setdefault("vehicle", r.vehicle)
             fits[name] = doc
-            runs[name] = {"kind": r.kind, "slug": r.slug, "fit": outs["fit"],
-                          "vehicle": r.vehicle}
-            inputs.append(outs["fit"])
-        elif r.kind == "measurement":
-            with located(outs["quality"]):
-                check_quality(read_json(outs["quality"], "quality"))
-            runs[name] = {"kind": r.kind, "slug": r.slug, "quality": outs["quality"]}
-            inputs.append(outs["quality"])
+            runs[name] = {"kind": r.kind, "slug": r.slug, "fit": fit, "vehicle": r.vehicle}
+            inputs.append(fit)
+        elif r.kind == MEASUREMENT:
+            quality = outs.need("quality")
+            with located(quality):
+                check_quality(read_json(quality, "quality"))
+            runs[name] = {"kind": r.kind, "slug": r.slug, "quality": quality}
+            inputs.append(quality)
         else:
-            comparisons[name] = read_comparison(outs["comparison"])
-            runs[name] = {"kind": r.kind, "slug": r.slug, "comparison": outs["comparison"]}
-            inputs.append(outs["comparison"])
+            comparison = outs.need("comparison")
+            comparisons[name] = read_comparison(comparison)
+            runs[name] = {"kind": r.kind, "slug": r.slug, "comparison": comparison}
+            inputs.append(comparison)
     with located(campaign.manifest):
         doc = summarize(campaign.name, campaign.synthetic, runs, comparisons, fits)
     write_json(args.out, doc, Provenance("summary", tuple(inputs),

@@ -40,8 +40,9 @@ def run(args: argparse.Namespace) -> int:
 
     from pipeline.core.errors import Origin, PipelineError, located
     from pipeline.core.io import Provenance, read_json, write_json, write_table
-    from pipeline.core.layout import run_outputs
+    from pipeline.core.layout import run_paths
     from pipeline.core.manifest import load_campaign
+    from pipeline.core.stages import MOTION_KINDS
     from pipeline.core.status import run_failure
     from pipeline.uncertainty.analysis import QUANTILES
     from pipeline.uncertainty.config import parse_config
@@ -64,17 +65,17 @@ def run(args: argparse.Namespace) -> int:
     if out.suffix != ".json":
         raise PipelineError(out, "the uncertainty document is JSON; name the output *.json")
     names = config.runs or tuple(n for n, r in campaign.runs.items()
-                                 if r.kind in ("hydrostatic", "hydrodynamic"))
+                                 if r.kind in MOTION_KINDS)
     # a run whose build failed is listed on the campaign page; the sweep goes on without it
-    names = tuple(n for n in names if run_failure(run_outputs(
-        campaign, campaign.run(n), str(args.processed)).values()) is None)
+    names = tuple(n for n in names if run_failure(run_paths(
+        campaign, campaign.run(n), args.processed).outputs()) is None)
     if not names:
         raise PipelineError(args.manifest, "uncertainty: no compared run to sweep (every "
                                            "motion run failed or there is none)")
     runs = [campaign.run(n) for n in names]
     setups = [setup_run(campaign, r, args.processed) for r in runs]
     fit_runs = sorted({v for r in runs for v in r.thrust_fits.values()})
-    fit_docs = {f: read_json(run_outputs(campaign, campaign.run(f), str(args.processed))["fit"],
+    fit_docs = {f: read_json(run_paths(campaign, campaign.run(f), args.processed).need("fit"),
                              "thrust_fit")
                 for f in fit_runs}
     ident_path = identification_path(campaign, args.processed)

@@ -17,10 +17,8 @@ from typing import Any
 from pipeline.core.command import CommandUnit
 from pipeline.core.errors import ManifestError, Origin, PipelineError
 from pipeline.core.keys import manifest_schema, unknown_keys
+from pipeline.core.stages import MEASUREMENT, MOTION_KINDS, RUN_KINDS, THRUST
 
-RUN_KINDS = ("hydrostatic", "hydrodynamic", "thrust", "measurement")
-"""Run kinds: a free decay, a thrust step (both simulated and compared), a load-cell thrust
-run, and a tracking run measured alone (ingested, filtered and checked; no model)."""
 ORIGIN_STAGES = ("run", "filter", "loadcell", "fit", "pwm_schedule")
 # (table, old key) -> new key, for the keys renamed before 1.0 (units in every name)
 RENAMED_KEYS = {
@@ -755,7 +753,7 @@ def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
     if time_source not in ("header", "record"):
         raise t.fail("time_source", f"must be 'header' or 'record', got {time_source!r}")
     fit_table = t.sub("fit")
-    if fit_table is not None and kind != "thrust":
+    if fit_table is not None and kind != THRUST:
         raise t.fail("fit", f"only thrust runs fit a thrust curve; this is a {kind} run")
     vehicle = t.get("vehicle", str, None)
     if vehicle is not None and vehicle not in vehicles:
@@ -805,12 +803,12 @@ def _run(name: str, t: _Table, root: Path, defaults: Mapping[str, Parsed],
         },
     )
     t.finish()
-    if kind in ("hydrostatic", "hydrodynamic"):
+    if kind in MOTION_KINDS:
         if run.scenario is None:
             raise t.fail("scenario", f"a {kind} run needs a scenario file to simulate")
         if not run.bodies:
             raise t.fail("bodies", "name the tracked bodies, e.g. bodies = { A = '/A/pose' }")
-    if kind == "measurement":
+    if kind == MEASUREMENT:
         if run.scenario is not None:
             raise t.fail("scenario", "a measurement run is not simulated; to compare it with "
                                      "a model set kind = 'hydrostatic' or 'hydrodynamic'")
@@ -904,7 +902,7 @@ def load_campaign(path: str | Path, missing: dict[Path, str] | None = None) -> C
         slugs[slug.casefold()] = rname
     for run in runs.values():
         for thruster, fit_run in run.thrust_fits.items():
-            if fit_run not in runs or runs[fit_run].kind != "thrust":
+            if fit_run not in runs or runs[fit_run].kind != THRUST:
                 raise ManifestError(shown, f"runs.{run.name}.thrust_fits.{thruster}: "
                                            f"{fit_run!r} is not a thrust run")
     return Campaign(

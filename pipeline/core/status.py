@@ -1,15 +1,18 @@
 """Status records: the outcome of the last attempt at each output of a run.
 
-Every run-stage command (``ingest-run``, ``filter-run``, ``thrust-run``, ``simulate-run``,
-``compare-run``) leaves, beside the output it was asked for, a record of how its last
-attempt ended: ``<dir>/.status/<output name>.json``, written atomically. A failed attempt
-writes no output and removes the stale one (with its provenance sidecar), so that what
-exists under processed/ always matches its inputs and make retries the stage next time. An
+Every command of a recorded stage (:data:`pipeline.core.stages.RECORDED`: ``ingest-run``,
+``filter-run``, ``quality-run``, ``thrust-run``, ``simulate-run``, ``compare-run`` and the
+campaign's ``identify`` and ``uncertainty``) leaves, beside the output it was asked for, a
+record of how its last attempt ended: ``<dir>/.status/<output name>.json``, written
+atomically. A failed attempt writes no output and removes the stale one (with its
+provenance sidecar), so that what exists under processed/ always matches its inputs and
+make retries the stage next time. An
 attempt whose input was not built because an earlier stage of the run failed is recorded as
 ``skipped``, naming that input, so that the campaign page shows the stage that really failed.
 
-The campaign pages read the records (:func:`run_failure`) to list the runs that failed, with
-the stage and the one-line error; ``reconflab status`` exits non-zero while any run failed.
+The campaign pages read the records (:func:`run_failure`, :func:`campaign_failures`) to list
+the runs and campaign-wide stages that failed, with the stage and the one-line error;
+``reconflab status`` reads the same and exits non-zero while any failed.
 A record is a whole output of its own: it is never partial.
 """
 
@@ -19,9 +22,13 @@ import json
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pipeline.core.schemas import schema_version
+from pipeline.core.stages import CAMPAIGN_RECORDED
+
+if TYPE_CHECKING:
+    from pipeline.core.layout import CampaignPaths
 
 STATUS_DIR = ".status"
 SCHEMA_VERSION = schema_version("status")
@@ -32,8 +39,8 @@ class StageStatus:
     """How the last attempt at one output ended.
 
     Attributes:
-        stage: the command's stage (``ingest``, ``filter``, ``thrust``, ``simulate``,
-            ``compare``).
+        stage: the command's stage (a recorded stage's name in
+            :mod:`pipeline.core.stages`: ``ingest``, ``filter``, ..., ``uncertainty``).
         output: the output the attempt was to write (as the command was given it).
         outcome: ``ok``, ``failed`` or ``skipped`` (an input was not built).
         error: the one-line error (``<file>: <message>``) of a failed or skipped attempt.
@@ -103,3 +110,15 @@ def run_failure(outputs: Iterable[str]) -> StageStatus | None:
             return st
         skipped = skipped or st
     return skipped
+
+
+def campaign_failures(paths: CampaignPaths) -> dict[str, StageStatus]:
+    """The campaign-wide stages whose last attempt failed (identify, uncertainty: the
+    recorded stages that run once per campaign), stage name -> its record, in flow order."""
+    out = {}
+    for stage in CAMPAIGN_RECORDED:
+        for role in stage.campaign_writes:
+            st = read_status(paths.output(role))
+            if st is not None and not st.ok:
+                out[stage.name] = st
+    return out

@@ -25,8 +25,9 @@ from pipeline.compare.compare import CompareOptions, JointGeometry, compare
 from pipeline.compare.result import Comparison, read_comparison
 from pipeline.core.errors import CompareError, located
 from pipeline.core.io import read_json, read_table
-from pipeline.core.layout import run_outputs
+from pipeline.core.layout import run_paths
 from pipeline.core.manifest import Campaign, Run
+from pipeline.core.stages import HYDROSTATIC, MOTION_KINDS
 from pipeline.core.status import run_failure
 from pipeline.identify.fit import FitResult, identify
 from pipeline.identify.free import (
@@ -67,12 +68,12 @@ class RunData:
 
 def run_inputs(campaign: Campaign, run: Run, processed: str) -> dict[str, str]:
     """The processed files identification reads for one motion run, by role."""
-    o = run_outputs(campaign, run, processed)
-    out = {k: o[k] for k in ("mocap_filtered", "sim", "comparison")}
-    if "pwm" in o:
-        out["pwm"] = o["pwm"]
+    o = run_paths(campaign, run, processed)
+    out = {k: o.need(k) for k in ("mocap_filtered", "sim", "comparison")}
+    if o.pwm is not None:
+        out["pwm"] = o.pwm
     for thruster, fit_run in sorted(run.thrust_fits.items()):
-        out[f"fit:{thruster}"] = run_outputs(campaign, campaign.runs[fit_run], processed)["fit"]
+        out[f"fit:{thruster}"] = run_paths(campaign, campaign.runs[fit_run], processed).need("fit")
     return out
 
 
@@ -132,7 +133,7 @@ def default_parameters(models: Models, split: Split, runs: Mapping[str, RunData]
         d = runs[r]
         out += default_specs(d.run.kind, r, models.run_vehicles(r),
                              d.comparison.mse.primary_channels if d.run.kind ==
-                             "hydrostatic" else (),
+                             HYDROSTATIC else (),
                              {m: [t.name for t in p.thrusters]
                               for m, p in d.template.modules.items()})
     return unique(out)
@@ -178,7 +179,7 @@ def redo(data: RunData, params: Sequence[FreeParameter], x: np.ndarray,
     """The run's simulation and comparison with the parameters at ``x``."""
     r = data.run
     template = identified_template(data, params, x)
-    manifest_time = r.release_time_s if r.kind == "hydrostatic" else r.onset_time_s
+    manifest_time = r.release_time_s if r.kind == HYDROSTATIC else r.onset_time_s
     sim = simulate_run(template, r.kind, list(r.bodies), data.measured,
                        manifest_time=manifest_time, pwm=data.pwm)
     setup = sim.record
@@ -213,12 +214,12 @@ def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed:
     """Identify the campaign's parameters (module docstring)."""
     # a run whose build failed is listed on the campaign page; the fit goes on without it
     failed = {n for n, r in campaign.runs.items() if run_failure(
-        run_outputs(campaign, r, processed).values()) is not None}
+        run_paths(campaign, r, processed).outputs()) is not None}
     if failed and progress:
         progress(f"left out (their build failed): {', '.join(sorted(failed))}")
     kinds = {r.name: r.kind for r in campaign.runs.values() if r.name not in failed}
     motion = [r for r in campaign.runs.values()
-              if r.kind in ("hydrostatic", "hydrodynamic") and r.name not in failed]
+              if r.kind in MOTION_KINDS and r.name not in failed]
     templates = {}
     for r in motion:
         assert r.scenario is not None

@@ -223,14 +223,14 @@ def validation_series(campaign: Any, run_name: str, processed: str, identify_dir
     nominal and the identified simulations at the same samples."""
     from pipeline.compare.result import read_comparison
     from pipeline.core.io import read_table
-    from pipeline.core.layout import run_outputs
+    from pipeline.core.layout import run_paths
     from pipeline.identify.problem import channel_values, prepare
 
     run = campaign.runs[run_name]
-    o = run_outputs(campaign, run, processed)
-    sim = read_table(o["sim"])
-    comparison = read_comparison(o["comparison"])
-    measured = read_table(o["mocap_filtered"])
+    o = run_paths(campaign, run, processed)
+    sim = read_table(o.need("sim"))
+    comparison = read_comparison(o.need("comparison"))
+    measured = read_table(o.need("mocap_filtered"))
     import model
 
     scenario = model.load_scenario(run.scenario)

@@ -19,9 +19,10 @@ import model
 from pipeline.compare.result import Comparison, read_comparison
 from pipeline.core.errors import ReportError
 from pipeline.core.io import SIDECAR_SUFFIX, read_json, read_table
-from pipeline.core.layout import run_outputs
+from pipeline.core.layout import campaign_paths, run_paths
 from pipeline.core.manifest import Campaign, Run
-from pipeline.core.status import StageStatus, read_status, run_failure
+from pipeline.core.stages import MEASUREMENT, REPORT, THRUST
+from pipeline.core.status import StageStatus, campaign_failures, run_failure
 from pipeline.report.joint_loads import Peak, peaks
 from pipeline.uncertainty.layout import bands_path
 
@@ -120,30 +121,23 @@ class CampaignData:
 
 
 def run_files(campaign: Campaign, run: Run, processed: str | Path) -> dict[str, Path]:
-    """The processed files a run page reads, by role (the make rule's dependencies)."""
-    outs = run_outputs(campaign, run, str(processed))
-    roles = {"thrust": ("fit", "loadcell_filtered"),
-             "measurement": ("quality", "mocap", "mocap_filtered")}.get(
-        run.kind, ("comparison", "sim", "mocap_filtered"))
-    return {role: Path(outs[role]) for role in roles}
-
-
-def summary_path(campaign: Campaign, processed: str | Path) -> Path:
-    """processed/<campaign>/summary.json."""
-    return Path(processed) / campaign.root.name / "summary.json"
+    """The processed files a run page reads, by role (the report stage's inputs of the
+    run's kind in :mod:`pipeline.core.stages`, the make rule's dependencies)."""
+    paths = run_paths(campaign, run, processed)
+    return {role: Path(paths.need(role)) for role in REPORT.reads[run.kind]}
 
 
 def load_run(campaign: Campaign, run: Run, processed: str | Path) -> RunData:
     """Read a run's processed outputs; a PipelineError naming the missing file otherwise."""
     files = run_files(campaign, run, processed)
-    failure = run_failure(run_outputs(campaign, run, str(processed)).values())
+    failure = run_failure(run_paths(campaign, run, processed).outputs())
     if failure is not None:
         return RunData(run, {}, failure=failure)
-    if run.kind == "measurement":
+    if run.kind == MEASUREMENT:
         return RunData(run, files, quality=read_json(files["quality"], "quality"),
                        raw=read_table(files["mocap"]),
                        measured=read_table(files["mocap_filtered"]))
-    if run.kind == "thrust":
+    if run.kind == THRUST:
         return RunData(run, files, fit=read_json(files["fit"], "thrust_fit"),
                        loadcell=read_table(files["loadcell_filtered"]))
     bands = None
@@ -152,7 +146,7 @@ def load_run(campaign: Campaign, run: Run, processed: str | Path) -> RunData:
         files = {**files, "bands": band_file}
         bands = read_table(band_file)
     identified = None
-    ident_file = Path(processed) / campaign.root.name / "identify" / run.slug / "sim.parquet"
+    ident_file = Path(campaign_paths(campaign, processed).identify_dir) / run.slug / "sim.parquet"
     if campaign.identify is not None and ident_file.exists():
         files = {**files, "identified_sim": ident_file}
         identified = read_table(ident_file)
@@ -186,7 +180,8 @@ def scenario_modules(path: Path) -> tuple[ParameterSet, ...]:
 
 def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignData:
     """Read the summary, every run's comparison or fit, and the parameter files."""
-    spath = summary_path(campaign, processed)
+    paths = campaign_paths(campaign, processed)
+    spath = Path(paths.summary)
     summary = read_json(spath, "summary")
     files: list[Path] = [campaign.manifest, spath]
     where: dict[str, str] = {}
@@ -196,25 +191,25 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
     qualities: dict[str, Mapping[str, Any]] = {}
     failures: dict[str, StageStatus] = {}
     for run in campaign.runs.values():
-        outs = run_outputs(campaign, run, str(processed))
-        failure = run_failure(outs.values())
+        outs = paths.runs[run.name]
+        failure = run_failure(outs.outputs())
         if failure is not None:
             failures[run.name] = failure
             continue
-        q = Path(outs.get("quality", ""))
-        if run.kind == "measurement" or ("quality" in outs and q.exists()):
+        q = Path(outs.quality or "")
+        if run.kind == MEASUREMENT or (outs.quality is not None and q.exists()):
             # a model run's data quality is an addition: its comparison is what it shows
             qualities[run.name] = read_json(q, "quality")
             files.append(q)
-        if run.kind == "thrust":
-            p = Path(outs["fit"])
+        if run.kind == THRUST:
+            p = Path(outs.need("fit"))
             fits[run.name] = read_json(p, "thrust_fit")
-        elif run.kind == "measurement":
-            p = Path(outs["quality"])
+        elif run.kind == MEASUREMENT:
+            p = Path(outs.need("quality"))
         else:
-            p = Path(outs["comparison"])
+            p = Path(outs.need("comparison"))
             comparisons[run.name] = read_comparison(p)
-            sim = Path(outs["sim"])
+            sim = Path(outs.need("sim"))
             joint_peaks[run.name] = tuple(peaks(read_table(sim), str(sim)))
             files.append(sim)
         files.append(p)
@@ -248,18 +243,7 @@ def load_campaign_data(campaign: Campaign, processed: str | Path) -> CampaignDat
     unique = tuple(dict.fromkeys(files))
     return CampaignData(campaign, summary, spath, comparisons, fits, vehicles, scenarios,
                         unique, where, joint_peaks, qualities, failures,
-                        campaign_stage_failures(spath.parent), vehicle_errors)
-
-
-def campaign_stage_failures(processed_campaign: Path) -> dict[str, StageStatus]:
-    """The campaign-wide stages whose last attempt failed (identify, uncertainty)."""
-    out = {}
-    for stage, doc in (("identify", "identify/identification.json"),
-                       ("uncertainty", "uncertainty/uncertainty.json")):
-        st = read_status(processed_campaign / doc)
-        if st is not None and not st.ok:
-            out[stage] = st
-    return out
+                        campaign_failures(paths), vehicle_errors)
 
 
 def upstream(path: Path) -> Mapping[str, Any] | None:

@@ -41,26 +41,33 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.core.errors import ManifestError, PipelineError
-from pipeline.core.layout import campaign_stamp, run_outputs, settings_stamp
+from pipeline.core.layout import RunPaths, campaign_paths, campaign_stamp, settings_stamp
 from pipeline.core.manifest import MANIFEST_NAME, Campaign, Run, load_campaign, run_slug
 from pipeline.core.schemas import schema_version
+from pipeline.core.stages import (
+    COMPARE,
+    FILTER,
+    IDENTIFY,
+    INGEST,
+    MEASUREMENT,
+    MOTION_KINDS,
+    QUALITY,
+    REPORT,
+    SENSITIVITY,
+    SIMULATE,
+    STAGES,
+    SUMMARY,
+    THRUST,
+    THRUST_FIT,
+    UNCERTAINTY,
+    Stage,
+)
 from pipeline.rules.signatures import list_path, signature_path
 
-#: The CLI module of each stage; a stage's sources are the project modules it imports,
-#: followed transitively (imports inside functions included), plus its package data.
-STAGE_COMMANDS: dict[str, str] = {
-    "ingest": "pipeline/commands/ingest.py",
-    "filter": "pipeline/commands/filter.py",
-    "thrust": "pipeline/commands/thrust.py",
-    "simulate": "pipeline/commands/runsim.py",
-    "compare": "pipeline/commands/compare.py",
-    "quality": "pipeline/commands/quality.py",
-    "summary": "pipeline/commands/summary.py",
-    "identify": "pipeline/commands/identify.py",
-    "report": "pipeline/commands/report.py",
-    "uncertainty": "pipeline/commands/uncertainty.py",
-    "sensitivity": "pipeline/commands/report_uncertainty.py",
-}
+#: The CLI module of each stage (the registry's, pipeline.core.stages); a stage's sources
+#: are the project modules it imports, followed transitively (imports inside functions
+#: included), plus its package data.
+STAGE_COMMANDS: dict[str, str] = {s.name: s.module for s in STAGES}
 #: Other stages' CLI modules are not followed: a stage may borrow a helper from one, but it
 #: does not run that module's subcommands (which import their own stage).
 COMMANDS_PACKAGE = "pipeline.commands"
@@ -159,20 +166,17 @@ def stage_sources(stage: str, project_root: Path) -> list[str]:
 #: campaign's name into their output, so their stamps hold it too; a run page also shows the
 #: names of the runs before and after it.
 RUN_SETTINGS: dict[str, tuple[str, ...] | None] = {
-    "ingest-mocap": ("kind", "files", "bodies", "time_source", "csv", "format"),
-    "ingest-pwm": ("kind", "files", "bodies", "time_source", "pwm_topic", "pwm_channels"),
-    "ingest-loadcell": ("kind", "files", "loadcell", "pwm_schedule"),
-    "filter": ("kind", "filter"),
-    "quality": ("bodies",),
-    "thrust": ("kind", "vehicle", "loadcell", "pwm_schedule", "filter", "fit"),
-    "simulate": ("kind", "scenario", "bodies", "release_time_s", "onset_time_s", "thrust_fits"),
-    "compare": ("kind", "scenario", "bodies", "release_time_s", "onset_time_s"),
-    "report": None,
+    f"{INGEST.name}-mocap": ("kind", "files", "bodies", "time_source", "csv", "format"),
+    f"{INGEST.name}-pwm": ("kind", "files", "bodies", "time_source", "pwm_topic", "pwm_channels"),
+    f"{INGEST.name}-loadcell": ("kind", "files", "loadcell", "pwm_schedule"),
+    FILTER.name: ("kind", "filter"),
+    QUALITY.name: ("bodies",),
+    THRUST_FIT.name: ("kind", "vehicle", "loadcell", "pwm_schedule", "filter", "fit"),
+    SIMULATE.name: ("kind", "scenario", "bodies", "release_time_s", "onset_time_s", "thrust_fits"),
+    COMPARE.name: ("kind", "scenario", "bodies", "release_time_s", "onset_time_s"),
+    REPORT.name: None,
 }
-NAMES_CAMPAIGN = ("simulate", "compare", "report")
-#: The stages of one run: a failure is recorded (pipeline.core.status), make goes on.
-RUN_STAGES = ("ingest", "filter", "quality", "thrust", "simulate", "compare", "identify",
-              "uncertainty")
+NAMES_CAMPAIGN = (SIMULATE.name, COMPARE.name, REPORT.name)
 
 
 def _rel(path: Path, root: Path) -> str:
@@ -295,7 +299,7 @@ def run_settings(campaign: Campaign, run: Run, stage: str, root: Path) -> str:
         doc.update({k: _plain(getattr(run, k), root) for k in fields})
     if stage.split("-")[0] in NAMES_CAMPAIGN:
         doc["campaign"] = campaign.name
-    if stage == "report":
+    if stage == REPORT.name:
         names = list(campaign.runs)
         i = names.index(run.name)
         doc["previous"] = names[i - 1] if i > 0 else None
@@ -332,7 +336,7 @@ class _Rule:
 
     target: str
     deps: tuple[str, ...]
-    stage: str
+    stage: Stage
     command: str
 
 
@@ -377,11 +381,14 @@ class _Generator:
             self.src_vars[var] = " ".join(_esc(s) for s in stage_sources(stage, self.root))
         return f"$({var})"
 
-    def rule(self, target: str, deps: Iterable[str], stage: str, command: str) -> None:
-        """A rule calling the CLI. A run's own stages and the campaign-wide identify and
-        uncertainty (:data:`RUN_STAGES`) do not stop make when they fail: their status
-        record says so, the campaign pages show it and ``reconflab status`` (make's last
-        step) fails."""
+    def rule(self, target: str, deps: Iterable[str], stage: Stage, command: str) -> None:
+        """A rule calling the CLI: ``command`` is one of the stage's subcommands and its
+        arguments. The recorded stages (a run's own and the campaign-wide identify and
+        uncertainty, :data:`pipeline.core.stages.RECORDED`) do not stop make when they fail:
+        their status record says so, the campaign pages show it and ``reconflab status``
+        (make's last step) fails."""
+        if command.split(" ", 1)[0] not in stage.commands:
+            raise ValueError(f"{command!r} is not a command of the {stage.name} stage")
         self.targets.add(target)
         self.lines.append(_Rule(target, tuple(dict.fromkeys(deps)), stage, command))
 
@@ -402,9 +409,9 @@ class _Generator:
             if isinstance(item, str):
                 out.append(item)
                 continue
-            ignore = "-" if item.stage in RUN_STAGES else ""
+            ignore = "-" if item.stage.recorded else ""
             out += [f"{_esc(item.target)}: {' '.join(_esc(self.dep(d)) for d in item.deps)} "
-                    f"{self.sources(item.stage)} | $(VENV_STAMP)",
+                    f"{self.sources(item.stage.name)} | $(VENV_STAMP)",
                     f"\t{ignore}$(RECONFLAB) {item.command}", ""]
         return out
 
@@ -461,8 +468,8 @@ class _Generator:
         start = len(self.lines)
         mq = _q(self.rel(campaign.manifest))
         man = self.rel(campaign.manifest)
-        outputs = {name: run_outputs(campaign, run, processed)
-                   for name, run in campaign.runs.items()}
+        paths = campaign_paths(campaign, processed)
+        outputs = paths.runs
         vehicle_files = [self.name(v.params, f"vehicles.{v.name}.params", campaign.manifest)
                          for v in campaign.vehicles.values()]
         parameter_files: list[str] = []  # what the campaign page's parameter tables read
@@ -471,8 +478,7 @@ class _Generator:
         sims: list[str] = []  # the campaign page's joint design loads read them
         report_pages: list[str] = []
         # the compared runs' pages and the campaign page draw the uncertainty bands
-        bands = ([f"{processed}/{campaign.root.name}/uncertainty/uncertainty.json"]
-                 if campaign.uncertainty is not None else [])
+        bands = [paths.uncertainty] if campaign.uncertainty is not None else []
         qualities: list[str] = []  # the campaign page's data-quality table reads them
         # a motion run's page draws its identified simulation when there is one: after the
         # identification, or its bytes would depend on the order make -j ran them in
@@ -487,42 +493,46 @@ class _Generator:
                 self.stage_reported.add(self.rel(campaign.vehicles[run.vehicle].params))
             rq = _q(name)
 
-            def stamp(stage: str, run: Run = run) -> str:
-                return self.stamp(settings_stamp(campaign, run, stage, processed),
-                                  run_settings(campaign, run, stage, root))
+            def stamp(stage: Stage, stream: str = "", run: Run = run) -> str:
+                which = f"{stage.name}-{stream}" if stream else stage.name
+                return self.stamp(settings_stamp(campaign, run, which, processed),
+                                  run_settings(campaign, run, which, root))
 
-            if run.kind == "thrust":
-                self.rule(o["loadcell"], [*raw, stamp("ingest-loadcell")], "ingest",
-                          f"ingest-run {mq} {rq} --stream loadcell --out {_q(o['loadcell'])}")
-                self.rule(o["loadcell_filtered"], [o["loadcell"], stamp("filter")], "filter",
-                          f"filter-run {mq} {rq} --stream loadcell --in {_q(o['loadcell'])} "
-                          f"--out {_q(o['loadcell_filtered'])}")
+            if run.kind == THRUST:
+                loadcell, filtered, fit = (o.need("loadcell"), o.need("loadcell_filtered"),
+                                           o.need("fit"))
+                self.rule(loadcell, [*raw, stamp(INGEST, "loadcell")], INGEST,
+                          f"{INGEST.command} {mq} {rq} --stream loadcell --out {_q(loadcell)}")
+                self.rule(filtered, [loadcell, stamp(FILTER)], FILTER,
+                          f"{FILTER.command} {mq} {rq} --stream loadcell --in {_q(loadcell)} "
+                          f"--out {_q(filtered)}")
                 # the fit is checked against its vehicle's weight (the file's mass)
                 weighed = ([self.name(campaign.vehicles[run.vehicle].params,
                                       f"vehicles.{run.vehicle}.params", campaign.manifest)]
                            if run.vehicle in campaign.vehicles else [])
-                self.rule(o["fit"], [o["loadcell_filtered"], stamp("thrust"), *weighed],
-                          "thrust",
-                          f"thrust-run {mq} {rq} --in {_q(o['loadcell_filtered'])} "
-                          f"--out {_q(o['fit'])}")
-                summary_deps.append(o["fit"])
-                page_deps = [o["fit"], o["loadcell_filtered"]]
+                self.rule(fit, [filtered, stamp(THRUST_FIT), *weighed], THRUST_FIT,
+                          f"{THRUST_FIT.command} {mq} {rq} --in {_q(filtered)} "
+                          f"--out {_q(fit)}")
+                summary_deps.append(fit)
+                page_deps = self.page_inputs(run, o)
             else:
-                self.rule(o["mocap"], [*raw, stamp("ingest-mocap")], "ingest",
-                          f"ingest-run {mq} {rq} --stream mocap --out {_q(o['mocap'])}")
-                self.rule(o["mocap_filtered"], [o["mocap"], stamp("filter")], "filter",
-                          f"filter-run {mq} {rq} --stream mocap --in {_q(o['mocap'])} "
-                          f"--out {_q(o['mocap_filtered'])}")
-                self.rule(o["quality"], [o["mocap"], o["mocap_filtered"], stamp("quality")],
-                          "quality", f"quality-run {mq} {rq} --raw {_q(o['mocap'])} "
-                          f"--filtered {_q(o['mocap_filtered'])} --out {_q(o['quality'])}")
-                qualities.append(o["quality"])
-                if run.kind == "measurement":
-                    summary_deps.append(o["quality"])
-                    page_deps = [o["quality"], o["mocap"], o["mocap_filtered"]]
+                mocap, filtered, quality = (o.need("mocap"), o.need("mocap_filtered"),
+                                            o.need("quality"))
+                self.rule(mocap, [*raw, stamp(INGEST, "mocap")], INGEST,
+                          f"{INGEST.command} {mq} {rq} --stream mocap --out {_q(mocap)}")
+                self.rule(filtered, [mocap, stamp(FILTER)], FILTER,
+                          f"{FILTER.command} {mq} {rq} --stream mocap --in {_q(mocap)} "
+                          f"--out {_q(filtered)}")
+                self.rule(quality, [mocap, filtered, stamp(QUALITY)], QUALITY,
+                          f"{QUALITY.command} {mq} {rq} --raw {_q(mocap)} "
+                          f"--filtered {_q(filtered)} --out {_q(quality)}")
+                qualities.append(quality)
+                if run.kind == MEASUREMENT:
+                    summary_deps.append(quality)
+                    page_deps = self.page_inputs(run, o)
                     page = f"{rdir}/runs/{run.slug}.html"
-                    self.rule(page, [*page_deps, stamp("report")], "report",
-                              f"report-run {mq} {rq} --processed {_q(processed)} "
+                    self.rule(page, [*page_deps, stamp(REPORT)], REPORT,
+                              f"{REPORT.command} {mq} {rq} --processed {_q(processed)} "
                               f"--out {_q(page)}")
                     report_pages.append(page)
                     continue
@@ -533,68 +543,69 @@ class _Generator:
                     self.stage_reported.add(scenario[0])
                     parameter_files += [scenario[0], *(
                         f for f in scenario[1:] if f.endswith(".toml"))]
-                sim_deps = [o["mocap_filtered"], stamp("simulate"), *scenario]
-                sim_args = f"--measured {_q(o['mocap_filtered'])}"
-                if "pwm" in o:
-                    self.rule(o["pwm"], [*raw, stamp("ingest-pwm")], "ingest",
-                              f"ingest-run {mq} {rq} --stream pwm --out {_q(o['pwm'])}")
-                    sim_deps.append(o["pwm"])
-                    sim_args += f" --pwm {_q(o['pwm'])}"
+                sim, comparison = o.need("sim"), o.need("comparison")
+                sim_deps = [filtered, stamp(SIMULATE), *scenario]
+                sim_args = f"--measured {_q(filtered)}"
+                if o.pwm is not None:
+                    self.rule(o.pwm, [*raw, stamp(INGEST, "pwm")], INGEST,
+                              f"{INGEST.command} {mq} {rq} --stream pwm --out {_q(o.pwm)}")
+                    sim_deps.append(o.pwm)
+                    sim_args += f" --pwm {_q(o.pwm)}"
                 for thruster, fit_run in sorted(run.thrust_fits.items()):
-                    fit = outputs[fit_run]["fit"]
+                    fit = outputs[fit_run].need("fit")
                     sim_deps.append(fit)
                     sim_args += f" --fit {_q(thruster + '=' + fit)}"
-                self.rule(o["sim"], sim_deps, "simulate",
-                          f"simulate-run {mq} {rq} {sim_args} --out {_q(o['sim'])}")
-                self.rule(o["comparison"], [o["sim"], o["mocap_filtered"], stamp("compare"),
-                                            *scenario], "compare",
-                          f"compare-run {mq} {rq} --sim {_q(o['sim'])} --measured "
-                          f"{_q(o['mocap_filtered'])} --out {_q(o['comparison'])}")
-                summary_deps.append(o["comparison"])
-                page_deps = [o["comparison"], o["sim"], o["mocap_filtered"]]
+                self.rule(sim, sim_deps, SIMULATE,
+                          f"{SIMULATE.command} {mq} {rq} {sim_args} --out {_q(sim)}")
+                self.rule(comparison, [sim, filtered, stamp(COMPARE), *scenario], COMPARE,
+                          f"{COMPARE.command} {mq} {rq} --sim {_q(sim)} --measured "
+                          f"{_q(filtered)} --out {_q(comparison)}")
+                summary_deps.append(comparison)
+                page_deps = self.page_inputs(run, o)
                 paper_deps += page_deps
                 page_deps = [*page_deps, *bands, *identification]
-                sims.append(o["sim"])
+                sims.append(sim)
             page = f"{rdir}/runs/{run.slug}.html"
-            self.rule(page, [*page_deps, stamp("report")], "report",
-                      f"report-run {mq} {rq} --processed {_q(processed)} --out {_q(page)}")
+            self.rule(page, [*page_deps, stamp(REPORT)], REPORT,
+                      f"{REPORT.command} {mq} {rq} --processed {_q(processed)} "
+                      f"--out {_q(page)}")
             report_pages.append(page)
         whole = self.stamp(campaign_stamp(campaign, processed),
                            _canonical(_plain(campaign, root)))
         # --- identify: after the comparisons, from every motion run's inputs (identify_rule)
         identified = self.identify_rule(campaign, outputs, vehicle_files, parameter_files)
         pages = [whole, *vehicle_files, *dict.fromkeys(parameter_files)]
-        summary = f"{processed}/{campaign.root.name}/summary.json"
-        self.rule(summary, [*summary_deps, whole], "summary",
-                  f"summarize {mq} --processed {_q(processed)} --out {_q(summary)}")
+        summary = paths.summary
+        self.rule(summary, [*summary_deps, whole], SUMMARY,
+                  f"{SUMMARY.command} {mq} --processed {_q(processed)} --out {_q(summary)}")
         index = f"{rdir}/index.html"
         if identified:  # --- identify: its page, linked from the campaign page
             ipage = f"{rdir}/identify.html"
             # a generated campaign's truth, shown beside the estimates: the page's alone
             truth = ([self.name(campaign.truth, "truth", campaign.manifest)]
                      if campaign.truth is not None else [])
-            self.rule(ipage, [*identified, *truth], "report",
+            self.rule(ipage, [*identified, *truth], REPORT,
                       f"report-identify {mq} --processed {_q(processed)} --out {_q(ipage)}")
             identified = [*identified, ipage]
         self.rule(index, [summary, *paper_deps, *bands, *qualities, *pages, *identified[:1]],
-                  "report",
+                  REPORT,
                   f"report-campaign {mq} --processed {_q(processed)} --out {_q(index)}")
         paper = f"{rdir}/paper/MANIFEST.json"
         self.rule(paper, [summary, *summary_deps, *paper_deps, *pages, *identified[:1], *bands],
-                  "report",
+                  REPORT,
                   f"report-paper {mq} --processed {_q(processed)} --out {_q(paper)}")
         targets = [index, *report_pages, paper, *identified]
         # uncertainty: the campaign's sweep, when the manifest has an [uncertainty] table
         if campaign.uncertainty is not None:
-            unc = f"{processed}/{campaign.root.name}/uncertainty/uncertainty.json"
+            unc = paths.uncertainty
             settings = self.stamp(f"{processed}/{campaign.root.name}/.settings/uncertainty.json",
                                   _canonical(_plain(campaign.uncertainty, root)))
             self.rule(unc, [settings, *dict.fromkeys([*summary_deps, *paper_deps]),
-                            *dict.fromkeys(parameter_files), *identified[:1]], "uncertainty",
-                      f"uncertainty {mq} --processed {_q(processed)} --out {_q(unc)}")
+                            *dict.fromkeys(parameter_files), *identified[:1]], UNCERTAINTY,
+                      f"{UNCERTAINTY.command} {mq} --processed {_q(processed)} --out {_q(unc)}")
             sens = f"{rdir}/sensitivity.html"
-            self.rule(sens, [unc], "sensitivity",
-                      f"report-uncertainty {mq} --processed {_q(processed)} --out {_q(sens)}")
+            self.rule(sens, [unc], SENSITIVITY,
+                      f"{SENSITIVITY.command} {mq} --processed {_q(processed)} --out {_q(sens)}")
             targets.append(sens)
         # one variable per folder: twin-lab and twin_lab must not share one (#15 item 5)
         var = "CAMPAIGN_" + re.sub(r"[^A-Za-z0-9]", lambda m: "__" if m.group() == "_"
@@ -615,32 +626,36 @@ class _Generator:
         """The identification document, [] when there is none (no motion runs or no
         [identify] table in the manifest: identification is asked for by the table)."""
         if campaign.identify is None or not any(
-                r.kind in ("hydrostatic", "hydrodynamic") for r in campaign.runs.values()):
+                r.kind in MOTION_KINDS for r in campaign.runs.values()):
             return []
-        return [f"{self.processed}/{campaign.root.name}/identify/identification.json"]
+        return [campaign_paths(campaign, self.processed).identification]
 
-    def identify_rule(self, campaign: Campaign, outputs: Mapping[str, Mapping[str, str]],
+    def page_inputs(self, run: Run, o: RunPaths) -> list[str]:
+        """The run's files its page reads (the report stage's inputs of the run's kind)."""
+        return [o.need(role) for role in REPORT.reads[run.kind]]
+
+    def identify_rule(self, campaign: Campaign, outputs: Mapping[str, RunPaths],
                       vehicle_files: list[str], parameter_files: list[str]) -> list[str]:
         """The identification's rule (none without motion runs or without an [identify]
         table in the manifest): it reads every motion
         run's filtered poses, PWM table, thrust fits, simulation and comparison, the
         vehicle and scenario files, and its settings stamp (the [identify] table and the
         runs' kinds)."""
-        motion = [r for r in campaign.runs.values() if r.kind in ("hydrostatic", "hydrodynamic")]
+        motion = [r for r in campaign.runs.values() if r.kind in MOTION_KINDS]
         if not self.identification(campaign):
             return []
         deps: list[str] = []
         for run in motion:
             o = outputs[run.name]
-            deps += [o[k] for k in ("mocap_filtered", "pwm", "sim", "comparison") if k in o]
-            deps += [outputs[f]["fit"] for _, f in sorted(run.thrust_fits.items())]
+            deps += [p for p in (o.mocap_filtered, o.pwm, o.sim, o.comparison) if p is not None]
+            deps += [outputs[f].need("fit") for _, f in sorted(run.thrust_fits.items())]
         settings = {"campaign": campaign.name, "identify": _plain(campaign.identify, self.root),
                     "runs": {r.name: r.kind for r in motion}}
         stamp = self.stamp(f"{self.processed}/{campaign.root.name}/.settings/identify.json",
                            _canonical(settings))
         target = self.identification(campaign)[0]
         self.rule(target, [*deps, stamp, *vehicle_files, *dict.fromkeys(parameter_files)],
-                  "identify", f"identify {_q(self.rel(campaign.manifest))} --processed "
+                  IDENTIFY, f"{IDENTIFY.command} {_q(self.rel(campaign.manifest))} --processed "
                   f"{_q(self.processed)} --out {_q(target)}")
         return [target]
 

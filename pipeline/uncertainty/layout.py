@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from pipeline.core.layout import campaign_paths
 from pipeline.core.manifest import Campaign, Run
 
 
@@ -14,7 +15,7 @@ def uncertainty_dir(campaign: Campaign, processed: str | Path) -> Path:
 
 def document_path(campaign: Campaign, processed: str | Path) -> Path:
     """The campaign's uncertainty document (the make target)."""
-    return uncertainty_dir(campaign, processed) / "uncertainty.json"
+    return Path(campaign_paths(campaign, processed).uncertainty)
 
 
 def bands_path(campaign: Campaign, run: Run, processed: str | Path) -> Path:
@@ -24,4 +25,4 @@ def bands_path(campaign: Campaign, run: Run, processed: str | Path) -> Path:
 
 def identification_path(campaign: Campaign, processed: str | Path) -> Path:
     """The identification stage's document (read, never written, here)."""
-    return Path(processed) / campaign.root.name / "identify" / "identification.json"
+    return Path(campaign_paths(campaign, processed).identification)

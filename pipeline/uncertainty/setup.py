@@ -22,9 +22,10 @@ from model.rotation import continuous_sign, rpy_from_quat
 from pipeline.compare.result import Comparison, read_comparison
 from pipeline.core.errors import PipelineError
 from pipeline.core.io import read_json, read_table
-from pipeline.core.layout import run_outputs
+from pipeline.core.layout import run_paths
 from pipeline.core.manifest import Campaign, Run
 from pipeline.core.posetable import drop_invalid, positions, quaternions
+from pipeline.core.stages import HYDROSTATIC
 from pipeline.runsim.inputs import sim_inputs, with_fits
 from pipeline.runsim.record import run_simulation_of
 from pipeline.uncertainty.batch import plan_sweep
@@ -52,7 +53,7 @@ def _need(path: Path) -> Path:
 
 def fit_paths(campaign: Campaign, run: Run, processed: str | Path) -> dict[str, Path]:
     """``MODULE.THRUSTER`` -> the thrust-fit document the run uses."""
-    return {k: Path(run_outputs(campaign, campaign.run(v), str(processed))["fit"])
+    return {k: Path(run_paths(campaign, campaign.run(v), processed).need("fit"))
             for k, v in run.thrust_fits.items()}
 
 
@@ -76,17 +77,17 @@ def measured_channels(measured: Any, bodies: tuple[str, ...], comparison: Compar
 
 def setup_run(campaign: Campaign, run: Run, processed: str | Path) -> RunSetup:
     """The run's sweep set-up from its processed files (module docstring)."""
-    o = {k: Path(v) for k, v in run_outputs(campaign, run, str(processed)).items()}
+    o = run_paths(campaign, run, processed)
     assert run.scenario is not None
-    sim_path = _need(o["sim"])
-    comparison = read_comparison(_need(o["comparison"]))
+    sim_path = _need(Path(o.need("sim")))
+    comparison = read_comparison(_need(Path(o.need("comparison"))))
     record = run_simulation_of(read_table(sim_path), sim_path)
     if record is None:
         raise PipelineError(sim_path, "no run_simulation record; rebuild it with simulate-run")
     fits = fit_paths(campaign, run, processed)
     template = with_fits(model.load_scenario(run.scenario),
                          {k: read_json(_need(p), "thrust_fit") for k, p in fits.items()}, fits)
-    pwm = read_table(_need(o["pwm"])) if "pwm" in o else None
+    pwm = read_table(_need(Path(o.pwm))) if o.pwm is not None else None
     event = record.event
     inputs = sim_inputs(template, event.event, event.t_event, pwm)
     ini = record.initial_state
@@ -94,14 +95,15 @@ def setup_run(campaign: Campaign, run: Run, processed: str | Path) -> RunSetup:
                               np.array(ini.velocity))
     scenario = replace(template, initial={record.reference_body: init}, inputs=dict(inputs),
                        duration=record.duration_s, rate=record.rate_hz)
-    measured = read_table(_need(o["mocap_filtered"]))
+    measured = read_table(_need(Path(o.need("mocap_filtered"))))
     bodies = tuple(comparison.bodies)
     tau, channels = measured_channels(measured, bodies, comparison)
-    decay = tuple(comparison.mse.primary_channels) if run.kind == "hydrostatic" else ()
+    decay = tuple(comparison.mse.primary_channels) if run.kind == HYDROSTATIC else ()
     target = RunTarget(run.name, run.kind, bodies, plan_sweep(scenario, tau), channels,
                        tuple(comparison.mse.primary_channels), comparison.mse.primary_unit,
                        decay)
-    files = [str(run.scenario), str(sim_path), str(o["comparison"]), str(o["mocap_filtered"]),
-             *map(str, fits.values()), *([str(o["pwm"])] if "pwm" in o else [])]
+    files = [str(run.scenario), str(sim_path), str(Path(o.need("comparison"))),
+             str(Path(o.need("mocap_filtered"))), *map(str, fits.values()),
+             *([str(Path(o.pwm))] if o.pwm is not None else [])]
     return RunSetup(RunContext(run.name, scenario, dict(run.thrust_fits)), target, comparison,
                     tuple(files))

@@ -23,7 +23,7 @@ from crazyflie_data import FILE, G0, thrust_n
 
 from pipeline.cli import main
 from pipeline.core.forceunits import UNIT_WORDS
-from pipeline.core.layout import run_outputs
+from pipeline.core.layout import run_paths
 from pipeline.core.manifest import load_campaign
 
 DATA = Path(__file__).resolve().parents[1] / "data"
@@ -75,7 +75,7 @@ def _build(manifest: Path) -> tuple[int, dict[str, Path]]:
     campaign = load_campaign(manifest)
     run = campaign.runs["cf_thrust"]
     out = {k: Path(v) for k, v in
-           run_outputs(campaign, run, str(manifest.parent / "processed")).items()}
+           run_paths(campaign, run, manifest.parent / "processed").roles().items()}
     for argv in (["ingest-run", manifest, run.name, "--stream", "loadcell", "--out",
                   out["loadcell"]],
                  ["filter-run", manifest, run.name, "--stream", "loadcell", "--in",

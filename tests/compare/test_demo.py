@@ -22,7 +22,7 @@ from pipeline.compare.result import Comparison
 from pipeline.compare.summary import summarize
 from pipeline.core.frames import RigidTransform, rot_z, split_tilt_yaw
 from pipeline.core.io import read_json
-from pipeline.core.layout import run_outputs
+from pipeline.core.layout import run_paths
 from pipeline.core.manifest import load_campaign
 
 pytestmark = pytest.mark.slow
@@ -46,19 +46,19 @@ def demo(tmp_path_factory):
     for name, r in campaign.runs.items():
         if r.kind == "thrust":
             continue  # the thrust fits are the thrust stage's; the model's curve is used
-        o = run_outputs(campaign, r, proc)
-        _ok("ingest-run", man, name, "--stream", "mocap", "--out", o["mocap"])
-        _ok("filter-run", man, name, "--stream", "mocap", "--in", o["mocap"], "--out",
-            o["mocap_filtered"])
+        o = run_paths(campaign, r, proc)
+        _ok("ingest-run", man, name, "--stream", "mocap", "--out", o.mocap)
+        _ok("filter-run", man, name, "--stream", "mocap", "--in", o.mocap, "--out",
+            o.mocap_filtered)
         extra = []
-        if "pwm" in o:
-            _ok("ingest-run", man, name, "--stream", "pwm", "--out", o["pwm"])
-            extra = ["--pwm", o["pwm"]]
-        _ok("simulate-run", man, name, "--measured", o["mocap_filtered"], *extra,
-            "--out", o["sim"])
-        _ok("compare-run", man, name, "--sim", o["sim"], "--measured", o["mocap_filtered"],
-            "--out", o["comparison"])
-        docs[name] = read_json(o["comparison"])
+        if o.pwm is not None:
+            _ok("ingest-run", man, name, "--stream", "pwm", "--out", o.pwm)
+            extra = ["--pwm", o.pwm]
+        _ok("simulate-run", man, name, "--measured", o.mocap_filtered, *extra,
+            "--out", o.sim)
+        _ok("compare-run", man, name, "--sim", o.sim, "--measured", o.mocap_filtered,
+            "--out", o.comparison)
+        docs[name] = read_json(o.comparison)
     truth = tomllib.loads((root / "demo" / "truth.toml").read_text())
     return campaign, docs, truth, root / "demo"
 

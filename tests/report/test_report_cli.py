@@ -148,7 +148,7 @@ def test_unknown_run_and_wrong_suffix(labweek, tmp_path, capsys):
 def test_make_rules_rebuild_only_what_depends_on_a_run(labweek, project_root):
     """A run page depends on its own processed files and the manifest (and the report's
     sources), never on another run's; the index and paper exports depend on the summary."""
-    from pipeline.core.layout import run_outputs
+    from pipeline.core.layout import run_paths
     from pipeline.core.manifest import load_campaign
     from pipeline.rules.makerules import campaign_rules
 
@@ -158,8 +158,8 @@ def test_make_rules_rebuild_only_what_depends_on_a_run(labweek, project_root):
              if ": " in ln and not ln.startswith(("\t", "#", ".PHONY"))}
     page = next(t for t in rules if t.endswith("runs/hydrostatic_1.html"))
     deps = rules[page].split()
-    own = run_outputs(c, c.runs["hydrostatic_1"], "processed")
-    assert {own["comparison"], own["sim"], own["mocap_filtered"]} <= set(deps)
+    own = run_paths(c, c.runs["hydrostatic_1"], "processed")
+    assert {own.comparison, own.sim, own.mocap_filtered} <= set(deps)
     assert not [d for d in deps if d.startswith("processed/") and "/hydrostatic_1/" not in d]
     assert "$(SRC_REPORT)" in deps
     index = next(t for t in rules if t.endswith("labweek/index.html"))

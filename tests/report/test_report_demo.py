@@ -18,7 +18,7 @@ import pytest
 
 from pipeline.cli import main
 from pipeline.core.io import read_json
-from pipeline.core.layout import run_outputs
+from pipeline.core.layout import run_paths
 from pipeline.core.manifest import load_campaign
 
 pytestmark = pytest.mark.slow
@@ -41,28 +41,28 @@ def demo_report(tmp_path_factory):
     proc = root / "processed"
     for name, r in c.runs.items():
         if r.kind == "thrust":
-            o = run_outputs(c, r, str(proc))
-            _ok("ingest-run", man, name, "--stream", "loadcell", "--out", o["loadcell"])
-            _ok("filter-run", man, name, "--stream", "loadcell", "--in", o["loadcell"],
-                "--out", o["loadcell_filtered"])
-            _ok("thrust-run", man, name, "--in", o["loadcell_filtered"], "--out", o["fit"])
+            o = run_paths(c, r, str(proc))
+            _ok("ingest-run", man, name, "--stream", "loadcell", "--out", o.loadcell)
+            _ok("filter-run", man, name, "--stream", "loadcell", "--in", o.loadcell,
+                "--out", o.loadcell_filtered)
+            _ok("thrust-run", man, name, "--in", o.loadcell_filtered, "--out", o.fit)
     for name, r in c.runs.items():
         if r.kind == "thrust":
             continue
-        o = run_outputs(c, r, str(proc))
-        _ok("ingest-run", man, name, "--stream", "mocap", "--out", o["mocap"])
-        _ok("filter-run", man, name, "--stream", "mocap", "--in", o["mocap"], "--out",
-            o["mocap_filtered"])
+        o = run_paths(c, r, str(proc))
+        _ok("ingest-run", man, name, "--stream", "mocap", "--out", o.mocap)
+        _ok("filter-run", man, name, "--stream", "mocap", "--in", o.mocap, "--out",
+            o.mocap_filtered)
         extra = []
-        if "pwm" in o:
-            _ok("ingest-run", man, name, "--stream", "pwm", "--out", o["pwm"])
-            extra = ["--pwm", o["pwm"]]
+        if o.pwm is not None:
+            _ok("ingest-run", man, name, "--stream", "pwm", "--out", o.pwm)
+            extra = ["--pwm", o.pwm]
         for thruster, fit_run in sorted(r.thrust_fits.items()):
-            extra += ["--fit", f"{thruster}={run_outputs(c, c.runs[fit_run], str(proc))['fit']}"]
-        _ok("simulate-run", man, name, "--measured", o["mocap_filtered"], *extra,
-            "--out", o["sim"])
-        _ok("compare-run", man, name, "--sim", o["sim"], "--measured", o["mocap_filtered"],
-            "--out", o["comparison"])
+            extra += ["--fit", f"{thruster}={run_paths(c, c.runs[fit_run], proc).fit}"]
+        _ok("simulate-run", man, name, "--measured", o.mocap_filtered, *extra,
+            "--out", o.sim)
+        _ok("compare-run", man, name, "--sim", o.sim, "--measured", o.mocap_filtered,
+            "--out", o.comparison)
     _ok("summarize", man, "--processed", proc, "--out", proc / "demo" / "summary.json")
     reports = root / "reports" / "demo"
     for name, r in c.runs.items():
@@ -90,13 +90,13 @@ def test_demo_pages_hold_the_processed_numbers(demo_report):
     assert [float(r[2]) for r in mse_rows[:len(runs)]] == [runs[n] for n in c.runs if n in runs]
     for r in c.runs.values():
         page = (reports / "runs" / f"{r.slug}.html").read_text()
-        o = run_outputs(c, r, str(proc))
+        o = run_paths(c, r, str(proc))
         if r.kind == "thrust":
-            fit = read_json(o["fit"])
+            fit = read_json(o.fit)
             assert f'data-value="{fit["K_L"]!r}"' in page
             assert f'data-value="{fit["K_Q"]!r}"' in page
             continue
-        comp = read_json(o["comparison"])
+        comp = read_json(o.comparison)
         got = [float(row[2]) for row in _values(page, "channels")]
         assert sorted(got) == sorted(ch["mse"] for ch in comp["channels"].values())
         assert page.count("<img ") == len(comp["bodies"]) + 1  # overlays, joint loads
