@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.core.errors import CompareError, located
+from pipeline.core.stages import HYDROSTATIC, MOTION_KINDS
 
 
 def _window(text: str) -> tuple[float, float]:
@@ -65,7 +66,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("measured", type=Path, help="measured pose table")
     c.add_argument("--t-event", type=float, metavar="S",
                    help="measured time of sim t = 0 (default: from SIM, else detected)")
-    c.add_argument("--kind", choices=("hydrostatic", "hydrodynamic"),
+    c.add_argument("--kind", choices=MOTION_KINDS,
                    help="run kind (default: from SIM's metadata)")
     c.add_argument("--bodies", help="comma-separated bodies (default: SIM's modules)")
     c.add_argument("--scenario", type=Path, help="scenario file, for the joint check")
@@ -138,7 +139,7 @@ def run_compare_run(args: argparse.Namespace) -> int:
     _check_json_out(args.out, [args.manifest, args.sim, args.measured])
     options = _options(args)
     campaign, r = load_run_campaign(args.manifest, args.run)
-    if r.kind not in ("hydrostatic", "hydrodynamic"):
+    if r.kind not in MOTION_KINDS:
         raise CompareError(campaign.manifest, f"run {r.name!r} is a {r.kind} run; only "
                                               "hydrostatic and hydrodynamic runs are compared")
     assert r.scenario is not None
@@ -153,7 +154,7 @@ def run_compare_run(args: argparse.Namespace) -> int:
         raise CompareError(args.sim, f"this simulation is of run {meta.get('run')!r}, not "
                                      f"{r.name!r}; rebuild it with simulate-run")
     setup = _setup(args.sim, sim)
-    manifest_time = r.release_time_s if r.kind == "hydrostatic" else r.onset_time_s
+    manifest_time = r.release_time_s if r.kind == HYDROSTATIC else r.onset_time_s
     with located(args.measured, run_origins(campaign, r, ("release_time_s", "onset_time_s"))):
         event = _event(setup, measured, bodies, r.kind, None, manifest_time)
         result = compare(sim, measured, bodies, r.kind, event, _joints(scenario), setup,
@@ -176,7 +177,7 @@ def run_compare(args: argparse.Namespace) -> int:
     measured = read_table(args.measured)
     meta = sim.attrs.get("metadata", {}) or {}
     kind = args.kind or meta.get("kind")
-    if kind not in ("hydrostatic", "hydrodynamic"):
+    if kind not in MOTION_KINDS:
         raise CompareError(args.sim, "the run kind is unknown; give --kind hydrostatic or "
                                      "--kind hydrodynamic")
     if args.bodies:

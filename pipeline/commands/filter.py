@@ -7,6 +7,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from pipeline.core.errors import FilterError
+from pipeline.core.stages import THRUST
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -122,7 +123,7 @@ def run_filter_run(args: argparse.Namespace) -> int:
 
     campaign, run = load_run_campaign(args.manifest, args.run)
     check_out(args.out, [args.input, campaign.manifest, *run.files])
-    want = "loadcell" if run.kind == "thrust" else "mocap"
+    want = "loadcell" if run.kind == THRUST else "mocap"
     if args.stream != want:
         raise FilterError(campaign.manifest, f"runs.{run.name}: a {run.kind} run has a "
                                              f"{want} stream, not {args.stream}")

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from pipeline.core.stages import THRUST
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -35,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
             raise PipelineError(args.out, "the output would overwrite an input; choose "
                                           "another --out")
     campaign, r = load_run_campaign(args.manifest, args.run)
-    if r.kind == "thrust":
+    if r.kind == THRUST:
         raise PipelineError(campaign.manifest, f"run {r.name!r} is a thrust run; its data "
                                                "quality is its thrust fit's plateau table")
     raw = read_table(args.raw)

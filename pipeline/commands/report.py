@@ -15,6 +15,7 @@ from pipeline.commands.pages import (
     page_view,
     write_page,
 )
+from pipeline.core.stages import MOTION_KINDS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -76,7 +77,7 @@ def campaign_page(args: argparse.Namespace) -> int:
     campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure
     cdata = load_campaign_data(campaign, args.processed)
     runs = [load_run(campaign, r, args.processed) for r in campaign.runs.values()
-            if r.kind in ("hydrostatic", "hydrodynamic") and r.name not in cdata.failures]
+            if r.kind in MOTION_KINDS and r.name not in cdata.failures]
     command = command_line(args)
     inputs = [*cdata.files, *(p for r in runs for p in r.files.values())]
     prov = page_provenance("report-campaign", list(dict.fromkeys(inputs)),
@@ -102,7 +103,7 @@ def paper(args: argparse.Namespace) -> int:
     campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure
     cdata = load_campaign_data(campaign, args.processed)
     runs = [load_run(campaign, r, args.processed) for r in campaign.runs.values()
-            if r.kind in ("hydrostatic", "hydrodynamic") and r.name not in cdata.failures]
+            if r.kind in MOTION_KINDS and r.name not in cdata.failures]
     exports = [*paper_tables(cdata), *paper_figures(cdata, runs)]
     folder = args.out.parent
     command = command_line(args)

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from pipeline.core.errors import CompareError, Origin, located
+from pipeline.core.stages import HYDROSTATIC, MOTION_KINDS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -63,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     with located(args.measured, flags):
         options = SimOptions(tilt=args.tilt, **given)
     campaign, r = load_run_campaign(args.manifest, args.run)
-    if r.kind not in ("hydrostatic", "hydrodynamic"):
+    if r.kind not in MOTION_KINDS:
         raise CompareError(campaign.manifest, f"run {r.name!r} is a {r.kind} run; only "
                                               "hydrostatic and hydrodynamic runs are simulated")
     assert r.scenario is not None  # the manifest requires it for these kinds
@@ -73,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     measured = read_table(args.measured)
     pwm = read_table(args.pwm) if args.pwm else None
     fits = {k: read_json(v, "thrust_fit") for k, v in fit_paths.items()}
-    manifest_time = r.release_time_s if r.kind == "hydrostatic" else r.onset_time_s
+    manifest_time = r.release_time_s if r.kind == HYDROSTATIC else r.onset_time_s
     origins = run_origins(campaign, r, ("release_time_s", "onset_time_s", "pwm_channels",
                                         "thrust_fits"))
     with located(args.measured, origins):

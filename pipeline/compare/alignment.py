@@ -17,6 +17,7 @@ from pipeline.compare.result import Difference, FrameAlignment, FrameEstimate
 from pipeline.core.errors import CompareError
 from pipeline.core.frames import RigidTransform, umeyama_rigid, umeyama_yaw
 from pipeline.core.posetable import positions, quaternions, spline_pose
+from pipeline.core.stages import HYDROSTATIC
 from pipeline.runsim.document import TransformRecord, concerning
 from pipeline.runsim.record import RunSimulation
 
@@ -119,7 +120,7 @@ def resolve_methods(kind: str, alignment: str, rotation: str,
         rotation = "rigid" if assumed.tilt_method.startswith("static") else "yaw"
     method = alignment
     if method == "auto":
-        method = "umeyama" if kind == "hydrostatic" or assumed.initial is None else "initial"
+        method = "umeyama" if kind == HYDROSTATIC or assumed.initial is None else "initial"
     if method == "initial" and assumed.initial is None:
         raise CompareError(None, "the initial-pose alignment needs a simulation written by "
                                  "simulate-run (its metadata holds the initial state); use "

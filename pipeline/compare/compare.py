@@ -93,6 +93,7 @@ from pipeline.core.posetable import (
     quaternions,
     wrap_angle,
 )
+from pipeline.core.stages import HYDROSTATIC
 from pipeline.runsim.document import TransformRecord, concerning
 from pipeline.runsim.events import EventReport
 from pipeline.runsim.record import RunSimulation
@@ -199,7 +200,7 @@ def mse_summary(channels: Mapping[str, ChannelError], bodies: Sequence[str], kin
     the position channels' (m^2) for a thrust step (module docstring)."""
     pos = float(np.mean([channels[f"{b}.{a}"].mse for b in bodies for a in POSITION_AXES]))
     ang = float(np.mean([channels[f"{b}.{a}"].mse for b in bodies for a in EULER_AXES]))
-    if kind == "hydrostatic":
+    if kind == HYDROSTATIC:
         prim = decay_channels(sim_euler, bodies)
         return MseSummary(pos, ang, float(np.mean([channels[c].mse for c in prim])), "rad^2",
                           tuple(prim), "mean MSE of the free-decay channels (per body the "
@@ -335,7 +336,7 @@ def compare(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str], ki
     channels = channel_errors(sim_model, meas_model, euler, bodies)
     mse = mse_summary(channels, bodies, kind, {b: euler[b][1] for b in bodies})
     decay = decay_comparisons(tau, euler, mse.primary_channels) \
-        if kind == "hydrostatic" else None
+        if kind == HYDROSTATIC else None
     with concerning(src.measured):
         checks = joint_checks(measured, joints, bodies, opts.joint_thresholds,
                               (t_event + win[0], t_event + win[1]))

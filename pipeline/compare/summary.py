@@ -17,6 +17,7 @@ import numpy as np
 from pipeline.compare.paper import PAPER_TABLE_II, PAPER_TABLE_II_SOURCE, PAPER_TABLE_II_UNIT
 from pipeline.compare.result import Comparison
 from pipeline.core.errors import CompareError
+from pipeline.core.stages import HYDRODYNAMIC, HYDROSTATIC
 
 FIT_KEYS = ("K_L", "K_Q", "K_L_se", "K_Q_se", "K_L_ci95", "K_Q_ci95", "R2", "rmse",
             "neutral_pwm", "deadband")
@@ -45,7 +46,7 @@ def mse_table(comparisons: Mapping[str, Comparison], kind: str) -> dict[str, Any
     if len(units) > 1:
         raise CompareError(None, f"the {kind} runs report primary MSEs in different units "
                                  f"({sorted(units)}); rebuild their comparisons")
-    unit = units.pop() if units else ("rad^2" if kind == "hydrostatic" else "m^2")
+    unit = units.pop() if units else ("rad^2" if kind == HYDROSTATIC else "m^2")
     stats = _spread(list(runs.values()))
     return {"metric": "primary", "kind": kind, "unit": unit, "definition": definition,
             "columns": list(runs), "runs": runs, **stats, "spread": "sample std (ddof=1)"}
@@ -93,7 +94,7 @@ def summarize(campaign: str, synthetic: bool, runs: Mapping[str, Mapping[str, An
         fits: run name -> thrust-fit document (and its "vehicle").
     """
     run_block = {name: run_entry(info, comparisons.get(name)) for name, info in runs.items()}
-    table = mse_table(comparisons, "hydrostatic")
+    table = mse_table(comparisons, HYDROSTATIC)
     table["paper_table_ii"] = list(PAPER_TABLE_II)
     thrust = {}
     for name, doc in fits.items():
@@ -106,6 +107,6 @@ def summarize(campaign: str, synthetic: bool, runs: Mapping[str, Mapping[str, An
         "runs": run_block,
         "mse_table": table,
         "paper_table_ii": paper_table_ii(),
-        "mse_table_hydrodynamic": mse_table(comparisons, "hydrodynamic"),
+        "mse_table_hydrodynamic": mse_table(comparisons, HYDRODYNAMIC),
         "thrust_fits": thrust,
     }

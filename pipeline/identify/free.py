@@ -15,6 +15,7 @@ import numpy as np
 from model.errors import ModelError
 from model.parameters import nominal_value
 from model.params import ModuleParams
+from pipeline.core.stages import HYDROSTATIC
 from pipeline.identify.settings import IdentifySettings, ParameterSpec
 
 ROTATIONAL = {"K", "M", "N"}
@@ -229,7 +230,7 @@ def default_specs(kind: str, run: str, vehicles: Mapping[str, str],
     thruster names.
     """
     out: list[ParameterSpec] = []
-    if kind == "hydrostatic":
+    if kind == HYDROSTATIC:
         for channel in decay_channels:
             body, _, angle = channel.partition(".")
             lin, quad, inertia = AXIS_OF_ANGLE[angle]

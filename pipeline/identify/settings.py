@@ -28,11 +28,11 @@ from typing import Any
 
 from pipeline.core.errors import ManifestError
 from pipeline.core.keys import IDENTIFY_KEYS, IDENTIFY_PARAMETER_KEYS
+from pipeline.core.stages import MOTION_KINDS
 
 TABLE = "identify"
 TOP_KEYS = IDENTIFY_KEYS
 PARAMETER_KEYS = IDENTIFY_PARAMETER_KEYS
-MOTION_KINDS = ("hydrostatic", "hydrodynamic")
 
 
 @dataclass(frozen=True)

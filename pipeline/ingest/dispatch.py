@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.core.errors import IngestError, ManifestError
+from pipeline.core.stages import THRUST
 
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
 STREAMS = ("mocap", "pwm", "loadcell")
@@ -234,10 +235,10 @@ def ingest_run(campaign: Any, run_name: str, stream: str) -> RunIngest:
     if stream not in STREAMS:
         raise ManifestError(manifest, f"unknown stream {stream!r}; use one of "
                                       f"{', '.join(STREAMS)}")
-    if stream == "loadcell" and run.kind != "thrust":
+    if stream == "loadcell" and run.kind != THRUST:
         raise ManifestError(manifest, f"runs.{run.name}: a {run.kind} run has no loadcell "
                                       "stream (only thrust runs do)")
-    if stream in ("mocap", "pwm") and run.kind == "thrust":
+    if stream in ("mocap", "pwm") and run.kind == THRUST:
         raise ManifestError(manifest, f"runs.{run.name}: a thrust run has no {stream} stream")
     path = run_file(run, stream, manifest)
     params: dict[str, Any] = {"run": run.name, "stream": stream, "file": str(path)}

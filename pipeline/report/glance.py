@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from pipeline.compare.result import Comparison
+from pipeline.core.stages import HYDRODYNAMIC, HYDROSTATIC
 from pipeline.report import decimate, figures
 from pipeline.report.table import Column, Table
 
@@ -77,7 +78,7 @@ def small_multiple(run: str, kind: str, series: Mapping[str, tuple[np.ndarray, .
     fig, ax = _small_figure()
     with mpl.rc_context(figures._RC):
         cols = decimate.columns(ax, dpi)
-        if kind == "hydrodynamic":
+        if kind == HYDRODYNAMIC:
             bodies = sorted({ch.split(".", 1)[0] for ch in series})
             for b in bodies:
                 _, mx, _, sx = series[f"{b}.x"]
@@ -165,7 +166,7 @@ def mse_chart(comparisons: Mapping[str, Comparison], paper: Sequence[float],
         return None
     unit = next(c.mse.primary_unit for c in comparisons.values() if c.kind == kind)
     rows: list[tuple[str, str, float]] = [(n, "this campaign", v) for n, v in runs]
-    if kind == "hydrostatic":
+    if kind == HYDROSTATIC:
         rows += [(f"paper run {i + 1}", "paper, Table II", float(v)) for i, v in
                  enumerate(paper)]
     with mpl.rc_context(figures._RC):
@@ -184,7 +185,7 @@ def mse_chart(comparisons: Mapping[str, Comparison], paper: Sequence[float],
         ax.grid(axis="y", visible=False)
     cols = (Column("run", "Run", fmt="text"), Column("source", "Source", fmt="text"),
             Column("mse", "Primary MSE", unit, digits=6))
-    what = "free decays" if kind == "hydrostatic" else "thrust steps"
+    what = "free decays" if kind == HYDROSTATIC else "thrust steps"
     table = Table(f"glance-mse-{kind}", f"Primary MSE of the {what}, as drawn", cols,
                   tuple(rows))
     return fig, table

@@ -41,6 +41,7 @@ import model
 from pipeline.core.errors import CompareError
 from pipeline.core.frames import RigidTransform
 from pipeline.core.posetable import check_bodies, drop_invalid
+from pipeline.core.stages import HYDRODYNAMIC, HYDROSTATIC
 from pipeline.runsim.document import TransformRecord, concerning
 from pipeline.runsim.events import (
     EventReport,
@@ -61,7 +62,7 @@ from pipeline.runsim.state import (
 from pipeline.runsim.tilt import static_tilt
 
 TILT_MODES = ("auto", "zero", "static", "joint")
-KIND_EVENT = {"hydrostatic": "release", "hydrodynamic": "onset"}
+KIND_EVENT = {HYDROSTATIC: "release", HYDRODYNAMIC: "onset"}
 
 
 @dataclass(frozen=True)
@@ -230,7 +231,7 @@ def held_segment(t: np.ndarray, event: EventReport, opts: SimOptions) -> Held:
 def tilt_mode(opts: SimOptions, kind: str) -> str:
     """``zero``, ``static`` or ``joint`` (``auto``: static for thrust steps, else zero)."""
     if opts.tilt == "auto":
-        return "static" if kind == "hydrodynamic" else "zero"
+        return "static" if kind == HYDRODYNAMIC else "zero"
     return opts.tilt
 
 
@@ -242,7 +243,7 @@ def initial_tilt(measured: pd.DataFrame, bodies: Sequence[str], kind: str, mode:
     if held.window is None:
         return (np.eye(3), "zero: no static segment before the event",
                 ["no static segment before the event: tilt taken as zero"])
-    if mode == "static" or kind == "hydrodynamic":
+    if mode == "static" or kind == HYDRODYNAMIC:
         win = held.window
         return (static_tilt(measured, bodies, win),
                 f"static: level equilibrium over {win[0]:.2f}..{win[1]:.2f} s "

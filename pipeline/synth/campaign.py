@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.core.stages import HYDRODYNAMIC, HYDROSTATIC, THRUST
 from pipeline.synth import tomlout
 from pipeline.synth.artifacts import ArtifactLog, FrameOffset, apply_artifacts
 from pipeline.synth.bags import ArrayStream, write_ros1_bag, write_ros2_bag
@@ -339,7 +340,7 @@ def _hydrostatic_run(root: Path, run: str, index: int, seed: int, config: SynthC
     write_ros1_bag(root / f"{run}.bag", streams)
     _, _, qb = body_track(table, "B")
     doc = {
-        "kind": "hydrostatic",
+        "kind": HYDROSTATIC,
         "file": f"{run}.bag",
         "start_utc": _iso(start_ns),
         "duration_s": duration,
@@ -355,7 +356,7 @@ def _hydrostatic_run(root: Path, run: str, index: int, seed: int, config: SynthC
         "frame_offset": {"rpy_deg": [0.0, 0.0, 0.0], "translation_m": [0.0, 0.0, 0.0]},
         "artifacts": _artifact_doc(log, config.mocap_rate_hz),
     }
-    info = {"kind": "hydrostatic", "files": [f"{run}.bag"],
+    info = {"kind": HYDROSTATIC, "files": [f"{run}.bag"],
             "scenario": "scenarios/hydrostatic.toml",
             "notes": f"free decay {index} of {config.hydrostatic_runs}: held still, then "
                      "released by hand; ROS1 bag from the Qualisys driver (lz4 chunks)"}
@@ -415,7 +416,7 @@ def _hydrodynamic_run(root: Path, run: str, vehicle_b: str, storage: str,
     speed = np.linalg.norm(np.diff(centre, axis=0), axis=1) * config.mocap_rate_hz
     on = (t[1:] > step_on) & (t[1:] <= step_off)
     doc = {
-        "kind": "hydrodynamic",
+        "kind": HYDRODYNAMIC,
         "file": run,
         "storage": storage,
         "start_utc": _iso(start_ns),
@@ -439,7 +440,7 @@ def _hydrodynamic_run(root: Path, run: str, vehicle_b: str, storage: str,
         "yaw_change_deg": _r(float(np.degrees(np.unwrap(np.radians(yaw_a)))[-1] - yaw_a[0]), 4),
         "artifacts": _artifact_doc(log, config.mocap_rate_hz),
     }
-    info = {"kind": "hydrodynamic", "files": [run], "scenario": f"scenarios/{run}.toml",
+    info = {"kind": HYDRODYNAMIC, "files": [run], "scenario": f"scenarios/{run}.toml",
             "pwm_topic": PWM_TOPIC, "pwm_channels": ["A.T1", "B.T1"],
             "thrust_fits": {"A.T1": "thrust_standard",
                             "B.T1": "thrust_standard" if vehicle_b == "standard"
@@ -494,7 +495,7 @@ def _thrust_logs(root: Path, seed: int, config: SynthConfig, truths: dict[str, V
         _write(root, f"{run}.csv", loadcell_csv(t, pwm, counts))
         plateau = curve.thrust(np.asarray(levels))
         doc = {
-            "kind": "thrust", "file": f"{run}.csv", "vehicle": vehicle,
+            "kind": THRUST, "file": f"{run}.csv", "vehicle": vehicle,
             "start_utc": _iso(start_ns), "samples": int(t.size),
             "duration_s": _r(t.size / rig.rate_hz, 3),
             "tare_n": list(tare),
@@ -507,7 +508,7 @@ def _thrust_logs(root: Path, seed: int, config: SynthConfig, truths: dict[str, V
             "reverse": bool(min(levels) < 1500.0),
             "clipped_samples": int(np.sum((counts == 0) | (counts == 2**config.loadcell_bits - 1))),
         }
-        info = {"kind": "thrust", "vehicle": vehicle, "files": [f"{run}.csv"],
+        info = {"kind": THRUST, "vehicle": vehicle, "files": [f"{run}.csv"],
                 "notes": ("up-down staircase through reverse: " if doc["reverse"] else
                           "forward staircase: ")
                 + f"{len(levels)} PWM levels held {config.thrust_dwell_s:g} s after "
@@ -575,14 +576,14 @@ def _manifest(name: str, seed: int, config: SynthConfig, lab: Lab, rig: dict[str
     ]
     for run, info in runs:
         lines += [f"[runs.{run}]", f"kind = {_tv(info['kind'])}"]
-        if info["kind"] == "thrust":
+        if info["kind"] == THRUST:
             lines.append(f"vehicle = {_tv(info['vehicle'])}")
         lines.append(f"files = {_tv(info['files'])}")
-        if info["kind"] != "thrust":
+        if info["kind"] != THRUST:
             lines += [f"scenario = {_tv(info['scenario'])}",
                       f"bodies = {_tv({b: topic(b) for b in BODIES})}",
                       'time_source = "header"']
-        if info["kind"] == "hydrodynamic":
+        if info["kind"] == HYDRODYNAMIC:
             lines += [f"pwm_topic = {_tv(info['pwm_topic'])}",
                       f"pwm_channels = {_tv(info['pwm_channels'])}",
                       f"thrust_fits = {_tv(info['thrust_fits'])}"]
@@ -657,11 +658,11 @@ def _readme(name: str, seed: int, config: SynthConfig, truth: dict[str, Any]) ->
         "|---|---|---|---|---|",
     ]
     for run, d in runs.items():
-        if d["kind"] == "hydrostatic":
+        if d["kind"] == HYDROSTATIC:
             what = (f"ROS1 bag, /qualisys/A/pose and /qualisys/B/pose (PoseStamped, "
                     f"{config.mocap_rate_hz:g} Hz), {d['duration_s']:g} s, released at "
                     f"{d['release_time_s']:g} s from A roll {d['release_roll_deg']['A']:.1f} deg")
-        elif d["kind"] == "hydrodynamic":
+        elif d["kind"] == HYDRODYNAMIC:
             what = (f"ROS2 bag folder ({d['storage']}), poses at {config.mocap_rate_hz:g} Hz "
                     f"and {PWM_TOPIC} (Float32MultiArray [A.T1, B.T1], us, "
                     f"{config.pwm_rate_hz:g} Hz); step to {config.step_pwm:g} us at "
@@ -701,14 +702,14 @@ def _readme(name: str, seed: int, config: SynthConfig, truth: dict[str, Any]) ->
                        f"K_L {c['K_L_reverse']:.5g}, K_Q {c['K_Q_reverse']:.5g}")
     out.append("- **Thruster misalignment** (yaw, pitch in deg, hydrodynamic runs):")
     for run, d in runs.items():
-        if d["kind"] == "hydrodynamic":
+        if d["kind"] == HYDRODYNAMIC:
             mis = "; ".join(f"{k} {m['yaw']:+.2f}, {m['pitch']:+.2f}"
                             for k, m in d["thruster_misalignment_deg"].items())
             out.append(f"  - {run}: {mis}")
     out.append("- **Tracking-frame offset** (hydrodynamic runs only; the hydrostatic runs are "
                "in NED): p_mocap = R p_ned + t, q_mocap = q_off (x) q_ned:")
     for run, d in runs.items():
-        if d["kind"] == "hydrodynamic":
+        if d["kind"] == HYDRODYNAMIC:
             f = d["frame_offset"]
             out.append(f"  - {run}: roll/pitch/yaw {', '.join(f'{x:+.2f}' for x in f['rpy_deg'])}"
                        f" deg, translation {', '.join(f'{x:+.3f}' for x in f['translation_m'])} m")
@@ -748,21 +749,21 @@ def _readme(name: str, seed: int, config: SynthConfig, truth: dict[str, Any]) ->
         f"{rig['tare_segment_s']:g} s of no thrust. Tare offsets (unknown to the pipeline):",
     ]
     for run, d in runs.items():
-        if d["kind"] == "thrust":
+        if d["kind"] == THRUST:
             out.append(f"  - {run}: {', '.join(f'{x:.2f}' for x in d['tare_n'])} N "
                        f"({', '.join(f'{x:.0f}' for x in d['tare_counts'])} counts)")
     out += ["", "## Free-decay runs", "",
             "| run | release (s) | A roll at release (deg) | offset from equilibrium (deg) "
             "| period (s) |", "|---|---|---|---|---|"]
     for run, d in runs.items():
-        if d["kind"] == "hydrostatic":
+        if d["kind"] == HYDROSTATIC:
             out.append(f"| {run} | {d['release_time_s']:.3f} | {d['release_roll_deg']['A']:.2f} "
                        f"| {d['release_offset_deg']:+.2f} | {d['period_s']:.3f} |")
     out += ["", "## Hydrodynamic runs", "",
             "| run | B | step on (s) | step off (s) | max speed (m/s) | yaw change (deg) |",
             "|---|---|---|---|---|---|"]
     for run, d in runs.items():
-        if d["kind"] == "hydrodynamic":
+        if d["kind"] == HYDRODYNAMIC:
             out.append(f"| {run} | {d['vehicles']['B']} | {d['onset_time_s']:g} | "
                        f"{d['step_off_time_s']:g} | {d['max_speed_m_s']:.3f} | "
                        f"{d['yaw_change_deg']:+.1f} |")

@@ -19,6 +19,7 @@ import numpy as np
 
 from pipeline.compare.decay import decay_metrics
 from pipeline.core.posetable import EULER_AXES, POSITION_AXES, wrap_angle
+from pipeline.core.stages import HYDROSTATIC
 from pipeline.uncertainty.batch import SweepPlan, poses
 
 DECAY_OUTPUTS = ("period_s", "log_decrement", "equilibrium")
@@ -55,7 +56,7 @@ class RunTarget:
         """The scalar outputs of each simulation: ``mse.primary``, ``mse.CHANNEL`` and the
         physical outputs (``CHANNEL.period_s``, ..., ``BODY.final_x``, ...)."""
         names = ["mse.primary", *(f"mse.{c}" for c in self.channels)]
-        if self.kind == "hydrostatic":
+        if self.kind == HYDROSTATIC:
             names += [f"{c}.{q}" for c in self.decay for q in DECAY_OUTPUTS]
         else:
             names += [f"{b}.final_{a}" for b in self.bodies for a in ("x", "y", "yaw")]
@@ -96,7 +97,7 @@ def evaluate(target: RunTarget, states: np.ndarray) -> tuple[np.ndarray, np.ndar
     prim = np.mean(mse[:, [chans.index(c) for c in target.primary]], axis=1)
     cols: list[np.ndarray] = [prim[:, None], mse]
     t = target.plan.t_out
-    if target.kind == "hydrostatic":
+    if target.kind == HYDROSTATIC:
         phys = np.array([[v for c in target.decay for v in _decay(t, s[chans.index(c)])]
                          for s in series]).reshape(len(series), -1)
     else:
