@@ -16,7 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.rules.makerules import render_rules, scenario_files, stage_sources
+from model.scenario_files import scenario_files
+from pipeline.rules.makerules import render_rules, stage_sources
 
 pytestmark = pytest.mark.skipif(shutil.which("make") is None, reason="needs GNU make")
 
@@ -537,7 +538,8 @@ def test_rules_for_named_files(project):
         rule = next(line for line in rules.text.splitlines()
                     if line.startswith(f"reports/c1/runs/{page}.html:"))
         assert "processed/c1/identify/identification.json" in rule.split(), page
-    named, tomls = scenario_files(project / "raw/c1/hd.toml")
+    files = scenario_files(project / "raw/c1/hd.toml")
+    named, tomls = files.references, files.tomls
     assert [(n.path.name, n.key) for n in named] == [
         ("standard.toml", "modules.A.params"), ("t200.json", "thrusters[0].fit"),
         ("standard.toml", "modules.B.params"), ("t200.json", "thrusters[0].fit")]

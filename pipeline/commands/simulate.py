@@ -24,12 +24,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import model
+    from model.scenario_files import scenario_files
     from pipeline.core.io import Provenance, check_table_path, write_table
 
     check_table_path(args.out)
     scenario = model.load_scenario(args.scenario)
     table = model.simulate(scenario, duration=args.duration_s, rate=args.rate_hz)
-    files = [args.scenario, *_module_files(args.scenario)]
+    files = [args.scenario, *scenario_files(args.scenario).parameter_files()]
     provenance = Provenance(
         stage="simulate",
         inputs=tuple(str(f) for f in files),
@@ -37,18 +38,3 @@ def run(args: argparse.Namespace) -> int:
     )
     write_table(args.out, table, provenance, metadata=table.attrs.get("metadata", {}))
     return 0
-
-
-def _module_files(scenario: Path) -> list[Path]:
-    """The module parameter files a scenario refers to (for the provenance record)."""
-    import tomllib
-
-    with open(scenario, "rb") as fh:
-        doc = tomllib.load(fh)
-    seen = []
-    for table in doc.get("modules", {}).values():
-        if isinstance(table, dict) and "params" in table:
-            f = scenario.parent / str(table["params"])
-            if f not in seen and f.exists():
-                seen.append(f)
-    return seen

@@ -7,7 +7,6 @@ opens files.
 from __future__ import annotations
 
 import json
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,8 +15,8 @@ from typing import Any
 import pandas as pd
 
 import model
+from model.scenario_files import scenario_files
 from pipeline.compare.result import Comparison, read_comparison
-from pipeline.core.errors import ReportError
 from pipeline.core.io import SIDECAR_SUFFIX, read_json, read_table
 from pipeline.core.layout import campaign_paths, run_paths
 from pipeline.core.manifest import Campaign, Run
@@ -155,25 +154,10 @@ def load_run(campaign: Campaign, run: Run, processed: str | Path) -> RunData:
                    bands=bands, identified_sim=identified)
 
 
-def _module_files(path: Path) -> dict[str, Path]:
-    """Module name -> the parameter file a scenario names for it (``params``), or the
-    scenario itself for a module defined inline; the values are the model's to read."""
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ReportError(path, "file not found (named by the manifest)") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
-        raise ReportError(path, f"not valid TOML ({err})") from err
-    modules = doc.get("modules") if isinstance(doc.get("modules"), Mapping) else {}
-    return {name: (path.parent / str(entry["params"])).resolve()
-            if isinstance(entry, Mapping) and "params" in entry else path
-            for name, entry in modules.items()}
-
-
 def scenario_modules(path: Path) -> tuple[ParameterSet, ...]:
     """The module parameter sets of a scenario file, as the model loads them."""
     scenario = model.load_scenario(path)
-    files = _module_files(path)
+    files = scenario_files(path).module_files()
     return tuple(ParameterSet(name, files.get(name, path), params)
                  for name, params in scenario.modules.items())
 

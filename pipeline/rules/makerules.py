@@ -5,7 +5,7 @@ processed/<campaign>/<run>/ depends on
 
 - the files its stage reads: the run's raw files or the upstream outputs, and for the
   simulation and the comparison the scenario and every file it names (module parameter
-  files and their thrusters' ``fit = ...`` documents, see :func:`scenario_files`). A file
+  files and their thrusters' ``fit = ...`` documents: :mod:`model.scenario_files`). A file
   no rule writes (a raw, scenario, parameter or fit file) stands in the rules as its
   content signature, processed/.signatures/<file>.sha256 (:mod:`pipeline.rules.signatures`,
   refreshed by the Makefile as it reads the rules): a touched but unchanged file rebuilds
@@ -34,12 +34,12 @@ import ast
 import dataclasses
 import json
 import re
-import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from model.scenario_files import scenario_files
 from pipeline.core.errors import ManifestError, PipelineError
 from pipeline.core.layout import RunPaths, campaign_paths, campaign_stamp, settings_stamp
 from pipeline.core.manifest import MANIFEST_NAME, Campaign, Run, load_campaign, run_slug
@@ -209,64 +209,6 @@ def _fail(message: str) -> str:
     return f"printf '%s\\n' {_q(' '.join(message.split()))} >&2; exit 2"
 
 
-# --- files named by scenarios ------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Named:
-    """A file named by a manifest or a scenario.
-
-    Attributes:
-        path: the file, absolute.
-        key: the key naming it, e.g. ``modules.A.params`` or ``thrusters[0].fit``.
-        source: the file holding that key, absolute.
-    """
-
-    path: Path
-    key: str
-    source: Path
-
-
-def _read_toml(path: Path) -> dict[str, Any] | None:
-    try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        return None
-
-
-def scenario_files(scenario: Path) -> tuple[list[Named], list[Path]]:
-    """The files a scenario names, found as ``model.load_scenario`` reads them: each module's
-    ``params`` file and every thruster's ``fit = ...`` document (relative to the module file,
-    or to the scenario for a module without ``params``; inline ``thrusters`` replace the
-    module file's).
-
-    Returns:
-        (the named files, the TOML files read to find them: the scenario and its module
-        files, existing or not). A file that cannot be read names nothing here; the
-        simulation reports it.
-    """
-    scenario = scenario.resolve()
-    tomls = [scenario]
-    doc = _read_toml(scenario)
-    modules = doc.get("modules") if doc else None
-    named: list[Named] = []
-    for mname, entry in (modules.items() if isinstance(modules, Mapping) else ()):
-        if not isinstance(entry, Mapping):
-            continue
-        src, key, where = scenario, f"modules.{mname}.thrusters", scenario
-        thrusters = entry.get("thrusters")
-        if isinstance(entry.get("params"), str):
-            src = (scenario.parent / entry["params"]).resolve()
-            named.append(Named(src, f"modules.{mname}.params", scenario))
-            tomls.append(src)
-            if "thrusters" not in entry:
-                thrusters, key, where = (_read_toml(src) or {}).get("thrusters"), "thrusters", src
-        for i, t in enumerate(thrusters if isinstance(thrusters, list) else ()):
-            if isinstance(t, Mapping) and isinstance(t.get("fit"), str):
-                named.append(Named((src.parent / t["fit"]).resolve(), f"{key}[{i}].fit", where))
-    return named, tomls
-
-
 # --- settings stamps ----------------------------------------------------------------------
 
 
@@ -427,13 +369,14 @@ class _Generator:
     def scenario(self, scenario: Path) -> list[str]:
         """The scenario's named files (relative), registering their rules once."""
         if scenario not in self._scenarios:
-            named, tomls = scenario_files(scenario)
-            for f in tomls:
+            files = scenario_files(scenario)
+            for f in files.tomls:
                 (self.inputs if f.exists() else self.absent).add(self.rel(f))
-            self._scenarios[scenario] = [self.name(n.path, n.key, n.source) for n in named]
+            self._scenarios[scenario] = [self.name(n.path, n.key, n.source)
+                                         for n in files.references]
             # the simulation names a missing module file with its key itself
-            self.stage_reported.update(self.rel(n.path) for n in named
-                                       if n.key.endswith(".params"))
+            self.stage_reported.update(self.rel(n.path) for n in files.references
+                                       if n.is_params)
         return self._scenarios[scenario]
 
     def broken(self, manifest: Path, err: PipelineError) -> None:
