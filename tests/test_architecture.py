@@ -91,6 +91,15 @@ def test_model_imports_nothing_of_the_pipeline(path: Path) -> None:
         assert _package_of(module) is None, f"{path.relative_to(ROOT)}:{line} imports {module}"
 
 
+def test_the_stage_registry_imports_nothing_of_the_project() -> None:
+    """pipeline/core/stages.py is read by the manifest, the layout, the CLI and the rules:
+    it stands below all of them (standard library only)."""
+    path = ROOT / "pipeline" / "core" / "stages.py"
+    found = [(line, module) for line, module, _ in _imports(path)
+             if module.split(".")[0] in ("pipeline", "model")]
+    assert not found, f"pipeline/core/stages.py imports {found}"
+
+
 def test_every_stage_is_a_package() -> None:
     for name in (*STAGES, "rules", "synth", "commands"):
         assert (ROOT / "pipeline" / name / "__init__.py").is_file(), name
