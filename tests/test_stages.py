@@ -174,11 +174,22 @@ def test_every_stage_has_its_make_rules(project, rules):
         assert [getattr(files, r) for r in REPORT.reads[run.kind]] == [
             d for d in page_deps if d.startswith(files.folder + "/")
             and not d.startswith(files.folder + "/.")]
+    pages = {REPORT: "reports/c/index.html", stages.SENSITIVITY: "reports/c/sensitivity.html"}
     for s in STAGES:
-        for role in s.campaign_writes:
-            deps, recipe = rules[paths.output(role)]
-            assert f"$(RECONFLAB) {s.command} " in recipe
-            assert recipe.startswith("\t-") == s.recorded
+        if s.per_run:
+            continue
+        target = paths.output(s.campaign_writes[0]) if s.campaign_writes else pages[s]
+        deps, recipe = rules[target]
+        assert any(f"$(RECONFLAB) {c} " in recipe for c in s.commands), recipe
+        assert recipe.startswith("\t-") == s.recorded
+        for role in s.campaign_reads:
+            assert paths.output(role) in deps, (s.name, role)
+        if s is REPORT:  # its run inputs are the run pages' (above)
+            continue
+        for name, run in campaign.runs.items():
+            for role in s.reads.get(run.kind, ()):
+                if (f := getattr(paths.runs[name], role)) is not None:
+                    assert f in deps, (s.name, name, role)
 
 
 @pytest.mark.parametrize("kind", RUN_KINDS)
@@ -248,3 +259,55 @@ def test_the_kinds_are_named_once():
     from pipeline.identify import settings
 
     assert manifest.RUN_KINDS is RUN_KINDS and settings.MOTION_KINDS is stages.MOTION_KINDS
+
+
+DOC = ROOT / "docs" / "architecture.md"
+TABLE_START = "<!-- stage table: generated from pipeline/core/stages.py (tests/test_stages.py) -->"
+TABLE_END = "<!-- end of the stage table -->"
+
+
+def stage_table(campaign_dir: Path) -> str:
+    """docs/architecture.md's stage table, from the registry (file names from the layout)."""
+    campaign = load_campaign(campaign_dir / "campaign.toml", {})
+    paths = campaign_paths(campaign, "processed")
+    files: dict[str, str] = {}
+    for run_files in paths.runs.values():
+        files.update({role: Path(p).name for role, p in run_files.roles().items()})
+
+    def roles(by_kind, what: str, always: bool = False) -> str:
+        groups: dict[tuple[str, ...], list[str]] = {}
+        for kind in RUN_KINDS:
+            if kind in by_kind:
+                groups.setdefault(tuple(by_kind[kind]), []).append(kind)
+        text = [(", ".join(f"`{files[r]}`" for r in rs) or what, kinds)
+                for rs, kinds in groups.items()]
+        if len(text) == 1 and not always:
+            return text[0][0]
+        return "; ".join(f"{'/'.join(kinds)}: {t}" for t, kinds in text)
+
+    lines = ["| stage | commands | runs | reads | writes | recorded | does |",
+             "|---|---|---|---|---|---|---|"]
+    for s in STAGES:
+        commands = ", ".join(f"`{c}`" for c in s.commands)
+        if s.per_run:
+            runs = ", ".join(s.kinds) if len(s.kinds) < len(RUN_KINDS) else "every run"
+            reads, writes = roles(s.reads, "raw files"), roles(s.writes, "")
+        else:
+            runs = "campaign" if not s.reads or s is not REPORT else "every run; campaign"
+            reads = "; ".join(filter(None, [
+                roles(s.reads, "", always=True) if s.reads else "",
+                ", ".join(f"`{Path(paths.output(r)).relative_to(paths.folder)}`"
+                          for r in s.campaign_reads)]))
+            writes = ", ".join(f"`{Path(paths.output(r)).relative_to(paths.folder)}`"
+                               for r in s.campaign_writes) or "pages under reports/"
+        lines.append(f"| {s.name} | {commands} | {runs} | {reads} | {writes} | "
+                     f"{'yes' if s.recorded else 'no'} | {s.about} |")
+    return "\n".join(lines)
+
+
+def test_the_architecture_doc_lists_the_registry(project):
+    text = DOC.read_text(encoding="utf-8")
+    assert TABLE_START in text and TABLE_END in text, "docs/architecture.md: no stage table"
+    shown = text.split(TABLE_START)[1].split(TABLE_END)[0].strip()
+    expected = stage_table(project / "raw" / "c")
+    assert shown == expected, f"docs/architecture.md's stage table is stale; it reads:\n{expected}"

@@ -53,17 +53,19 @@ class Stage:
             (for a run's stage) or per campaign.
         module: the CLI module, relative to the project root; its imports, followed, are
             the stage's sources (a rule depends on them).
-        reads: run kind -> the processed files of the run it reads, as
+        reads: run kind -> the processed files of a run it reads, as
             :class:`~pipeline.core.layout.RunPaths` fields (an input a run of that kind
-            does not have, e.g. ``pwm`` without a PWM topic, is left out); empty for the
-            campaign-wide stages, which read every run's outputs.
+            does not have, e.g. ``pwm`` without a PWM topic, is left out); a campaign-wide
+            stage reads them of every run of the kind.
         writes: run kind -> the run's files it writes (RunPaths fields), or, for a
             campaign-wide stage, ``{}`` and :attr:`campaign_writes`.
         campaign_writes: the CampaignPaths fields a campaign-wide stage writes.
+        campaign_reads: the CampaignPaths fields it reads (those the campaign has).
         arguments: the arguments of :attr:`commands`'s first command naming the processed
             inputs it reads (the CLI checks them for failed upstream stages).
         recorded: its attempts leave a status record (:mod:`pipeline.core.status`) and make
             goes on when it fails; ``reconflab status`` and the pages list its failures.
+        about: what it does, one line (docs/architecture.md's stage table).
     """
 
     name: str
@@ -72,8 +74,10 @@ class Stage:
     reads: Mapping[RunKind, tuple[str, ...]] = field(default_factory=dict)
     writes: Mapping[RunKind, tuple[str, ...]] = field(default_factory=dict)
     campaign_writes: tuple[str, ...] = ()
+    campaign_reads: tuple[str, ...] = ()
     arguments: tuple[str, ...] = ()
     recorded: bool = False
+    about: str = ""
 
     def __post_init__(self) -> None:
         # read-only views: a registry entry is shared by every caller
@@ -101,38 +105,60 @@ INGEST = Stage(
     reads=_by_kind(RUN_KINDS, ()),  # the run's raw files
     writes={HYDROSTATIC: ("mocap",), HYDRODYNAMIC: ("mocap", "pwm"),
             MEASUREMENT: ("mocap",), THRUST: ("loadcell",)},
-    recorded=True)
+    recorded=True,
+    about="the run's raw files (bags, QTM or CSV exports, load-cell logs) to tables, one per "
+          "stream")
 FILTER = Stage(
     "filter", ("filter-run",), "pipeline/commands/filter.py",
     reads={**_by_kind(TRACKED_KINDS, ("mocap",)), THRUST: ("loadcell",)},
     writes={**_by_kind(TRACKED_KINDS, ("mocap_filtered",)), THRUST: ("loadcell_filtered",)},
-    arguments=("input",), recorded=True)
+    arguments=("input",), recorded=True,
+    about="low-pass and mean filter on a uniform time base, gaps marked")
 QUALITY = Stage(
     "quality", ("quality-run",), "pipeline/commands/quality.py",
     reads=_by_kind(TRACKED_KINDS, ("mocap", "mocap_filtered")),
     writes=_by_kind(TRACKED_KINDS, ("quality",)),
-    arguments=("raw", "filtered"), recorded=True)
+    arguments=("raw", "filtered"), recorded=True,
+    about="the data quality of each tracked body: rate, jitter, lost intervals, noise floor")
 THRUST_FIT = Stage(
     "thrust", ("thrust-run",), "pipeline/commands/thrust.py",
     reads={THRUST: ("loadcell_filtered",)}, writes={THRUST: ("fit",)},
-    arguments=("input",), recorded=True)
+    arguments=("input",), recorded=True,
+    about="PWM plateaus and the thrust curve with its intervals and checks (and the "
+          "vehicle's parameter file, for its weight)")
 SIMULATE = Stage(
     "simulate", ("simulate-run",), "pipeline/commands/runsim.py",
-    # and the thrust fits of the runs its thrust_fits name
     reads=_by_kind(MOTION_KINDS, ("mocap_filtered", "pwm")),
     writes=_by_kind(MOTION_KINDS, ("sim",)),
-    arguments=("measured", "pwm", "fit"), recorded=True)
+    arguments=("measured", "pwm", "fit"), recorded=True,
+    about="the run-matched simulation from the event (release or onset); also reads the "
+          "scenario, its module files and the thrust fits of the runs its thrust_fits name")
 COMPARE = Stage(
     "compare", ("compare-run",), "pipeline/commands/compare.py",
     reads=_by_kind(MOTION_KINDS, ("sim", "mocap_filtered")),
     writes=_by_kind(MOTION_KINDS, ("comparison",)),
-    arguments=("sim", "measured"), recorded=True)
-SUMMARY = Stage("summary", ("summarize",), "pipeline/commands/summary.py",
-                campaign_writes=("summary",))
-IDENTIFY = Stage("identify", ("identify",), "pipeline/commands/identify.py",
-                 campaign_writes=("identification",), recorded=True)
-UNCERTAINTY = Stage("uncertainty", ("uncertainty",), "pipeline/commands/uncertainty.py",
-                    campaign_writes=("uncertainty",), recorded=True)
+    arguments=("sim", "measured"), recorded=True,
+    about="simulation against measurement: alignment, MSE per channel, decay metrics, "
+          "joint check")
+SUMMARY = Stage(
+    "summary", ("summarize",), "pipeline/commands/summary.py",
+    reads={**_by_kind(MOTION_KINDS, ("comparison",)), MEASUREMENT: ("quality",),
+           THRUST: ("fit",)},
+    campaign_writes=("summary",),
+    about="every run's comparison, thrust fit or data quality in one campaign document")
+IDENTIFY = Stage(
+    "identify", ("identify",), "pipeline/commands/identify.py",
+    # and the thrust fits the motion runs name
+    reads=_by_kind(MOTION_KINDS, ("mocap_filtered", "pwm", "sim", "comparison")),
+    campaign_writes=("identification",), recorded=True,
+    about="the module parameters fitted over the training runs, each motion run redone "
+          "with them (with an [identify] table)")
+UNCERTAINTY = Stage(
+    "uncertainty", ("uncertainty",), "pipeline/commands/uncertainty.py",
+    reads=_by_kind(MOTION_KINDS, ("mocap_filtered", "pwm", "sim", "comparison")),
+    campaign_writes=("uncertainty",), campaign_reads=("identification",), recorded=True,
+    about="the parameter sweep of the compared runs: prediction bands, Sobol' and Morris "
+          "indices (with an [uncertainty] table)")
 #: The run pages read, by kind, what their make rules depend on (and nothing else of the
 #: run); the campaign's pages read the summary and every run's page inputs.
 REPORT = Stage(
@@ -140,9 +166,14 @@ REPORT = Stage(
     "pipeline/commands/report.py",
     reads={**_by_kind(MOTION_KINDS, ("comparison", "sim", "mocap_filtered")),
            MEASUREMENT: ("quality", "mocap", "mocap_filtered"),
-           THRUST: ("fit", "loadcell_filtered")})
-SENSITIVITY = Stage("sensitivity", ("report-uncertainty",),
-                    "pipeline/commands/report_uncertainty.py")
+           THRUST: ("fit", "loadcell_filtered")},
+    campaign_reads=("summary", "identification", "uncertainty"),
+    about="the HTML pages (a page per run, the campaign's, the identification's) and the "
+          "paper exports, under reports/")
+SENSITIVITY = Stage(
+    "sensitivity", ("report-uncertainty",), "pipeline/commands/report_uncertainty.py",
+    campaign_reads=("uncertainty",),
+    about="the sensitivity page from the uncertainty document")
 
 #: Every stage, in flow order.
 STAGES: Final[tuple[Stage, ...]] = (INGEST, FILTER, QUALITY, THRUST_FIT, SIMULATE, COMPARE,

@@ -543,7 +543,11 @@ class _Generator:
             unc = paths.uncertainty
             settings = self.stamp(f"{processed}/{campaign.root.name}/.settings/uncertainty.json",
                                   _canonical(_plain(campaign.uncertainty, root)))
-            self.rule(unc, [settings, *dict.fromkeys([*summary_deps, *paper_deps]),
+            # the sweep rebuilds each motion run from its processed files (its PWM table too)
+            swept = [p for run in campaign.runs.values()
+                     for role in UNCERTAINTY.reads.get(run.kind, ())
+                     if (p := getattr(outputs[run.name], role)) is not None]
+            self.rule(unc, [settings, *dict.fromkeys([*summary_deps, *paper_deps, *swept]),
                             *dict.fromkeys(parameter_files), *identified[:1]], UNCERTAINTY,
                       f"{UNCERTAINTY.command} {mq} --processed {_q(processed)} --out {_q(unc)}")
             sens = f"{rdir}/sensitivity.html"
@@ -590,7 +594,7 @@ class _Generator:
         deps: list[str] = []
         for run in motion:
             o = outputs[run.name]
-            deps += [p for p in (o.mocap_filtered, o.pwm, o.sim, o.comparison) if p is not None]
+            deps += [p for role in IDENTIFY.reads[run.kind] if (p := getattr(o, role)) is not None]
             deps += [outputs[f].need("fit") for _, f in sorted(run.thrust_fits.items())]
         settings = {"campaign": campaign.name, "identify": _plain(campaign.identify, self.root),
                     "runs": {r.name: r.kind for r in motion}}
