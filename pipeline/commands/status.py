@@ -44,8 +44,8 @@ def run(args: argparse.Namespace) -> int:
             failed += 1
             continue
         paths = campaign_paths(campaign, args.processed)
-        for stage, st in campaign_failures(paths).items():
-            print(f"failed: {campaign.root.name} ({stage}): {st.error}", file=sys.stderr)
+        for stage, record in campaign_failures(paths).items():
+            print(f"failed: {campaign.root.name} ({stage}): {record.error}", file=sys.stderr)
             failed += 1
         for name, run_paths in paths.runs.items():
             st = run_failure(run_paths.outputs())

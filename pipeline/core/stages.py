@@ -38,7 +38,7 @@ MOTION_KINDS: Final[tuple[RunKind, ...]] = (HYDROSTATIC, HYDRODYNAMIC)
 TRACKED_KINDS: Final[tuple[RunKind, ...]] = (HYDROSTATIC, HYDRODYNAMIC, MEASUREMENT)
 
 
-def _by_kind(kinds: tuple[RunKind, ...], roles: tuple[str, ...]) -> dict[RunKind, tuple[str, ...]]:
+def _by_kind(kinds: tuple[RunKind, ...], roles: tuple[str, ...]) -> dict[str, tuple[str, ...]]:
     return dict.fromkeys(kinds, roles)
 
 
@@ -71,8 +71,9 @@ class Stage:
     name: str
     commands: tuple[str, ...]
     module: str
-    reads: Mapping[RunKind, tuple[str, ...]] = field(default_factory=dict)
-    writes: Mapping[RunKind, tuple[str, ...]] = field(default_factory=dict)
+    # keyed by a run's kind as the manifest gives it (Run.kind, one of RUN_KINDS)
+    reads: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    writes: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     campaign_writes: tuple[str, ...] = ()
     campaign_reads: tuple[str, ...] = ()
     arguments: tuple[str, ...] = ()
