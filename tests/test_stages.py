@@ -311,3 +311,58 @@ def test_the_architecture_doc_lists_the_registry(project):
     shown = text.split(TABLE_START)[1].split(TABLE_END)[0].strip()
     expected = stage_table(project / "raw" / "c")
     assert shown == expected, f"docs/architecture.md's stage table is stale; it reads:\n{expected}"
+
+
+# modules rewritten alongside the registry: they take the names when they land
+KIND_LITERALS_PENDING = {"pipeline/report/render.py", "pipeline/commands/thrust.py",
+                         "pipeline/uncertainty/config.py"}
+
+
+def _kind_literals(source: str) -> list[int]:
+    """Lines comparing a kind (``x.kind``, ``kind``, ``x["kind"]``) with a run kind spelled
+    as a string, keying a dict by one (``thrust`` aside: also a column's name) or offering
+    them as choices."""
+    import ast
+
+    def is_kind(node: ast.AST, words: tuple[str, ...] = RUN_KINDS) -> bool:
+        if isinstance(node, ast.Constant):
+            return node.value in words
+        if isinstance(node, (ast.Tuple, ast.List, ast.Set)):
+            return any(is_kind(e, words) for e in node.elts)
+        return False
+
+    def names_a_kind(node: ast.AST) -> bool:
+        return ((isinstance(node, ast.Attribute) and node.attr == "kind")
+                or (isinstance(node, ast.Name) and node.id == "kind")
+                or (isinstance(node, ast.Subscript) and isinstance(node.slice, ast.Constant)
+                    and node.slice.value == "kind"))
+
+    unambiguous = tuple(k for k in RUN_KINDS if k != THRUST)
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Compare):
+            operands = (node.left, *node.comparators)
+            if any(names_a_kind(n) for n in operands) and any(is_kind(n) for n in operands):
+                found.append(node.lineno)
+        elif isinstance(node, ast.Dict) and any(
+                k is not None and is_kind(k, unambiguous) for k in node.keys):
+            found.append(node.lineno)
+        elif isinstance(node, ast.keyword) and node.arg == "choices" and is_kind(node.value):
+            found.append(node.value.lineno)
+    return sorted(found)
+
+
+def test_the_run_kinds_are_compared_by_their_names():
+    spelled = {}
+    for path in sorted((ROOT / "pipeline").rglob("*.py")):
+        rel = str(path.relative_to(ROOT))
+        if rel != "pipeline/core/stages.py" and (
+                lines := _kind_literals(path.read_text(encoding="utf-8"))):
+            spelled[rel] = lines
+    assert set(spelled) <= KIND_LITERALS_PENDING, {
+        f: lines for f, lines in spelled.items() if f not in KIND_LITERALS_PENDING}
+    # the checker sees each spelling (so the test can fail), and not a column named thrust
+    probe = ('if run.kind == "thrust": pass\nif d["kind"] in ("hydrostatic", "x"): pass\n'
+             'e = {"measurement": 1}\np.add_argument("--k", choices=("hydrodynamic",))\n'
+             'c = {"pwm": 1, "thrust": 2}\nif col == "thrust": pass\n')
+    assert _kind_literals(probe) == [1, 2, 3, 4]
