@@ -32,6 +32,7 @@ from typing import Any
 from pipeline.core.errors import ManifestError
 from pipeline.core.keys import UNCERTAINTY_KEYS, UNCERTAINTY_STATED_KEYS
 from pipeline.core.settings_table import Written
+from pipeline.core.stages import THRUST
 
 ENGINES = ("pool", "dask")
 DISTRIBUTIONS = ("uniform", "normal")
@@ -196,8 +197,8 @@ def parse_uncertainty(raw: Any, manifest: Any, kinds: Mapping[str, str]) -> Unce
         if not isinstance(runs, list) or not all(isinstance(r, str) for r in runs):
             raise _fail(m, "runs", "expected a list of run names")
         for r in runs:
-            if r not in kinds or kinds[r] == "thrust":
-                motion = [n for n, k in kinds.items() if k != "thrust"]
+            if r not in kinds or kinds[r] == THRUST:
+                motion = [n for n, k in kinds.items() if k != THRUST]
                 raise _fail(m, "runs", f"{r!r} is not a motion run (runs: {', '.join(motion)})")
     seed = raw.get("seed", 1)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:

@@ -16,6 +16,7 @@ from model.errors import ModelError
 from model.parameters import nominal_value, unit_of
 from model.params import ModuleParams
 from pipeline.core.settings_identify import IdentifySettings, ParameterSpec
+from pipeline.core.stages import HYDROSTATIC
 
 AXIS_OF_ANGLE = {"roll": ("K_p", "K_pp", "xx"), "pitch": ("M_q", "M_qq", "yy"),
                  "yaw": ("N_r", "N_rr", "zz")}
@@ -204,7 +205,7 @@ def default_specs(kind: str, run: str, vehicles: Mapping[str, str],
     thruster names.
     """
     out: list[ParameterSpec] = []
-    if kind == "hydrostatic":
+    if kind == HYDROSTATIC:
         for channel in decay_channels:
             body, _, angle = channel.partition(".")
             lin, quad, inertia = AXIS_OF_ANGLE[angle]

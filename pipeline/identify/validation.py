@@ -47,6 +47,7 @@ from model.rotation import rotation_matrix
 from pipeline.compare.compare import CompareOptions, JointGeometry, compare
 from pipeline.compare.result import Comparison
 from pipeline.core.frames import RigidTransform, mean_quaternion
+from pipeline.core.stages import HYDRODYNAMIC, HYDROSTATIC
 from pipeline.runsim.record import RunSimulation, TiltEstimate
 from pipeline.runsim.simulate import SimOptions, simulate_run
 
@@ -60,7 +61,7 @@ AGREE_SD = 4.0
 #: ... and than this, deg (the static tilt's model error: modules trimmed level to ~0.05 deg).
 AGREE_FLOOR_DEG = 0.05
 #: The kind whose held segment rests at the level equilibrium (its static tilt is the frame's).
-LEVEL_KIND = "hydrodynamic"
+LEVEL_KIND = HYDRODYNAMIC
 
 
 @dataclass(frozen=True)
@@ -247,7 +248,7 @@ def estimated_of(record: RunSimulation, kind: str, cal: Calibration,
     roll = float(np.degrees(np.arctan2(r[2, 1], r[2, 2])))
     pitch = float(np.degrees(-np.arcsin(np.clip(r[2, 0], -1.0, 1.0))))
     where = ", ".join(f"{v:.4f}" for v in placement.translation)
-    segment = "the held segment before the release" if kind == "hydrostatic" \
+    segment = "the held segment before the release" if kind == HYDROSTATIC \
         else "the segment before the step"
     return (
         Estimated("event time", f"{ev.t_event:.4f} s", ev.method),
