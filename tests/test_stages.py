@@ -314,8 +314,7 @@ def test_the_architecture_doc_lists_the_registry(project):
 
 
 # modules rewritten alongside the registry: they take the names when they land
-KIND_LITERALS_PENDING = {"pipeline/report/render.py", "pipeline/commands/thrust.py",
-                         "pipeline/uncertainty/config.py"}
+KIND_LITERALS_PENDING = {"pipeline/report/render.py", "pipeline/commands/thrust.py"}
 
 
 def _kind_literals(source: str) -> list[int]:

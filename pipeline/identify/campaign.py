@@ -235,7 +235,7 @@ def predict_validation(runs: Mapping[str, RunData], split: Split,
         r = d.run
         template = identified_template(d, params, x)
         return predict(name, r.kind, template, list(r.bodies), d.measured,
-                       r.release_time_s if r.kind == "hydrostatic" else r.onset_time_s,
+                       r.release_time_s if r.kind == HYDROSTATIC else r.onset_time_s,
                        d.pwm, joints_of(template), cal, after[name].comparison, campaign_name)
 
     return cal, dict(zip(split.validation, fork_map(one, split.validation, workers),
