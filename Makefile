@@ -18,10 +18,10 @@ ifeq ($(RECONFLAB_LOCKED)$(filter -j%,$(MAKEFLAGS))$(findstring j,$(firstword -$
 MAKEFLAGS += -j$(shell nproc 2>/dev/null || echo 1)
 endif
 .DELETE_ON_ERROR:
-.PHONY: all setup test lint bench browser latex clean help demo FORCE
+.PHONY: all setup test lint typecheck bench browser latex clean help demo FORCE
 
 # Goals that need no campaign rules (and so never trigger demo generation).
-NO_RULES_GOALS := setup test lint bench browser latex clean help demo
+NO_RULES_GOALS := setup test lint typecheck bench browser latex clean help demo
 ifneq ($(filter-out $(NO_RULES_GOALS),$(or $(MAKECMDGOALS),all)),)
 NEED_RULES := yes
 endif
@@ -37,7 +37,7 @@ DRY_RUN := $(if $(findstring t,$(MAKE_LETTERS)),yes,$(DRY_RUN))
 # $(PROCESSED)/.lock, so that a second make in the same tree waits for the first (the lock
 # goes with the flock process: a make killed, even by SIGKILL, holds no lock). Without
 # flock, or for -n/-q/-t and the goals below, make runs unlocked.
-UNLOCKED_GOALS := setup test lint bench browser latex help
+UNLOCKED_GOALS := setup test lint typecheck bench browser latex help
 ifeq ($(RECONFLAB_LOCKED)$(DRY_RUN),)
 ifneq ($(filter-out $(UNLOCKED_GOALS),$(or $(MAKECMDGOALS),all)),)
 ifneq ($(shell command -v flock 2>/dev/null),)
@@ -126,12 +126,16 @@ FORCE:
 check_status = if grep -qs '"outcome": "[fs]' $(PROCESSED)/*/*/.status/*.json; then \
   $(RECONFLAB) status $1 --processed $(PROCESSED); fi
 
-test: $(VENV_STAMP) browser latex ## ruff, then the test suite
+test: $(VENV_STAMP) browser latex ## ruff, mypy, then the test suite
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
 	$(VENV)/bin/python -m pytest
 
 lint: $(VENV_STAMP) ## ruff only
 	$(VENV)/bin/ruff check .
+
+typecheck: $(VENV_STAMP) ## mypy only (its settings: pyproject.toml [tool.mypy])
+	$(VENV)/bin/mypy
 
 browser: ## Debian's chromium for the browser tests (installed when missing and we are root)
 	@command -v chromium >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && \
