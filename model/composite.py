@@ -13,11 +13,11 @@ same C(nu) nu as model.dynamics, applied to M_RB,c with nu_c and to M_A,c with n
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
 from model.dynamics import ModuleSet, cross, kirchhoff, restoring
@@ -53,7 +53,7 @@ class Composite:
     M_A: Array
 
     @classmethod
-    def build(cls, ms: ModuleSet, r: Sequence, Q: Sequence) -> Composite:
+    def build(cls, ms: ModuleSet, r: ArrayLike, Q: ArrayLike) -> Composite:
         r_, Q_ = np.asarray(r, dtype=float), np.asarray(Q, dtype=float)
         T = np.array([transform(ri, Qi) for ri, Qi in zip(r_, Q_, strict=True)])
         m_rb = np.einsum("nji,njk,nkl->il", T, ms.M_RB, T)
@@ -67,7 +67,8 @@ class Composite:
         Rm = np.einsum("ij,njk->nik", u_R, self.Q)
         return pos, Rm, np.einsum("nij,j->ni", self.T, nu)
 
-    def rhs(self, t: float, y: Array, current: Array, applied) -> Array:
+    def rhs(self, t: float, y: Array, current: Array, applied: Callable[[float], Array]
+            ) -> Array:
         """d/dt [p (3), u (4), nu (6)] of the composite; ``applied(t)`` gives the thruster
         wrenches per module (N, 6) in the module frames."""
         p, u, nu = y[:3], y[3:7], y[7:]
@@ -89,7 +90,8 @@ class Composite:
         nu_dot = np.linalg.solve(self.M_RB + self.M_A, tau)
         return np.concatenate([R @ nu[:3], quat_rate(u, nu[3:], 1.0), nu_dot])
 
-    def integrate(self, y0: Array, t_eval: Array, current: Array, applied,
+    def integrate(self, y0: Array, t_eval: Array, current: Array,
+                  applied: Callable[[float], Array],
                   rtol: float = 1e-11, atol: float = 1e-13) -> Array:
         """States (K, 13) at t_eval (DOP853)."""
         sol = solve_ivp(self.rhs, (0.0, float(t_eval[-1])), y0, method="DOP853",

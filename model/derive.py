@@ -166,7 +166,7 @@ def sphere_area(params: ModuleParams, rho_kg_m3: float = 1000.0) -> float:
     """Projected area of a sphere of the module's displaced volume B / (rho g), m^2."""
     volume = params.buoyancy / (rho_kg_m3 * G_STANDARD)
     radius = (3.0 * volume / (4.0 * math.pi)) ** (1.0 / 3.0)
-    return math.pi * radius**2
+    return float(math.pi * radius**2)  # float ** float is typed Any (it may be complex)
 
 
 def derive_damping(params: ModuleParams, drag: DragInputs,

@@ -165,7 +165,9 @@ def constraint_errors(js: JointSet, p: Array, u: Array, R: Array) -> tuple[Array
 
 def constraint_rates(js: JointSet, A_a: Array, A_b: Array, nu: Array) -> Array:
     """Velocity-level constraint values A s (J, 6): rates of c_pos and of the attitude error."""
-    return np.einsum("jik,jk->ji", A_a, nu[js.ia]) + np.einsum("jik,jk->ji", A_b, nu[js.ib])
+    rates: Array = (np.einsum("jik,jk->ji", A_a, nu[js.ia])
+                    + np.einsum("jik,jk->ji", A_b, nu[js.ib]))
+    return rates
 
 
 def dense_matrix(js: JointSet, A_a: Array, A_b: Array, n_modules: int) -> Array:

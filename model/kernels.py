@@ -19,10 +19,14 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+Index = NDArray[np.intp]
 
 
 @njit(cache=True, fastmath=False)
-def _rot(q, R):
+def _rot(q: Array, R: Array) -> None:
     n = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     w, x, y, z = q[0] / n, q[1] / n, q[2] / n, q[3] / n
     R[0, 0] = 1 - 2 * (y * y + z * z)
@@ -37,14 +41,14 @@ def _rot(q, R):
 
 
 @njit(cache=True)
-def _cross(a, b, out):
+def _cross(a: Array, b: Array, out: Array) -> None:
     out[0] = a[1] * b[2] - a[2] * b[1]
     out[1] = a[2] * b[0] - a[0] * b[2]
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
 @njit(cache=True)
-def _qmul(p, q, out):
+def _qmul(p: Array, q: Array, out: Array) -> None:
     out[0] = p[0] * q[0] - p[1] * q[1] - p[2] * q[2] - p[3] * q[3]
     out[1] = p[0] * q[1] + p[1] * q[0] + p[2] * q[3] - p[3] * q[2]
     out[2] = p[0] * q[2] - p[1] * q[3] + p[2] * q[0] + p[3] * q[1]
@@ -52,7 +56,7 @@ def _qmul(p, q, out):
 
 
 @njit(cache=True)
-def _kirchhoff(m, nu, out):
+def _kirchhoff(m: Array, nu: Array, out: Array) -> None:
     """out = C(nu) nu for a symmetric 6x6 m (Kirchhoff form, model.dynamics.kirchhoff)."""
     h = np.zeros(6)
     for i in range(6):
@@ -72,7 +76,7 @@ def _kirchhoff(m, nu, out):
 
 
 @njit(cache=True)
-def _banded_cholesky_solve(ab, bw, x):
+def _banded_cholesky_solve(ab: Array, bw: int, x: Array) -> None:
     """Solve K x = rhs in place; ab[r - c, c] = K[r, c] (r >= c), overwritten by L."""
     n = x.shape[0]
     for j in range(n):
@@ -100,8 +104,11 @@ def _banded_cholesky_solve(ab, bw, x):
 
 
 @njit(cache=True)
-def rhs_kernel(y, tau, M_RB, M_A, M_inv, D_L, D_Q, r_g, r_b, W, B, current, alpha, qgain,
-               ia, ib, ra, rb, q_rel_conj, pos, bw, row_j, row_s, col_j, col_s, dy, lam_out):
+def rhs_kernel(y: Array, tau: Array, M_RB: Array, M_A: Array, M_inv: Array, D_L: Array,
+               D_Q: Array, r_g: Array, r_b: Array, W: Array, B: Array, current: Array,
+               alpha: float, qgain: float, ia: Index, ib: Index, ra: Array, rb: Array,
+               q_rel_conj: Array, pos: Index, bw: int, row_j: Index, row_s: Index,
+               col_j: Index, col_s: Index, dy: Array, lam_out: Array) -> None:
     """dy/dt of the system (see model.system) and the joint multipliers lambda (J, 6)."""
     n = W.shape[0]
     nj = ia.shape[0]
@@ -300,8 +307,10 @@ def rhs_kernel(y, tau, M_RB, M_A, M_inv, D_L, D_Q, r_g, r_b, W, B, current, alph
             dy[7 * n + 6 * i + k] = s
 
 
-def pack(M_RB, M_A, M_inv, D_L, D_Q, r_g, r_b, W, B, current, alpha, qgain,
-         ia, ib, ra, rb, q_rel_conj, pos, bw, row_j, row_s, col_j, col_s):
+def pack(M_RB: Array, M_A: Array, M_inv: Array, D_L: Array, D_Q: Array, r_g: Array,
+         r_b: Array, W: Array, B: Array, current: Array, alpha: float, qgain: float,
+         ia: Index, ib: Index, ra: Array, rb: Array, q_rel_conj: Array, pos: Index, bw: int,
+         row_j: Index, row_s: Index, col_j: Index, col_s: Index) -> tuple[Array, Index]:
     """Flatten the kernel's parameters into one float and one integer buffer (one numba
     dispatch per evaluation costs far less with 6 arguments than with 27)."""
     n, nj = len(W), len(ia)
@@ -313,7 +322,8 @@ def pack(M_RB, M_A, M_inv, D_L, D_Q, r_g, r_b, W, B, current, alpha, qgain,
 
 
 @njit(cache=True)
-def rhs_packed(y, tau, fbuf, ibuf, dy, lam_out):
+def rhs_packed(y: Array, tau: Array, fbuf: Array, ibuf: Index, dy: Array,
+               lam_out: Array) -> None:
     """rhs_kernel with its parameters unpacked from the buffers made by ``pack``."""
     n, nj, npairs, bw = ibuf[0], ibuf[1], ibuf[2], ibuf[3]
     o = 0
@@ -363,7 +373,7 @@ def rhs_packed(y, tau, fbuf, ibuf, dy, lam_out):
 
 
 @njit(cache=True)
-def lambdas_batch(Y, tau, fbuf, ibuf, lam):
+def lambdas_batch(Y: Array, tau: Array, fbuf: Array, ibuf: Index, lam: Array) -> None:
     """The multipliers lambda (K, J, 6) for states Y (K, 13N) and wrenches tau (K, N, 6)."""
     dy = np.empty(Y.shape[1])
     for k in range(Y.shape[0]):

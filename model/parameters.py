@@ -139,7 +139,7 @@ def with_values(params: ModuleParams, values: Mapping[str, float]) -> ModulePara
     """
     if not values:
         return params
-    fields: dict[str, object] = {}
+    fields: dict[str, float] = {}
     inertia = np.array(params.inertia)
     added = np.array(params.added_mass)
     arrays = {k: np.array(getattr(params, k)) for k in

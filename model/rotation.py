@@ -27,7 +27,8 @@ def skew(v: ArrayLike) -> Array:
 def axis_angle_matrix(axis: ArrayLike, angle: float) -> Array:
     """Rotation by ``angle`` (rad) about the unit vector ``axis`` (Rodrigues' formula)."""
     k = skew(axis)
-    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+    rotation: Array = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+    return rotation
 
 
 def rotation_matrix(u: ArrayLike) -> Array:
@@ -210,7 +211,7 @@ def quat_from_matrix(r: ArrayLike) -> Array:
                 comp.append(sym[min(j, k), max(j, k)][sel] / s)
         q[sel] = np.stack(comp, axis=1)
     if m.ndim == 2:
-        one = q[0] / np.linalg.norm(q[0])
+        one: Array = q[0] / np.linalg.norm(q[0])
         return one if one[0] >= 0 else -one
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     q[q[:, 0] < 0] *= -1.0

@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,6 +49,7 @@ INPUT_KEYS = {"kind", "steps", "t", "value", "interpolation"}
 SOLVER_KEYS = {"method", "rtol", "atol", "baumgarte", "path", "max_step"}
 SOLVER_PATHS = ("fast", "banded", "reference")
 SOLVER_METHODS = ("LSODA", "DOP853", "RK45", "RK23")
+SolverMethod = Literal["LSODA", "DOP853", "RK45", "RK23"]
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,7 @@ class SolverSettings:
         max_step: largest integration step, s (inf: no limit).
     """
 
-    method: str = "LSODA"
+    method: SolverMethod = "LSODA"
     rtol: float = 1e-10
     atol: float = 1e-12
     baumgarte: float = 0.5

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,7 +15,7 @@ from scipy.integrate import odeint, solve_ivp
 from model.errors import ModelError
 from model.joints import constraint_errors
 from model.rotation import continuous_sign, rotation_matrix, rpy_from_quat
-from model.scenario import Scenario
+from model.scenario import Scenario, SolverSettings
 from model.system import System
 
 Array = NDArray[np.float64]
@@ -80,8 +81,8 @@ def integrate(system: System, t_out: Array, y0: Array | None = None) -> Trajecto
 _SAME_TIME_S = 1e-9  # output times this close to a segment start (relative to max(1, |t|)), s
 
 
-def _segment(system: System, fun, settings, t0: float, y0: Array,
-             t_eval: Array) -> tuple[Array, int]:
+def _segment(system: System, fun: Callable[[float, Array], Array], settings: SolverSettings,
+             t0: float, y0: Array, t_eval: Array) -> tuple[Array, int]:
     """States (len(t_eval), 13N) at t_eval >= t0 (increasing) and the number of evaluations.
 
     Output times within 1 ns of t0 (a breakpoint of the inputs that falls on an output

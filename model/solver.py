@@ -61,7 +61,8 @@ def solve_dense_baseline(M: Array, A: Array, b: Array, S: Array) -> Array:
     at every call: the plain dense baseline of the benchmark. M: (6N, 6N); S: (6N,) forces."""
     m_is = np.real(sla.sqrtm(np.linalg.inv(M)))
     a_u = np.linalg.solve(M, S)
-    return a_u + m_is @ np.linalg.pinv(A @ m_is, rcond=PINV_RCOND) @ (b - A @ a_u)
+    s_dot: Array = a_u + m_is @ np.linalg.pinv(A @ m_is, rcond=PINV_RCOND) @ (b - A @ a_u)
+    return s_dot
 
 
 def multipliers_reference(
@@ -76,7 +77,8 @@ def multipliers_reference(
     return np.linalg.pinv(K, rcond=rcond, hermitian=True) @ (b - A @ a_u)
 
 
-def independent_joints(n_modules: int, ia: Sequence[int], ib: Sequence[int]) -> list[int]:
+def independent_joints(n_modules: int, ia: Sequence[int] | NDArray[np.intp],
+                       ib: Sequence[int] | NDArray[np.intp]) -> list[int]:
     """Indices of a spanning forest of the joint graph (the rest close loops), in order."""
     parent = list(range(n_modules))
 
@@ -211,4 +213,5 @@ class BandedSolver:
         f_a = np.einsum("jik,jk->ji", At_a, lam)
         f_b = np.einsum("jik,jk->ji", At_b, lam)
         S_c = self.incidence @ np.concatenate([f_a, f_b])
-        return a_u + np.einsum("nij,nj->ni", self.m_inv, S_c)
+        nu_dot: Array = a_u + np.einsum("nij,nj->ni", self.m_inv, S_c)
+        return nu_dot

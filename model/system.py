@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from model.dynamics import ModuleSet, module_forces
 from model.errors import ScenarioError
 from model.joints import (
+    Joint,
     JointSet,
     constraint_blocks,
     constraint_errors,
@@ -82,7 +83,7 @@ class System:
             self.rows = self.tree_joints
         self._kernel_args = self._pack_kernel() if self.path == "fast" else None
         self._lam = np.empty((self.tree_joints.n, 6))
-        self._kernel_loads: tuple | None = None
+        self._kernel_loads: tuple[Array, NDArray[np.intp]] | None = None
         self._zero_tau = np.zeros((self.n, 6))
         self._inputs = []
         for k, key in enumerate(self.modules.thruster_names):
@@ -229,7 +230,8 @@ class System:
         joint exerts the opposite wrench on B). Without redundant joints lambda is unique
         and comes from the compiled kernel on the fast path; with a closed loop it is the
         minimum-norm lambda of the dense reference."""
-        return self.joint_loads_batch(np.array([t]), y[None])[0]
+        loads: Array = self.joint_loads_batch(np.array([t]), y[None])[0]
+        return loads
 
     def joint_loads_batch(self, t: Array, Y: Array) -> Array:
         """joint_loads for samples t (K,) and states Y (K, 13N) -> (K, J, 6)."""
@@ -271,7 +273,7 @@ class System:
         module cannot be reached or given states contradict a joint."""
         sc = self.scenario
         states: dict[str, InitialState] = dict(sc.initial)
-        adjacency: dict[str, list] = {n: [] for n in self.names}
+        adjacency: dict[str, list[tuple[Joint, str]]] = {n: [] for n in self.names}
         for j in sc.joints:
             adjacency[j.a].append((j, j.b))
             adjacency[j.b].append((j, j.a))
@@ -315,7 +317,7 @@ def loads_from_multipliers(js: JointSet, R: Array, lam: Array) -> Array:
     return np.concatenate([force, moment], axis=-1)
 
 
-def _place(joint, known: str, state: InitialState) -> InitialState:
+def _place(joint: Joint, known: str, state: InitialState) -> InitialState:
     """The initial state of the module at the other end of ``joint`` from ``known``."""
     R_rel = joint.R_rel
     Rk = rotation_matrix(state.quaternion)

@@ -21,6 +21,7 @@ N/<unit>^2 (:func:`coefficient_units`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from pipeline.core.errors import ManifestError, PipelineError
 
@@ -102,7 +103,7 @@ class CommandUnit:
                 "neutral": self.neutral if neutral is None else float(neutral),
                 "plausible": list(self.plausible), "K_L_unit": lin, "K_Q_unit": quad}
 
-    def check(self, values: object, source: object, what: str | None = None,
+    def check(self, values: object, source: str | Path | None, what: str | None = None,
               error: type[PipelineError] | None = None) -> None:
         """Raise (ThrustFitError by default) unless every finite value is plausible."""
         import numpy as np

@@ -86,7 +86,8 @@ class RigidTransform:
 
     def apply_points(self, p: np.ndarray) -> np.ndarray:
         """Points (n, 3) -> R p + t."""
-        return np.asarray(p, dtype=float) @ self.rotation.T + self.translation
+        moved: np.ndarray = np.asarray(p, dtype=float) @ self.rotation.T + self.translation
+        return moved
 
     def apply_quaternions(self, q: np.ndarray) -> np.ndarray:
         """Attitudes body -> frame (n, 4) -> q_R (x) q."""
@@ -122,7 +123,8 @@ def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         if np.linalg.norm(axis) < 1e-6:
             axis = np.cross(a, [0.0, 1.0, 0.0])
         axis /= np.linalg.norm(axis)
-        return 2.0 * np.outer(axis, axis) - np.eye(3)
+        half_turn: np.ndarray = 2.0 * np.outer(axis, axis) - np.eye(3)
+        return half_turn
     return axis_angle_matrix(v / s, np.arctan2(s, c))
 
 
@@ -217,5 +219,7 @@ def mean_quaternion(q: np.ndarray) -> np.ndarray:
 def quat_angle_deg(q: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """Rotation angle between attitudes ``q`` (n, 4) and ``ref`` (4,), degrees."""
     d = quat_multiply(quat_conjugate(np.asarray(ref, dtype=float)), np.atleast_2d(q))
-    return np.degrees(2.0 * np.arctan2(np.linalg.norm(d[:, 1:], axis=1), np.abs(d[:, 0])))
+    angle: np.ndarray = np.degrees(2.0 * np.arctan2(np.linalg.norm(d[:, 1:], axis=1),
+                                                    np.abs(d[:, 0])))
+    return angle
 

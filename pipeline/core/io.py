@@ -82,7 +82,7 @@ class Provenance:
 
     def record(self) -> dict[str, Any]:
         """The JSON-ready record, hashing the inputs now (paths as :func:`to_jsonable`)."""
-        return to_jsonable({
+        record: dict[str, Any] = to_jsonable({
             "schema_version": schema_version("provenance"),
             "stage": self.stage,
             "inputs": [{"path": str(p), "sha256": sha256_file(p)} for p in self.inputs],
@@ -92,6 +92,7 @@ class Provenance:
             "git_revision": git_revision(),
             "created_utc": created_utc(),
         })
+        return record
 
 
 SOURCE_DATE_EPOCH = "SOURCE_DATE_EPOCH"
@@ -170,8 +171,9 @@ def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO[Any]]:
                                dir=target.parent)
     _OPEN_TEMPORARIES.add(tmp)
     try:
-        kwargs = {"encoding": "utf-8", "newline": ""} if mode == "w" else {}
-        with os.fdopen(fd, mode, **kwargs) as fh:
+        fh: IO[Any] = (os.fdopen(fd, "w", encoding="utf-8", newline="") if mode == "w"
+                       else os.fdopen(fd, "wb"))
+        with fh:
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
@@ -205,7 +207,7 @@ def remove_stale_temporaries(target: Path) -> list[Path]:
     which skips :func:`atomic_open`'s clean-up); a live writer's file is left. Returns the
     files removed. Being hidden and ``.tmp``, no rule or reader takes one for an output."""
     prefix = f".{target.name}."
-    removed = []
+    removed: list[Path] = []
     try:
         entries = list(os.scandir(target.parent))
     except OSError:
@@ -365,7 +367,7 @@ def read_table(path: str | Path) -> pd.DataFrame:
             arrow = pq.read_table(p)
             blob = (arrow.schema.metadata or {}).get(METADATA_KEY)
             info = json.loads(blob) if blob else {}
-            df = arrow.to_pandas()
+            df: pd.DataFrame = arrow.to_pandas()  # pyarrow is untyped
         elif p.suffix == ".csv":
             df = pd.read_csv(p)
             side = p.with_name(p.name + SIDECAR_SUFFIX)

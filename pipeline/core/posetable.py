@@ -145,7 +145,8 @@ def spline_pose(t_src: np.ndarray, p: np.ndarray, q: np.ndarray,
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
     """Angles wrapped to [-pi, pi), rad."""
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+    wrapped: np.ndarray = (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+    return wrapped
 
 
 # --- quaternion streams ---------------------------------------------------------------
@@ -154,7 +155,7 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
 def finite_rows(a: np.ndarray) -> np.ndarray:
     """(n,) True where every element of the row is finite (column by column: a reduction
     over a short last axis is slow in numpy)."""
-    ok = np.isfinite(a[:, 0])
+    ok: np.ndarray = np.isfinite(a[:, 0])
     for j in range(1, a.shape[1]):
         ok &= np.isfinite(a[:, j])
     return ok

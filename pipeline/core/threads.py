@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Generator, Iterable
 from concurrent.futures import ThreadPoolExecutor
 from itertools import islice
 from typing import TypeVar
@@ -43,7 +43,7 @@ def usable_cpus() -> int:
 
 def ordered_map(
     fn: Callable[[T], R], items: Iterable[T], workers: int | None = None
-) -> Iterator[R]:
+) -> Generator[R]:
     """``map(fn, items)`` on ``workers`` threads (default: the usable cores).
 
     Items are drawn in the caller's thread, at most ``workers`` of them ahead of the
