@@ -19,7 +19,8 @@ from pipeline.core.posetable import EULER_AXES
 
 def _damped(t: np.ndarray, x_eq: float, a: float, sigma: float, omega: float,
             phi: float) -> np.ndarray:
-    return x_eq + a * np.exp(-sigma * t) * np.cos(omega * t + phi)
+    result: np.ndarray = x_eq + a * np.exp(-sigma * t) * np.cos(omega * t + phi)
+    return result
 
 
 def _crossings(t: np.ndarray, d: np.ndarray) -> tuple[float | None, float | None]:

@@ -772,7 +772,8 @@ def _hold(t: np.ndarray, v: np.ndarray, grid: np.ndarray) -> np.ndarray:
     if not len(t):
         return np.full(len(grid), np.nan)
     i = np.searchsorted(t, grid + 1e-9, side="right") - 1
-    return v[np.clip(i, 0, len(v) - 1)]
+    result: np.ndarray = v[np.clip(i, 0, len(v) - 1)]
+    return result
 
 
 def filter_loadcell_table(table: pd.DataFrame, params: FilterParams) -> pd.DataFrame:

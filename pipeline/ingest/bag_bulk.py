@@ -21,7 +21,7 @@ import mmap
 import sqlite3
 import struct
 import sys
-from collections.abc import Callable, Collection, Iterator
+from collections.abc import Callable, Collection, Generator, Iterator
 from contextlib import closing
 from dataclasses import dataclass
 from functools import partial
@@ -218,7 +218,7 @@ def _ros1_locate(
         return out
     if np.any(offsets + 4 > limit):
         raise BagCorrupt("index offset beyond the end of its chunk")
-    (h0,) = struct.unpack_from("<I", chunk, int(offsets[0]))
+    (h0,) = struct.unpack_from("<I", chunk.data, int(offsets[0]))
     first = int(offsets[0])
     raw0 = chunk[first + 4 : min(first + 4 + h0, int(limit[0]))].tobytes()
     template, op_at, conn_at = _header_template(raw0)
@@ -280,7 +280,7 @@ def _header_template(raw: bytes) -> tuple[bytes | None, int, int]:
 
 
 def _ros1_locate_one(chunk: np.ndarray, off: int, conn: int, size: int) -> tuple[int, int]:
-    view = memoryview(chunk)
+    view = chunk.data
     while True:
         if off + 4 > size:
             raise BagCorrupt("message record runs past the end of its chunk")
@@ -368,10 +368,10 @@ class _Batcher:
         else:
             buf = np.concatenate(self.chunks)
             base = np.concatenate([[0], np.cumsum([c.shape[0] for c in self.chunks])[:-1]])
-        for topic, parts in self.spans.items():
-            start = np.concatenate([base[k] + sp[:, 0] for k, sp, _ in parts])
-            end = np.concatenate([base[k] + sp[:, 1] for k, sp, _ in parts])
-            stamp = np.concatenate([ns for _, _, ns in parts])
+        for topic, spans in self.spans.items():
+            start = np.concatenate([base[k] + sp[:, 0] for k, sp, _ in spans])
+            end = np.concatenate([base[k] + sp[:, 1] for k, sp, _ in spans])
+            stamp = np.concatenate([ns for _, _, ns in spans])
             yield Piece(topic, RawBatch(buf, start, end), stamp)
         self.chunks, self.spans, self.size = [], {}, 0
 
@@ -476,7 +476,7 @@ try:  # rosbags' own sqlite binding, with a recent SQLite
     DB_ERRORS: tuple[type[Exception], ...] = (sqlite3.DatabaseError, apsw.Error)
     TOO_BIG: tuple[type[Exception], ...] = (sqlite3.DataError, apsw.TooBigError)
 except ImportError:  # pragma: no cover - rosbags depends on apsw
-    apsw = None
+    apsw = None  # type: ignore[assignment]  # the module, or None without it
     DB_ERRORS = (sqlite3.DatabaseError,)
     TOO_BIG = (sqlite3.DataError,)
 
@@ -541,7 +541,7 @@ class Sqlite3Storage:
     def close(self) -> None:
         self.db.close()
 
-    def pieces(self, topics: Collection[str], message_compressed: bool) -> Iterator[Piece]:
+    def pieces(self, topics: Collection[str], message_compressed: bool) -> Generator[Piece]:
         """One piece per topic, each from one query that concatenates its blobs in SQLite.
 
         With several topics and cores, the next topics' queries run ahead in worker

@@ -97,7 +97,7 @@ class Strings:
     def equals(self, value: str) -> np.ndarray:
         """(n,) bool mask of the strings equal to ``value``."""
         target = np.frombuffer(value.encode(), dtype=np.uint8)
-        mask = self.length == target.shape[0]
+        mask: np.ndarray = self.length == target.shape[0]
         if target.shape[0] == 0 or not mask.any():
             return mask
         idx = np.flatnonzero(mask)
@@ -166,7 +166,8 @@ def gather_rows(buf: np.ndarray, pos: np.ndarray, width: int, copy: bool = True)
         return np.zeros((n, width), dtype=np.uint8)
     runs = _stride_runs(pos)
     if runs is None:
-        return _window(buf, width)[pos]
+        gathered: np.ndarray = _window(buf, width)[pos]
+        return gathered
     if not copy and len(runs) == 1:
         return as_strided(buf[int(pos[0]) :], shape=(n, width), strides=(runs[0][2], 1),
                           writeable=False)  # fmt: skip
@@ -288,33 +289,34 @@ def _flatten_fields(
         if cdr:
             out.append(_Prim(f"{prefix}_", "u1", 1, 1, 0))
         return
-    for name, (nodetype, desc) in fields:
+    # the descriptors are matched whole (desc[0] is the node type): so they narrow
+    for name, desc in fields:
         path = f"{prefix}{name}"
-        if nodetype == Nodetype.BASE:
-            _flatten_base(desc[0], path, 1, out)
-        elif nodetype == Nodetype.NAME:
-            _flatten_fields(typestore, desc, f"{path}.", cdr, out)
-        elif nodetype == Nodetype.ARRAY:
-            (subtype, subdesc), length = desc
-            if subtype == Nodetype.BASE and subdesc[0] in SIZES:
-                _flatten_base(subdesc[0], path, length, out)
+        if desc[0] == Nodetype.BASE:
+            _flatten_base(desc[1][0], path, 1, out)
+        elif desc[0] == Nodetype.NAME:
+            _flatten_fields(typestore, desc[1], f"{path}.", cdr, out)
+        elif desc[0] == Nodetype.ARRAY:
+            sub, length = desc[1]
+            if sub[0] == Nodetype.BASE and sub[1][0] in SIZES:
+                _flatten_base(sub[1][0], path, length, out)
             else:
                 for i in range(length):
-                    if subtype == Nodetype.BASE:
-                        _flatten_base(subdesc[0], f"{path}[{i}]", 1, out)
+                    if sub[0] == Nodetype.BASE:
+                        _flatten_base(sub[1][0], f"{path}[{i}]", 1, out)
                     else:
-                        _flatten_fields(typestore, subdesc, f"{path}[{i}].", cdr, out)
+                        _flatten_fields(typestore, sub[1], f"{path}[{i}].", cdr, out)
         else:
-            (subtype, subdesc), _bound = desc
-            if subtype == Nodetype.BASE and subdesc[0] in SIZES:
-                out.append(_PrimSeq(path, DTYPES[subdesc[0]], SIZES[subdesc[0]]))
-            elif subtype == Nodetype.BASE:
-                if subdesc[0] != "string":
-                    raise LayoutUnsupported(f"sequence of {subdesc[0]}")
+            sub, _bound = desc[1]
+            if sub[0] == Nodetype.BASE and sub[1][0] in SIZES:
+                out.append(_PrimSeq(path, DTYPES[sub[1][0]], SIZES[sub[1][0]]))
+            elif sub[0] == Nodetype.BASE:
+                if sub[1][0] != "string":
+                    raise LayoutUnsupported(f"sequence of {sub[1][0]}")
                 out.append(_StructSeq(path, (_String(f"{path}[]"),), 4))
             else:
                 inner: list[Any] = []
-                _flatten_fields(typestore, subdesc, f"{path}[].", cdr, inner)
+                _flatten_fields(typestore, sub[1], f"{path}[].", cdr, inner)
                 tokens = _merge_blocks(inner, cdr)
                 out.append(_StructSeq(path, tokens, _first_align(tokens)))
 
@@ -383,19 +385,19 @@ def field_paths(typestore: Typestore, typename: str) -> dict[str, str]:
     out: dict[str, str] = {}
 
     def walk(name: str, prefix: str) -> None:
-        for fname, (nodetype, desc) in typestore.fielddefs[name][1]:
+        for fname, desc in typestore.fielddefs[name][1]:
             path = f"{prefix}{fname}"
-            if nodetype == Nodetype.BASE:
-                out[path] = desc[0]
-            elif nodetype == Nodetype.NAME:
-                walk(desc, f"{path}.")
+            if desc[0] == Nodetype.BASE:
+                out[path] = desc[1][0]
+            elif desc[0] == Nodetype.NAME:
+                walk(desc[1], f"{path}.")
             else:
-                (subtype, subdesc), n = desc
-                suffix = "[]" if nodetype == Nodetype.SEQUENCE else f"[{n}]"
-                if subtype == Nodetype.BASE:
-                    out[path + suffix] = subdesc[0]
+                sub, n = desc[1]
+                suffix = "[]" if desc[0] == Nodetype.SEQUENCE else f"[{n}]"
+                if sub[0] == Nodetype.BASE:
+                    out[path + suffix] = sub[1][0]
                 else:
-                    walk(subdesc, f"{path}[].")
+                    walk(sub[1], f"{path}[].")
 
     walk(typename, "")
     return out
@@ -783,15 +785,18 @@ def _strided_values(
 ) -> None:
     """The wanted primitives as read-only strided views of the records ``rec`` (one run of
     messages at one stride, in the batch's buffer): no copy, but for a foreign byte order."""
+    offsets = layout.fields
+    if offsets is None:
+        raise TypeError(f"a message layout is a structured dtype, not {layout}")
     fields: dict[str, tuple[np.dtype, int]] = {}
     for name, hits, lo, _ in blocks:
-        at = layout.fields[name][1] - lo  # where the block starts in the message
+        at = offsets[name][1] - lo  # where the block starts in the message
         for p in hits:
             shape = () if p.count == 1 else (p.count,)
             fields[p.path] = (np.dtype((f"{order}{p.dtype}", shape)), at + p.rel)
     for path, dtype, count in prims:
         if count:
-            fields[path] = (np.dtype((f"{order}{dtype}", (count,))), layout.fields[path][1])
+            fields[path] = (np.dtype((f"{order}{dtype}", (count,))), offsets[path][1])
     typed = np.dtype({
         "names": list(fields), "formats": [f for f, _ in fields.values()],
         "offsets": [o for _, o in fields.values()], "itemsize": layout.itemsize,
@@ -894,7 +899,8 @@ class Text:
     def equals(self, value: str) -> np.ndarray:
         if value not in self.categories:
             return np.zeros(self.codes.shape[0], dtype=bool)
-        return self.codes == self.categories.index(value)
+        mask: np.ndarray = self.codes == self.categories.index(value)
+        return mask
 
     def used(self) -> set[str]:
         """The categories that occur."""

@@ -14,7 +14,7 @@ import contextlib
 import shutil
 import struct
 import sys
-from collections.abc import Collection, Iterator
+from collections.abc import Collection, Generator
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path, PurePath
@@ -23,6 +23,7 @@ from typing import Any
 
 from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag2 import Reader as Reader2
+from rosbags.rosbag2.reader import DirectoryReader
 from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg
 from rosbags.typesys import get_typestore as _get_typestore
 from rosbags.typesys.base import Nodetype
@@ -94,7 +95,7 @@ class Bag:
         self.cdr = False
         self.file = self.stack.enter_context(self.path.open("rb"))
         self.index = bag_bulk.read_ros1_index(self.file)
-        defs = set()
+        defs: set[tuple[str, str, str]] = set()
         for conn in self.index.connections:
             msgtype = normalize_msgtype(conn.msgtype)
             self.topics.setdefault(conn.topic, BagTopic(conn.topic, msgtype))
@@ -118,13 +119,13 @@ class Bag:
             raise BagCorrupt(str(err)) from err
         self.stack.callback(self.reader.close)
         storage = self.reader.storage
-        if isinstance(storage, bag_bulk_directory_type()):
+        if isinstance(storage, DirectoryReader):
             self.message_compressed = storage.metadata.compression_mode == "message"
             self.storages = list(storage.storages)
         else:
             self.storages = [storage]
         self.storage = "mcap"
-        defs = set()
+        defs: set[tuple[str, str, str]] = set()
         fmt = {MessageDefinitionFormat.MSG: "ros2msg", MessageDefinitionFormat.IDL: "ros2idl"}
         for conn in self.reader.connections:
             self.topics.setdefault(conn.topic, BagTopic(conn.topic, conn.msgtype))
@@ -172,13 +173,13 @@ class Bag:
 
     def _open_sqlite(self, files: list[Path]) -> None:
         self.storage = "sqlite3"
-        self.storages = []
+        self.sqlite_storages: list[bag_bulk.Sqlite3Storage] = []
         for f in files:
             st = bag_bulk.Sqlite3Storage(f)
             self.stack.callback(st.close)
-            self.storages.append(st)
-        defs = set()
-        for st in self.storages:
+            self.sqlite_storages.append(st)
+        defs: set[tuple[str, str, str]] = set()
+        for st in self.sqlite_storages:
             for t in st.topics:
                 if t.serialization_format != "cdr":
                     raise BagCorrupt(
@@ -193,13 +194,13 @@ class Bag:
         return _typestore(default, tuple(sorted(defs)), msgtypes)
 
     # -- raw messages
-    def pieces(self, topics: Collection[str]) -> Iterator[Piece]:
+    def pieces(self, topics: Collection[str]) -> Generator[Piece]:
         """Raw messages of ``topics`` (bulk where the container allows)."""
         if self.kind == "ros1":
             yield from bag_bulk.ros1_pieces(self.file, self.index, topics)
             return
         if self.storage == "sqlite3":
-            for st in self.storages:
+            for st in self.sqlite_storages:
                 yield from st.pieces(topics, self.message_compressed)
             return
         for storage in self.storages:
@@ -244,13 +245,6 @@ def _parse_definition(encoding: str, data: str, msgtype: str) -> dict[str, Any]:
 @lru_cache(maxsize=4)
 def _default_store(default: Stores) -> Any:
     return _get_typestore(default)
-
-
-def bag_bulk_directory_type() -> type:
-    """rosbags' ROS2 directory reader class."""
-    from rosbags.rosbag2.reader import DirectoryReader
-
-    return DirectoryReader
 
 
 @lru_cache(maxsize=32)

@@ -144,8 +144,8 @@ def write_bag(
             conns = {
                 tp: writer1.add_connection(tp, mt, typestore=store) for tp, mt in types.items()
             }
-            for rec, _, topic, msg in events:
-                writer1.write(conns[topic], rec, store.serialize_ros1(msg, types[topic]))
+            for rec_ns, _, topic, msg in events:
+                writer1.write(conns[topic], rec_ns, store.serialize_ros1(msg, types[topic]))
         return path
     plugin = StoragePlugin.SQLITE3 if kind == "sqlite3" else StoragePlugin.MCAP
     writer2 = Writer2(path, version=9, storage_plugin=plugin)
@@ -153,6 +153,6 @@ def write_bag(
         writer2.set_compression(CompressionMode[compression.upper()], CompressionFormat.ZSTD)
     with writer2:
         conns = {tp: writer2.add_connection(tp, mt, typestore=store) for tp, mt in types.items()}
-        for rec, _, topic, msg in events:
-            writer2.write(conns[topic], rec, store.serialize_cdr(msg, types[topic]))
+        for rec_ns, _, topic, msg in events:
+            writer2.write(conns[topic], rec_ns, store.serialize_cdr(msg, types[topic]))
     return path

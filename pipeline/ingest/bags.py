@@ -398,9 +398,8 @@ def _body_track(
     """The track of one body from its samples (name, samples, stamps ns, held-sample rule),
     in arrival order."""
     name, s, stamps, rule = body
-    order = np.argsort(s.record_ns, kind="stable")  # arrival order
-    if np.all(order[1:] > order[:-1]):
-        order = slice(None)
+    arrival = np.argsort(s.record_ns, kind="stable")
+    order: np.ndarray | slice = slice(None) if np.all(arrival[1:] > arrival[:-1]) else arrival
     return track_from_stamps(
         name, stamps[order], s.position[order], s.quaternion[order], start_ns, min_repeats,
         copy=False,  # the samples are this body's own

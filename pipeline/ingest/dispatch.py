@@ -118,42 +118,43 @@ def read_mocap(path: str | Path, bodies: Mapping[str, str], time_source: str = "
     if not p.exists():
         raise IngestError(p, "file not found")
     fmt = mocap_format(p, fmt)
-    held = {"frozen": frozen, "frozen_where": frozen_where}
     if fmt not in ("ros1", "ros2") and time_source != "header":
         raise IngestError(p, f"time_source {time_source!r} applies to bags only; a {fmt} file "
                              "has one time column")
     if fmt in ("ros1", "ros2"):
         from pipeline.ingest.bags import read_poses
 
-        return read_poses(p, dict(bodies), time_source=time_source, **held)
+        return read_poses(p, dict(bodies), time_source=time_source, frozen=frozen,
+                          frozen_where=frozen_where)
     if fmt == "qtm":
         from pipeline.ingest.qtm import read_qtm
 
-        return read_qtm(p, dict(bodies) or None, **held)
+        return read_qtm(p, dict(bodies) or None, frozen=frozen, frozen_where=frozen_where)
     if fmt == "motive":
         from pipeline.ingest.motive import read_motive
 
-        return read_motive(p, dict(bodies) or None, **held)
+        return read_motive(p, dict(bodies) or None, frozen=frozen, frozen_where=frozen_where)
     if fmt in ("vicon", "vicon_euler_xyz"):
         from pipeline.ingest.vicon import read_vicon
 
         rotation = "helical" if fmt == "vicon" else "euler_xyz"
-        return read_vicon(p, dict(bodies) or None, rotation, **held)
+        return read_vicon(p, dict(bodies) or None, rotation, frozen=frozen,
+                          frozen_where=frozen_where)
     if fmt == "tum":
         from pipeline.ingest.tum import read_tum
 
-        return read_tum(p, dict(bodies) or None, **held)
+        return read_tum(p, dict(bodies) or None, frozen=frozen, frozen_where=frozen_where)
     if fmt == "euroc":
         from pipeline.ingest.euroc import read_euroc
 
-        return read_euroc(p, dict(bodies) or None, **held)
+        return read_euroc(p, dict(bodies) or None, frozen=frozen, frozen_where=frozen_where)
     from pipeline.ingest.csvpose import CsvPoseSpec, read_csv_pose
 
     spec = CsvPoseSpec.from_mapping(dict(csv or {"time_column": "t"}), bodies, csv_where,
                                     manifest)
     hint = ("name them with --body NAME=PREFIX or --csv columns.NAME.x=COLUMN"
             if csv_where.startswith("--") else f"map them in the manifest's [{csv_where}.columns]")
-    return read_csv_pose(p, spec, **held,
+    return read_csv_pose(p, spec, frozen=frozen, frozen_where=frozen_where,
                          columns_hint=f"{hint} (keys: docs/formats.md, plain-CSV motion capture)")
 
 

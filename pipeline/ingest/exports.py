@@ -60,7 +60,8 @@ def numeric_block(path: Path, skiprows: int, ncols: int, section: str, *,
                             "skip_blank_lines": True, "index_col": False}
     try:
         try:
-            values = pd.read_csv(path, dtype=float, engine="c", **opts).to_numpy(dtype=float)
+            values: np.ndarray = pd.read_csv(path, dtype=float, engine="c",
+                                             **opts).to_numpy(dtype=float)
         except ValueError:
             text = pd.read_csv(path, dtype=str, keep_default_na=False, na_values=[""],
                                engine="c", **opts)
@@ -75,15 +76,15 @@ def numeric_block(path: Path, skiprows: int, ncols: int, section: str, *,
         if values.shape[0] == 0:
             raise IngestError(path, f"no data lines after the header; {see(section)}")
         return values
-    values = text.apply(pd.to_numeric, errors="coerce").to_numpy(dtype=float)
+    numbers: np.ndarray = text.apply(pd.to_numeric, errors="coerce").to_numpy(dtype=float)
     nan_text = text.isin(["NaN", "nan", "NAN", "-nan", "-NaN"]).to_numpy()
-    bad = np.isnan(values) & text.notna().to_numpy() & ~nan_text
+    bad = np.isnan(numbers) & text.notna().to_numpy() & ~nan_text
     if bad.any():
         r, c = np.argwhere(bad)[0]
         line = _data_line(path, skiprows, int(r), comment)
         raise IngestError(path, f"line {line}, column {c + 1}: non-numeric value "
                                 f"{str(text.iat[r, c])[:40]!r}; {see(section)}")
-    return values
+    return numbers
 
 
 def _check_fields(path: Path, skiprows: int, ncols: int, section: str, sep: str,

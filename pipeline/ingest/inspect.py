@@ -201,8 +201,10 @@ def _inspect_csv(path: Path) -> Inspection:
     df = read_csv_frame(path, sep=",")
     cols = [str(c) for c in df.columns]
     time_col = next((c for c in cols if c.lower() in ("t", "time", "time_s", "timestamp")), None)
-    t = (df[time_col].to_numpy(dtype=float) if time_col is not None
-         and np.issubdtype(df[time_col].dtype, np.number) else np.zeros(0))
+    column = df[time_col] if time_col is not None else None
+    t = (column.to_numpy(dtype=float) if column is not None
+         and isinstance(column.dtype, np.dtype)
+         and np.issubdtype(column.dtype, np.number) else np.zeros(0))
     prefixes = []
     for c in cols:
         prefix, _, chan = c.rpartition(".")

@@ -141,7 +141,7 @@ def require_columns(df: pd.DataFrame, columns: Sequence[str], path: str | Path,
 
 
 def tare_segment(t: np.ndarray, pwm: np.ndarray, neutral_pwm_us: float,
-                 tare_s: float | None, path: str | Path, *,
+                 tare_s: float | None, path: str | Path | None, *,
                  tolerance: float = NEUTRAL_TOLERANCE_US, symbol: str = "us"
                  ) -> tuple[np.ndarray, str]:
     """Mask of the no-thrust samples used to tare, and how it was found (the command and

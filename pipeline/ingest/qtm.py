@@ -213,7 +213,7 @@ def _body_blocks(
 
 
 def _numeric_block(data: pd.DataFrame, path: Path, first_line: int) -> np.ndarray:
-    values = data.apply(pd.to_numeric, errors="coerce").to_numpy(dtype=float)
+    values: np.ndarray = data.apply(pd.to_numeric, errors="coerce").to_numpy(dtype=float)
     text_nan = data.isin(["NaN", "nan", "NAN", "-NaN", "-nan"]).to_numpy()
     bad = np.isnan(values) & data.notna().to_numpy() & ~text_nan
     if bad.any():
@@ -254,7 +254,8 @@ def _read_values(p: Path, col_line: int, ncols: int) -> np.ndarray:
                              f"{ncols}")
     if text is not None:
         return _numeric_block(data, p, col_line + 2)
-    return data.to_numpy(dtype=float)
+    block: np.ndarray = data.to_numpy(dtype=float)
+    return block
 
 
 def read_qtm(

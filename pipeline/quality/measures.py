@@ -114,7 +114,8 @@ def _valid(table: pd.DataFrame, body: str) -> np.ndarray:
     x = table[cols].to_numpy(dtype=float)
     finite = np.isfinite(x).all(axis=1)
     zero = (x[:, :3] == 0).all(axis=1) | (x[:, 3:] == 0).all(axis=1)
-    return finite & ~zero
+    result: np.ndarray = finite & ~zero
+    return result
 
 
 def spacing_stats(t: np.ndarray) -> tuple[float, float, float]:
@@ -132,7 +133,8 @@ def spacing_stats(t: np.ndarray) -> tuple[float, float, float]:
 
 def _angle_between_deg(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
     dot = np.abs(np.sum(q1 * q2, axis=1))
-    return np.degrees(2.0 * np.arccos(np.clip(dot, 0.0, 1.0)))
+    result: np.ndarray = np.degrees(2.0 * np.arccos(np.clip(dot, 0.0, 1.0)))
+    return result
 
 
 def noise_floor(raw: pd.DataFrame, filtered: pd.DataFrame, body: str,

@@ -9,11 +9,12 @@ a block of computation came from.
 
 from __future__ import annotations
 
+import builtins
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -45,7 +46,7 @@ class Fields:
         if not isinstance(self.doc, Mapping):
             self.fail(f"expected a JSON object, got {_kind(self.doc)}")
 
-    def fail(self, message: str, key: str | None = None) -> None:
+    def fail(self, message: str, key: str | None = None) -> NoReturn:
         at = ".".join(x for x in (self.where, key) if x)
         raise CompareError(self.path, f"{at + ': ' if at else ''}{message}; {REBUILD}")
 
@@ -91,7 +92,7 @@ class Fields:
             self.fail("expected a list of strings", key)
         return tuple(v)
 
-    def nums(self, key: str, n: int | None = None) -> tuple[float, ...]:
+    def nums(self, key: str, n: builtins.int | None = None) -> tuple[float, ...]:
         v = self.raw(key)
         if not isinstance(v, list) or not all(
                 isinstance(x, (int, float)) and not isinstance(x, bool) for x in v) or (
@@ -118,7 +119,7 @@ class Fields:
         for i, item in enumerate(v):
             yield Fields(item, self.path, f"{self.where + '.' if self.where else ''}{key}[{i}]")
 
-    def schema(self, expected: int, what: str) -> None:
+    def schema(self, expected: builtins.int, what: str) -> None:
         """Check the document's ``schema_version``: an old or newer document is refused."""
         v = self.doc.get("schema_version")
         if v != expected:

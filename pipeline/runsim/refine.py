@@ -29,7 +29,8 @@ def _rotvec(q: np.ndarray) -> np.ndarray:
     v = q[:, 1:]
     s = np.linalg.norm(v, axis=1, keepdims=True)
     angle = 2.0 * np.arctan2(s, q[:, :1])
-    return np.where(s > 1e-12, v * angle / np.maximum(s, 1e-300), 2.0 * v)
+    result: np.ndarray = np.where(s > 1e-12, v * angle / np.maximum(s, 1e-300), 2.0 * v)
+    return result
 
 
 def refine_event_time(measured: pd.DataFrame, sim: pd.DataFrame, bodies: Sequence[str],
@@ -251,7 +252,8 @@ def refine_tilt(problem: TiltProblem, tilt0: np.ndarray, tolerance_deg: float,
         return r
 
     def jac(u: np.ndarray) -> np.ndarray:
-        return problem.jacobian(to_p(u))[:, :n] * scale
+        result: np.ndarray = problem.jacobian(to_p(u))[:, :n] * scale
+        return result
 
     u0 = np.full(n, OFFSET) + np.asarray(trace.best[:n]) / scale
     res = least_squares(fun, u0, jac=jac, method="trf", x_scale=1.0,

@@ -219,10 +219,11 @@ def held_segment(t: np.ndarray, event: EventReport, opts: SimOptions) -> Held:
     before the detected start is kept for the tilt and the state is taken in motion.
     """
     win = static_window(t[0], event.t_event, opts.static_guard_s, opts.static_max_s)
-    moving = event.detected is not None and \
-        event.detected < event.t_event - opts.events.manifest_tolerance_s
-    if moving and win is not None:
-        win = static_window(t[0], event.detected, opts.static_guard_s, opts.static_max_s)
+    detected = event.detected
+    moving = detected is not None and \
+        detected < event.t_event - opts.events.manifest_tolerance_s
+    if moving and win is not None and detected is not None:  # (moving implies detected)
+        win = static_window(t[0], detected, opts.static_guard_s, opts.static_max_s)
     rest = None if win is None or moving else (max(win[0], win[1] - opts.rest_s), win[1])
     return Held(win, rest)
 

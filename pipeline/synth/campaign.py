@@ -165,7 +165,8 @@ def _vec(v: Any, nd: int = 6) -> list[float]:
 def _rpy_deg(quat: np.ndarray) -> np.ndarray:
     from model.rotation import rpy_from_quat
 
-    return np.degrees(np.asarray(rpy_from_quat(quat), dtype=float))
+    result: np.ndarray = np.degrees(np.asarray(rpy_from_quat(quat), dtype=float))
+    return result
 
 
 def _mocap_times(duration: float, rate: float) -> np.ndarray:

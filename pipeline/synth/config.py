@@ -118,7 +118,7 @@ class SynthConfig:
             if isinstance(value, tuple):
                 if len(value) != 2 or not value[0] <= value[1]:
                     raise SynthError("config", f"{f.name} must be (low, high), got {value}")
-                values = value
+                values: tuple[float, ...] = value
             elif isinstance(value, (int, float)):
                 values = (value,)
             else:
@@ -167,4 +167,4 @@ class SynthConfig:
     @property
     def loadcell_scale_n(self) -> float:
         """N per ADC count: rating * g / 2**bits."""
-        return self.loadcell_rating_kg * G_STANDARD / 2**self.loadcell_bits
+        return float(self.loadcell_rating_kg * G_STANDARD / 2**self.loadcell_bits)

@@ -51,7 +51,8 @@ class TrueThrust:
         n = np.asarray(pwm, dtype=float) - self.neutral
         kl = np.where(n < 0, self.K_L_reverse, self.K_L)
         kq = np.where(n < 0, self.K_Q_reverse, self.K_Q)
-        return kl * n + kq * np.abs(n) * n
+        result: Array = kl * n + kq * np.abs(n) * n
+        return result
 
 
 @dataclass(frozen=True)

@@ -154,7 +154,8 @@ def misaligned(direction: Array, yaw_deg: float, pitch_deg: float) -> Array:
     cp, sp = math.cos(math.radians(pitch_deg)), math.sin(math.radians(pitch_deg))
     rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
     ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    return rz @ ry @ np.asarray(direction, dtype=float)
+    result: Array = rz @ ry @ np.asarray(direction, dtype=float)
+    return result
 
 
 def true_module(nominal, truth: VehicleTruth, extra_buoyancy: float,

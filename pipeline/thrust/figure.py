@@ -44,7 +44,8 @@ def _band(doc: Mapping[str, Any], branch: Mapping[str, Any], pwm: np.ndarray) ->
     # (the same number), without loading scipy.stats (~1 s) for a figure
     from scipy.special import stdtrit
 
-    return float(stdtrit(int(dof), 0.975)) * np.sqrt(np.maximum(var, 0.0))
+    result: np.ndarray = float(stdtrit(int(dof), 0.975)) * np.sqrt(np.maximum(var, 0.0))
+    return result
 
 
 def _prediction_band(doc: Mapping[str, Any], branch: Mapping[str, Any]

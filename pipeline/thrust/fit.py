@@ -84,7 +84,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -92,6 +92,9 @@ from pipeline.core.errors import ThrustFitError
 from pipeline.core.manifest import fit_value_problems
 from pipeline.thrust.plateaus import TareReference
 from pipeline.thrust.points import ThrustPoints
+
+if TYPE_CHECKING:  # scipy at run time only where the variance model is fitted
+    from pipeline.thrust.variance import VarianceModel
 
 QUADRATIC = "K_L n + K_Q |n| n"
 CLASSIC = "K |n| n"
@@ -190,7 +193,7 @@ class LinearFit:
     aic: float
     residuals: np.ndarray
     weights: np.ndarray
-    component: Any = None
+    component: VarianceModel | None = None
 
     def __getitem__(self, name: str) -> float:
         return float(self.values[self.names.index(name)])
@@ -278,6 +281,7 @@ def design_matrix(pwm: np.ndarray, neutral: float, deadband: float, form: str, m
                   offset: bool) -> tuple[np.ndarray, tuple[str, ...]]:
     """Columns [m, |m| m] (eq. 34) or [|m| m] (classic), plus a column of ones for b."""
     m = effective_n(pwm, neutral, deadband, form)
+    names: tuple[str, ...]
     if model == QUADRATIC:
         cols, names = [m, np.abs(m) * m], ("K_L", "K_Q")
     elif model == CLASSIC:
@@ -353,7 +357,7 @@ def estimate_deadband(points: ThrustPoints, neutral: float, zero_sigma: float = 
         tol = zero_tolerance_n
         if ls is not None:
             tol = max(tol, zero_sigma * math.hypot(ls[i], ls[i0]))
-        return abs(lf[i] - ref) <= tol
+        return bool(abs(lf[i] - ref) <= tol)
 
     lo = hi = i0
     while lo - 1 >= 0 and is_zero(lo - 1):
@@ -519,7 +523,7 @@ def prediction(fit: LinearFit, rows: np.ndarray, se_new: np.ndarray | float = 0.
     return rows @ fit.values, stdtrit(fit.dof, 0.5 + level / 2.0) * np.sqrt(var), df
 
 
-def _predict_held(cal: Calibration, held: ThrustPoints) -> HoldOut:
+def _predict_held(cal: Calibration, level: float, held: ThrustPoints) -> HoldOut:
     opts = cal.options
     m = effective_n(held.pwm, opts.neutral_pwm_us, cal.deadband, opts.deadband_form)
     out = []
@@ -532,21 +536,23 @@ def _predict_held(cal: Calibration, held: ThrustPoints) -> HoldOut:
         out.append(HeldOutPoint(int(held.labels[i]), float(held.pwm[i]),
                                 float(held.force[i]), se, float(mean[0]), float(half[0]),
                                 float(df[0])))
-    return HoldOut(float(opts.holdout_pwm_us), tuple(out))
+    return HoldOut(float(level), tuple(out))
 
 
 def curve_values(fit: LinearFit, pwm: np.ndarray, neutral: float, deadband: float,
                  form: str, reverse: LinearFit | None = None) -> np.ndarray:
     """Evaluate eq. 34 (without the offset) at PWM commands, N."""
     m = effective_n(pwm, neutral, deadband, form)
-    kl, kq = fit["K_L"], fit["K_Q"]
+    kl: float | np.ndarray = fit["K_L"]
+    kq: float | np.ndarray = fit["K_Q"]
     if reverse is not None:
         kl = np.where(m < 0, reverse["K_L"], kl)
         kq = np.where(m < 0, reverse["K_Q"], kq)
-    return kl * m + kq * np.abs(m) * m
+    result: np.ndarray = kl * m + kq * np.abs(m) * m
+    return result
 
 
-def _check_levels(side: str, pts: ThrustPoints, opts: FitOptions, source: str) -> None:
+def _check_levels(side: str, pts: ThrustPoints, opts: FitOptions, source: str | None) -> None:
     """Eq. 34 (+ offset) needs more distinct PWM levels than parameters."""
     levels = np.unique(np.round(pts.pwm, 1))
     need = 2 + int(opts.offset) + 1
@@ -560,7 +566,8 @@ def _check_levels(side: str, pts: ThrustPoints, opts: FitOptions, source: str) -
                                      f"--range)")
 
 
-def _weights(pts: ThrustPoints, opts: FitOptions, source: str) -> tuple[np.ndarray, bool]:
+def _weights(pts: ThrustPoints, opts: FitOptions, source: str | None
+             ) -> tuple[np.ndarray, bool]:
     """1/se^2 (se floored at 0.1 x the median se) when weighted, else ones."""
     if not (opts.weighted and pts.se is not None):
         return np.ones(len(pts)), False
@@ -591,7 +598,7 @@ def with_component(fit: LinearFit, design: np.ndarray, pts: ThrustPoints, weight
 
 
 def _fit_side(side: str, pts: ThrustPoints, opts: FitOptions, deadband: float,
-              source: str, shared_var: float = 0.0) -> CurveFit:
+              source: str | None, shared_var: float = 0.0) -> CurveFit:
     _check_levels(side, pts, opts, source)
     w, weighted = _weights(pts, opts, source)
     fits = {}
@@ -629,7 +636,7 @@ def fit_calibration(points: ThrustPoints, options: FitOptions,
     if options.pwm_range_us is not None:
         lo, hi = options.pwm_range_us
         used = (points.pwm >= lo) & (points.pwm <= hi)
-    held = None
+    held: tuple[float, ThrustPoints] | None = None  # (level, its points)
     if options.holdout_pwm_us is not None:
         near = used & (np.abs(points.pwm - options.holdout_pwm_us) <= HOLDOUT_TOLERANCE)
         if not near.any():
@@ -637,17 +644,22 @@ def fit_calibration(points: ThrustPoints, options: FitOptions,
             raise ThrustFitError(source, f"no plateau within {HOLDOUT_TOLERANCE:g} of "
                                          f"{options.holdout_pwm_us:g} to hold out (levels: "
                                          f"{levels})", key="holdout_pwm_us")
-        held = points.select(near)
+        held = (options.holdout_pwm_us, points.select(near))
         used = used & ~near
     pts = points.select(used)
     if len(pts) == 0:
-        raise ThrustFitError(source, f"no points inside --range {options.pwm_range_us[0]:g}:"
-                                     f"{options.pwm_range_us[1]:g} us (points span "
-                                     f"{points.pwm.min():g}..{points.pwm.max():g} us)")
+        inside = ("" if options.pwm_range_us is None else
+                  f" inside --range {options.pwm_range_us[0]:g}:{options.pwm_range_us[1]:g} us")
+        raise ThrustFitError(source, f"no points{inside} but the held-out level (points span "
+                                     f"{points.pwm.min():g}..{points.pwm.max():g} us)"
+                             if held is not None and options.pwm_range_us is None else
+                             f"no points{inside} (points span "
+                             f"{points.pwm.min():g}..{points.pwm.max():g} us)")
     pts, tare_use = with_tare(pts, options, tare)
     if tare_use is not None and tare_use.role == "shared":
         used &= ~np.isin(np.asarray(points.labels), np.asarray(tare_use.plateaus, dtype=int))
-    shared = tare.se_n ** 2 if tare_use is not None and tare_use.role == "shared" else 0.0
+    shared = (tare.se_n ** 2 if tare is not None and tare_use is not None
+              and tare_use.role == "shared" else 0.0)
     test = reverse_test(pts, options, deadband, source, shared)
     separate = options.reverse == "separate" or (
         options.reverse == "auto" and test is not None and test.p < options.reverse_alpha)
@@ -659,7 +671,7 @@ def fit_calibration(points: ThrustPoints, options: FitOptions,
         rev = _fit_side("reverse", pts.select(m <= 0), options, deadband, source, shared)
     cal = Calibration(options, deadband, estimate, fwd, rev, points, used, test, tare_use)
     if held is not None:
-        cal = replace(cal, holdout=_predict_held(cal, held))
+        cal = replace(cal, holdout=_predict_held(cal, *held))
     return cal
 
 

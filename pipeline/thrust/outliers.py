@@ -136,7 +136,7 @@ def wls_leverage(design: np.ndarray, y: np.ndarray, sd: np.ndarray
     return y - a @ x, np.sum(q * q, axis=1), x
 
 
-def bonferroni_threshold(m: int, alpha: float = ALPHA, dof: int | None = None) -> float:
+def bonferroni_threshold(m: int, alpha: float = ALPHA, dof: float | None = None) -> float:
     """|z| threshold q(1 - alpha / (2 m)): normal (dof None) or Student's t with dof."""
     from scipy import stats
 
@@ -379,11 +379,11 @@ def outlier_test(cal: Calibration, total_sd: TotalSd | np.ndarray | None = None,
                 index=int(labels[i]), curve=side.side, pwm=float(pts.pwm[i]),
                 residual=float(ri), se=float(se[i]), sd=float(sdi), leverage=float(hi),
                 z=float(zi), threshold=float(ci), outlier=int(i) in found))
-    given = total_sd is not None
+    sd_given = total_sd is not None
     return OutlierTest(
         alpha=alpha, plateaus=tuple(sorted(out, key=lambda p: (p.index, p.curve))),
-        thresholds=thresholds, reference="normal" if given else "student-t",
-        sd_source=("the rig's plateau-to-plateau variance component, given" if given else
+        thresholds=thresholds, reference="normal" if sd_given else "student-t",
+        sd_source=("the rig's plateau-to-plateau variance component, given" if sd_given else
                    "tau^2 g_i from the fit's own scatter, g = 1 or f^2 (the form of larger "
                    "clipped likelihood), tau^2 by the MAD then a winsorized mean of the "
                    "squared residuals, each plateau's z leave-one-out"),

@@ -313,7 +313,8 @@ def variance_model(means: np.ndarray, variances: np.ndarray) -> np.ndarray:
         if not np.all(model > 0):
             return v.copy()
         scale = model
-    return model
+    result: np.ndarray = model
+    return result
 
 
 def detect_plateaus(t: np.ndarray, pwm: np.ndarray, force: np.ndarray,

@@ -63,7 +63,8 @@ CONSTANT_MARGIN = 1.0  #: l_R units by which the constant form must beat the pro
 
 
 def _cov(diag: np.ndarray, shared_var: float) -> np.ndarray:
-    return np.diag(diag) + shared_var
+    result: np.ndarray = np.diag(diag) + shared_var
+    return result
 
 
 def _satterthwaite(phi: np.ndarray, dphi: np.ndarray, tau2_var: float) -> np.ndarray:
@@ -194,12 +195,14 @@ class FormFit:
     @property
     def component_var(self) -> np.ndarray:
         """tau^2 g_i of each point, N^2."""
-        return self.tau2 * self.g
+        result: np.ndarray = self.tau2 * self.g
+        return result
 
     def _xgx(self) -> np.ndarray:
         v = _cov(self.se_points ** 2 + self.component_var, self.shared_var)
         xv = self.design.T @ np.linalg.inv(v)
-        return (xv * self.g[None, :]) @ xv.T
+        result: np.ndarray = (xv * self.g[None, :]) @ xv.T
+        return result
 
     def predict(self, rows: np.ndarray, se_new: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -286,7 +289,8 @@ class VarianceModel:
 
     @property
     def se(self) -> np.ndarray:
-        return np.sqrt(np.diag(self.chosen.cov))
+        result: np.ndarray = np.sqrt(np.diag(self.chosen.cov))
+        return result
 
     @property
     def df(self) -> np.ndarray:
@@ -390,4 +394,5 @@ def standardized_residuals(model: VarianceModel) -> np.ndarray:
     statistic is shrunk towards 0 at high-leverage points, and an outlier also inflates
     tau; a leave-one-out test refits without the point (:func:`fit_component` on the rest).
     """
-    return model.residuals / np.sqrt(model.se_points ** 2 + model.component_var)
+    result: np.ndarray = model.residuals / np.sqrt(model.se_points ** 2 + model.component_var)
+    return result
