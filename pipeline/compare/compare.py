@@ -228,7 +228,8 @@ def decay_comparisons(tau: np.ndarray, euler: Mapping[str, tuple[np.ndarray, np.
         xm = xm + 2 * np.pi * np.round((xs[0] - xm[0]) / (2 * np.pi))
         dm, ds = decay_metrics(tau, xm), decay_metrics(tau, xs)
 
-        def pair(key: str, dm=dm, ds=ds) -> Pair:
+        def pair(key: str, dm: dict[str, float | None] = dm,
+                 ds: dict[str, float | None] = ds) -> Pair:
             return Pair(dm[key], ds[key])
 
         out[c] = DecayComparison(pair("period_s"), pair("period_zero_crossings_s"),
@@ -319,6 +320,7 @@ def compare(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str], ki
         assert assumed.initial is not None
         tr = assumed.initial
         initial_rms = initial_residual(sim, measured, bodies, t_event, tr)
+    assert tr is not None  # the Umeyama transform is found unless the method is "initial"
     if um_tr is None:
         fa = alignment_record(method, rotation, None, tr, tr, initial_rms, assumed)
     else:

@@ -40,7 +40,7 @@ def mse_table(comparisons: Mapping[str, Comparison], kind: str) -> dict[str, Any
     """
     runs = {name: c.mse.primary for name, c in comparisons.items() if c.kind == kind}
     units = {c.mse.primary_unit for c in comparisons.values() if c.kind == kind}
-    definition = next((c.mse.primary_definition for c in reversed(comparisons.values())
+    definition = next((c.mse.primary_definition for c in reversed(list(comparisons.values()))
                        if c.kind == kind), "")
     if len(units) > 1:
         raise CompareError(None, f"the {kind} runs report primary MSEs in different units "

@@ -418,9 +418,10 @@ def _filter_group(t: np.ndarray, x: np.ndarray, valid: np.ndarray, tb: TimeBase,
         i0 = int(np.ceil((tv[a] - g0) * fs - 1e-6))
         i1 = int(np.floor((tv[b] - g0) * fs + 1e-6))
         n = i1 - i0 + 1
-        info = {"start": float(grid[i0]) if 0 <= i0 < len(grid) else float(tv[a]),
-                "end": float(grid[i1]) if 0 <= i1 < len(grid) else float(tv[b]),
-                "samples": max(n, 0)}
+        info: dict[str, Any] = {
+            "start": float(grid[i0]) if 0 <= i0 < len(grid) else float(tv[a]),
+            "end": float(grid[i1]) if 0 <= i1 < len(grid) else float(tv[b]),
+            "samples": max(n, 0)}
         if n < need or (params.edge == "trim" and n <= 2 * settle):
             info["reason"] = (f"shorter than {need} samples" if n < need
                               else f"nothing settled (edge transients {settle} samples)")

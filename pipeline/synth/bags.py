@@ -13,11 +13,15 @@ import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from pipeline.synth.config import SynthError
+
+if TYPE_CHECKING:  # rosbags is imported when a bag is written
+    from rosbags.typesys.store import Typestore
 
 POSE_TYPE = "geometry_msgs/msg/PoseStamped"
 ARRAY_TYPE = "std_msgs/msg/Float32MultiArray"
@@ -70,14 +74,14 @@ class ArrayStream:
 
 
 @functools.cache
-def _typestore(ros: int):
+def _typestore(ros: int) -> Typestore:
     """rosbags' typestore of ROS1 Noetic or ROS2 Humble (built once)."""
     from rosbags.typesys import Stores, get_typestore
 
     return get_typestore(Stores.ROS1_NOETIC if ros == 1 else Stores.ROS2_HUMBLE)
 
 
-def _pose_messages(ts, stream: PoseStream, ros: int) -> list[tuple[int, bytes]]:
+def _pose_messages(ts: Typestore, stream: PoseStream, ros: int) -> list[tuple[int, bytes]]:
     """(record time, serialised PoseStamped) of every sample, by rosbags' typestore."""
     PoseStamped = ts.types[POSE_TYPE]
     Header = ts.types["std_msgs/msg/Header"]
@@ -102,7 +106,7 @@ def _pose_messages(ts, stream: PoseStream, ros: int) -> list[tuple[int, bytes]]:
     return out
 
 
-def _array_messages(ts, stream: ArrayStream) -> list[tuple[int, bytes]]:
+def _array_messages(ts: Typestore, stream: ArrayStream) -> list[tuple[int, bytes]]:
     Msg = ts.types[ARRAY_TYPE]
     Layout = ts.types["std_msgs/msg/MultiArrayLayout"]
     Dim = ts.types["std_msgs/msg/MultiArrayDimension"]

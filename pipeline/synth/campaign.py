@@ -13,12 +13,15 @@ import math
 import os
 import shutil
 import tempfile
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+import model
+from model.rotation import quat_from_rpy, rpy_from_quat
 from pipeline.synth import tomlout
 from pipeline.synth.artifacts import ArtifactLog, FrameOffset, apply_artifacts
 from pipeline.synth.bags import ArrayStream, write_ros1_bag, write_ros2_bag
@@ -42,6 +45,9 @@ from pipeline.synth.truth import (
     stream,
     with_rod,
 )
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 BODIES = ("A", "B")
 PWM_TOPIC = "/thrusters/pwm"
@@ -158,13 +164,17 @@ def _r(x: float, nd: int = 6) -> float:
     return float(round(float(x), nd))
 
 
+def _three(values: Iterable[float]) -> tuple[float, float, float]:
+    """The three values (x, y, z or one per load cell) as a tuple of three."""
+    a, b, c = values
+    return (a, b, c)
+
+
 def _vec(v: Any, nd: int = 6) -> list[float]:
     return [_r(x, nd) for x in np.asarray(v, dtype=float).ravel()]
 
 
 def _rpy_deg(quat: np.ndarray) -> np.ndarray:
-    from model.rotation import rpy_from_quat
-
     result: np.ndarray = np.degrees(np.asarray(rpy_from_quat(quat), dtype=float))
     return result
 
@@ -190,8 +200,6 @@ def _artifact_doc(log: ArtifactLog, rate: float) -> dict[str, Any]:
 
 
 def _build(root: Path, name: str, seed: int, config: SynthConfig) -> dict[str, Any]:
-    import model
-
     lab = load_lab()
     start_ns = _epoch_ns(config.start_utc)
     # --- the lab's model files
@@ -289,10 +297,9 @@ def _vehicle_truth_doc(t: VehicleTruth) -> dict[str, Any]:
     return doc
 
 
-def _simulate(truth_scenario, duration: float, config: SynthConfig):
+def _simulate(truth_scenario: model.Scenario, duration: float, config: SynthConfig
+              ) -> pd.DataFrame:
     """The truth simulation at ``sim_rate_hz`` with the truth's tolerances (DOP853)."""
-    import model
-
     solver = dataclasses.replace(truth_scenario.solver, method="DOP853", rtol=config.sim_rtol,
                                  atol=config.sim_atol)
     scenario = dataclasses.replace(truth_scenario, solver=solver)
@@ -305,11 +312,8 @@ def _on_grid(t: float, rate: float) -> float:
 
 
 def _hydrostatic_run(root: Path, run: str, index: int, seed: int, config: SynthConfig, lab: Lab,
-                     nominal, truths: dict[str, VehicleTruth], start_ns: int,
+                     nominal: model.Scenario, truths: dict[str, VehicleTruth], start_ns: int,
                      sign: float) -> tuple[dict[str, Any], dict[str, Any]]:
-    import model
-    from model.rotation import quat_from_rpy
-
     rng = stream(seed, f"run/{run}")
     hold = _r(rng.uniform(*config.hold_s), 3)
     offset = _r(sign * rng.uniform(*config.release_offset_deg), 3)
@@ -365,11 +369,8 @@ def _hydrostatic_run(root: Path, run: str, index: int, seed: int, config: SynthC
 
 def _hydrodynamic_run(root: Path, run: str, vehicle_b: str, storage: str,
                       rng: np.random.Generator, rest: float, config: SynthConfig, lab: Lab,
-                      nominal, truths: dict[str, VehicleTruth],
+                      nominal: model.Scenario, truths: dict[str, VehicleTruth],
                       start_ns: int) -> tuple[dict[str, Any], dict[str, Any]]:
-    import model
-    from model.rotation import quat_from_rpy
-
     duration = config.hydrodynamic_duration_s
     step_on = rest
     step_off = _on_grid(rest + config.step_length_s, config.sim_rate_hz)
@@ -382,7 +383,7 @@ def _hydrodynamic_run(root: Path, run: str, vehicle_b: str, storage: str,
         rpy_deg=(_r(signed(rng, config.frame_tilt_deg), 3),
                  _r(signed(rng, config.frame_tilt_deg), 3),
                  _r(signed(rng, config.frame_yaw_deg), 3)),
-        translation_m=tuple(_r(signed(rng, config.frame_shift_m), 4) for _ in range(3)),
+        translation_m=_three(_r(signed(rng, config.frame_shift_m), 4) for _ in range(3)),
     )
     yaw = _r(rng.uniform(-10.0, 10.0), 3)
     position = [_r(rng.uniform(3.0, 6.0), 3), _r(rng.uniform(2.0, 3.0), 3),
@@ -456,7 +457,7 @@ def _thrust_logs(root: Path, seed: int, config: SynthConfig, truths: dict[str, V
     raw_shares = rng.uniform(0.8, 1.2, 3)
     shares = tuple(_r(s, 4) for s in raw_shares / raw_shares.sum())
     shares = (shares[0], shares[1], _r(1.0 - shares[0] - shares[1], 4))
-    zero = tuple(float(z) for z in rng.integers(8, 40, 3))
+    zero = _three(float(z) for z in rng.integers(8, 40, 3))
     scale = config.loadcell_scale_n
     rig_doc = {
         "cells": 3, "rating_kg": config.loadcell_rating_kg, "bits": config.loadcell_bits,
@@ -477,7 +478,7 @@ def _thrust_logs(root: Path, seed: int, config: SynthConfig, truths: dict[str, V
     out = {}
     for run, (vehicle, levels) in logs.items():
         lrng = stream(seed, f"loadcell/{run}")
-        tare = tuple(_r(v, 4) for v in lrng.uniform(10.0, 30.0, 3))
+        tare = _three(_r(v, 4) for v in lrng.uniform(10.0, 30.0, 3))
         rig = LoadCellRig(scale, shares, zero, tare, config.loadcell_noise_counts,
                           config.loadcell_noise_rel, config.thrust_lag_s, config.loadcell_rate_hz)
         curve = truths[vehicle].thrust
@@ -508,7 +509,7 @@ def _thrust_logs(root: Path, seed: int, config: SynthConfig, truths: dict[str, V
             "reverse": bool(min(levels) < 1500.0),
             "clipped_samples": int(np.sum((counts == 0) | (counts == 2**config.loadcell_bits - 1))),
         }
-        info = {"kind": "thrust", "vehicle": vehicle, "files": [f"{run}.csv"],
+        info: dict[str, Any] = {"kind": "thrust", "vehicle": vehicle, "files": [f"{run}.csv"],
                 "notes": ("up-down staircase through reverse: " if doc["reverse"] else
                           "forward staircase: ")
                 + f"{len(levels)} PWM levels held {config.thrust_dwell_s:g} s after "

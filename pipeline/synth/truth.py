@@ -21,13 +21,18 @@ import math
 import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
+import model
 from model.params import G_STANDARD
 from pipeline.synth.config import SynthConfig, SynthError
 from pipeline.synth.loadcell import TrueThrust
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 Array = NDArray[np.float64]
 RHO_WATER = 1000.0  # kg/m^3
@@ -100,15 +105,13 @@ class Rod:
         """W - B, N (the extra buoyancy the modules carry to trim the assembly neutral)."""
         return self.weight - self.buoyancy
 
-    def module(self):
+    def module(self) -> model.ModuleParams:
         """The rod as a model module, body frame aligned with A's, the rod along y.
 
         Cross-flow (x, z) quadratic drag 1/2 rho C_d d l (eq. 28), linear drag 0.16 of it
         (eq. 29); added mass rho pi d^2/4 l across; inertia m L^2/12 about x and z (its axial
         inertia is floored at 1e-4 kg m^2, irrelevant for a rigidly held rod).
         """
-        import model
-
         d, le = self.diameter, self.exposed_length
         dq = 0.5 * RHO_WATER * self.drag_coefficient * d * le
         # rotation about x or z through the centre: 1/2 rho C_d d * 2 int_0^{l/2} y^3 dy
@@ -158,12 +161,11 @@ def misaligned(direction: Array, yaw_deg: float, pitch_deg: float) -> Array:
     return result
 
 
-def true_module(nominal, truth: VehicleTruth, extra_buoyancy: float,
-                misalignment_deg: Mapping[str, tuple[float, float]] | None = None):
+def true_module(nominal: model.ModuleParams, truth: VehicleTruth, extra_buoyancy: float,
+                misalignment_deg: Mapping[str, tuple[float, float]] | None = None
+                ) -> model.ModuleParams:
     """The module as it really is: damping scaled, trimmed, thrusters misaligned and on
     their true curve. ``misalignment_deg`` maps thruster name -> (yaw, pitch) in degrees."""
-    import model
-
     thrusters = []
     for th in nominal.thrusters:
         yaw, pitch = (misalignment_deg or {}).get(th.name, (0.0, 0.0))
@@ -184,10 +186,11 @@ def true_module(nominal, truth: VehicleTruth, extra_buoyancy: float,
     )
 
 
-def with_rod(scenario, rod: Rod, truths: Mapping[str, VehicleTruth],
+def with_rod(scenario: model.Scenario, rod: Rod, truths: Mapping[str, VehicleTruth],
              misalignment_deg: Mapping[str, tuple[float, float]] | None = None,
-             initial=None, inputs=None, duration: float | None = None,
-             rate: float | None = None):
+             initial: Mapping[str, model.InitialState] | None = None,
+             inputs: Mapping[str, model.InputSignal] | None = None,
+             duration: float | None = None, rate: float | None = None) -> model.Scenario:
     """The truth scenario of a nominal two-module scenario (modules A and B, one joint).
 
     The A-B joint (lever arm r_a = [0, L, 0] from A, r_b = 0, fixed q_rel) becomes
@@ -195,8 +198,6 @@ def with_rod(scenario, rod: Rod, truths: Mapping[str, VehicleTruth],
     B at the rod's far end with the same relative attitude. ``truths`` maps module name ->
     its vehicle truth; ``misalignment_deg`` maps ``MODULE.THRUSTER`` -> (yaw, pitch).
     """
-    import model
-
     if set(scenario.modules) != {"A", "B"} or len(scenario.joints) != 1:
         raise SynthError("scenario", "the truth builder expects modules A and B and one joint")
     joint = scenario.joints[0]
@@ -226,7 +227,7 @@ def with_rod(scenario, rod: Rod, truths: Mapping[str, VehicleTruth],
     )
 
 
-def body_track(table, body: str) -> tuple[Array, Array, Array]:
+def body_track(table: pd.DataFrame, body: str) -> tuple[Array, Array, Array]:
     """(t, position (n, 3), quaternion (n, 4)) of ``body`` from a model pose table."""
     t = table["t"].to_numpy(dtype=float)
     pos = table[[f"{body}.x", f"{body}.y", f"{body}.z"]].to_numpy(dtype=float)

@@ -199,6 +199,8 @@ def mean_window_s(metadata: Mapping[str, Any] | None) -> tuple[float, int, float
         return None
     params = rep.get("parameters") or {}
     fs = rep.get("filter_fs_hz") or rep.get("fs_hz")
+    if fs is None:
+        return None
     try:
         n = int(params.get("mean_window", 1))
         fs = float(fs)
