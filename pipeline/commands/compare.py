@@ -6,9 +6,19 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pipeline.core.errors import CompareError, located
+
+if TYPE_CHECKING:  # the stage modules are imported when the command runs (start-up time)
+    from collections.abc import Sequence
+
+    import pandas as pd
+
+    import model
+    from pipeline.compare.compare import CompareOptions, JointGeometry
+    from pipeline.runsim.events import EventReport
+    from pipeline.runsim.record import RunSimulation
 
 
 def _window(text: str) -> tuple[float, float]:
@@ -81,14 +91,14 @@ def _check_json_out(out: Path, inputs: list[Path]) -> None:
             raise CompareError(out, "the output would overwrite an input; choose another --out")
 
 
-def _setup(sim_path: Path, sim):
+def _setup(sim_path: Path, sim: pd.DataFrame) -> RunSimulation | None:
     """The simulation's run_simulation record (None: not written by simulate-run)."""
     from pipeline.runsim.record import run_simulation_of
 
     return run_simulation_of(sim, sim_path)
 
 
-def _options(args: argparse.Namespace):
+def _options(args: argparse.Namespace) -> CompareOptions:
     from pipeline.compare.compare import CompareOptions
     from pipeline.compare.joints import JointThresholds
 
@@ -98,14 +108,14 @@ def _options(args: argparse.Namespace):
                                                            args.joint_angle_deg))
 
 
-def _joints(scenario) -> list:
+def _joints(scenario: model.Scenario) -> list[JointGeometry]:
     from pipeline.compare.compare import JointGeometry
 
     return [JointGeometry(j.name, j.a, j.b, j.r_a, j.r_b, j.q_rel) for j in scenario.joints]
 
 
-def _event(setup, measured, bodies, kind: str, t_event: float | None,
-           manifest_time: float | None):
+def _event(setup: RunSimulation | None, measured: pd.DataFrame, bodies: Sequence[str],
+           kind: str, t_event: float | None, manifest_time: float | None) -> EventReport:
     """The time alignment: given, else the simulation's, else detected in the measurement."""
     from pipeline.runsim.events import EventReport, find_event
     from pipeline.runsim.simulate import KIND_EVENT

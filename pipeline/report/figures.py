@@ -13,7 +13,7 @@ from __future__ import annotations
 import io
 import threading
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from urllib.parse import quote
 
 import matplotlib as mpl
@@ -21,10 +21,14 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
+from numpy.typing import ArrayLike
 
 from model.rotation import quat_multiply, rotation_matrix, rpy_from_quat
 from pipeline.core.errors import ReportError
 from pipeline.report import decimate
+
+if TYPE_CHECKING:
+    from matplotlib.typing import RcKeyType
 
 #: Two-column paper sizes, inches (IEEE: 3.5 in column, 7.16 in full text width).
 COLUMN_WIDTH_IN = 3.5
@@ -36,10 +40,10 @@ POSITIONS = ("x", "y", "z")
 ANGLES = ("roll", "pitch", "yaw")
 #: Smallest y span of a panel (m, deg): rounding noise is not drawn as a signal.
 MIN_SPAN = {"m": 1e-3, "deg": 0.1}
-MEASURED_STYLE = {"color": "#0072B2", "lw": 1.0}  # Okabe-Ito blue
-SIM_STYLE = {"color": "#D55E00", "lw": 1.0, "ls": "--"}  # Okabe-Ito vermillion
+MEASURED_STYLE: dict[str, Any] = {"color": "#0072B2", "lw": 1.0}  # Okabe-Ito blue
+SIM_STYLE: dict[str, Any] = {"color": "#D55E00", "lw": 1.0, "ls": "--"}  # Okabe-Ito vermillion
 
-_RC = {
+_RC: dict[RcKeyType, Any] = {
     "font.size": 7.0,
     "axes.titlesize": 7.0,
     "axes.labelsize": 7.0,
@@ -63,7 +67,7 @@ def table_rows(v: np.ndarray, columns: int | None) -> np.ndarray:
     return np.arange(len(v)) if columns is None else decimate.envelope(v, columns)
 
 
-def _is_identity(q: Sequence[float], t: Sequence[float]) -> bool:
+def _is_identity(q: ArrayLike, t: ArrayLike) -> bool:
     qa = np.asarray(q, float)
     return bool(np.allclose(np.abs(qa), [1, 0, 0, 0], atol=1e-12)
                 and np.allclose(t, 0.0, atol=1e-12))
@@ -142,7 +146,7 @@ def _unwrap_deg(v: np.ndarray) -> np.ndarray:
 MAX_UNWRAPPED_DEG = 360.0
 
 
-BAND_STYLE = {"color": "#D55E00", "lw": 0}
+BAND_STYLE: dict[str, Any] = {"color": "#D55E00", "lw": 0}
 """The prediction bands' shade (the simulation's colour): 5-95 % light, 25-75 % darker."""
 
 
@@ -186,7 +190,8 @@ def readable_angles_deg(s: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.nd
 
 def wrapped_deg(deg: np.ndarray) -> np.ndarray:
     """Angles (deg) wrapped to (-180, 180]; a NaN stays NaN."""
-    return -np.mod(-np.asarray(deg, float) + 180.0, 360.0) + 180.0
+    result: np.ndarray = -np.mod(-np.asarray(deg, float) + 180.0, 360.0) + 180.0
+    return result
 
 
 def wrap_with_breaks(deg: np.ndarray) -> np.ndarray:
@@ -289,15 +294,15 @@ def overlay_figure(aligned: pd.DataFrame, sim: pd.DataFrame, body: str,
         raise ReportError(source, f"no samples of {body!r} in the compared window "
                           f"[{lo:g}, {hi:g}] s")
     ts, tm = ts[ks], tm[km]
-    key = float(width)
+    width_key = float(width)
     kept: dict[float, tuple[Figure, list[list[Any]]]] = _REUSABLE.__dict__.setdefault(
         "figures", {})
-    if reuse and key in kept:
-        fig, panels = kept[key]
+    if reuse and width_key in kept:
+        fig, panels = kept[width_key]
     else:
         fig, panels = _overlay_skeleton(width)
         if reuse:
-            kept[key] = (fig, panels)
+            kept[width_key] = (fig, panels)
     with mpl.rc_context(_RC):
         for panel in panels:
             ch, unit, ax, rax, measured, simulated, residual, zero, shaded = panel

@@ -106,7 +106,7 @@ def plotted_table(sim: pd.DataFrame, run_slug: str, source: str = "sim.parquet",
     only the union of each series' envelope at that many columns)."""
     cols = [Column("joint", "Joint", fmt="text")]
     cols += [Column(c, {"F": "|F|", "M": "|M|"}.get(c, c), UNITS[c], digits=6) for c in SERIES]
-    rows = []
+    rows: list[tuple[str | float, ...]] = []
     for j in joints_of(sim):
         s = series(sim, j, source)
         keep = (np.arange(len(s)) if columns is None else

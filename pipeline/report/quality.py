@@ -21,8 +21,8 @@ from pipeline.core.timeline import late_or_early
 from pipeline.report import decimate, figures
 from pipeline.report.table import Column, Table
 
-RAW_STYLE = {"color": "#9aa7b8", "lw": 0.6}
-FILTERED_STYLE = {"color": "#0072B2", "lw": 1.0}  # Okabe-Ito blue
+RAW_STYLE: dict[str, Any] = {"color": "#9aa7b8", "lw": 0.6}
+FILTERED_STYLE: dict[str, Any] = {"color": "#0072B2", "lw": 1.0}  # Okabe-Ito blue
 
 QUALITY_COLUMNS = (
     Column("start", "Starts", "s", fmt="fixed", digits=3),

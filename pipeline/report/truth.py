@@ -59,7 +59,8 @@ class _Truth:
             if not isinstance(t, Mapping):
                 where = ".".join(f'"{x}"' if "." in x else x for x in keys[:i + 1])
                 raise ManifestError(self.path, f"{where}: expected a table, got {t!r}")
-        return t
+        result: Mapping[str, Any] = t
+        return result
 
     def number(self, where: str, value: Any) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
