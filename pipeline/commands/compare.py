@@ -8,14 +8,16 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import model
+from pipeline.commands.origins import run_origins
 from pipeline.core.errors import CompareError, located
+from pipeline.core.manifest import load_run_campaign
 
 if TYPE_CHECKING:  # the stage modules are imported when the command runs (start-up time)
     from collections.abc import Sequence
 
     import pandas as pd
 
-    import model
     from pipeline.compare.compare import CompareOptions, JointGeometry
     from pipeline.runsim.events import EventReport
     from pipeline.runsim.record import RunSimulation
@@ -137,12 +139,9 @@ def _params(args: argparse.Namespace, **extra: Any) -> dict[str, Any]:
 
 
 def run_compare_run(args: argparse.Namespace) -> int:
-    import model
-    from pipeline.commands.origins import run_origins
     from pipeline.compare.compare import CompareSources, compare
     from pipeline.compare.result import write_comparison
     from pipeline.core.io import Provenance, read_table
-    from pipeline.core.manifest import load_run_campaign
     from pipeline.runsim.simulate import check_scenario_bodies
 
     _check_json_out(args.out, [args.manifest, args.sim, args.measured])
@@ -175,7 +174,6 @@ def run_compare_run(args: argparse.Namespace) -> int:
 
 
 def run_compare(args: argparse.Namespace) -> int:
-    import model
     from pipeline.compare.compare import CompareSources, compare
     from pipeline.compare.result import write_comparison
     from pipeline.core.io import Provenance, existing, read_table

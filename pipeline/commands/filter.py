@@ -6,7 +6,9 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
-from pipeline.core.errors import FilterError
+from pipeline.commands.quiet import filter_summary, say
+from pipeline.core.errors import FilterError, Origin, located
+from pipeline.core.manifest import FilterSettings, load_run_campaign
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -63,8 +65,6 @@ OPTIONS = {"cutoff_hz": "--cutoff-hz", "order": "--order", "mean_window": "--mea
 def _option_origins(args: argparse.Namespace) -> dict:
     """The filter settings given as options, as Origins on the input file (``--cutoff-hz =
     200.0``), so that an error names the option."""
-    from pipeline.core.errors import Origin
-
     given = {"cutoff_hz": args.cutoff, "order": args.order, "mean_window": args.mean_window,
              "mean_window_s": args.mean_window_s, "max_gap_s": args.max_gap,
              "resample_hz": args.resample, "edge": args.edge}
@@ -73,7 +73,6 @@ def _option_origins(args: argparse.Namespace) -> dict:
 
 def _write(out: Path, table, inputs: tuple[str, ...], params, extra: dict,
            quiet: bool = False) -> None:
-    from pipeline.commands.quiet import filter_summary, say
     from pipeline.core.io import Provenance, write_table
 
     meta = table.attrs.get("metadata", {}) or {}
@@ -86,9 +85,7 @@ def _write(out: Path, table, inputs: tuple[str, ...], params, extra: dict,
 
 
 def run_filter(args: argparse.Namespace) -> int:
-    from pipeline.core.errors import located
     from pipeline.core.io import check_out, read_table
-    from pipeline.core.manifest import FilterSettings
     from pipeline.filter.filtering import FilterParams, filter_table, guess_stream
 
     check_out(args.out, [args.input])
@@ -115,9 +112,7 @@ def run_filter(args: argparse.Namespace) -> int:
 
 
 def run_filter_run(args: argparse.Namespace) -> int:
-    from pipeline.core.errors import located
     from pipeline.core.io import check_out, read_table
-    from pipeline.core.manifest import load_run_campaign
     from pipeline.filter.filtering import FilterParams, filter_table, param_origins
 
     campaign, run = load_run_campaign(args.manifest, args.run)

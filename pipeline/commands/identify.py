@@ -8,6 +8,10 @@ import sys
 import time
 from pathlib import Path
 
+import model
+from pipeline.core.errors import CompareError, located
+from pipeline.core.manifest import load_campaign
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -37,11 +41,8 @@ def make_silent() -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
-    import model
     from pipeline.compare.result import write_comparison
-    from pipeline.core.errors import located
     from pipeline.core.io import Provenance, write_json, write_table, write_text
-    from pipeline.core.manifest import load_campaign
     from pipeline.identify.campaign import identify_campaign
     from pipeline.identify.document import identification_document
     from pipeline.identify.settings import parse_identify
@@ -52,7 +53,6 @@ def run(args: argparse.Namespace) -> int:
     out = args.out or Path(args.processed) / campaign.root.name / "identify" / \
         "identification.json"
     if out.suffix != ".json":
-        from pipeline.core.errors import CompareError
         raise CompareError(out, "the identification is JSON; name the output *.json")
     quiet = args.quiet or make_silent()
     t0 = time.monotonic()

@@ -3,12 +3,19 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import asdict, replace
 from pathlib import Path
 
+from pipeline.commands.quiet import ingest_summary, say
 from pipeline.core.command import COMMAND_UNITS
-from pipeline.core.errors import IngestError
+from pipeline.core.errors import IngestError, ManifestError
 from pipeline.core.forceunits import force_unit_from_name
-from pipeline.core.manifest import CELL_UNITS
+from pipeline.core.manifest import (
+    CELL_UNITS,
+    FROZEN_POLICIES,
+    LoadCellCalibration,
+    load_run_campaign,
+)
 
 QUIET_HELP = "no summary line on success (also under make -s)"
 
@@ -161,8 +168,6 @@ def run_mocap(args: argparse.Namespace) -> int:
 
 def _frozen_option(values: list[str], where: Path) -> str | dict[str, str] | None:
     """``--frozen-repeats drop|keep`` (every body) or ``NAME=drop|keep`` (repeat)."""
-    from pipeline.core.manifest import FROZEN_POLICIES
-
     if not values:
         return None
     allowed = ", ".join(FROZEN_POLICIES)
@@ -180,7 +185,6 @@ def _frozen_option(values: list[str], where: Path) -> str | dict[str, str] | Non
 
 def _write(out: Path, table, provenance, metadata: dict, quiet: bool) -> None:
     """Write the table atomically, then its one summary line on stderr (unless quiet)."""
-    from pipeline.commands.quiet import ingest_summary, say
     from pipeline.core.io import write_table
 
     write_table(out, table, provenance, metadata=metadata)
@@ -188,10 +192,6 @@ def _write(out: Path, table, provenance, metadata: dict, quiet: bool) -> None:
 
 
 def _loadcell_calibration(args: argparse.Namespace):
-    from dataclasses import replace
-
-    from pipeline.core.errors import ManifestError
-    from pipeline.core.manifest import LoadCellCalibration
 
     base = LoadCellCalibration()
     time_column = args.time_column if args.time_column else (
@@ -233,7 +233,6 @@ def _loadcell_calibration(args: argparse.Namespace):
 
 
 def run_loadcell(args: argparse.Namespace) -> int:
-    from dataclasses import asdict
 
     from pipeline.core.io import Provenance, check_out
     from pipeline.ingest.loadcell import check_cell_units, read_loadcell
@@ -256,7 +255,6 @@ def run_loadcell(args: argparse.Namespace) -> int:
 
 def run_ingest_run(args: argparse.Namespace) -> int:
     from pipeline.core.io import Provenance
-    from pipeline.core.manifest import load_run_campaign
     from pipeline.ingest.dispatch import ingest_run
 
     campaign, run = load_run_campaign(args.manifest, args.run)

@@ -10,9 +10,13 @@ from __future__ import annotations
 
 import argparse
 import os
+import tomllib
 from pathlib import Path
 from typing import Any
 
+import model
+from model.errors import ParameterError
+from model.params import SNAME_QUADRATIC
 from pipeline.core.errors import PipelineError
 
 UNITS_HELP = """units: rho kg/m^3, area m^2, C_d and xi 1, stiffness N m/rad, rotational
@@ -63,12 +67,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import tomllib
 
-    import model
     from model.derive import RULES, DragInputs, RotationInputs, derive_damping, sphere_area
-    from model.errors import ParameterError
-    from model.params import SNAME_QUADRATIC
 
     if args.out is not None:
         if args.out.suffix != ".toml":

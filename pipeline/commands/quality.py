@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from pipeline.core.errors import PipelineError, located
+from pipeline.core.manifest import load_run_campaign
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -23,9 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.core.errors import PipelineError, located
     from pipeline.core.io import Provenance, read_table, write_json
-    from pipeline.core.manifest import load_run_campaign
     from pipeline.quality.document import run_quality
 
     if args.out.suffix != ".json":

@@ -15,6 +15,7 @@ from pipeline.commands.pages import (
     page_view,
     write_page,
 )
+from pipeline.core.manifest import load_campaign
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -49,7 +50,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_page(args: argparse.Namespace) -> int:
-    from pipeline.core.manifest import load_campaign
     from pipeline.report.inputs import load_run
     from pipeline.report.render import run_nav
     from pipeline.report.render import run_page as render
@@ -68,7 +68,6 @@ def run_page(args: argparse.Namespace) -> int:
 
 
 def campaign_page(args: argparse.Namespace) -> int:
-    from pipeline.core.manifest import load_campaign
     from pipeline.report.inputs import load_campaign_data, load_run
     from pipeline.report.render import campaign_page as render
 
@@ -94,7 +93,6 @@ def campaign_page(args: argparse.Namespace) -> int:
 
 def paper(args: argparse.Namespace) -> int:
     from pipeline.core.io import write_bytes, write_json
-    from pipeline.core.manifest import load_campaign
     from pipeline.report.inputs import load_campaign_data, load_run
     from pipeline.report.render import paper_figures, paper_manifest, paper_tables
 
@@ -135,7 +133,6 @@ def register_identify(sub: argparse._SubParsersAction) -> None:
 
 
 def identify_page(args: argparse.Namespace) -> int:
-    from pipeline.core.manifest import load_campaign
     from pipeline.report import identified
     from pipeline.report.render import environment, figure_view
 

@@ -5,6 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from pipeline.commands.pages import failed_stage_page, write_page
+from pipeline.core.errors import PipelineError
+from pipeline.core.manifest import load_campaign
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -21,10 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.commands.pages import failed_stage_page, write_page
-    from pipeline.core.errors import PipelineError
     from pipeline.core.io import Provenance, read_json, read_table, write_text
-    from pipeline.core.manifest import load_campaign
     from pipeline.report import latex
     from pipeline.report.render import environment, figure_view, provenance_view
     from pipeline.report.sensitivity import (

@@ -5,7 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import model
+from pipeline.commands.origins import run_origins
 from pipeline.core.errors import CompareError, Origin, located
+from pipeline.core.manifest import load_run_campaign
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -47,10 +50,7 @@ def parse_fits(items: list[str]) -> dict[str, Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    import model
-    from pipeline.commands.origins import run_origins
     from pipeline.core.io import Provenance, check_out, existing, read_json, read_table, write_table
-    from pipeline.core.manifest import load_run_campaign
     from pipeline.runsim.simulate import SimOptions, Sources, check_scenario_bodies, simulate_run
 
     fit_paths = parse_fits(args.fit)

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import tomllib
 from pathlib import Path
+
+import model
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -23,7 +26,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import model
     from pipeline.core.io import Provenance, check_table_path, write_table
 
     check_table_path(args.out)
@@ -41,8 +43,6 @@ def run(args: argparse.Namespace) -> int:
 
 def _module_files(scenario: Path) -> list[Path]:
     """The module parameter files a scenario refers to (for the provenance record)."""
-    import tomllib
-
     with open(scenario, "rb") as fh:
         doc = tomllib.load(fh)
     seen = []

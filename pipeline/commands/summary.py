@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pipeline.core.errors import CompareError
+from pipeline.core.errors import CompareError, located
+from pipeline.core.manifest import load_campaign
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -26,10 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pipeline.compare.result import read_comparison
     from pipeline.compare.summary import check_fit, summarize
-    from pipeline.core.errors import located
     from pipeline.core.io import Provenance, read_json, write_json
     from pipeline.core.layout import run_outputs
-    from pipeline.core.manifest import load_campaign
     from pipeline.core.status import run_failure
     from pipeline.quality.document import check_quality
 

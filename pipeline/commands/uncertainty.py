@@ -6,6 +6,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from pipeline.core.errors import Origin, PipelineError, located
+from pipeline.core.manifest import load_campaign
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -38,10 +41,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import pandas as pd
 
-    from pipeline.core.errors import Origin, PipelineError, located
     from pipeline.core.io import Provenance, read_json, write_json, write_table
     from pipeline.core.layout import run_outputs
-    from pipeline.core.manifest import load_campaign
     from pipeline.core.status import run_failure
     from pipeline.uncertainty.analysis import QUANTILES
     from pipeline.uncertainty.config import parse_config

@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.core.errors import ManifestError, PipelineError
+from pipeline.core.errors import ManifestError, PipelineError, ThrustFitError
 
 COMMAND_UNITS = ("us", "counts", "percent", "rpm")
 #: unit -> (neutral, plausible low, plausible high, plateau tolerance, neutral tolerance);
@@ -108,7 +108,6 @@ class CommandUnit:
         """Raise (ThrustFitError by default) unless every finite value is plausible."""
         import numpy as np
 
-        from pipeline.core.errors import ThrustFitError
 
         what = what or ("PWM" if self.unit == "us" else "the command")
         lo, hi = self.plausible

@@ -24,6 +24,7 @@ from typing import IO, Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 
 from pipeline import __version__
 from pipeline.core.errors import PipelineError
@@ -321,7 +322,6 @@ def write_table(
         metadata: table metadata (e.g. ``absolute_start``); stored in the Parquet schema
             and in the sidecar (CSV has no metadata of its own).
     """
-    import pyarrow as pa
     import pyarrow.parquet as pq
 
     target = Path(path)

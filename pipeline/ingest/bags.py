@@ -29,6 +29,7 @@ from rosbags.serde import SerdeError
 
 from pipeline.core.errors import IngestError
 from pipeline.core.threads import ordered_map
+from pipeline.ingest.bag_decode import field_paths
 
 from .bag_bulk import BagCorrupt, Piece
 from .bag_decode import CorruptMessages, LayoutUnsupported, RawBatch, Strings, Text, decode_batch
@@ -441,8 +442,6 @@ def _check_selection(path: Path, s: _Samples, topic: str, child: str | None, msg
 
 def _check_layout(bag: Bag, msgtype: str, topic: str) -> None:
     """The message definition must have the pose fields we read, as float64."""
-    from .bag_decode import field_paths
-
     try:
         paths = field_paths(bag.typestore, msgtype)
     except KeyError as err:
@@ -491,7 +490,6 @@ def read_array_topic(
     with Bag(path) as bag:
         _check_topics(bag, [topic])
         msgtype = bag.topics[topic].msgtype
-        from .bag_decode import field_paths
 
         try:
             paths = field_paths(bag.typestore, msgtype)

@@ -39,8 +39,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from model.rotation import quat_from_rpy
 from pipeline.core.errors import IngestError, ManifestError
 from pipeline.core.keys import CSV_KEYS
+from pipeline.ingest.held import held_rule
+from pipeline.ingest.loadcell import numeric_column, read_csv_frame, require_columns, time_column
+from pipeline.ingest.pose import pose_table, track_from_stamps
 
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 POSITION_UNITS = {"m": 1.0, "mm": 1e-3}
@@ -154,16 +158,6 @@ def read_csv_pose(path: str | Path, spec: CsvPoseSpec,
         IngestError: unreadable or empty file, missing columns, non-numeric cells, no valid
             samples.
     """
-    from model.rotation import quat_from_rpy
-    from pipeline.ingest.held import held_rule
-    from pipeline.ingest.loadcell import (
-        numeric_column,
-        read_csv_frame,
-        require_columns,
-        time_column,
-    )
-    from pipeline.ingest.pose import pose_table, track_from_stamps
-
     p = Path(path)
     df = read_csv_frame(p, sep=spec.delimiter)
     require_columns(df, [spec.time_column, *spec.columns.values()], p, columns_hint)

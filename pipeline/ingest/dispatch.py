@@ -21,7 +21,7 @@ the run's zero; otherwise it starts at its own first stamp. Both starts are in i
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +29,13 @@ import numpy as np
 import pandas as pd
 
 from pipeline.core.errors import IngestError, ManifestError
+from pipeline.ingest.csvpose import CsvPoseSpec, read_csv_pose
+from pipeline.ingest.euroc import is_euroc, read_euroc
+from pipeline.ingest.loadcell import check_cell_units, read_loadcell
+from pipeline.ingest.motive import is_motive, read_motive
+from pipeline.ingest.qtm import read_qtm
+from pipeline.ingest.tum import read_tum
+from pipeline.ingest.vicon import is_vicon, read_vicon
 
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
 STREAMS = ("mocap", "pwm", "loadcell")
@@ -69,10 +76,6 @@ def mocap_format(path: str | Path, fmt: str | None = None) -> str:
 
 def _csv_format(p: Path) -> str:
     """``motive``, ``vicon``, ``euroc`` or ``csv`` by the first non-blank line."""
-    from pipeline.ingest.euroc import is_euroc
-    from pipeline.ingest.motive import is_motive
-    from pipeline.ingest.vicon import is_vicon
-
     try:
         with open(p, encoding="utf-8", errors="replace") as fh:
             first = next((line for _, line in zip(range(50), fh, strict=False)
@@ -127,28 +130,22 @@ def read_mocap(path: str | Path, bodies: Mapping[str, str], time_source: str = "
         return read_poses(p, dict(bodies), time_source=time_source, frozen=frozen,
                           frozen_where=frozen_where)
     if fmt == "qtm":
-        from pipeline.ingest.qtm import read_qtm
 
         return read_qtm(p, dict(bodies) or None, frozen=frozen, frozen_where=frozen_where)
     if fmt == "motive":
-        from pipeline.ingest.motive import read_motive
 
         return read_motive(p, dict(bodies) or None, frozen=frozen, frozen_where=frozen_where)
     if fmt in ("vicon", "vicon_euler_xyz"):
-        from pipeline.ingest.vicon import read_vicon
 
         rotation = "helical" if fmt == "vicon" else "euler_xyz"
         return read_vicon(p, dict(bodies) or None, rotation, frozen=frozen,
                           frozen_where=frozen_where)
     if fmt == "tum":
-        from pipeline.ingest.tum import read_tum
 
         return read_tum(p, dict(bodies) or None, frozen=frozen, frozen_where=frozen_where)
     if fmt == "euroc":
-        from pipeline.ingest.euroc import read_euroc
 
         return read_euroc(p, dict(bodies) or None, frozen=frozen, frozen_where=frozen_where)
-    from pipeline.ingest.csvpose import CsvPoseSpec, read_csv_pose
 
     spec = CsvPoseSpec.from_mapping(dict(csv or {"time_column": "t"}), bodies, csv_where,
                                     manifest)
@@ -269,9 +266,7 @@ def ingest_run(campaign: Any, run_name: str, stream: str) -> RunIngest:
         params.update({"pwm_topic": run.pwm_topic, "pwm_channels": list(run.pwm_channels),
                        "time_source": run.time_source})
     else:
-        from dataclasses import asdict
 
-        from pipeline.ingest.loadcell import check_cell_units, read_loadcell
 
         units = campaign.origins(run.name, "loadcell").get("units")
         key = units.key if units is not None else "loadcell.units"

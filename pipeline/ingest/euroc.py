@@ -27,6 +27,8 @@ import pandas as pd
 
 from pipeline.core.errors import IngestError
 from pipeline.ingest.exports import numeric_block, see
+from pipeline.ingest.held import held_rule
+from pipeline.ingest.pose import pose_table, track_from_stamps
 from pipeline.ingest.tum import one_body
 
 SECTION = "EuRoC ground-truth CSV"
@@ -65,9 +67,6 @@ def read_euroc(path: str | Path, bodies: Mapping[str, str] | None = None, min_re
         IngestError: fewer than 8 columns, a trailing comma, quaternion columns in another
             order, non-numeric cells, no pose at all.
     """
-    from pipeline.ingest.held import held_rule
-    from pipeline.ingest.pose import pose_table, track_from_stamps
-
     p = Path(path)
     name = one_body(p, bodies, SECTION)
     names, skip = _header(p)

@@ -12,6 +12,7 @@ lines (TOML) that select what was found.
 from __future__ import annotations
 
 import re
+import shlex
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -62,8 +63,6 @@ class Inspection:
 
     def body_options(self) -> list[str]:
         """The ``--body`` options of every pose stream (quoted for a POSIX shell)."""
-        import shlex
-
         return [f"--body {shlex.quote(s.body)}" for s in self.streams if s.body is not None]
 
     def manifest_lines(self, run: str = "RUN") -> list[str]:

@@ -51,6 +51,8 @@ from pipeline.ingest.exports import (
     scalar_first,
     see,
 )
+from pipeline.ingest.held import held_rule
+from pipeline.ingest.pose import pose_table, track_from_stamps
 
 SECTION = "OptiTrack Motive CSV"
 LENGTH_UNITS = {"Meters": 1.0, "Centimeters": 0.01, "Millimeters": 0.001}
@@ -146,9 +148,6 @@ def read_motive(path: str | Path, bodies: Mapping[str, str] | None = None,
     Raises:
         IngestError: not a Motive export, unknown settings, unknown body, bad cells.
     """
-    from pipeline.ingest.held import held_rule
-    from pipeline.ingest.pose import pose_table, track_from_stamps
-
     p = Path(path)
     head = read_header(p)
     info, found, frame_row = head["info"], head["bodies"], head["frame_row"]

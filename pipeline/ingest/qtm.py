@@ -49,7 +49,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from model.rotation import quat_from_matrix, quat_multiply
 from pipeline.core.errors import IngestError
+from pipeline.ingest.held import held_rule
+from pipeline.ingest.pose import pose_table, track_from_stamps
 
 REQUIRED_KEYS = ("NO_OF_FRAMES", "NO_OF_BODIES", "FREQUENCY", "DATA_INCLUDED", "BODY_NAMES")
 INT_KEYS = ("NO_OF_FRAMES", "NO_OF_CAMERAS", "NO_OF_BODIES", "NO_OF_ANALOG")
@@ -280,10 +283,6 @@ def read_qtm(
     Raises:
         IngestError: empty or malformed file (naming the line), unknown body, bad values.
     """
-    from model.rotation import quat_from_matrix
-    from pipeline.ingest.held import held_rule
-    from pipeline.ingest.pose import pose_table, track_from_stamps
-
     p = Path(path)
     if rotation not in ("auto", "matrix", "euler"):
         raise IngestError(p, f"rotation must be auto, matrix or euler, got {rotation!r}")
@@ -400,8 +399,6 @@ def quat_from_euler_xyz_intrinsic(roll: np.ndarray, pitch: np.ndarray, yaw: np.n
     """Quaternions [w, x, y, z] of QTM's "Qualisys standard" angles (rad): q = q_x(roll) (x)
     q_y(pitch) (x) q_z(yaw), R = Rx(roll) Ry(pitch) Rz(yaw), rotations about the body's
     rotated axes in the order roll, pitch, yaw (not the ZYX angles of the pose table)."""
-    from model.rotation import quat_multiply
-
     def axis_quat(angle: np.ndarray, axis: int) -> np.ndarray:
         half = 0.5 * np.asarray(angle, dtype=float)
         q = np.zeros((*half.shape, 4))

@@ -23,6 +23,8 @@ import pandas as pd
 
 from pipeline.core.errors import IngestError
 from pipeline.ingest.exports import check_body_name, scalar_first, see
+from pipeline.ingest.held import held_rule
+from pipeline.ingest.pose import pose_table, track_from_stamps
 
 SECTION = "TUM trajectory text"
 SUFFIXES = (".tum", ".txt")
@@ -88,9 +90,6 @@ def read_tum(path: str | Path, bodies: Mapping[str, str] | None = None, min_repe
     Raises:
         IngestError: a line without 8 numbers, a missing timestamp, no pose at all.
     """
-    from pipeline.ingest.held import held_rule
-    from pipeline.ingest.pose import pose_table, track_from_stamps
-
     p = Path(path)
     name = one_body(p, bodies, SECTION)
     values, lines = _rows(p)

@@ -46,6 +46,8 @@ from pipeline.ingest.exports import (
     scalar_first,
     see,
 )
+from pipeline.ingest.held import held_rule
+from pipeline.ingest.pose import pose_table, track_from_stamps
 
 SECTION = "Vicon CSV"
 SECTIONS = ("Objects", "Segments", "Model Outputs", "Joints", "Trajectories", "Devices")
@@ -145,9 +147,6 @@ def read_vicon(path: str | Path, bodies: Mapping[str, str] | None = None,
     Raises:
         IngestError: not a Vicon export, no rigid objects, unknown body, bad units or cells.
     """
-    from pipeline.ingest.held import held_rule
-    from pipeline.ingest.pose import pose_table, track_from_stamps
-
     p = Path(path)
     if rotation not in ROTATIONS:
         raise _fail(p, f"rotation must be one of {', '.join(ROTATIONS)}, got {rotation!r}")

@@ -26,6 +26,9 @@ from numpy.typing import ArrayLike
 from model.rotation import quat_multiply, rotation_matrix, rpy_from_quat
 from pipeline.core.errors import ReportError
 from pipeline.report import decimate
+from pipeline.report.fonts import lean_subsets
+from pipeline.report.tee import pdf_and_svg
+from pipeline.thrust.figure import thrust_figure as fig7
 
 if TYPE_CHECKING:
     from matplotlib.typing import RcKeyType
@@ -356,8 +359,6 @@ def thrust_figure(fits: Mapping[str, Mapping[str, Any]], width: float = COLUMN_W
         width: figure width, in (3.5 for one column of a two-column paper).
         source: file named in error messages.
     """
-    from pipeline.thrust.figure import thrust_figure as fig7
-
     for label, doc in fits.items():
         for key in ("K_L", "K_Q", "neutral_pwm"):
             v = doc.get(key)
@@ -397,8 +398,6 @@ def svg_bytes(fig: Figure, salt: str) -> bytes:
 def pdf_bytes(fig: Figure) -> bytes:
     """The figure as PDF (TrueType fonts embedded, subset by
     :func:`pipeline.report.fonts.lean_subsets`) without creation or modification date."""
-    from pipeline.report.fonts import lean_subsets
-
     buf = io.BytesIO()
     with mpl.rc_context(_RC), lean_subsets():
         fig.savefig(buf, format="pdf", metadata={"CreationDate": None, "ModDate": None})
@@ -409,9 +408,6 @@ def pdf_and_svg_bytes(fig: Figure, salt: str) -> tuple[bytes, bytes]:
     """:func:`pdf_bytes` and :func:`svg_bytes` (ids salted by ``salt``) from one draw
     (:mod:`pipeline.report.tee`); the same PDF bytes, the SVG within ~0.05 pt of a save
     as SVG. Figures the one draw cannot serve (rasterized artists) are saved twice."""
-    from pipeline.report.fonts import lean_subsets
-    from pipeline.report.tee import pdf_and_svg
-
     try:
         with lean_subsets():
             return pdf_and_svg(fig, {**_RC, "svg.hashsalt": salt},

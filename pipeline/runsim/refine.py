@@ -14,9 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, minimize_scalar
+from scipy.spatial.transform import Rotation
 
-from model.rotation import rotation_matrix
+from model.rotation import quat_conjugate, quat_multiply, rotation_matrix
 from pipeline.core.frames import RigidTransform, umeyama_yaw
 from pipeline.core.posetable import positions, quaternions, spline_pose
 from pipeline.runsim.record import TiltIteration
@@ -50,9 +51,6 @@ def refine_event_time(measured: pd.DataFrame, sim: pd.DataFrame, bodies: Sequenc
     Returns:
         (refined t_event, RMS misfit per component, amplitude ratio k).
     """
-    from scipy.optimize import minimize_scalar
-
-    from model.rotation import quat_conjugate, quat_multiply
 
     tm = measured["t"].to_numpy(dtype=float)
     ts = sim["t"].to_numpy(dtype=float)
@@ -101,16 +99,12 @@ def refine_event_time(measured: pd.DataFrame, sim: pd.DataFrame, bodies: Sequenc
 
 def tilt_of(v: np.ndarray) -> np.ndarray:
     """Tilt matrix of a horizontal rotation vector ``[a, b]`` (rad)."""
-    from scipy.spatial.transform import Rotation
-
     return Rotation.from_rotvec([v[0], v[1], 0.0]).as_matrix()
 
 
 def vec_of(tilt: np.ndarray) -> np.ndarray:
     """Horizontal rotation vector ``[a, b]`` (rad) of a tilt matrix (its vertical component
     is zero for a tilt)."""
-    from scipy.spatial.transform import Rotation
-
     return Rotation.from_matrix(tilt).as_rotvec()[:2]
 
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from model.rotation import quat_from_rpy, quat_multiply, rotation_matrix
 from pipeline.synth.bags import PoseStream
 from pipeline.synth.config import SynthConfig
 
@@ -43,14 +44,10 @@ class FrameOffset:
     @property
     def quaternion(self) -> Array:
         """q = [w, x, y, z] of the rotation NED -> tracking frame."""
-        from model.rotation import quat_from_rpy
-
         return np.asarray(quat_from_rpy(*np.radians(self.rpy_deg)), dtype=float)
 
     def apply(self, pos: Array, quat: Array) -> tuple[Array, Array]:
         """Poses in NED -> poses in the tracking frame."""
-        from model.rotation import quat_multiply, rotation_matrix
-
         q = self.quaternion
         r = rotation_matrix(q)
         return pos @ r.T + np.asarray(self.translation_m), quat_multiply(q, quat)
@@ -166,7 +163,6 @@ def apply_artifacts(
     for body in bodies:
         pos, quat = tracks[body]
         p = pos + config.marker_noise_m * rng.standard_normal(pos.shape)
-        from model.rotation import quat_multiply
 
         q = quat_multiply(quat, _small_rotation(sigma_a * rng.standard_normal(pos.shape)))
         keep = np.ones(t.size, dtype=bool)

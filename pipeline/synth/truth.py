@@ -25,9 +25,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.interpolate import CubicSpline
 
 import model
 from model.params import G_STANDARD
+from model.rotation import continuous_sign
 from pipeline.synth.config import SynthConfig, SynthError
 from pipeline.synth.loadcell import TrueThrust
 
@@ -243,9 +245,6 @@ def resample_track(t: Array, pos: Array, quat: Array, t_out: Array,
     acceleration jumps; each must be a sample of ``t``); the quaternion sign is made
     continuous first and the result renormalised. ``t_out`` must lie within ``t``.
     """
-    from scipy.interpolate import CubicSpline
-
-    from model.rotation import continuous_sign
 
     if t_out.size and (t_out[0] < t[0] - 1e-9 or t_out[-1] > t[-1] + 1e-9):
         raise SynthError("truth", f"cannot resample {t_out[0]}..{t_out[-1]} s from "

@@ -10,6 +10,7 @@ by :mod:`outliers`, the up/down difference by :mod:`updown`, the stated minimums
 
 from __future__ import annotations
 
+import importlib
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the names are loaded on first use (see __getattr__)
@@ -87,7 +88,6 @@ def __getattr__(name: str) -> object:
     module = _SUBMODULE.get(name)
     if module is None:
         raise AttributeError(f"module 'pipeline.thrust' has no attribute {name!r}")
-    import importlib
 
     value = getattr(importlib.import_module(f"pipeline.thrust.{module}"), name)
     globals()[name] = value

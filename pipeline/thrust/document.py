@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from model.params import ThrustCurve
 from pipeline.thrust.fit import (
     CLASSIC,
     QUADRATIC,
@@ -29,6 +30,8 @@ from pipeline.thrust.fit import (
     Calibration,
     CurveFit,
     LinearFit,
+    design_matrix,
+    prediction,
 )
 from pipeline.thrust.plateaus import PlateauSet, group_levels, hysteresis
 
@@ -94,8 +97,6 @@ def prediction_band(side: CurveFit, cal: Calibration, pwm: np.ndarray) -> dict[s
     """The 95 % prediction band of a new plateau (offset-corrected like the drawn points)
     of one branch on a PWM grid: the curve's uncertainty, the rig's component and the
     sensor se of a new plateau (the median of the fitted plateaus')."""
-    from pipeline.thrust.fit import design_matrix, prediction
-
     opts = cal.options
     pts = side.points
     plateau = np.asarray(pts.labels) != TARE_LABEL
@@ -297,8 +298,6 @@ def curve_from_document(doc: Mapping[str, Any], pwm: np.ndarray,
     """Evaluate a document's curve (no offset) at PWM commands, N: the model's
     :class:`~model.params.ThrustCurve` of the document, so the reverse branch is used for
     n < 0 when present (or only ``branch`` when given)."""
-    from model.params import ThrustCurve
-
     src = branch or doc
     one = {**doc, "K_L": src["K_L"], "K_Q": src["K_Q"],
            "reverse": doc.get("reverse") if branch is None else None}

@@ -12,9 +12,11 @@ fitted tare offset does not separate them from their curve.
 
 from __future__ import annotations
 
+import io
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -216,11 +218,8 @@ def thrust_figure(
 
 def figure_bytes(fig: Figure, fmt: str) -> bytes:
     """The figure rendered as ``svg``, ``pdf`` or ``png`` (150 dpi), deterministic metadata."""
-    import io
-
     if fmt not in ("svg", "pdf", "png"):
         raise ValueError(f"figure format must be svg, pdf or png, got {fmt!r}")
-    import matplotlib
 
     buf = io.BytesIO()
     meta: dict[str, Any] = {"svg": {"Date": None}, "pdf": {"CreationDate": None},

@@ -33,7 +33,8 @@ import pandas as pd
 from pipeline.core.command import CommandUnit
 from pipeline.core.errors import FilterError, IngestError, ThrustFitError
 from pipeline.core.manifest import LoadCellCalibration, PwmSchedule
-from pipeline.filter.filtering import butter_lowpass, moving_mean
+from pipeline.filter.filtering import butter_lowpass, filter_loadcell_table, moving_mean
+from pipeline.ingest.loadcell import loadcell_table, pwm_from_schedule
 from pipeline.thrust.plateaus import check_pwm_steps
 from pipeline.thrust.points import check_pwm_plausible
 
@@ -115,8 +116,6 @@ def check_time(t: np.ndarray, source: str) -> None:
 def _pwm(df: pd.DataFrame, t: np.ndarray, pwm_column: str | None,
          schedule: PwmSchedule | None, neutral_pwm_us: float, source: str,
          command: CommandUnit | None = None) -> tuple[np.ndarray, str]:
-    from pipeline.ingest.loadcell import pwm_from_schedule
-
     command = command or CommandUnit()
     if pwm_column is not None and pwm_column in df.columns:
         pwm = _numeric(df, pwm_column, source)
@@ -264,9 +263,6 @@ def series_from_log(df: pd.DataFrame, *, source: str, calibration: LoadCellCalib
         schedule: PWM schedule when the log has no PWM column.
         pwm_tolerance_us: PWM jitter that is not a step, us (constant-PWM check).
     """
-    from pipeline.filter.filtering import filter_loadcell_table
-    from pipeline.ingest.loadcell import loadcell_table
-
     cal = calibration
     if cal.time_column is not None:
         t = _numeric(df, cal.time_column, source)
