@@ -5,10 +5,16 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from pipeline.commands.quiet import filter_summary, say
 from pipeline.core.errors import FilterError, Origin, located
 from pipeline.core.manifest import FilterSettings, load_run_campaign
+
+if TYPE_CHECKING:  # imported when the command runs (start-up time)
+    import pandas as pd
+
+    from pipeline.filter.filtering import FilterParams
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -71,7 +77,8 @@ def _option_origins(args: argparse.Namespace) -> dict:
     return {k: Origin(args.input, OPTIONS[k], v) for k, v in given.items() if v is not None}
 
 
-def _write(out: Path, table, inputs: tuple[str, ...], params, extra: dict,
+def _write(out: Path, table: pd.DataFrame, inputs: tuple[str, ...], params: FilterParams,
+           extra: dict[str, Any],
            quiet: bool = False) -> None:
     from pipeline.core.io import Provenance, write_table
 

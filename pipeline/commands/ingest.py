@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import asdict, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from pipeline.commands.quiet import ingest_summary, say
 from pipeline.core.command import COMMAND_UNITS
@@ -16,6 +17,11 @@ from pipeline.core.manifest import (
     LoadCellCalibration,
     load_run_campaign,
 )
+
+if TYPE_CHECKING:  # imported when the command runs (start-up time)
+    import pandas as pd
+
+    from pipeline.core.io import Provenance
 
 QUIET_HELP = "no summary line on success (also under make -s)"
 
@@ -183,7 +189,8 @@ def _frozen_option(values: list[str], where: Path) -> str | dict[str, str] | Non
     return pairs
 
 
-def _write(out: Path, table, provenance, metadata: dict, quiet: bool) -> None:
+def _write(out: Path, table: pd.DataFrame, provenance: Provenance, metadata: dict[str, Any],
+           quiet: bool) -> None:
     """Write the table atomically, then its one summary line on stderr (unless quiet)."""
     from pipeline.core.io import write_table
 
@@ -191,8 +198,7 @@ def _write(out: Path, table, provenance, metadata: dict, quiet: bool) -> None:
     say(ingest_summary(out, table, metadata), quiet)
 
 
-def _loadcell_calibration(args: argparse.Namespace):
-
+def _loadcell_calibration(args: argparse.Namespace) -> LoadCellCalibration:
     base = LoadCellCalibration()
     time_column = args.time_column if args.time_column else (
         None if args.sample_rate is not None else base.time_column)
@@ -233,7 +239,6 @@ def _loadcell_calibration(args: argparse.Namespace):
 
 
 def run_loadcell(args: argparse.Namespace) -> int:
-
     from pipeline.core.io import Provenance, check_out
     from pipeline.ingest.loadcell import check_cell_units, read_loadcell
 

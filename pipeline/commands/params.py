@@ -67,7 +67,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-
     from model.derive import RULES, DragInputs, RotationInputs, derive_damping, sphere_area
 
     if args.out is not None:

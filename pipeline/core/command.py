@@ -108,7 +108,6 @@ class CommandUnit:
         """Raise (ThrustFitError by default) unless every finite value is plausible."""
         import numpy as np
 
-
         what = what or ("PWM" if self.unit == "us" else "the command")
         lo, hi = self.plausible
         v = np.asarray(values, dtype=float)

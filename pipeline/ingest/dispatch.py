@@ -130,23 +130,17 @@ def read_mocap(path: str | Path, bodies: Mapping[str, str], time_source: str = "
         return read_poses(p, dict(bodies), time_source=time_source, frozen=frozen,
                           frozen_where=frozen_where)
     if fmt == "qtm":
-
         return read_qtm(p, dict(bodies) or None, frozen=frozen, frozen_where=frozen_where)
     if fmt == "motive":
-
         return read_motive(p, dict(bodies) or None, frozen=frozen, frozen_where=frozen_where)
     if fmt in ("vicon", "vicon_euler_xyz"):
-
         rotation = "helical" if fmt == "vicon" else "euler_xyz"
         return read_vicon(p, dict(bodies) or None, rotation, frozen=frozen,
                           frozen_where=frozen_where)
     if fmt == "tum":
-
         return read_tum(p, dict(bodies) or None, frozen=frozen, frozen_where=frozen_where)
     if fmt == "euroc":
-
         return read_euroc(p, dict(bodies) or None, frozen=frozen, frozen_where=frozen_where)
-
     spec = CsvPoseSpec.from_mapping(dict(csv or {"time_column": "t"}), bodies, csv_where,
                                     manifest)
     hint = ("name them with --body NAME=PREFIX or --csv columns.NAME.x=COLUMN"
@@ -266,8 +260,6 @@ def ingest_run(campaign: Any, run_name: str, stream: str) -> RunIngest:
         params.update({"pwm_topic": run.pwm_topic, "pwm_channels": list(run.pwm_channels),
                        "time_source": run.time_source})
     else:
-
-
         units = campaign.origins(run.name, "loadcell").get("units")
         key = units.key if units is not None else "loadcell.units"
         check_cell_units(run.loadcell, path,

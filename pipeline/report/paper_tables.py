@@ -225,24 +225,24 @@ def exports(tables: Mapping[str, Table | None], parameter_tables: Sequence[Table
             ) -> list[TexExport]:
     """Every LaTeX table of the paper exports, in the order of MANIFEST.json."""
     out: list[TexExport] = []
-    if tables.get("mse") is not None and tables.get("mse_wide") is not None:
-        mse = tables["mse"]
+    mse, wide = tables.get("mse"), tables.get("mse_wide")
+    if mse is not None and wide is not None:
         unit = next(c.unit for c in mse.columns if c.key == "mse")
-        out.append(TexExport("table_mse.tex", mse_wide(tables["mse_wide"], unit),
+        out.append(TexExport("table_mse.tex", mse_wide(wide, unit),
                              "Table II layout: runs as columns"))
         out.append(TexExport("table_mse_runs.tex", mse_runs(mse, "tab:mse-runs"),
                              "MSE per run with position and angle MSE, mean and spread"))
-    if tables.get("mse_hydrodynamic") is not None:
+    if (hydrodynamic := tables.get("mse_hydrodynamic")) is not None:
         out.append(TexExport("table_mse_hydrodynamic.tex",
-                             mse_runs(tables["mse_hydrodynamic"], "tab:mse-hydrodynamic",
+                             mse_runs(hydrodynamic, "tab:mse-hydrodynamic",
                                       hydrodynamic=True), "MSE of the thrust steps, m^2"))
-    if tables.get("thrust") is not None:
-        out.append(TexExport("table_thrust.tex", thrust_column(tables["thrust"]),
+    if (thrust := tables.get("thrust")) is not None:
+        out.append(TexExport("table_thrust.tex", thrust_column(thrust),
                              "Table IV layout per vehicle (or run)"))
-        out.append(TexExport("table_thrust_full.tex", thrust_full(tables["thrust"]),
+        out.append(TexExport("table_thrust_full.tex", thrust_full(thrust),
                              "Thrust fits with 95 % intervals and model choice"))
-    if tables.get("joint_loads") is not None:
-        out.append(TexExport("table_joint_loads.tex", joint_loads(tables["joint_loads"]),
+    if (loads := tables.get("joint_loads")) is not None:
+        out.append(TexExport("table_joint_loads.tex", joint_loads(loads),
                              "Peak joint loads per scenario (design loads), N and N m, "
                              "column width"))
     for table in parameter_tables:

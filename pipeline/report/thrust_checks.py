@@ -100,7 +100,7 @@ def levels_table(fit: Mapping[str, Any], source: str) -> Table | None:
     for g in groups:
         way = {d: [p for p in g if p.get("direction") == d] for d in ("start", "up", "down")}
         up, down = _mean(way["up"]), _mean(way["down"])
-        order = sorted(g, key=lambda p: p.get("index") if isinstance(p.get("index"), int) else 0)
+        order = sorted(g, key=lambda p: i if isinstance(i := p.get("index"), int) else 0)
         which = ", ".join(f"{p.get('index')} {p.get('direction')}" for p in order)
         flags = "; ".join(f for f in (_flag(p, tests.get(p.get("index")), excluded)
                                       for p in order) if f)
@@ -165,5 +165,5 @@ def updown_text(fit: Mapping[str, Any]) -> str:
     """The up/down sentence of the document, whichever way its interval lies ('' if none)."""
     updown = fit.get("updown")
     if isinstance(updown, Mapping) and isinstance(updown.get("sentence"), str):
-        return updown["sentence"]
+        return str(updown["sentence"])  # a str (checked): str() only tells the checker
     return ""

@@ -221,7 +221,7 @@ def truth_summary(comparisons: Mapping[str, TruthComparison]) -> str:
     if not fitted:
         return (f"{len(comparisons)} parameters have a truth; none of them was fitted "
                 "(held parameters have no interval).")
-    inside = sum(c.holds for c in fitted)
+    inside = sum(bool(c.holds) for c in fitted)  # holds is set on each of them
     z = [abs(c.z) for c in fitted if c.z is not None]
     worst = f"; largest |z| {max(z):.3g}" if z else ""
     return (f"{inside} of {len(fitted)} fitted parameters with a truth inside their 95 % "
