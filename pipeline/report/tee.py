@@ -20,12 +20,15 @@ from __future__ import annotations
 
 import io
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib as mpl
 from matplotlib import cbook
 from matplotlib.backend_bases import RendererBase
 from matplotlib.figure import Figure
+
+if TYPE_CHECKING:
+    from matplotlib.typing import RcKeyType
 
 
 class TeeRenderer(RendererBase):
@@ -112,7 +115,7 @@ class TeeRenderer(RendererBase):
         raise NotImplementedError("agg filters")
 
 
-def pdf_and_svg(fig: Figure, rc: Mapping[str, Any], pdf_metadata: Mapping[str, Any],
+def pdf_and_svg(fig: Figure, rc: Mapping[RcKeyType, Any], pdf_metadata: Mapping[str, Any],
                 svg_metadata: Mapping[str, Any]) -> tuple[bytes, bytes]:
     """The figure as PDF and SVG from one draw, under the rc parameters ``rc``."""
     from matplotlib.backends.backend_pdf import FigureCanvasPdf, PdfFile, RendererPdf
