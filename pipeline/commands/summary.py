@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 from pipeline.core.errors import CompareError, located
 from pipeline.core.manifest import load_campaign
@@ -35,7 +36,9 @@ def run(args: argparse.Namespace) -> int:
     if args.out.suffix != ".json":
         raise CompareError(args.out, "the summary is JSON; name the output *.json")
     campaign = load_campaign(args.manifest, {})
-    runs, comparisons, fits = {}, {}, {}
+    runs: dict[str, dict[str, Any]] = {}
+    comparisons: dict[str, Any] = {}
+    fits: dict[str, Any] = {}
     inputs = [str(campaign.manifest)]
     for name, r in campaign.runs.items():
         outs = run_outputs(campaign, r, str(args.processed))

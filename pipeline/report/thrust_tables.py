@@ -75,7 +75,7 @@ def thrust_fit_table(fits: Mapping[str, Mapping[str, Any]],
     lin, quad = coefficient_units(unit) if unit else ("N/unit", "N/unit^2")
     tex = {"us": r"\si{\micro s}", "percent": r"\%"}.get(unit or "", unit or "unit")
     paper = paper and unit == "us"  # the paper's K_L, K_Q are per microsecond
-    cols = (
+    cols: tuple[Column, ...] = (
         Column("vehicle", "Vehicle", fmt="text"),
         Column("run", "Run", fmt="text"),
         Column("K_L", "K_L", lin, latex=rf"$K_L$ (N/{tex})"),
@@ -158,7 +158,8 @@ def plateau_table(fit: Mapping[str, Any], source: str) -> Table:
     plateaus = fit.get("plateaus") or []
     if not isinstance(plateaus, list):
         raise ReportError(source, "'plateaus' must be a list of objects")
-    by_point, by_pwm = {}, {}
+    by_point: dict[int, Any] = {}  # plateau index or PWM -> its residual record
+    by_pwm: dict[float, Any] = {}
     for r in fit.get("residuals") or []:
         if isinstance(r, Mapping) and "residual" in r:
             if isinstance(r.get("point"), int):
