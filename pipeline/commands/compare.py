@@ -6,10 +6,22 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+import model
+from pipeline.commands.origins import run_origins
 from pipeline.core.errors import CompareError, located
+from pipeline.core.manifest import load_run_campaign
 from pipeline.core.stages import HYDROSTATIC, MOTION_KINDS
+
+if TYPE_CHECKING:  # the stage modules are imported when the command runs (start-up time)
+    from collections.abc import Sequence
+
+    import pandas as pd
+
+    from pipeline.compare.compare import CompareOptions, JointGeometry
+    from pipeline.runsim.events import EventReport
+    from pipeline.runsim.record import RunSimulation
 
 
 def _window(text: str) -> tuple[float, float]:
@@ -82,14 +94,14 @@ def _check_json_out(out: Path, inputs: list[Path]) -> None:
             raise CompareError(out, "the output would overwrite an input; choose another --out")
 
 
-def _setup(sim_path: Path, sim):
+def _setup(sim_path: Path, sim: pd.DataFrame) -> RunSimulation | None:
     """The simulation's run_simulation record (None: not written by simulate-run)."""
     from pipeline.runsim.record import run_simulation_of
 
     return run_simulation_of(sim, sim_path)
 
 
-def _options(args: argparse.Namespace):
+def _options(args: argparse.Namespace) -> CompareOptions:
     from pipeline.compare.compare import CompareOptions
     from pipeline.compare.joints import JointThresholds
 
@@ -99,14 +111,14 @@ def _options(args: argparse.Namespace):
                                                            args.joint_angle_deg))
 
 
-def _joints(scenario) -> list:
+def _joints(scenario: model.Scenario) -> list[JointGeometry]:
     from pipeline.compare.compare import JointGeometry
 
     return [JointGeometry(j.name, j.a, j.b, j.r_a, j.r_b, j.q_rel) for j in scenario.joints]
 
 
-def _event(setup, measured, bodies, kind: str, t_event: float | None,
-           manifest_time: float | None):
+def _event(setup: RunSimulation | None, measured: pd.DataFrame, bodies: Sequence[str],
+           kind: str, t_event: float | None, manifest_time: float | None) -> EventReport:
     """The time alignment: given, else the simulation's, else detected in the measurement."""
     from pipeline.runsim.events import EventReport, find_event
     from pipeline.runsim.simulate import KIND_EVENT
@@ -128,12 +140,9 @@ def _params(args: argparse.Namespace, **extra: Any) -> dict[str, Any]:
 
 
 def run_compare_run(args: argparse.Namespace) -> int:
-    import model
-    from pipeline.commands.origins import run_origins
     from pipeline.compare.compare import CompareSources, compare
     from pipeline.compare.result import write_comparison
     from pipeline.core.io import Provenance, read_table
-    from pipeline.core.manifest import load_run_campaign
     from pipeline.runsim.simulate import check_scenario_bodies
 
     _check_json_out(args.out, [args.manifest, args.sim, args.measured])
@@ -166,7 +175,6 @@ def run_compare_run(args: argparse.Namespace) -> int:
 
 
 def run_compare(args: argparse.Namespace) -> int:
-    import model
     from pipeline.compare.compare import CompareSources, compare
     from pipeline.compare.result import write_comparison
     from pipeline.core.io import Provenance, existing, read_table

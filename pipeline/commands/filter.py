@@ -5,9 +5,17 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from pipeline.core.errors import FilterError
+from pipeline.commands.quiet import filter_summary, say
+from pipeline.core.errors import FilterError, Origin, located
+from pipeline.core.manifest import FilterSettings, load_run_campaign
 from pipeline.core.stages import THRUST
+
+if TYPE_CHECKING:  # imported when the command runs (start-up time)
+    import pandas as pd
+
+    from pipeline.filter.filtering import FilterParams
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -64,17 +72,15 @@ OPTIONS = {"cutoff_hz": "--cutoff-hz", "order": "--order", "mean_window": "--mea
 def _option_origins(args: argparse.Namespace) -> dict:
     """The filter settings given as options, as Origins on the input file (``--cutoff-hz =
     200.0``), so that an error names the option."""
-    from pipeline.core.errors import Origin
-
     given = {"cutoff_hz": args.cutoff, "order": args.order, "mean_window": args.mean_window,
              "mean_window_s": args.mean_window_s, "max_gap_s": args.max_gap,
              "resample_hz": args.resample, "edge": args.edge}
     return {k: Origin(args.input, OPTIONS[k], v) for k, v in given.items() if v is not None}
 
 
-def _write(out: Path, table, inputs: tuple[str, ...], params, extra: dict,
+def _write(out: Path, table: pd.DataFrame, inputs: tuple[str, ...], params: FilterParams,
+           extra: dict[str, Any],
            quiet: bool = False) -> None:
-    from pipeline.commands.quiet import filter_summary, say
     from pipeline.core.io import Provenance, write_table
 
     meta = table.attrs.get("metadata", {}) or {}
@@ -87,9 +93,7 @@ def _write(out: Path, table, inputs: tuple[str, ...], params, extra: dict,
 
 
 def run_filter(args: argparse.Namespace) -> int:
-    from pipeline.core.errors import located
     from pipeline.core.io import check_out, read_table
-    from pipeline.core.manifest import FilterSettings
     from pipeline.filter.filtering import FilterParams, filter_table, guess_stream
 
     check_out(args.out, [args.input])
@@ -116,9 +120,7 @@ def run_filter(args: argparse.Namespace) -> int:
 
 
 def run_filter_run(args: argparse.Namespace) -> int:
-    from pipeline.core.errors import located
     from pipeline.core.io import check_out, read_table
-    from pipeline.core.manifest import load_run_campaign
     from pipeline.filter.filtering import FilterParams, filter_table, param_origins
 
     campaign, run = load_run_campaign(args.manifest, args.run)

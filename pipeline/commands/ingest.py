@@ -3,12 +3,25 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import asdict, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
+from pipeline.commands.quiet import ingest_summary, say
 from pipeline.core.command import COMMAND_UNITS
-from pipeline.core.errors import IngestError
+from pipeline.core.errors import IngestError, ManifestError
 from pipeline.core.forceunits import force_unit_from_name
-from pipeline.core.manifest import CELL_UNITS
+from pipeline.core.manifest import (
+    CELL_UNITS,
+    FROZEN_POLICIES,
+    LoadCellCalibration,
+    load_run_campaign,
+)
+
+if TYPE_CHECKING:  # imported when the command runs (start-up time)
+    import pandas as pd
+
+    from pipeline.core.io import Provenance
 
 QUIET_HELP = "no summary line on success (also under make -s)"
 
@@ -164,8 +177,6 @@ def run_mocap(args: argparse.Namespace) -> int:
 
 def _frozen_option(values: list[str], where: Path) -> str | dict[str, str] | None:
     """``--frozen-repeats drop|keep`` (every body) or ``NAME=drop|keep`` (repeat)."""
-    from pipeline.core.manifest import FROZEN_POLICIES
-
     if not values:
         return None
     allowed = ", ".join(FROZEN_POLICIES)
@@ -181,21 +192,16 @@ def _frozen_option(values: list[str], where: Path) -> str | dict[str, str] | Non
     return pairs
 
 
-def _write(out: Path, table, provenance, metadata: dict, quiet: bool) -> None:
+def _write(out: Path, table: pd.DataFrame, provenance: Provenance, metadata: dict[str, Any],
+           quiet: bool) -> None:
     """Write the table atomically, then its one summary line on stderr (unless quiet)."""
-    from pipeline.commands.quiet import ingest_summary, say
     from pipeline.core.io import write_table
 
     write_table(out, table, provenance, metadata=metadata)
     say(ingest_summary(out, table, metadata), quiet)
 
 
-def _loadcell_calibration(args: argparse.Namespace):
-    from dataclasses import replace
-
-    from pipeline.core.errors import ManifestError
-    from pipeline.core.manifest import LoadCellCalibration
-
+def _loadcell_calibration(args: argparse.Namespace) -> LoadCellCalibration:
     base = LoadCellCalibration()
     time_column = args.time_column if args.time_column else (
         None if args.sample_rate is not None else base.time_column)
@@ -236,8 +242,6 @@ def _loadcell_calibration(args: argparse.Namespace):
 
 
 def run_loadcell(args: argparse.Namespace) -> int:
-    from dataclasses import asdict
-
     from pipeline.core.io import Provenance, check_out
     from pipeline.ingest.loadcell import check_cell_units, read_loadcell
 
@@ -259,7 +263,6 @@ def run_loadcell(args: argparse.Namespace) -> int:
 
 def run_ingest_run(args: argparse.Namespace) -> int:
     from pipeline.core.io import Provenance
-    from pipeline.core.manifest import load_run_campaign
     from pipeline.ingest.dispatch import ingest_run
 
     campaign, run = load_run_campaign(args.manifest, args.run)

@@ -15,6 +15,7 @@ from pipeline.commands.pages import (
     page_view,
     write_page,
 )
+from pipeline.core.manifest import load_campaign
 from pipeline.core.stages import MOTION_KINDS
 
 
@@ -50,7 +51,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_page(args: argparse.Namespace) -> int:
-    from pipeline.core.manifest import load_campaign
     from pipeline.report.inputs import load_run
     from pipeline.report.render import run_nav
     from pipeline.report.render import run_page as render
@@ -69,7 +69,6 @@ def run_page(args: argparse.Namespace) -> int:
 
 
 def campaign_page(args: argparse.Namespace) -> int:
-    from pipeline.core.manifest import load_campaign
     from pipeline.report.inputs import load_campaign_data, load_run
     from pipeline.report.render import campaign_page as render
 
@@ -95,7 +94,6 @@ def campaign_page(args: argparse.Namespace) -> int:
 
 def paper(args: argparse.Namespace) -> int:
     from pipeline.core.io import write_bytes, write_json
-    from pipeline.core.manifest import load_campaign
     from pipeline.report.inputs import load_campaign_data, load_run
     from pipeline.report.render import paper_figures, paper_manifest, paper_tables
 
@@ -136,7 +134,6 @@ def register_identify(sub: argparse._SubParsersAction) -> None:
 
 
 def identify_page(args: argparse.Namespace) -> int:
-    from pipeline.core.manifest import load_campaign
     from pipeline.report import identified, validation_tables
     from pipeline.report.render import environment, figure_view
 

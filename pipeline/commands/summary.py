@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
-from pipeline.core.errors import CompareError
+from pipeline.core.errors import CompareError, located
+from pipeline.core.manifest import load_campaign
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -26,10 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pipeline.compare.result import read_comparison
     from pipeline.compare.summary import check_fit, summarize
-    from pipeline.core.errors import located
     from pipeline.core.io import Provenance, read_json, write_json
     from pipeline.core.layout import run_paths
-    from pipeline.core.manifest import load_campaign
     from pipeline.core.stages import MEASUREMENT, THRUST
     from pipeline.core.status import run_failure
     from pipeline.quality.document import check_quality
@@ -37,7 +37,9 @@ def run(args: argparse.Namespace) -> int:
     if args.out.suffix != ".json":
         raise CompareError(args.out, "the summary is JSON; name the output *.json")
     campaign = load_campaign(args.manifest, {})
-    runs, comparisons, fits = {}, {}, {}
+    runs: dict[str, dict[str, Any]] = {}
+    comparisons: dict[str, Any] = {}
+    fits: dict[str, Any] = {}
     inputs = [str(campaign.manifest)]
     for name, r in campaign.runs.items():
         outs = run_paths(campaign, r, args.processed)

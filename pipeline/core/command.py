@@ -21,8 +21,9 @@ N/<unit>^2 (:func:`coefficient_units`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
-from pipeline.core.errors import ManifestError, PipelineError
+from pipeline.core.errors import ManifestError, PipelineError, ThrustFitError
 
 COMMAND_UNITS = ("us", "counts", "percent", "rpm")
 #: unit -> (neutral, plausible low, plausible high, plateau tolerance, neutral tolerance);
@@ -102,12 +103,10 @@ class CommandUnit:
                 "neutral": self.neutral if neutral is None else float(neutral),
                 "plausible": list(self.plausible), "K_L_unit": lin, "K_Q_unit": quad}
 
-    def check(self, values: object, source: object, what: str | None = None,
+    def check(self, values: object, source: str | Path | None, what: str | None = None,
               error: type[PipelineError] | None = None) -> None:
         """Raise (ThrustFitError by default) unless every finite value is plausible."""
         import numpy as np
-
-        from pipeline.core.errors import ThrustFitError
 
         what = what or ("PWM" if self.unit == "us" else "the command")
         lo, hi = self.plausible

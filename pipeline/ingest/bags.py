@@ -29,6 +29,7 @@ from rosbags.serde import SerdeError
 
 from pipeline.core.errors import IngestError
 from pipeline.core.threads import ordered_map
+from pipeline.ingest.bag_decode import field_paths
 
 from .bag_bulk import BagCorrupt, Piece
 from .bag_decode import CorruptMessages, LayoutUnsupported, RawBatch, Strings, Text, decode_batch
@@ -398,9 +399,8 @@ def _body_track(
     """The track of one body from its samples (name, samples, stamps ns, held-sample rule),
     in arrival order."""
     name, s, stamps, rule = body
-    order = np.argsort(s.record_ns, kind="stable")  # arrival order
-    if np.all(order[1:] > order[:-1]):
-        order = slice(None)
+    arrival = np.argsort(s.record_ns, kind="stable")
+    order: np.ndarray | slice = slice(None) if np.all(arrival[1:] > arrival[:-1]) else arrival
     return track_from_stamps(
         name, stamps[order], s.position[order], s.quaternion[order], start_ns, min_repeats,
         copy=False,  # the samples are this body's own
@@ -442,8 +442,6 @@ def _check_selection(path: Path, s: _Samples, topic: str, child: str | None, msg
 
 def _check_layout(bag: Bag, msgtype: str, topic: str) -> None:
     """The message definition must have the pose fields we read, as float64."""
-    from .bag_decode import field_paths
-
     try:
         paths = field_paths(bag.typestore, msgtype)
     except KeyError as err:
@@ -492,7 +490,6 @@ def read_array_topic(
     with Bag(path) as bag:
         _check_topics(bag, [topic])
         msgtype = bag.topics[topic].msgtype
-        from .bag_decode import field_paths
 
         try:
             paths = field_paths(bag.typestore, msgtype)

@@ -21,7 +21,7 @@ the run's zero; otherwise it starts at its own first stamp. Both starts are in i
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +31,13 @@ import pandas as pd
 from pipeline.core.errors import IngestError, ManifestError
 from pipeline.core.settings_csv import CsvPoseSpec
 from pipeline.core.stages import THRUST
+from pipeline.ingest.csvpose import read_csv_pose
+from pipeline.ingest.euroc import is_euroc, read_euroc
+from pipeline.ingest.loadcell import check_cell_units, read_loadcell
+from pipeline.ingest.motive import is_motive, read_motive
+from pipeline.ingest.qtm import read_qtm
+from pipeline.ingest.tum import read_tum
+from pipeline.ingest.vicon import is_vicon, read_vicon
 
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
 STREAMS = ("mocap", "pwm", "loadcell")
@@ -71,10 +78,6 @@ def mocap_format(path: str | Path, fmt: str | None = None) -> str:
 
 def _csv_format(p: Path) -> str:
     """``motive``, ``vicon``, ``euroc`` or ``csv`` by the first non-blank line."""
-    from pipeline.ingest.euroc import is_euroc
-    from pipeline.ingest.motive import is_motive
-    from pipeline.ingest.vicon import is_vicon
-
     try:
         with open(p, encoding="utf-8", errors="replace") as fh:
             first = next((line for _, line in zip(range(50), fh, strict=False)
@@ -122,41 +125,30 @@ def read_mocap(path: str | Path, bodies: Mapping[str, str], time_source: str = "
     if not p.exists():
         raise IngestError(p, "file not found")
     fmt = mocap_format(p, fmt)
-    held = {"frozen": frozen, "frozen_where": frozen_where}
     if fmt not in ("ros1", "ros2") and time_source != "header":
         raise IngestError(p, f"time_source {time_source!r} applies to bags only; a {fmt} file "
                              "has one time column")
     if fmt in ("ros1", "ros2"):
         from pipeline.ingest.bags import read_poses
 
-        return read_poses(p, dict(bodies), time_source=time_source, **held)
+        return read_poses(p, dict(bodies), time_source=time_source, frozen=frozen,
+                          frozen_where=frozen_where)
     if fmt == "qtm":
-        from pipeline.ingest.qtm import read_qtm
-
-        return read_qtm(p, dict(bodies) or None, **held)
+        return read_qtm(p, dict(bodies) or None, frozen=frozen, frozen_where=frozen_where)
     if fmt == "motive":
-        from pipeline.ingest.motive import read_motive
-
-        return read_motive(p, dict(bodies) or None, **held)
+        return read_motive(p, dict(bodies) or None, frozen=frozen, frozen_where=frozen_where)
     if fmt in ("vicon", "vicon_euler_xyz"):
-        from pipeline.ingest.vicon import read_vicon
-
         rotation = "helical" if fmt == "vicon" else "euler_xyz"
-        return read_vicon(p, dict(bodies) or None, rotation, **held)
+        return read_vicon(p, dict(bodies) or None, rotation, frozen=frozen,
+                          frozen_where=frozen_where)
     if fmt == "tum":
-        from pipeline.ingest.tum import read_tum
-
-        return read_tum(p, dict(bodies) or None, **held)
+        return read_tum(p, dict(bodies) or None, frozen=frozen, frozen_where=frozen_where)
     if fmt == "euroc":
-        from pipeline.ingest.euroc import read_euroc
-
-        return read_euroc(p, dict(bodies) or None, **held)
-    from pipeline.ingest.csvpose import read_csv_pose
-
+        return read_euroc(p, dict(bodies) or None, frozen=frozen, frozen_where=frozen_where)
     spec = csv or CsvPoseSpec.from_mapping({"time_column": "t"}, bodies, csv_where, manifest)
     hint = ("name them with --body NAME=PREFIX or --csv columns.NAME.x=COLUMN"
             if csv_where.startswith("--") else f"map them in the manifest's [{csv_where}.columns]")
-    return read_csv_pose(p, spec, **held,
+    return read_csv_pose(p, spec, frozen=frozen, frozen_where=frozen_where,
                          columns_hint=f"{hint} (keys: docs/formats.md, plain-CSV motion capture)")
 
 
@@ -271,10 +263,6 @@ def ingest_run(campaign: Any, run_name: str, stream: str) -> RunIngest:
         params.update({"pwm_topic": run.pwm_topic, "pwm_channels": list(run.pwm_channels),
                        "time_source": run.time_source})
     else:
-        from dataclasses import asdict
-
-        from pipeline.ingest.loadcell import check_cell_units, read_loadcell
-
         units = campaign.origins(run.name, "loadcell").get("units")
         key = units.key if units is not None else "loadcell.units"
         check_cell_units(run.loadcell, path,

@@ -12,6 +12,7 @@ lines (TOML) that select what was found.
 from __future__ import annotations
 
 import re
+import shlex
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -62,8 +63,6 @@ class Inspection:
 
     def body_options(self) -> list[str]:
         """The ``--body`` options of every pose stream (quoted for a POSIX shell)."""
-        import shlex
-
         return [f"--body {shlex.quote(s.body)}" for s in self.streams if s.body is not None]
 
     def manifest_lines(self, run: str = "RUN") -> list[str]:
@@ -201,8 +200,10 @@ def _inspect_csv(path: Path) -> Inspection:
     df = read_csv_frame(path, sep=",")
     cols = [str(c) for c in df.columns]
     time_col = next((c for c in cols if c.lower() in ("t", "time", "time_s", "timestamp")), None)
-    t = (df[time_col].to_numpy(dtype=float) if time_col is not None
-         and np.issubdtype(df[time_col].dtype, np.number) else np.zeros(0))
+    column = df[time_col] if time_col is not None else None
+    t = (column.to_numpy(dtype=float) if column is not None
+         and isinstance(column.dtype, np.dtype)
+         and np.issubdtype(column.dtype, np.number) else np.zeros(0))
     prefixes = []
     for c in cols:
         prefix, _, chan = c.rpartition(".")

@@ -14,9 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, minimize_scalar
+from scipy.spatial.transform import Rotation
 
-from model.rotation import rotation_matrix
+from model.rotation import quat_conjugate, quat_multiply, rotation_matrix
 from pipeline.core.frames import RigidTransform, umeyama_yaw
 from pipeline.core.posetable import positions, quaternions, spline_pose
 from pipeline.runsim.record import TiltIteration
@@ -29,7 +30,8 @@ def _rotvec(q: np.ndarray) -> np.ndarray:
     v = q[:, 1:]
     s = np.linalg.norm(v, axis=1, keepdims=True)
     angle = 2.0 * np.arctan2(s, q[:, :1])
-    return np.where(s > 1e-12, v * angle / np.maximum(s, 1e-300), 2.0 * v)
+    result: np.ndarray = np.where(s > 1e-12, v * angle / np.maximum(s, 1e-300), 2.0 * v)
+    return result
 
 
 def refine_event_time(measured: pd.DataFrame, sim: pd.DataFrame, bodies: Sequence[str],
@@ -49,9 +51,6 @@ def refine_event_time(measured: pd.DataFrame, sim: pd.DataFrame, bodies: Sequenc
     Returns:
         (refined t_event, RMS misfit per component, amplitude ratio k).
     """
-    from scipy.optimize import minimize_scalar
-
-    from model.rotation import quat_conjugate, quat_multiply
 
     tm = measured["t"].to_numpy(dtype=float)
     ts = sim["t"].to_numpy(dtype=float)
@@ -100,16 +99,12 @@ def refine_event_time(measured: pd.DataFrame, sim: pd.DataFrame, bodies: Sequenc
 
 def tilt_of(v: np.ndarray) -> np.ndarray:
     """Tilt matrix of a horizontal rotation vector ``[a, b]`` (rad)."""
-    from scipy.spatial.transform import Rotation
-
     return Rotation.from_rotvec([v[0], v[1], 0.0]).as_matrix()
 
 
 def vec_of(tilt: np.ndarray) -> np.ndarray:
     """Horizontal rotation vector ``[a, b]`` (rad) of a tilt matrix (its vertical component
     is zero for a tilt)."""
-    from scipy.spatial.transform import Rotation
-
     return Rotation.from_matrix(tilt).as_rotvec()[:2]
 
 
@@ -251,7 +246,8 @@ def refine_tilt(problem: TiltProblem, tilt0: np.ndarray, tolerance_deg: float,
         return r
 
     def jac(u: np.ndarray) -> np.ndarray:
-        return problem.jacobian(to_p(u))[:, :n] * scale
+        result: np.ndarray = problem.jacobian(to_p(u))[:, :n] * scale
+        return result
 
     u0 = np.full(n, OFFSET) + np.asarray(trace.best[:n]) / scale
     res = least_squares(fun, u0, jac=jac, method="trf", x_scale=1.0,

@@ -12,9 +12,11 @@ fitted tare offset does not separate them from their curve.
 
 from __future__ import annotations
 
+import io
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import matplotlib
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -44,7 +46,8 @@ def _band(doc: Mapping[str, Any], branch: Mapping[str, Any], pwm: np.ndarray) ->
     # (the same number), without loading scipy.stats (~1 s) for a figure
     from scipy.special import stdtrit
 
-    return float(stdtrit(int(dof), 0.975)) * np.sqrt(np.maximum(var, 0.0))
+    result: np.ndarray = float(stdtrit(int(dof), 0.975)) * np.sqrt(np.maximum(var, 0.0))
+    return result
 
 
 def _prediction_band(doc: Mapping[str, Any], branch: Mapping[str, Any]
@@ -215,11 +218,8 @@ def thrust_figure(
 
 def figure_bytes(fig: Figure, fmt: str) -> bytes:
     """The figure rendered as ``svg``, ``pdf`` or ``png`` (150 dpi), deterministic metadata."""
-    import io
-
     if fmt not in ("svg", "pdf", "png"):
         raise ValueError(f"figure format must be svg, pdf or png, got {fmt!r}")
-    import matplotlib
 
     buf = io.BytesIO()
     meta: dict[str, Any] = {"svg": {"Date": None}, "pdf": {"CreationDate": None},
