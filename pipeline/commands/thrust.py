@@ -20,22 +20,17 @@ run. Both write the thrust-fit JSON of docs/formats.md.
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from pipeline.core.command import COMMAND_UNITS, CommandUnit
-from pipeline.core.errors import PipelineError, ThrustFitError
-from pipeline.core.forceunits import FORCE_UNITS, unit_contradiction, unit_note
-from pipeline.core.manifest import (
-    DEADBAND_FORMS,
-    OFFSET_MODES,
-    OUTLIER_ACTIONS,
-    REVERSE_MODES,
-    ThrustFitSettings,
-)
+from pipeline.core.command import COMMAND_UNITS
+from pipeline.core.errors import Origin, ThrustFitError, located
+from pipeline.core.forceunits import FORCE_UNITS
+from pipeline.core.manifest import DEADBAND_FORMS, OFFSET_MODES, OUTLIER_ACTIONS, REVERSE_MODES
+from pipeline.thrust.request import KINDS, FileRequest
 
-KINDS = ("auto", "filtered", "loadcell", "log", "table", "stand")
+if TYPE_CHECKING:  # the stage (pandas, scipy) loads when a command runs, not with the CLI
+    from pipeline.thrust.output import FitOutput
 
 
 def _range(text: str) -> tuple[float, float]:
@@ -69,19 +64,14 @@ def _trim(text: str) -> tuple[float, float]:
     return parts[0], parts[-1]
 
 
-def _per_cell(text: str | None, k: int, key: str) -> tuple[float, ...]:
+def _numbers(text: str | None, key: str) -> tuple[float, ...]:
+    """``1.5,2`` as numbers (one per cell, or one for all); none when not given."""
     if not text:
         return ()
     try:
-        values = [float(v) for v in text.split(",")]
+        return tuple(float(v) for v in text.split(","))
     except ValueError:
         raise ThrustFitError(None, "expected numbers separated by commas", key=key) from None
-    if len(values) == 1:
-        values *= k
-    if len(values) != k:
-        raise ThrustFitError(None, f"give one value or one per cell ({k}), got {len(values)}",
-                             key=key)
-    return tuple(values)
 
 
 # parameter (ThrustFitSettings, FitOptions, PlateauSettings, LoadCellCalibration) ->
@@ -113,11 +103,9 @@ OPTIONS = {
 }
 
 
-def _option_origins(args: argparse.Namespace, path: Path) -> dict[str, Any]:
+def _option_origins(args: argparse.Namespace, path: Path) -> dict[str, Origin]:
     """The settings given as options, as Origins (``--pwm-range-us = "1700"``) on ``path``,
     so that an error names the option and its value."""
-    from pipeline.core.errors import Origin
-
     out = {}
     for param, (flag, dest) in OPTIONS.items():
         value = getattr(args, dest, None)
@@ -176,8 +164,9 @@ def _add_fit_options(p: argparse.ArgumentParser, neutral_default: str, defaults:
                    help="also draw the fit (points, curve with 95 %% band, residuals)")
 
 
-def _fit(args: argparse.Namespace, base: ThrustFitSettings) -> ThrustFitSettings:
-    """``base`` with the fit options given on the command line."""
+def _given(args: argparse.Namespace) -> dict[str, Any]:
+    """The fit settings given on the command line (ThrustFitSettings field -> value); the
+    stage puts them over its defaults and checks them."""
     given: dict[str, Any] = {
         "reverse": args.reverse,
         "deadband_form": args.deadband_form,
@@ -194,10 +183,7 @@ def _fit(args: argparse.Namespace, base: ThrustFitSettings) -> ThrustFitSettings
         given["pwm_range_us"] = _range(args.pwm_range)
     if args.trim is not None:
         given["trim_s"] = _trim(args.trim)
-    try:  # ThrustFitSettings checks its values (the manifest's rules)
-        return replace(base, **{k: v for k, v in given.items() if v is not None})
-    except PipelineError as err:  # named by the caller's located(), with the option
-        raise ThrustFitError(None, err.message, key=err.key) from err
+    return {k: v for k, v in given.items() if v is not None}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -282,82 +268,28 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.set_defaults(func=run_thrust_figure)
 
 
-def _settings(fit: ThrustFitSettings, min_trim_s: float) -> Any:
-    from pipeline.thrust.plateaus import PlateauSettings
 
-    start, end = fit.trim_s if fit.trim_s is not None else (None, None)
-    return PlateauSettings(pwm_tolerance_us=fit.pwm_tolerance_us, min_duration_s=fit.min_dwell_s,
-                           trim_start_s=start, trim_end_s=end, min_trim_s=min_trim_s)
-
-
-def _options(fit: ThrustFitSettings, neutral: float, is_log: bool) -> Any:
-    from pipeline.thrust.fit import FitOptions
-
-    offset = {"auto": is_log, "fit": True, "none": False}[fit.offset]
-    return FitOptions(neutral_pwm_us=neutral, pwm_range_us=fit.pwm_range_us,
-                      reverse=fit.reverse, deadband_us=fit.deadband_us,
-                      deadband_form=fit.deadband_form, weighted=fit.weighted, offset=offset,
-                      holdout_pwm_us=fit.holdout_pwm_us)
-
-
-def _fit_series(series: Any, fit: ThrustFitSettings, neutral: float, source: str,
-                symbol: str = "us") -> tuple[Any, Any, dict[str, Any], dict[str, Any]]:
-    """(calibration, plateaus, provenance parameters, the checks' document keys)."""
-    from pipeline.thrust.checks import review_fit
-    from pipeline.thrust.fit import fit_calibration
-    from pipeline.thrust.plateaus import detect_plateaus, tare_reference
-    from pipeline.thrust.series import check_mean_window
-
-    settings = _settings(fit, series.settle_s)
-    window = check_mean_window(series, fit.min_dwell_s, fit.pwm_tolerance_us, source)
-    plateaus = detect_plateaus(series.t, series.pwm, series.force, settings, source)
-    tare = tare_reference(plateaus, series.metadata)
-    options = _options(fit, neutral, True)
-    cal = fit_calibration(plateaus.points(), options, source, tare)
-    cal, review = review_fit(cal, lambda pts: fit_calibration(pts, options, source, tare),
-                             plateaus, action=fit.outliers, tare=tare, rows=len(series.t),
-                             unit=symbol)
-    params = {"plateaus": vars(settings), "fit": _fit_params(cal.options),
-              "filter_settle_s": series.settle_s, "outliers": fit.outliers}
-    if window is not None:
-        params["mean_window"] = window
-    return cal, plateaus, params, review.document()
+def _request(args: argparse.Namespace) -> FileRequest:
+    """What the options say about the input of ``reconflab thrust``."""
+    cells = [c.strip() for c in args.cells.split(",") if c.strip()] if args.cells else None
+    return FileRequest(
+        kind=args.kind, pwm_column=args.pwm_column, force_column=args.force_column,
+        force_unit=args.force_unit, time_column=args.time_column,
+        sample_rate_hz=args.sample_rate, command_unit=args.command_unit,
+        command_full_scale=args.command_full_scale,
+        cells=None if cells is None else tuple(cells),
+        cell_scale=_numbers(args.cell_scale, "scale"),
+        cell_offset=_numbers(args.cell_offset, "offset_counts"),
+        cutoff_hz=args.cutoff, order=args.order, mean_window=args.mean_window,
+        mean_window_s=args.mean_window_s, neutral=args.neutral, vehicle=args.vehicle,
+        vehicle_mass_kg=args.vehicle_mass_kg)
 
 
-def _with_checks(extra: dict[str, Any], checks: dict[str, Any]) -> dict[str, Any]:
-    """``extra`` with the checks' keys; their warnings after any already there (the key
-    is left out when there is none)."""
-    warnings = [*extra.get("warnings", ()), *checks.get("warnings", ())]
-    out = {**extra, **{k: v for k, v in checks.items() if k != "warnings"}}
-    if warnings:
-        out["warnings"] = warnings
-    return out
-
-
-def _table_checks(cal: Any, symbol: str) -> dict[str, Any]:
-    """The checks of a table of points: its minimums only (no plateaus to test)."""
-    from pipeline.thrust.checks import review_fit
-
-    _, review = review_fit(cal, lambda pts: cal, None, unit=symbol)
-    return review.document()
-
-
-def _fit_params(opts: Any) -> dict[str, Any]:
-    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(opts).items()}
-
-
-def _write(args: argparse.Namespace, doc: dict[str, Any], inputs: list[str],
-           params: dict[str, Any], vehicle_mass_kg: float | None = None) -> None:
-    """Check the fit's plausibility (its warnings join the document's), then write it and
-    the figure when asked."""
+def _write(args: argparse.Namespace, out: FitOutput) -> None:
+    """Write the fit, and its figure when asked (the figure's name checked first)."""
     from pipeline.core.io import Provenance, write_bytes, write_json
-    from pipeline.thrust.plausibility import plausibility
 
-    check = plausibility(doc, vehicle_mass_kg)
-    doc["plausibility"] = check.as_dict()
-    if check.warnings:
-        doc["warnings"] = [*(doc.get("warnings") or []), *check.warnings]
-    prov = Provenance("thrust", tuple(inputs), params)
+    prov = Provenance("thrust", out.inputs, out.parameters)
     blob = None
     if args.figure is not None:
         from pipeline.thrust.figure import figure_bytes, thrust_figure
@@ -365,406 +297,35 @@ def _write(args: argparse.Namespace, doc: dict[str, Any], inputs: list[str],
         fmt = args.figure.suffix.lstrip(".").lower()
         if fmt not in ("svg", "pdf", "png"):
             raise ThrustFitError(args.figure, "figure must end in .svg, .pdf or .png")
+        doc = out.document
         label = doc.get("vehicle") or doc.get("run") or Path(str(doc["source"])).stem
         blob = figure_bytes(thrust_figure({label: doc}), fmt)
-    write_json(args.out, doc, prov, kind="thrust_fit")
+    write_json(args.out, out.document, prov, kind="thrust_fit")
     if blob is not None:
         write_bytes(args.figure, blob, prov)
 
 
-def _detect_kind(path: Path, args: argparse.Namespace) -> tuple[str, Any]:
-    """(kind, table) of the input; see --kind."""
-    import pandas as pd
-
-    from pipeline.core.io import read_table
-    from pipeline.ingest.thruststand import is_stand_export
-
-    if not path.exists():
-        raise ThrustFitError(path, "file not found")
-    if path.suffix == ".parquet":
-        df = read_table(path)
-    elif path.suffix == ".csv":
-        try:
-            df = read_table(path)
-        except (ValueError, pd.errors.ParserError) as err:
-            raise ThrustFitError(path, f"not a readable CSV file ({err})") from err
-        df.columns = [str(c).replace("\ufeff", "").strip() for c in df.columns]
-        keep = [i for i, c in enumerate(df.columns) if (c and not c.startswith("Unnamed:"))
-                or df.iloc[:, i].notna().any()]  # the empty column of a trailing comma
-        df = df.iloc[:, keep]
-    else:
-        raise ThrustFitError(path, "expected a .csv or .parquet file")
-    if df.empty:
-        raise ThrustFitError(path, "no data rows")
-    if args.kind != "auto":
-        return args.kind, df
-    if is_stand_export(df.columns):
-        return "stand", df
-    if args.time_column not in df.columns:
-        return ("log" if args.sample_rate is not None else "table"), df
-    stage = (df.attrs.get("provenance") or {}).get("stage")
-    meta = df.attrs.get("metadata") or {}
-    if stage == "filter" or "filter" in meta:
-        return "filtered", df
-    if stage == "ingest" or "tare" in meta:
-        return "loadcell", df
-    return "log", df
-
-
 def run_thrust(args: argparse.Namespace) -> int:
-    from pipeline.core.errors import located
+    from pipeline.thrust.from_file import fit_file
 
     origins = _option_origins(args, args.input)
     if "mean_window" in origins:  # the old spelling, in samples
         origins["mean_window_s"] = origins["mean_window"]
     with located(args.input, origins):  # errors name no file
-        return _run_thrust(args)
-
-
-def _command(args: argparse.Namespace, meta: dict[str, Any]) -> CommandUnit:
-    """The command unit from the options, else the table's metadata, else us."""
-    from pipeline.thrust.series import command_from_metadata
-
-    if args.command_unit is None and args.command_full_scale is None:
-        return command_from_metadata(meta)
-    try:
-        return CommandUnit(args.command_unit or "us", args.command_full_scale)
-    except PipelineError as err:
-        raise ThrustFitError(None, err.message, key=err.key) from err
-
-
-LOG_RUN_ROWS = 5  # rows per command (median run) from which a table is a log without time
-
-
-def _repeats_warning(pts: Any, df: Any, args: argparse.Namespace, source: str) -> str | None:
-    """A table whose commands are held for several rows in a row (median run >=
-    ``LOG_RUN_ROWS``) is a log without time: refused in auto mode, fitted point by point with
-    a warning under ``--kind table``. A chart (one row per command) or a few replicates per
-    command are points."""
-    import numpy as np
-
-    runs = np.diff(np.flatnonzero(np.r_[True, np.diff(pts.pwm) != 0, True]))
-    if not len(runs) or float(np.median(runs)) < LOG_RUN_ROWS:
-        return None
-    n, levels = len(pts), len(np.unique(pts.pwm))
-    what = (f"{n} rows hold only {levels} distinct command values, each held for "
-            f"{float(np.median(runs)):g} rows (median): a log without time stamps, not a "
-            f"table of points")
-    if args.kind == "auto":
-        raise ThrustFitError(source, f"no time column {args.time_column!r} and {what}; give "
-                                     f"the time column (--time-column) or the log's rate "
-                                     f"(--sample-rate-hz), or --kind table to fit every row "
-                                     f"as a point (transients included)")
-    return (f"fitted point by point: {what}; no time column, so no plateau detection, "
-            f"filter or settling trim: transients are fitted too and the intervals ignore "
-            f"their correlation")
-
-
-def _neutral(args: argparse.Namespace, meta: dict[str, Any], command: CommandUnit,
-             kind: str) -> float:
-    if args.neutral is not None:
-        return args.neutral
-    if "neutral_pwm" in meta:
-        return float(meta["neutral_pwm"])
-    if kind == "stand" and command.unit == "us":
-        from pipeline.ingest.thruststand import STAND_NEUTRAL_US
-
-        return STAND_NEUTRAL_US
-    return command.neutral
-
-
-def _run_thrust(args: argparse.Namespace) -> int:
-    from pipeline.core.errors import IngestError
-    from pipeline.core.io import sha256_file
-    from pipeline.core.manifest import LoadCellCalibration
-    from pipeline.filter.filtering import FilterParams
-    from pipeline.thrust.document import fit_document
-    from pipeline.thrust.fit import fit_calibration
-    from pipeline.thrust.points import ThrustPoints, points_from_table, unit_from_name
-    from pipeline.thrust.series import cell_columns, series_from_log, series_from_table
-
-    path: Path = args.input
-    source = str(path)
-    mass = getattr(args, "vehicle_mass_kg", None)
-    if mass is not None and not mass > 0:
-        raise ThrustFitError(None, f"must be positive, got {mass:g} kg", key="vehicle_mass_kg")
-    kind, df = _detect_kind(path, args)
-    meta = df.attrs.get("metadata") or {}
-    command = _command(args, meta)
-    fit = _fit(args, ThrustFitSettings())
-    if args.pwm_tolerance is None:
-        fit = replace(fit, pwm_tolerance_us=command.tolerance)
-    neutral = _neutral(args, meta, command, kind)
-    extra: dict[str, Any] = {"input_kind": kind, "command": command.as_dict(neutral)}
-    notes: list[str] = []
-    if kind == "stand":
-        from pipeline.ingest.thruststand import STAND_NEUTRAL_US, read_stand_export
-
-        if command.unit != "us":
-            raise ThrustFitError(None, "a Tyto / RCbenchmark export's ESC signal is in us",
-                                 key="command_unit")
-        try:
-            stand = read_stand_export(df, path)
-        except IngestError as err:
-            raise ThrustFitError(path, err.message) from err
-        notes += list(stand.notes)
-        if args.force_unit is not None:
-            _check_force_unit([stand.columns["thrust"]], args.force_unit, source)
-        if args.neutral is None:
-            notes.append(f"neutral {STAND_NEUTRAL_US:g} us: the zero throttle of a one-way "
-                         f"hobby ESC; give --neutral-pwm-us for another")
-        extra["columns"] = stand.columns
-        if stand.kind == "points":
-            pts = ThrustPoints(stand.table["pwm"].to_numpy(), stand.table["thrust"].to_numpy())
-            command.check(pts.pwm, source)
-            cal = fit_calibration(pts, _options(fit, neutral, False), source)
-            doc = fit_document(cal, vehicle=args.vehicle, source=source,
-                               source_sha256=sha256_file(path), notes=tuple(notes),
-                               extra=_with_checks(extra, _table_checks(cal, command.symbol)))
-            _write(args, doc, [source], {"kind": "stand", "columns": stand.columns,
-                                         "fit": _fit_params(cal.options)}, mass)
-            return 0
-        df = stand.table  # a time series: one force channel in N
-        kind_log = LoadCellCalibration(cells=("thrust",), units="N", time_column="t",
-                                       pwm_column="pwm", neutral_pwm_us=neutral)
-    if kind == "table":
-        pts, cols = points_from_table(df, pwm_column=args.pwm_column,
-                                      force_column=args.force_column,
-                                      force_unit=args.force_unit, source=source,
-                                      command=command)
-        warning = _repeats_warning(pts, df, args, source)
-        cal = fit_calibration(pts, _options(fit, neutral, False), source)
-        extra["columns"] = cols
-        if warning:
-            extra["warnings"] = [warning]
-        if args.force_unit is None:
-            notes += [n for n in (unit_note([cols["force_column"]], cols["force_unit"],
-                                            "--force-unit"),) if n]
-        extra = _with_checks(extra, _table_checks(cal, command.symbol))
-        doc = fit_document(cal, vehicle=args.vehicle, source=source,
-                           source_sha256=sha256_file(path), notes=tuple(notes), extra=extra)
-        params = {"kind": kind, "columns": cols, "fit": _fit_params(cal.options)}
-        _write(args, doc, [source], params, mass)
-        return 0
-    if args.mean_window is not None and args.mean_window_s is not None:
-        raise ThrustFitError(None, "give the window once: --mean-window-s (s) or the old "
-                                   "--mean-window (samples)", key="mean_window_s")
-    window_s = (None if args.mean_window is not None else
-                args.mean_window_s if args.mean_window_s is not None else 2.5)
-    try:
-        filt = FilterParams(stream="loadcell", cutoff_hz=args.cutoff, order=args.order,
-                            mean_window=args.mean_window or 1, mean_window_s=window_s)
-    except PipelineError as err:
-        raise ThrustFitError(None, err.message, key=err.key) from err
-    units_given = args.force_unit
-    if kind == "filtered":
-        if units_given not in (None, "N"):
-            raise ThrustFitError(source, "a filtered load-cell table is in N; --force-unit "
-                                         "applies to raw logs and tables of points")
-        series = series_from_table(df, source=source, neutral_pwm_us=neutral,
-                                   thrust_column=args.force_column or "thrust",
-                                   pwm_column=args.pwm_column or "pwm", command=command)
-    elif kind == "loadcell":
-        if units_given not in (None, "N"):
-            raise ThrustFitError(source, "an ingested load-cell table is in N; --force-unit "
-                                         "applies to raw logs and tables of points")
-        cells = [c for c in df.columns if str(c).startswith("cell_")]
-        cal_ = LoadCellCalibration(cells=tuple(cells), units="N", time_column="t",
-                                   pwm_column=args.pwm_column or "pwm", neutral_pwm_us=neutral,
-                                   command_unit=command.unit,
-                                   command_full_scale=command.full_scale,
-                                   neutral_command=neutral)
-        series = series_from_log(df, source=source, calibration=cal_, filter_params=filt,
-                                 pwm_tolerance_us=fit.pwm_tolerance_us)
-    else:
-        if kind == "stand":
-            cal_ = kind_log
-        else:
-            cal_ = _log_calibration(args, df, source, neutral, command, unit_from_name,
-                                    cell_columns)
-            if args.force_unit is None and cal_.units != "counts":
-                notes += [n for n in (unit_note(cal_.cells, cal_.units, "--force-unit"),)
-                          if n]
-        series = series_from_log(df, source=source, calibration=cal_, filter_params=filt,
-                                 pwm_tolerance_us=fit.pwm_tolerance_us)
-    cal, plateaus, params, checks = _fit_series(series, fit, neutral, source, command.symbol)
-    params = {"kind": kind, **params}
-    if kind != "filtered":  # as applied: the window in seconds resolved at the log's rate
-        params["filter"] = (((series.metadata or {}).get("filter") or {}).get("parameters")
-                            or filt.as_dict())
-    doc = fit_document(cal, plateaus=plateaus, vehicle=args.vehicle, source=source,
-                       source_sha256=sha256_file(path), notes=(*series.notes, *notes),
-                       extra=_with_checks(extra, checks))
-    _write(args, doc, [source], params, mass)
+        out = fit_file(args.input, _request(args), _given(args))
+        _write(args, out)
     return 0
-
-
-def _log_calibration(args: argparse.Namespace, df: Any, source: str, neutral: float,
-                     command: CommandUnit, unit_from_name: Any, cell_columns: Any) -> Any:
-    """The rig of a raw log from the options and the column names."""
-    import re
-
-    from pipeline.core.manifest import LoadCellCalibration
-
-    if args.cells:
-        cells = [c.strip() for c in args.cells.split(",") if c.strip()]
-    else:
-        cells = cell_columns(df.columns)
-    if not cells:
-        force = args.force_column
-        if force is None:
-            named = [c for c in map(str, df.columns)
-                     if re.search(r"(?i)thrust|force|weight|load", c)]
-            force = named[0] if len(named) == 1 else None
-        if force is None:
-            raise ThrustFitError(source, "no cell_1..cell_k columns and no single thrust, "
-                                         "force or weight column; name them with --cells or "
-                                         "--force-column")
-        cells = [force]
-    scale = _per_cell(args.cell_scale, len(cells), "scale")
-    offset = _per_cell(args.cell_offset, len(cells), "offset_counts")
-    if offset and not scale:
-        raise ThrustFitError(None, "applies to raw counts; give --cell-scale too",
-                             key="offset_counts")
-    stated = {unit_from_name(c) for c in cells}
-    if scale:
-        units = "counts"
-    elif args.force_unit is not None:
-        units = args.force_unit
-        _check_force_unit(cells, units, source)
-    elif len(stated) == 1 and None not in stated:
-        units = stated.pop()  # as the names state (weight[g] -> gf)
-    elif stated - {None}:
-        raise ThrustFitError(source, f"the cells {', '.join(cells)} state different units "
-                                     f"or none; give --force-unit")
-    else:
-        units = "N"
-    time_column = args.time_column if args.time_column in df.columns else None
-    if time_column is None and args.sample_rate is None:
-        raise ThrustFitError(source, f"no time column {args.time_column!r}; give it with "
-                                     f"--time-column, or the log's rate with --sample-rate-hz")
-    try:
-        return LoadCellCalibration(
-            cells=tuple(cells), units=units, scale=scale, offset=offset,
-            time_column=time_column, sample_rate_hz=args.sample_rate or 200.0,
-            pwm_column=args.pwm_column or "pwm", neutral_pwm_us=neutral,
-            command_unit=command.unit, command_full_scale=command.full_scale,
-            neutral_command=neutral)
-    except PipelineError as err:
-        raise ThrustFitError(None, err.message, key=err.key) from err
-
-
-def _check_force_unit(columns: list[str], unit: str, source: str) -> None:
-    """ThrustFitError when a force column's name states another unit than --force-unit."""
-    message = unit_contradiction(columns, unit, f"--force-unit {unit}",
-                                 "give --force-unit {unit}, or leave it out to read the unit "
-                                 "the name states")
-    if message is not None:
-        raise ThrustFitError(source, message)
-
-
-def _run_origins(campaign: Any, run: Any, args: argparse.Namespace) -> dict[str, Any]:
-    """The manifest origins of the run's fit settings, by the stage's parameter names
-    (FitOptions, PlateauSettings)."""
-    fit = campaign.origins(run.name, "fit")
-    out = dict(fit)
-    for param, setting in (("min_duration_s", "min_dwell_s"), ("trim_start_s", "trim_s"),
-                           ("trim_end_s", "trim_s")):
-        if setting in fit:
-            out[param] = fit[setting]
-    loadcell = campaign.origins(run.name, "loadcell")
-    if args.neutral is None and "neutral_pwm_us" in loadcell:
-        out["neutral_pwm_us"] = loadcell["neutral_pwm_us"]
-    if args.neutral is None and "neutral_command" in loadcell:
-        out["neutral_pwm_us"] = loadcell["neutral_command"]
-    filt = campaign.origins(run.name, "filter")
-    if "mean_window_s" in filt:
-        out["mean_window_s"] = filt["mean_window_s"]
-    return out
 
 
 def run_thrust_run(args: argparse.Namespace) -> int:
-    from pipeline.core.errors import located
-    from pipeline.core.manifest import load_run_campaign
+    from pipeline.thrust.from_run import fit_run
 
-    campaign, run = load_run_campaign(args.manifest, args.run)
-    if run.kind != "thrust":
-        raise ThrustFitError(campaign.manifest, f"run {run.name!r} is a {run.kind} run, not a "
-                                                f"thrust run")
-    try:
-        with located(args.input, {**_run_origins(campaign, run, args),
-                                  **_option_origins(args, args.input)}):
-            return _run_thrust_run(args, campaign, run)
-    except ThrustFitError as err:  # what the log holds: blame the raw log
-        logs = [f for f in run.files if f.suffix.lower() == ".csv"] or list(run.files)
-        if err.path != str(args.input) or err.key is not None or not logs:
-            raise
-        raise err.at(logs[0], f"{err.message} (fitted from {args.input}, named by "
-                              f"runs.{run.name}.files)") from err
-
-
-def _run_thrust_run(args: argparse.Namespace, campaign: Any, run: Any) -> int:
-    from pipeline.core.io import read_table, sha256_file
-    from pipeline.thrust.document import fit_document
-    from pipeline.thrust.series import series_from_table, step_settle_s
-
-    source = str(args.input)
-    df = read_table(args.input)
-    command = run.loadcell.command
-    neutral = args.neutral if args.neutral is not None else run.loadcell.neutral
-    series = series_from_table(df, source=source, neutral_pwm_us=neutral, schedule=run.pwm_schedule,
-                               command=command)
-    if series.settle_s == 0.0:  # no filter report in the table: the run's filter settings
-        f = run.filter
-        window = max(1, round(f.mean_window_s * series.sample_rate_hz))
-        series = replace(series, settle_s=step_settle_s(
-            series.sample_rate_hz, f.loadcell_cutoff_hz, f.order, window))
-    fit = _fit(args, run.fit)
-    if (args.pwm_tolerance is None and command.unit != "us"
-            and "pwm_tolerance_us" not in campaign.origins(run.name, "fit")):
-        fit = replace(fit, pwm_tolerance_us=command.tolerance)
-    cal, plateaus, params, checks = _fit_series(series, fit, neutral, source, command.symbol)
-    meta = series.metadata or {}
-    extra = {"input_kind": "filtered",
-             "loadcell": {k: meta.get(k) for k in ("rating_kg", "resolution_n", "neutral_pwm",
-                                                   "units") if k in meta},
-             "command": command.as_dict(neutral)}
-    notes = list(series.notes)
-    if "units" not in campaign.origins(run.name, "loadcell"):
-        notes += [n for n in (unit_note(run.loadcell.cells, run.loadcell.units,
-                                        f"runs.{run.name}.loadcell.units or loadcell.units"),)
-                  if n]
-    vehicle = args.vehicle or run.vehicle
-    mass, vehicle_file, why = _vehicle_mass_kg(campaign, vehicle)
-    if why:
-        notes.append(why)
-    doc = fit_document(cal, plateaus=plateaus, run=run.name, vehicle=vehicle,
-                       source=source, source_sha256=sha256_file(args.input), notes=tuple(notes),
-                       extra=_with_checks(extra, checks))
-    inputs = [source, str(campaign.manifest), *([str(vehicle_file)] if vehicle_file else [])]
-    _write(args, doc, inputs, {"run": run.name, **params}, mass)
+    origins = _option_origins(args, args.input)
+    with located(args.input, origins):  # a bad option names itself
+        given = _given(args)
+    _write(args, fit_run(args.manifest, args.run, args.input, given, origins,
+                         neutral=args.neutral, vehicle=args.vehicle))
     return 0
-
-
-def _vehicle_mass_kg(campaign: Any, vehicle: str | None
-                     ) -> tuple[float | None, Path | None, str | None]:
-    """(mass kg, the file it was read from, why there is none) of a thrust run's vehicle:
-    its parameter file's ``mass``, read alone so that a file written only to name the
-    vehicle serves; the plausibility check against the vehicle's weight needs nothing else."""
-    import tomllib
-
-    v = campaign.vehicles.get(vehicle) if vehicle else None
-    if v is None:
-        return None, None, None
-    skip = "the fit is not checked against the vehicle's weight"
-    try:
-        mass = tomllib.loads(Path(v.params).read_text(encoding="utf-8")).get("mass")
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        return None, None, f"vehicle {vehicle!r}: {v.params} is not readable TOML; {skip}"
-    if isinstance(mass, bool) or not isinstance(mass, (int, float)) or not mass > 0:
-        return None, Path(v.params), (f"vehicle {vehicle!r}: {v.params} states no positive "
-                                      f"mass; {skip}")
-    return float(mass), Path(v.params), None
 
 
 def run_thrust_figure(args: argparse.Namespace) -> int:
