@@ -6,6 +6,12 @@ thrust series), :mod:`plateaus` (PWM plateaus and their statistics), :mod:`fit`
 by :mod:`outliers`, the up/down difference by :mod:`updown`, the stated minimums by
 :mod:`minimums`), :mod:`document` (the thrust-fit JSON contract of docs/formats.md) and
 :mod:`figure` (the Fig.-7-style comparison).
+
+What the two commands run: :mod:`from_file` (``reconflab thrust``: one input, told by
+:mod:`reading`, its rig by :mod:`rig`, its command by :mod:`neutral`, a table that is a log
+without time by :mod:`repeats`) and :mod:`from_run` (``reconflab thrust-run``: a campaign's
+thrust run); both turn the settings into the stages' (:mod:`settings`), fit a series by
+:mod:`calibrate` and hand back an :mod:`output` checked for plausibility.
 """
 
 from __future__ import annotations
