@@ -56,7 +56,9 @@ import matplotlib.backends.backend_svg, numpy, pandas, pyarrow.parquet, jinja2, 
 for _name in ("pipeline.cli", "pipeline.core.io", "pipeline.core.manifest",
               "pipeline.core.layout", "pipeline.io", "pipeline.manifest", "pipeline.makerules",
               "pipeline.commands.report", "pipeline.report.render", "pipeline.report.inputs",
-              "pipeline.report.figures", "pipeline.thrust.figure"):
+              "pipeline.report.campaign_page", "pipeline.report.run_page",
+              "pipeline.report.paper_exports", "pipeline.report.figures",
+              "pipeline.thrust.figure"):
     try:  # the old revision has the modules at their old places
         importlib.import_module(_name)
     except ImportError:

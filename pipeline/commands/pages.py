@@ -65,7 +65,7 @@ def write_page(out: Path, render: Any, provenance: Any) -> None:
 
 def page_view(prov: Any, command: str) -> Any:
     from pipeline.report.inputs import upstream
-    from pipeline.report.render import provenance_view
+    from pipeline.report.views import provenance_view
 
     ups = {p: upstream(Path(p)) for p in prov.inputs}
     return provenance_view(prov.recorded, command, ups, Path.cwd())
@@ -88,7 +88,7 @@ def failed_stage_page(args: argparse.Namespace, campaign: Any, document: Path,
     """When a campaign-wide stage's document is missing because its last attempt failed,
     write the page that says so (a whole page, with provenance) and return True."""
     from pipeline.core.status import read_status, status_path
-    from pipeline.report.render import environment
+    from pipeline.report.views import environment
 
     st = read_status(document)
     if document.exists() or st is None or st.ok:

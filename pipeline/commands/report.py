@@ -51,8 +51,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run_page(args: argparse.Namespace) -> int:
     from pipeline.core.manifest import load_campaign
     from pipeline.report.inputs import load_run
-    from pipeline.report.render import run_nav
-    from pipeline.report.render import run_page as render
+    from pipeline.report.run_page import run_nav
+    from pipeline.report.run_page import run_page as render
 
     check_out(args.out, ".html")
     campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure
@@ -69,8 +69,8 @@ def run_page(args: argparse.Namespace) -> int:
 
 def campaign_page(args: argparse.Namespace) -> int:
     from pipeline.core.manifest import load_campaign
+    from pipeline.report.campaign_page import campaign_page as render
     from pipeline.report.inputs import load_campaign_data, load_run
-    from pipeline.report.render import campaign_page as render
 
     check_out(args.out, ".html")
     campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure
@@ -96,7 +96,7 @@ def paper(args: argparse.Namespace) -> int:
     from pipeline.core.io import write_bytes, write_json
     from pipeline.core.manifest import load_campaign
     from pipeline.report.inputs import load_campaign_data, load_run
-    from pipeline.report.render import paper_figures, paper_manifest, paper_tables
+    from pipeline.report.paper_exports import paper_figures, paper_manifest, paper_tables
 
     check_out(args.out, ".json")
     campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure
@@ -137,51 +137,18 @@ def register_identify(sub: argparse._SubParsersAction) -> None:
 def identify_page(args: argparse.Namespace) -> int:
     from pipeline.core.manifest import load_campaign
     from pipeline.report import identified
-    from pipeline.report.render import environment, figure_view
+    from pipeline.report.identify_page import identify_inputs
+    from pipeline.report.identify_page import identify_page as render
 
     check_out(args.out, ".html")
     campaign = load_campaign(args.manifest, {})  # a missing file is its run's failure
-    base = args.processed / campaign.root.name / "identify"
     path = identified.identification_path(args.processed / campaign.root.name)
     if failed_stage_page(args, campaign, path, "Identification"):
         return 0
     doc = identified.read(path)
-    inputs = [campaign.manifest, path]
-    truth, truth_note = None, ""
-    if campaign.truth is not None:  # a generated campaign's truth, beside the estimates
-        from pipeline.report.truth import campaign_truth, truth_summary
-
-        truth = campaign_truth(campaign.truth, campaign.manifest, doc["parameters"])
-        truth_note = truth_summary(truth)
-        inputs.append(campaign.truth)
-    overlays = []
-    for name in doc["validation_runs"]:
-        series = identified.validation_series(campaign, name, str(args.processed), base)
-        fig = identified.overlay_figure(name, *series)
-        overlays.append(figure_view(fig, f"fig-validation-{campaign.runs[name].slug}",
-                                    f"{name}: measured, nominal and identified",
-                                    f"Validation run {name} (not fitted): the fitted "
-                                    "channels measured (model frame), simulated with the "
-                                    "vehicle files' parameters and with the identified ones."))
-    corr = None
-    if len(doc["names"]) > 1:
-        corr = figure_view(identified.correlation_figure(doc), "fig-correlation",
-                           "Correlation matrix of the fitted parameters",
-                           "Correlation of the fitted parameters (sandwich covariance); "
-                           "rows numbered as the columns"
-                           + ("." if len(doc["names"]) <= identified.ANNOTATE_ALL_UP_TO else
-                              "; r written where |r| >= 0.5."))
     command = command_line(args)
-    prov = page_provenance("report-identify", inputs, {"processed": str(args.processed),
-                                                        "command": command})
+    prov = page_provenance("report-identify", identify_inputs(campaign, path),
+                           {"processed": str(args.processed), "command": command})
     view = page_view(prov, command)
-    write_page(args.out, lambda: environment().get_template("identify.html").render(
-        campaign=campaign, prov=view, stem=campaign.root.name,
-        method=doc.get("method", ""), training=", ".join(doc["training_runs"]),
-        validation=", ".join(doc["validation_runs"]) or "none",
-        cost_facts=identified.cost_facts(doc), truth_summary=truth_note,
-        evaluations=doc.get("iterations", ""),
-        parameter_table=identified.parameter_table(doc, truth),
-        mse_table=identified.mse_table(doc),
-        correlation=corr, overlays=overlays), prov)
+    write_page(args.out, lambda: render(campaign, doc, args.processed, view), prov)
     return 0

@@ -26,13 +26,13 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.core.io import Provenance, read_json, read_table, write_text
     from pipeline.core.manifest import load_campaign
     from pipeline.report import latex
-    from pipeline.report.render import environment, figure_view, provenance_view
     from pipeline.report.sensitivity import (
         indices_table,
         mse_figure,
         page_sections,
         summary_table,
     )
+    from pipeline.report.views import environment, figure_view, provenance_view
     from pipeline.uncertainty.layout import bands_path, document_path
 
     if args.out.suffix != ".html":

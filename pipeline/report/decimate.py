@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-#: Pixels per inch of a page's figures (CSS px: pipeline.report.render shows a figure w in
+#: Pixels per inch of a page's figures (CSS px: pipeline.report.views shows a figure w in
 #: wide as w * 96 px).
 SCREEN_DPI = 96
 #: Dots per inch of a printed figure (the paper exports): a 300 dpi print shows no more.

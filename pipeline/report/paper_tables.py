@@ -1,7 +1,7 @@
 """The paper's LaTeX tables: which columns each export keeps, their headers, units, digits
 and whether it fills one column (3.5 in) or both (``table*``, 7.16 in).
 
-Built from the campaign tables (:func:`pipeline.report.render.campaign_tables`) that the HTML
+Built from the campaign tables (:func:`pipeline.report.campaign_page.campaign_tables`) that the HTML
 pages show; only the LaTeX layout differs (the HTML tables are not changed here). The column
 exports are checked against a two-column document by tests/report/test_latex_compile.py.
 """

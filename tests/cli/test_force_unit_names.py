@@ -92,7 +92,8 @@ def _page(manifest: Path) -> str:
     """The run's thrust page, rendered from its processed files."""
     from pipeline.core.io import Provenance
     from pipeline.report.inputs import load_run
-    from pipeline.report.render import provenance_view, run_page
+    from pipeline.report.run_page import run_page
+    from pipeline.report.views import provenance_view
 
     campaign = load_campaign(manifest)
     data = load_run(campaign, campaign.runs["cf_thrust"], manifest.parent / "processed")

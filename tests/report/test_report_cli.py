@@ -49,7 +49,7 @@ def test_paper_exports_are_deterministic(built, labweek):
     from pipeline.core.manifest import load_campaign
     from pipeline.report import joint_loads
     from pipeline.report.inputs import load_campaign_data, load_run
-    from pipeline.report.render import paper_figures, paper_tables
+    from pipeline.report.paper_exports import paper_figures, paper_tables
 
     c = load_campaign(labweek.manifest)
     cdata = load_campaign_data(c, labweek.processed)

@@ -213,19 +213,19 @@ def test_overlay_alignment_reproduces_the_compare_stage(run1):
 def test_a_reused_overlay_figure_draws_what_a_new_one_draws(labweek, run1):
     """overlay_figure(..., reuse=True) refills this process's figure: after drawing another
     run's module into it, it gives the bytes of a figure made anew, in SVG and PDF."""
-    from pipeline.report import render
+    from pipeline.report import motion_page
 
     c = load_campaign(labweek.manifest)
     other = load_run(c, c.runs["hydrodynamic_identical"], labweek.processed)
-    fresh = render.overlay_figure(run1, "B")
+    fresh = motion_page.overlay_figure(run1, "B")
     svg, pdf = figures.svg_bytes(fresh, "x"), figures.pdf_bytes(fresh)
-    first = render.overlay_figure(other, "A", reuse=True)
+    first = motion_page.overlay_figure(other, "A", reuse=True)
     figures.svg_bytes(first, "x")
-    again = render.overlay_figure(run1, "B", reuse=True)
+    again = motion_page.overlay_figure(run1, "B", reuse=True)
     assert again is first                                   # the same Figure, refilled
     assert figures.svg_bytes(again, "x") == svg
     assert figures.pdf_bytes(again) == pdf
-    assert render.overlay_figure(run1, "B") is not fresh    # without reuse: a new one
+    assert motion_page.overlay_figure(run1, "B") is not fresh    # without reuse: a new one
 
 
 def _numbers(svg: bytes) -> tuple[str, np.ndarray]:

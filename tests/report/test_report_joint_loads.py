@@ -18,8 +18,8 @@ import pytest
 import model
 from pipeline.core.manifest import load_campaign
 from pipeline.report import joint_loads, latex
+from pipeline.report.campaign_page import campaign_tables
 from pipeline.report.inputs import load_campaign_data, load_run
-from pipeline.report.render import campaign_tables
 
 
 def _hand_table() -> pd.DataFrame:

@@ -17,7 +17,7 @@ from pipeline.core.io import Provenance
 from pipeline.core.manifest import load_campaign
 from pipeline.report import figures, pagefiles
 from pipeline.report.inputs import load_run
-from pipeline.report.render import overlay_figure
+from pipeline.report.motion_page import overlay_figure
 
 #: The most a page may weigh (bytes): a page opens at once, its data is one click away.
 MAX_PAGE_BYTES = 2_000_000

@@ -19,17 +19,10 @@ import pytest
 from pipeline.core.io import Provenance
 from pipeline.core.manifest import load_campaign
 from pipeline.report import paper_tables
+from pipeline.report.campaign_page import campaign_page, campaign_tables, parameter_tables
 from pipeline.report.inputs import load_campaign_data, load_run
-from pipeline.report.render import (
-    campaign_page,
-    campaign_tables,
-    parameter_tables,
-    provenance_view,
-    run_nav,
-    run_page,
-    run_sections,
-    table_html,
-)
+from pipeline.report.run_page import run_nav, run_page, run_sections
+from pipeline.report.views import provenance_view, table_html
 
 XSS = "<script>alert(1)</script>"
 GOLDEN = Path(__file__).parent / "golden"

@@ -18,8 +18,8 @@ from pipeline.compare.result import Comparison
 from pipeline.core.errors import CompareError, ReportError
 from pipeline.core.manifest import load_campaign
 from pipeline.report import latex, tables
+from pipeline.report.campaign_page import campaign_tables, parameter_tables
 from pipeline.report.inputs import load_campaign_data
-from pipeline.report.render import campaign_tables, parameter_tables
 from pipeline.report.tables import Column, Table, format_number
 
 XSS = "<script>alert(1)</script>"

@@ -326,7 +326,7 @@ def test_the_run_page_puts_the_checks_first(cli, tmp_path: Path, motor_start_log
     motor-start plateau) above the fit, the up/down sentence above the hysteresis table."""
     from pipeline.core.manifest import Run
     from pipeline.report.inputs import RunData
-    from pipeline.report.render import run_sections
+    from pipeline.report.run_page import run_sections
 
     out = tmp_path / "f.json"
     assert cli("thrust", motor_start_log, "--out", out, "--outliers", "exclude") == (0, "")
