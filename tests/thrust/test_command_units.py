@@ -249,8 +249,10 @@ def test_report_table_labels_the_coefficients_with_the_command_unit(cli, tmp_pat
 def test_log_in_each_unit_recovers_its_curve(cli, tmp_path: Path, unit, levels, k_l, k_q,
                                              extra):
     """A 50 Hz log in each unit, tare first at the unit's neutral: the fitted curve holds
-    the truth within 4 standard errors and the document states the unit."""
-    neutral = CommandUnit(unit, 255.0 if unit == "counts" else None).neutral
+    the truth within 4 standard errors and the document states the unit; the provenance's
+    settings named ``_us`` hold their values in that unit (docs/formats.md)."""
+    command = CommandUnit(unit, 255.0 if unit == "counts" else None)
+    neutral = command.neutral
     rate, dwell = 50.0, 12.0
     cmd = np.repeat([neutral, *levels], int(dwell * rate))
     n = cmd - neutral
@@ -268,6 +270,9 @@ def test_log_in_each_unit_recovers_its_curve(cli, tmp_path: Path, unit, levels, 
     assert doc["command"]["K_Q_unit"] == f"N/{SYMBOLS[unit]}^2"
     for name, truth in (("K_L", k_l), ("K_Q", k_q)):
         assert abs(doc[name] - truth) < 4 * doc[f"{name}_se"], (name, doc[name], truth)
+    params = doc["provenance"]["parameters"]
+    assert params["fit"]["neutral_pwm_us"] == neutral
+    assert params["plateaus"]["pwm_tolerance_us"] == command.tolerance
 
 
 _WORD = st.text(alphabet=st.sampled_from("abcdefhijklmopqrstuvwxyzABCDEFHIJKLMOPQRSTUVWXYZ"),
