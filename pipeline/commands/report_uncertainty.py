@@ -26,13 +26,9 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.core.io import Provenance, read_json, read_table, write_text
     from pipeline.core.manifest import load_campaign
     from pipeline.report import latex
-    from pipeline.report.sensitivity import (
-        indices_table,
-        mse_figure,
-        page_sections,
-        summary_table,
-    )
-    from pipeline.report.views import environment, figure_view, provenance_view
+    from pipeline.report.sensitivity import indices_table, summary_table
+    from pipeline.report.sensitivity_page import sensitivity_page
+    from pipeline.report.views import provenance_view
     from pipeline.uncertainty.layout import bands_path, document_path
 
     if args.out.suffix != ".html":
@@ -55,13 +51,9 @@ def run(args: argparse.Namespace) -> int:
     for table in (indices, summary):
         write_text(export / f"{table.id}.tex", latex.booktabs(table, wide=True), prov)
         write_text(export / f"{table.id}.csv", table.to_csv(), prov)
-    write_page(args.out, lambda: environment().get_template("sensitivity.html").render(
-        campaign=campaign.name, method=doc.get("method", ""), summary=summary, indices=indices,
-        mse=figure_view(mse_figure(doc["runs"]), "mse-distributions",
-                        "MSE distributions", "Primary MSE of every draw (box 25-75 %, "
-                        "whiskers 5-95 %) and the nominal MSE (diamond), per run."),
-        sections=page_sections(doc, bands, figure_view),
-        prov=provenance_view(prov.record(), "reconflab report-uncertainty "
-                             f"{args.manifest} --processed {args.processed} --out {args.out}"),
-    ), prov)
+    command = (f"reconflab report-uncertainty {args.manifest} --processed {args.processed} "
+               f"--out {args.out}")
+    write_page(args.out, lambda: sensitivity_page(
+        campaign.name, doc, bands, summary, indices, provenance_view(prov.record(), command)),
+        prov)
     return 0
