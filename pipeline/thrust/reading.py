@@ -43,7 +43,7 @@ def read_input(path: Path, kind: str = "auto", time_column: str = "t",
         raise ThrustFitError(path, "no data rows")
     if kind != "auto":
         return kind, df
-    if is_stand_export(df.columns):
+    if is_stand_export([str(c) for c in df.columns]):
         return "stand", df
     if time_column not in df.columns:
         return ("log" if sample_rate_hz is not None else "table"), df

@@ -40,7 +40,8 @@ def check_force_unit(columns: list[str], unit: str, source: str) -> None:
 
 def _cells(request: FileRequest, df: pd.DataFrame, source: str) -> list[str]:
     """The cell columns; a log without any is read from its one force column."""
-    cells = list(request.cells) if request.cells is not None else cell_columns(df.columns)
+    cells = (list(request.cells) if request.cells is not None
+             else cell_columns([str(c) for c in df.columns]))
     if cells:
         return cells
     force = request.force_column
@@ -72,7 +73,7 @@ def log_calibration(request: FileRequest, df: pd.DataFrame, source: str, neutral
         units = request.force_unit
         check_force_unit(cells, units, source)
     elif len(stated) == 1 and None not in stated:
-        units = stated.pop()  # as the names state (weight[g] -> gf)
+        units = next(u for u in stated if u is not None)  # as named (weight[g] -> gf)
     elif stated - {None}:
         raise ThrustFitError(source, f"the cells {', '.join(cells)} state different units "
                                      f"or none; give --force-unit")
