@@ -38,6 +38,7 @@ from pipeline.identify.free import (
     unique,
 )
 from pipeline.identify.pool import SimulationPool, fork_map
+from pipeline.identify.priors import sweep_parameters
 from pipeline.identify.problem import RunProblem, prepare
 from pipeline.identify.settings import IdentifySettings, ParameterSpec, Split, split_runs
 from pipeline.runsim.inputs import sim_inputs, with_fits
@@ -249,7 +250,8 @@ def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed:
                                     d.comparison))
     with SimulationPool(problems, workers) as pool:
         fit = identify(problems, params, pool, max_evaluations=settings.max_evaluations,
-                       correlation_limit=settings.correlation_limit, progress=progress)
+                       correlation_limit=settings.correlation_limit, progress=progress,
+                       sweep=sweep_parameters(campaign))
     names = [*split.training, *split.validation]
     if progress:
         progress(f"redoing {len(names)} run simulations and comparisons")

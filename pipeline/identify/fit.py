@@ -12,17 +12,20 @@ identifiability check that holds what the runs cannot tell.
 2. :func:`scipy.optimize.least_squares` (``trf``, bounds, ``x_scale`` the parameter scales)
    over the stacked weighted residuals of every training run and the prior rows, the runs'
    simulations in parallel (:mod:`pipeline.identify.pool`).
-3. At the solution the Jacobian again, the sandwich covariance
-   (:mod:`pipeline.identify.covariance`) and the same check; a pair found only now is
+3. At the solution the Jacobian again and the same check; a pair found only now is
    held and the fit repeated once.
+4. The covariance and the reported intervals (:mod:`pipeline.identify.intervals`: the HAC
+   sandwich with per-parameter degrees of freedom, the held parameters' spreads, the runs as
+   clusters, profile intervals); the residual diagnostics (:mod:`pipeline.identify.covariance`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -35,6 +38,7 @@ from pipeline.identify.free import (
     is_nuisance,
     run_values,
 )
+from pipeline.identify.intervals import Intervals, compute_intervals, held_spreads_of
 from pipeline.identify.pool import SimulationPool
 from pipeline.identify.problem import RunProblem
 
@@ -105,6 +109,8 @@ class FitResult:
         evaluations: residual evaluations of the least squares. jacobians: Jacobians.
         simulations: simulations run. message: the optimiser's.
         elapsed_s: wall time of the fit, s.
+        intervals: the reported intervals (None when not computed); ``covariance.matrix``
+            is then their final covariance.
     """
 
     parameters: tuple[FreeParameter, ...]
@@ -122,6 +128,7 @@ class FitResult:
     simulations: int
     message: str
     elapsed_s: float
+    intervals: Intervals | None = None
 
 
 def scale_of(p: FreeParameter) -> float:
@@ -291,8 +298,11 @@ def with_nuisance_prior(p: FreeParameter, problems: Sequence[RunProblem]) -> Fre
 def identify(problems: Sequence[RunProblem], params: Sequence[FreeParameter],
              pool: SimulationPool, *, max_evaluations: int = 40,
              correlation_limit: float = 0.95,
-             progress: Callable[[str], None] | None = None) -> FitResult:
-    """Fit ``params`` to the training ``problems`` (module docstring: the steps)."""
+             progress: Callable[[str], None] | None = None,
+             sweep: Mapping[str, Any] | None = None, intervals: bool = True) -> FitResult:
+    """Fit ``params`` to the training ``problems`` (module docstring: the steps).
+    ``sweep``: the ``[uncertainty.parameters]`` distributions (a held parameter's spread,
+    :mod:`pipeline.identify.priors`); ``intervals``: compute the reported intervals."""
     from pipeline.core.errors import CompareError
 
     t0 = time.monotonic()
@@ -340,10 +350,22 @@ def identify(problems: Sequence[RunProblem], params: Sequence[FreeParameter],
     evals += obj.evaluations
     jacs_n += obj.jacobians
     cov = sandwich(_blocks(obj, x[active], jacs), obj.prior_jacobian())
+    found = None
+    if intervals:
+        if progress:
+            progress("intervals: sandwich, held spreads, runs as clusters, profiles")
+        spreads = held_spreads_of(params, x, held, lambda j: any(
+            params[j].moves(pr.run, pr.vehicles) for pr in problems), sweep or {})
+
+        def held_jacobians(cols: Sequence[int]) -> list[np.ndarray]:
+            return Objective(problems, params, x, cols, pool, None, t0).run_jacobians(x[cols])
+
+        found = compute_intervals(obj, x[active], jacs, spreads, held_jacobians)
+        cov = dataclasses.replace(cov, matrix=found.matrix)
     J = np.vstack([*jacs, obj.prior_jacobian()])
     scale = np.array([scale_of(params[j]) for j in active])
     sv = np.linalg.svd(J * scale, compute_uv=False)
     terms = obj.terms(x[active])
     return FitResult(tuple(params), x, tuple(active), held, cov, sv, terms.cost,
                      start_cost, terms, start_terms, evals, jacs_n, pool.simulations,
-                     str(result.message), time.monotonic() - t0)
+                     str(result.message), time.monotonic() - t0, found)
