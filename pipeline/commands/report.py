@@ -137,6 +137,7 @@ def register_identify(sub: argparse._SubParsersAction) -> None:
 def identify_page(args: argparse.Namespace) -> int:
     from pipeline.core.manifest import load_campaign
     from pipeline.report import identified
+    from pipeline.report.identified_intervals import interval_tables
     from pipeline.report.render import environment, figure_view
 
     check_out(args.out, ".html")
@@ -183,5 +184,6 @@ def identify_page(args: argparse.Namespace) -> int:
         evaluations=doc.get("iterations", ""),
         parameter_table=identified.parameter_table(doc, truth),
         mse_table=identified.mse_table(doc),
+        interval_tables=interval_tables(doc),
         correlation=corr, overlays=overlays), prov)
     return 0

@@ -19,7 +19,8 @@ the variance is ``q / sum w*_i`` and the quantile ``t_{0.975, k-1}``. (The modif
 ``max(1, q)`` of Roever, Knapp and Friede 2015 held the mean of three disagreeing runs in
 98.6 % of 500 draws, too wide; the plain form in the 3-sd band around 95 %,
 tests/identify/test_identify_intervals.py.) The interval stays centred on the pooled
-(joint) estimate and is never narrower than the pooled sandwich's. Per-run parameters (``runs.RUN...``) are exempt: they have one run.
+(joint) estimate and is never narrower than the pooled sandwich's. Per-run parameters
+(``runs.RUN...``) are exempt: they have one run.
 """
 
 from __future__ import annotations

@@ -11,16 +11,20 @@ from pipeline.core.errors import CompareError
 from pipeline.core.io import read_json
 from pipeline.identify.campaign import Identification
 from pipeline.identify.covariance import Z95
-from pipeline.identify.fit import CostTerms
+from pipeline.identify.fit import CostTerms, FitResult
+from pipeline.identify.intervals import PROFILE, ParameterInterval
 
 METHOD = ("bounded nonlinear least squares (scipy.optimize.least_squares, trf) over the "
           "run-matched simulations of all training runs at once; residual: measured minus "
           "simulated primary channels of each comparison (same window and frame alignment), "
           "each over its noise level, plus (x - prior) / prior_sd rows; covariance: "
-          "sandwich with each run channel's score scaled by its residual's integrated "
-          "autocorrelation time (Geyer; filtered, correlated residuals), 95 % interval "
-          "estimate +- 1.96 sd; a parameter not excited or moving with another at |r| above "
-          "the limit is held at its prior (else start) value")
+          "sandwich with a HAC middle from each run's score series (Parzen kernel, "
+          "Andrews' AR(1) bandwidth), the held parameters' spreads propagated (G Sigma_h "
+          "G^T), a Hartung-Knapp random-effects interval for a shared parameter the runs "
+          "disagree on, profile intervals near a bound or for a non-quadratic cost; 95 % "
+          "interval estimate +- t_{0.975, nu} sd with Satterthwaite's nu (docs/identify.md, "
+          "Intervals); a parameter not excited or moving with another at |r| above the "
+          "limit is held at its prior (else start) value")
 
 
 def _terms(t: CostTerms) -> dict[str, Any]:
@@ -84,7 +88,17 @@ def identification_document(ident: Identification, vehicle_files: Mapping[str, s
             "prior": None if p.prior is None else {"mean": p.prior[0], "sd": p.prior[1]},
             "scope": "run" if p.run else "vehicle",
         }
-        if j in order:
+        if j in order and fit.intervals is not None:
+            pi = fit.intervals.parameters[order[j]]
+            entry.update(interval_entry(pi), status="fitted")
+            entry["prior_z"] = prior_z(float(fit.x[j]), p.prior)
+            notes = estimate_notes(float(fit.x[j]), p.bounds, p.prior, p.unit)
+            if pi.method == PROFILE:  # the profile interval is the summary at a bound
+                notes = [n if not n.startswith("at a bound") else
+                         "at a bound: profile-likelihood interval" for n in notes]
+            if notes:
+                entry["note"] = "; ".join(notes)
+        elif j in order:
             s = float(sd[order[j]])
             entry.update(sd=s, ci95=[float(fit.x[j]) - Z95 * s, float(fit.x[j]) + Z95 * s],
                          status="fitted")
@@ -129,6 +143,43 @@ def identification_document(ident: Identification, vehicle_files: Mapping[str, s
         "mse_after": {r: {**_mse(d.comparison), "role": roles[r]}
                       for r, d in ident.after.items()},
         "vehicle_files": dict(vehicle_files),
+        **({} if fit.intervals is None else intervals_document(fit)),
+    }
+
+
+def interval_entry(pi: ParameterInterval) -> dict[str, Any]:
+    """A fitted parameter's interval keys (docs/formats.md, identification JSON)."""
+    return {"sd": pi.sd, "ci95": [pi.lower, pi.upper], "interval_method": pi.method,
+            "dof": pi.dof, "quantile": pi.quantile, "sd_conditional": pi.conditional_sd,
+            "sd_held": pi.held_sd}
+
+
+def intervals_document(fit: FitResult) -> dict[str, Any]:
+    """What the intervals rest on: each run's score bandwidth and degrees of freedom, the
+    held parameters' spreads and the fitted values' sensitivity to them, the per-run
+    estimates with the heterogeneity test, the profiles."""
+    iv = fit.intervals
+    assert iv is not None
+    names = [fit.parameters[j].name for j in fit.fitted]
+    return {
+        "covariance_conditional": iv.conditional.tolist(),
+        "score_runs": [{"run": r.run, "samples": r.samples, "bandwidth_samples": r.bandwidth,
+                        "dof": r.dof} for r in iv.runs],
+        "held_spreads": [{"name": h.name, "value": h.value, "sd": h.sd, "source": h.source,
+                          "sensitivity": {n: float(g) for n, g in
+                                          zip(names, iv.sensitivity[:, i], strict=True)
+                                          if abs(g) * h.sd > 0}}
+                         for i, h in enumerate(iv.held)],
+        "heterogeneity": [{"name": names[h.index], "runs": [{"run": r.run,
+                                                             "estimate": r.estimate,
+                                                             "sd": r.sd} for r in h.runs],
+                           "q": h.q, "dof": h.dof, "p": h.p, "i2": h.i2, "tau": h.tau,
+                           "random_mean": h.random_mean, "hk_sd": h.hk_sd,
+                           "heterogeneous": h.heterogeneous} for h in iv.heterogeneity],
+        "profiles": [{"name": names[pf.index], "reason": pf.reason, "lower": pf.lower,
+                      "upper": pf.upper, "at_bound": pf.at_bound,
+                      "points": [list(x) for x in pf.points]} for pf in iv.profiles],
+        "profile_tested": iv.tested,
     }
 
 

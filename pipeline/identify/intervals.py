@@ -161,8 +161,8 @@ def compute_intervals(obj: Any, z: np.ndarray, jacs: Sequence[np.ndarray],
     cost_of = _delta_cost(obj, z, residuals, prior_values)
     reasons = {k: "near a bound" for k in dirs
                if min(z[k] - lo[k], hi[k] - z[k]) < t[k] * data_sd[k]}
-    tested = [k for k in dirs if k not in reasons and profile_test and not
-              params[active[k]].path.startswith(("alignment.", "initial."))]
+    tested = [k for k in dirs if k not in reasons and profile_test and
+              params[active[k]].run is None]
     if tested:
         pts = [path(z, dirs[k], s * t[k] * data_sd[k], lo, hi) for k in tested for s in (-1, 1)]
         dc = cost_of(pts)

@@ -17,8 +17,9 @@ meets it first.
 
 The test of non-quadratic: ``D(+-t sd) / t^2`` on either side outside
 [1 / :data:`NONQUADRATIC`, :data:`NONQUADRATIC`] (the quadratic's interval end off by more than
-about 20 %); tested for the module parameters only (the alignment and initial-attitude
-nuisances are small angles and shifts, quadratic at the noise level), one point per side.
+about 20 %); tested for the vehicle parameters only (a run's alignment, initial attitude and
+thruster misalignment are small angles and shifts, quadratic at the noise level), one point
+per side.
 """
 
 from __future__ import annotations

@@ -62,10 +62,11 @@ def parameter_table(doc: Mapping[str, Any],
                   Column("sd", "Std. dev."), *truth_columns, Column("paper", "Paper"),
                   Column("status", "Status", fmt="text")),
                  tuple(rows), notes=(
-                     "95 % interval: estimate +- 1.96 sd, sd from the sandwich covariance "
-                     "(each channel's information divided by its residual's autocorrelation "
-                     "time); a held parameter stays at its "
-                     "prior (else vehicle-file) value.", *truth_notes, *conflict_notes(doc)))
+                     "95 % interval: estimate +- t sd (t on the parameter's effective degrees "
+                     "of freedom; sd: the sandwich with the held parameters' spreads), a "
+                     "random-effects or profile-likelihood interval where stated (Intervals, "
+                     "below); a held parameter stays at its prior (else vehicle-file) value.",
+                     *truth_notes, *conflict_notes(doc)))
 
 
 def cost_facts(doc: Mapping[str, Any]) -> list[tuple[str, str]]:
