@@ -159,3 +159,28 @@ def test_nonquadratic_and_crossing():
     assert nonquadratic(4.0, 9.0, 2.0) and nonquadratic(2.0, 4.0, 2.0)
     assert crossing([0, 1, 2], [0, 1, 4], 1.5) == pytest.approx(1.5)
     assert crossing([0, 1, 2], [0, 0, 0], 1.5) is None
+
+
+def test_page_tables_show_methods_runs_and_held_spreads():
+    from pipeline.report.identified_intervals import interval_tables
+
+    doc = {
+        "parameters": [
+            {"name": "v.k", "estimate": 1.0, "sd": 0.2, "interval_method": "random-effects-hk",
+             "dof": 2.0, "quantile": 4.3, "sd_conditional": 0.1, "sd_held": 0.05},
+            {"name": "v.h", "estimate": 3.0, "sd": None, "status": "held: ..."}],
+        "score_runs": [{"run": "a", "bandwidth_samples": 14.0, "dof": 120.0}],
+        "heterogeneity": [{"name": "v.k", "runs": [{"run": "a", "estimate": 0.8, "sd": 0.1},
+                                                  {"run": "b", "estimate": 1.3, "sd": 0.1}],
+                           "q": 12.5, "dof": 1, "p": 0.0004, "i2": 0.92, "tau": 0.34,
+                           "random_mean": 1.05, "hk_sd": 0.25, "heterogeneous": True}],
+        "held_spreads": [{"name": "v.h", "value": 3.0, "sd": 0.3, "source": "default",
+                          "sensitivity": {"v.k": -0.5}}],
+    }
+    methods, runs, held = interval_tables(doc)
+    assert methods.rows == (("v.k", "random effects (HK)", 2.0, 4.3, 0.1, 0.05, 0.2),)
+    assert [r[1] for r in runs.rows] == ["pooled", "a", "b"]
+    assert runs.rows[0][-1] == "widened (random effects)"
+    assert held.rows[0][:5] == ("v.h", 3.0, 0.3, "default", "v.k")
+    assert held.rows[0][5] == pytest.approx(0.5 * 0.3 / 0.2)
+    assert interval_tables({"parameters": []}) == []
