@@ -9,7 +9,11 @@ Seeds: decays 7_500_000 + i, steps 7_500_500 + i (i < 500; the generator also dr
 truth from 1000 + seed and 2000 + seed: 7_501_000.. and 7_502_500..), used nowhere else.
 Per checked quantity: coverage (held cases count as misses and are reported, as are
 estimates at a bound), its 3-binomial-sd band around 95 % (92.1-97.9 % at 500), and the
-Monte-Carlo sd of the errors over the mean reported sd (target 0.85-1.18). Writes
+Monte-Carlo sd of the errors over the mean reported sd (target 0.85-1.18), for the reported
+interval and for the one given the held values (the generator keeps a held parameter's truth
+at its held value, so the reported interval, which adds the held spread, is wider by design
+where a held parameter moves the fit: the thrust step's N_r, not excited, held with its
+default 10 % spread, moves the thruster yaw). Writes
 benchmarks/results/bench_identify_coverage.json.
 """
 
@@ -55,7 +59,9 @@ def main() -> int:
                 print(f"  {name}: coverage {v['covered']}/{v['cases']} = {v['coverage']:.1%} "
                       f"(3-sd band {v['band'][0]:.1%}-{v['band'][1]:.1%}); MC sd / mean sd "
                       f"{v['sd_ratio']:.3f}; z rms {v['z_rms']:.3f}; held {v['held']}, at a "
-                      f"bound {v['at_bound']}; methods {v['methods']}")
+                      f"bound {v['at_bound']}; methods {v['methods']}; given the held values: "
+                      f"{v['conditional_covered']}/{v['cases']}, MC sd / mean sd "
+                      f"{v['conditional_sd_ratio']:.3f}")
     result["wall_s"] = time.perf_counter() - t0
     print(f"total {result['wall_s']:.0f} s")
     out = ROOT / "benchmarks" / "results"

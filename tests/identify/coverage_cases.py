@@ -46,7 +46,10 @@ def records(case: g.Case, names: tuple[str, ...]) -> dict[str, dict[str, Any]]:
         at_bound = min(fit.x[j] - lo, hi - fit.x[j]) <= 1e-6 * (hi - lo)
         out[name] = {"held": False, "at_bound": bool(at_bound), "truth": truth,
                      "estimate": float(fit.x[j]), "sd": pi.sd, "lower": pi.lower,
-                     "upper": pi.upper, "method": pi.method, "dof": pi.dof}
+                     "upper": pi.upper, "method": pi.method, "dof": pi.dof,
+                     "sd_conditional": pi.conditional_sd,
+                     "conditional": [float(fit.x[j]) - pi.quantile * pi.conditional_sd,
+                                     float(fit.x[j]) + pi.quantile * pi.conditional_sd]}
     if names == DECAY and all(not out[n]["held"] for n in names):
         ks = [fit.fitted.index(index.index(n)) for n in names]
         grad = np.array([1.0, g.EQUIVALENT * case.velocity_amplitude])
@@ -56,9 +59,13 @@ def records(case: g.Case, names: tuple[str, ...]) -> dict[str, dict[str, Any]]:
         t = float(stats.t.ppf(0.975, dof))
         est = g.equivalent_linear(case, out[names[0]]["estimate"], out[names[1]]["estimate"])
         truth = g.equivalent_linear(case, case.truth[names[0]], case.truth[names[1]])
+        Cc = iv.conditional[np.ix_(ks, ks)]
+        sdc = math.sqrt(float(grad @ Cc @ grad))
         out[EQUIVALENT] = {"held": False, "at_bound": False, "truth": truth, "estimate": est,
                            "sd": sd, "lower": est - t * sd, "upper": est + t * sd,
-                           "method": "sandwich-t (linearised)", "dof": dof}
+                           "method": "sandwich-t (linearised)", "dof": dof,
+                           "sd_conditional": sdc,
+                           "conditional": [est - t * sdc, est + t * sdc]}
     return out
 
 
@@ -75,7 +82,10 @@ def step_records(seed: int) -> dict[str, dict[str, Any]]:
 def summary(cases: list[dict[str, dict[str, Any]]]) -> dict[str, dict[str, Any]]:
     """Per name: cases, held, at a bound, covered (a held case counts as not covered),
     coverage, its binomial 3-sd band around 95 %, and the Monte-Carlo sd of the errors over
-    the mean reported sd (fitted cases)."""
+    the mean reported sd (fitted cases); the same for the interval conditional on the held
+    values (``conditional_*``: these cases' held truths sit at their held values, so the
+    reported interval, which adds the held spreads, is wider by design where a held
+    parameter moves the fit)."""
     out = {}
     for name in cases[0]:
         rs = [c[name] for c in cases if name in c]
@@ -95,4 +105,10 @@ def summary(cases: list[dict[str, dict[str, Any]]]) -> dict[str, dict[str, Any]]
                      float("nan"),
                      "methods": {m: sum(r["method"] == m for r in fitted)
                                  for m in sorted({r["method"] for r in fitted})}}
+        inside_c = sum(r["conditional"][0] <= r["truth"] <= r["conditional"][1]
+                       for r in fitted)
+        sdc = np.array([r["sd_conditional"] for r in fitted])
+        out[name].update(conditional_covered=int(inside_c), conditional_coverage=inside_c / n,
+                         conditional_sd_ratio=float(np.std(err, ddof=1) / np.mean(sdc))
+                         if len(fitted) > 1 else float("nan"))
     return out

@@ -7,7 +7,11 @@ benchmarks/bench_identify_coverage.py.
 Bounds from the spread of 40 draws: a 95 % interval holds the truth in 38 of 40 on average,
 binomial sd 1.38, so at least 34 (three sd below; a held case counts as a miss); at 40 the
 count cannot be too high, so the two-sided check is the MC sd of the errors over the mean
-reported sd, within 1 +- 3 / sqrt(2 * 39) (0.66-1.34): an interval inflated 1.5 times fails.
+sd, within 1 +- 3 / sqrt(2 * 39) (0.66-1.34): an interval inflated 1.5 times fails. That is
+checked on the sd given the held values (the generator keeps a held parameter's truth at its
+held value, so the reported sd, which adds the held spreads, is wider by design where a held
+parameter moves the fit: the step's unexcited N_r with its default 10 % spread moves the
+thruster yaw); the reported sd must not be narrower.
 """
 
 from __future__ import annotations
@@ -44,4 +48,6 @@ def test_reported_intervals_cover_two_sided(summaries, name):
     print(name, s)
     assert s["cases"] == CASES
     assert s["covered"] >= MIN_COVERED, s
-    assert RATIO_BAND[0] <= s["sd_ratio"] <= RATIO_BAND[1], s
+    assert s["conditional_covered"] >= MIN_COVERED, s
+    assert RATIO_BAND[0] <= s["conditional_sd_ratio"] <= RATIO_BAND[1], s
+    assert s["sd_ratio"] <= RATIO_BAND[1], s
