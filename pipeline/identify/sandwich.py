@@ -59,16 +59,16 @@ def parzen(x: np.ndarray) -> np.ndarray:
 
 
 def long_run(g: np.ndarray, bandwidth: float) -> np.ndarray:
-    """``sum_{|k| < L} w(k/L) Gamma_k`` of the score series ``g`` (n, p)."""
+    """``sum_{|k| < L} w(k/L) Gamma_k`` of the score series ``g`` (n, p), every lag's
+    cross-covariance at once by FFT (a model error can make ``L`` thousands of samples)."""
     n = g.shape[0]
-    S = g.T @ g
-    for k in range(1, min(int(np.ceil(bandwidth)), n)):
-        w = float(parzen(np.array(k / bandwidth)))
-        if w <= 0.0:
-            break
-        G = g[:-k].T @ g[k:]
-        S = S + w * (G + G.T)
-    return S
+    K = min(int(np.ceil(bandwidth)), n)
+    w = parzen(np.arange(K) / bandwidth)
+    F = np.fft.rfft(g, 2 * n, axis=0)
+    # Gamma_k[a, b] = sum_t g_ta g_(t+k)b at index k of the inverse transform
+    gamma = np.fft.irfft(np.conj(F)[:, :, None] * F[:, None, :], 2 * n, axis=0)[:K]
+    S = np.tensordot(w, gamma, axes=(0, 0))
+    return S + S.T - w[0] * gamma[0]
 
 
 @dataclass(frozen=True)
@@ -135,7 +135,9 @@ def run_score(run: str, J: np.ndarray, e: np.ndarray, channels: int, moved: int)
     L = float(np.clip(BANDWIDTH_PER_LAG * max(m for _, m in seq), 1.0, max(n - 1, 1)))
     n_eff = n / tau
     room = max(n_eff - moved, 1.0)
-    S = long_run(g, L) * (n_eff / room)
+    cols = np.flatnonzero(np.any(g != 0.0, axis=0))  # the parameters the run moves
+    S = np.zeros((p, p))
+    S[np.ix_(cols, cols)] = long_run(g[:, cols], L) * (n_eff / room)
     dof = min(2.0 * n / (L * PARZEN_C2), room)
     return RunScore(run, n, L, float(dof), S)
 

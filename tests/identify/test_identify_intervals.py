@@ -17,7 +17,7 @@ from scipy.signal import butter, sosfiltfilt
 from pipeline.identify.clusters import RunEstimate, heterogeneity
 from pipeline.identify.priors import held_covariance, held_spread, sweep_sd
 from pipeline.identify.profile import crossing, direction, nonquadratic, profile_interval
-from pipeline.identify.sandwich import hac_sandwich, parzen
+from pipeline.identify.sandwich import hac_sandwich, long_run, parzen
 
 
 def band(n: int) -> tuple[float, float]:
@@ -49,6 +49,18 @@ def _line_draws(n: int, draws: int, cutoff: float, seed: int):
 
 def test_parzen_window():
     assert parzen(np.array([0.0, 0.5, 1.0, 1.5])) == pytest.approx([1.0, 0.25, 0.0, 0.0])
+
+
+def test_long_run_by_fft_is_the_lag_sum():
+    rng = np.random.default_rng(7_490_030)
+    g = rng.normal(size=(300, 4))
+    g[:, 1] += np.roll(g[:, 0], 3)
+    L = 17.3
+    S = g.T @ g
+    for k in range(1, 18):
+        G = g[:-k].T @ g[k:]
+        S = S + float(parzen(np.array(k / L))) * (G + G.T)
+    assert long_run(g, L) == pytest.approx(S, rel=1e-10, abs=1e-9)
 
 
 @pytest.mark.parametrize("n, seed", [(400, 7_490_000), (800, 7_490_001)])
