@@ -156,7 +156,10 @@ def compute_intervals(obj: Any, z: np.ndarray, jacs: Sequence[np.ndarray],
     lo = np.array([params[j].bounds[0] for j in active])
     hi = np.array([params[j].bounds[1] for j in active])
     data_sd = np.sqrt(np.clip(np.diag(hac.matrix), 0.0, None))
-    dirs = {k: direction(hac.A_inv, k, data_sd, GRID[-1] * t[k] * data_sd[k])
+    # "negligible" in the curvature's sd: the sandwich's can be many times larger (model
+    # error), and a path that leaves such a parameter behind climbs the cost far too fast
+    curv_sd = np.sqrt(np.clip(np.diag(hac.A_inv), 0.0, None))
+    dirs = {k: direction(hac.A_inv, k, curv_sd, GRID[-1] * t[k] * data_sd[k])
             for k in range(p) if data_sd[k] > 0}
     cost_of = _delta_cost(obj, z, residuals, prior_values)
     reasons = {k: "near a bound" for k in dirs

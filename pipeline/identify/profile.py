@@ -5,7 +5,8 @@ visibly not quadratic along the parameter.
 The profile is taken along the linearised profile path ``x(d) = x_hat + d A^-1 e_j /
 (A^-1)_jj`` (the other parameters at their conditional optimum for a cost quadratic in them;
 exact for such a cost, one simulation per run and point, no refit; the parameters the path
-moves by less than :data:`NEGLIGIBLE` of their sd are left where they are, so a point
+moves by less than :data:`NEGLIGIBLE` of their curvature sd ``sqrt((A^-1)_kk)`` are left
+where they are, so a point
 simulates only the runs it really moves). With the sandwich's
 variance ``C_jj`` and the Gauss-Newton one ``(A^-1)_jj`` the cost is calibrated as in a
 composite likelihood (Chandler and Bate 2007): ``D(d) = 2 (cost(d) - cost(0)) (A^-1)_jj /
@@ -54,7 +55,8 @@ class Profile:
 
 def direction(A_inv: np.ndarray, j: int, sd: np.ndarray, reach: float) -> np.ndarray:
     """Parameter ``j``'s linearised profile path per unit of it: ``A^-1 e_j / (A^-1)_jj``,
-    with the parameters it moves by less than :data:`NEGLIGIBLE` of their sd over ``reach``
+    with the parameters it moves by less than :data:`NEGLIGIBLE` of their ``sd`` (the
+    curvature's, ``sqrt((A^-1)_kk)``) over ``reach``
     left out (so that a point simulates only the runs the path really moves)."""
     step = A_inv[:, j] / A_inv[j, j]
     with np.errstate(divide="ignore", invalid="ignore"):
