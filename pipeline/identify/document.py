@@ -19,12 +19,13 @@ METHOD = ("bounded nonlinear least squares (scipy.optimize.least_squares, trf) o
           "simulated primary channels of each comparison (same window and frame alignment), "
           "each over its noise level, plus (x - prior) / prior_sd rows; covariance: "
           "sandwich with a HAC middle from each run's score series (Parzen kernel, "
-          "Andrews' AR(1) bandwidth), the held parameters' spreads propagated (G Sigma_h "
-          "G^T), a Hartung-Knapp random-effects interval for a shared parameter the runs "
-          "disagree on, profile intervals near a bound or for a non-quadratic cost; 95 % "
-          "interval estimate +- t_{0.975, nu} sd with Satterthwaite's nu (docs/identify.md, "
-          "Intervals); a parameter not excited or moving with another at |r| above the "
-          "limit is held at its prior (else start) value")
+          "bandwidth twice the lag of Geyer's sequence), the held parameters' spreads "
+          "propagated (G Sigma_h G^T), a Hartung-Knapp random-effects interval for a "
+          "shared parameter the runs disagree on, profile intervals near a bound or for a "
+          "non-quadratic cost; 95 % interval estimate +- t_{0.975, nu} sd with "
+          "Satterthwaite's nu (docs/identify.md, Intervals); a parameter not excited or "
+          "moving with another at |r| above the limit is held at its prior (else start) "
+          "value")
 
 
 def _terms(t: CostTerms) -> dict[str, Any]:

@@ -31,8 +31,9 @@ def method_table(doc: Mapping[str, Any]) -> Table | None:
                   Column("sd", "sd")),
                  tuple(rows), notes=(
                      "sandwich, t: estimate +- t sd, sd from the sandwich whose middle is each "
-                     "run's score long-run covariance (Parzen kernel, Andrews' AR(1) "
-                     f"bandwidth L; {runs}), t on Satterthwaite's degrees of freedom; random "
+                     "run's score long-run covariance (Parzen kernel, bandwidth L twice the "
+                     f"lag where Geyer's sequence of its residuals ends; {runs}), t on "
+                     "Satterthwaite's degrees of freedom; random "
                      "effects (HK): the runs disagree on a shared parameter (table below), "
                      "Hartung-Knapp interval on k - 1 dof; profile likelihood: near a bound or "
                      "a cost not quadratic, the calibrated profile's interval. sd from held: "
