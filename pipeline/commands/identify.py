@@ -7,6 +7,7 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,6 +37,22 @@ def make_silent() -> bool:
     return bool(first) and not first.startswith("-") and "=" not in first and "s" in first
 
 
+def sweep_parameters(campaign: Any) -> dict[str, Any]:
+    """``[uncertainty.parameters]`` of a campaign, name -> parsed distribution ({} without
+    one, or when it does not parse: the sweep's own stage names a bad table), for the held
+    parameters' spreads (pipeline/identify/priors.py)."""
+    if not getattr(campaign, "uncertainty", None):
+        return {}
+    from pipeline.core.errors import PipelineError
+    from pipeline.uncertainty.config import parse_config
+
+    try:
+        config = parse_config(campaign, campaign.uncertainty)
+    except PipelineError:
+        return {}
+    return {p.name: p for p in config.parameters}
+
+
 def run(args: argparse.Namespace) -> int:
     import model
     from pipeline.compare.result import write_comparison
@@ -62,7 +79,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"identify {campaign.name}: {text}", file=sys.stderr, flush=True)
 
     with located(args.manifest):
-        ident = identify_campaign(campaign, settings, args.processed, progress, args.workers)
+        ident = identify_campaign(campaign, settings, args.processed, progress, args.workers,
+                                  sweep_parameters(campaign))
     base = out.parent
     params = {"manifest": str(args.manifest), "identify": campaign.identify,
               "processed": args.processed}

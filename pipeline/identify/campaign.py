@@ -15,6 +15,7 @@ import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -38,7 +39,6 @@ from pipeline.identify.free import (
     unique,
 )
 from pipeline.identify.pool import SimulationPool, fork_map
-from pipeline.identify.priors import sweep_parameters
 from pipeline.identify.problem import RunProblem, prepare
 from pipeline.identify.settings import IdentifySettings, ParameterSpec, Split, split_runs
 from pipeline.runsim.inputs import sim_inputs, with_fits
@@ -210,8 +210,10 @@ class Identification:
 
 def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed: str,
                       progress: Callable[[str], None] | None = None,
-                      workers: int | None = None) -> Identification:
-    """Identify the campaign's parameters (module docstring)."""
+                      workers: int | None = None,
+                      sweep: Mapping[str, Any] | None = None) -> Identification:
+    """Identify the campaign's parameters (module docstring). ``sweep``: the
+    ``[uncertainty.parameters]`` distributions by name (a held parameter's spread)."""
     # a run whose build failed is listed on the campaign page; the fit goes on without it
     failed = {n for n, r in campaign.runs.items() if run_failure(
         run_outputs(campaign, r, processed).values()) is not None}
@@ -251,7 +253,7 @@ def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed:
     with SimulationPool(problems, workers) as pool:
         fit = identify(problems, params, pool, max_evaluations=settings.max_evaluations,
                        correlation_limit=settings.correlation_limit, progress=progress,
-                       sweep=sweep_parameters(campaign))
+                       sweep=sweep)
     names = [*split.training, *split.validation]
     if progress:
         progress(f"redoing {len(names)} run simulations and comparisons")

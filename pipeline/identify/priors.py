@@ -68,22 +68,6 @@ def held_spread(name: str, value: float, nominal: float, bounds: tuple[float, fl
     return HeldSpread(name, value, float(sd), "default")
 
 
-def sweep_parameters(campaign: Any) -> dict[str, Any]:
-    """``[uncertainty.parameters]`` of a campaign, name -> parsed distribution ({} without
-    one, or when it does not parse: the sweep's own stage reports that)."""
-    raw = getattr(campaign, "uncertainty", None)
-    if not raw:
-        return {}
-    from pipeline.core.errors import PipelineError
-    from pipeline.uncertainty.config import parse_config
-
-    try:
-        config = parse_config(campaign, raw)
-    except PipelineError:  # the sweep's own stage names a bad table, not the identification
-        return {}
-    return {p.name: p for p in config.parameters}
-
-
 def held_covariance(A_inv: np.ndarray, JtJh: np.ndarray, sd: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray]:
     """(G, G diag(sd^2) G^T): the fitted parameters' sensitivity to the held ones and the
