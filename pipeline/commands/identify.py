@@ -7,6 +7,7 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import model
 from pipeline.core.errors import CompareError, located
@@ -40,6 +41,22 @@ def make_silent() -> bool:
     return bool(first) and not first.startswith("-") and "=" not in first and "s" in first
 
 
+def sweep_parameters(campaign: Any) -> dict[str, Any]:
+    """``[uncertainty.parameters]`` of a campaign, name -> parsed distribution ({} without
+    one, or when it does not parse: the sweep's own stage names a bad table), for the held
+    parameters' spreads (pipeline/identify/priors.py)."""
+    if not getattr(campaign, "uncertainty", None):
+        return {}
+    from pipeline.core.errors import PipelineError
+    from pipeline.uncertainty.config import parse_config
+
+    try:
+        config = parse_config(campaign, campaign.uncertainty)
+    except PipelineError:
+        return {}
+    return {p.name: p for p in config.parameters}
+
+
 def run(args: argparse.Namespace) -> int:
     from pipeline.compare.result import write_comparison
     from pipeline.core.io import Provenance, write_json, write_table, write_text
@@ -63,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"identify {campaign.name}: {text}", file=sys.stderr, flush=True)
 
     with located(args.manifest):
-        ident = identify_campaign(campaign, settings, args.processed, progress, args.workers)
+        ident = identify_campaign(campaign, settings, args.processed, progress, args.workers,
+                                  sweep_parameters(campaign))
     base = out.parent
     params = {"manifest": str(args.manifest),
               "identify": None if campaign.identify is None else campaign.identify.table,

@@ -17,6 +17,7 @@ import dataclasses
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -244,8 +245,10 @@ def predict_validation(runs: Mapping[str, RunData], split: Split,
 
 def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed: str,
                       progress: Callable[[str], None] | None = None,
-                      workers: int | None = None) -> Identification:
-    """Identify the campaign's parameters (module docstring)."""
+                      workers: int | None = None,
+                      sweep: Mapping[str, Any] | None = None) -> Identification:
+    """Identify the campaign's parameters (module docstring). ``sweep``: the
+    ``[uncertainty.parameters]`` distributions by name (a held parameter's spread)."""
     # a run whose build failed is listed on the campaign page; the fit goes on without it
     failed = {n for n, r in campaign.runs.items() if run_failure(
         run_paths(campaign, r, processed).outputs()) is not None}
@@ -284,7 +287,8 @@ def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed:
                                     d.comparison))
     with SimulationPool(problems, workers) as pool:
         fit = identify(problems, params, pool, max_evaluations=settings.max_evaluations,
-                       correlation_limit=settings.correlation_limit, progress=progress)
+                       correlation_limit=settings.correlation_limit, progress=progress,
+                       sweep=sweep)
     names = [*split.training, *split.validation]
     if progress:
         progress(f"redoing {len(names)} run simulations and comparisons")

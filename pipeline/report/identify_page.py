@@ -10,6 +10,7 @@ from typing import Any
 
 from pipeline.core.manifest import Campaign
 from pipeline.report import identified, validation_tables
+from pipeline.report.identified_intervals import interval_tables
 from pipeline.report.truth import campaign_truth, truth_summary
 from pipeline.report.views import FigureView, ProvenanceView, environment, figure_view
 
@@ -66,4 +67,5 @@ def identify_page(campaign: Campaign, doc: Mapping[str, Any], processed: Path,
         mse_table=identified.mse_table(doc),
         validation_mse=validation_tables.validation_mse_table(doc),
         validation_estimated=validation_tables.estimated_table(doc),
+        interval_tables=interval_tables(doc),
         correlation=correlation_view(doc), overlays=overlays)
