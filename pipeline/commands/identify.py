@@ -7,11 +7,11 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 import model
 from pipeline.core.errors import CompareError, located
-from pipeline.core.manifest import load_campaign
+from pipeline.core.manifest import Campaign, load_campaign
+from pipeline.core.settings_uncertainty import Shared, Stated
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -41,20 +41,12 @@ def make_silent() -> bool:
     return bool(first) and not first.startswith("-") and "=" not in first and "s" in first
 
 
-def sweep_parameters(campaign: Any) -> dict[str, Any]:
+def sweep_parameters(campaign: Campaign) -> dict[str, Stated | Shared]:
     """``[uncertainty.parameters]`` of a campaign, name -> parsed distribution ({} without
-    one, or when it does not parse: the sweep's own stage names a bad table), for the held
-    parameters' spreads (pipeline/identify/priors.py)."""
-    if not getattr(campaign, "uncertainty", None):
-        return {}
-    from pipeline.core.errors import PipelineError
-    from pipeline.uncertainty.config import parse_config
-
-    try:
-        config = parse_config(campaign, campaign.uncertainty)
-    except PipelineError:
-        return {}
-    return {p.name: p for p in config.parameters}
+    one; the table was checked when the manifest was loaded), for the held parameters'
+    spreads (pipeline/identify/priors.py)."""
+    config = campaign.uncertainty
+    return {} if config is None else {p.name: p for p in config.parameters}
 
 
 def run(args: argparse.Namespace) -> int:

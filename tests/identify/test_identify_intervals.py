@@ -117,7 +117,7 @@ def test_hartung_knapp_covers_the_mean_when_runs_disagree():
 
 
 def test_held_spread_order_and_defaults():
-    from pipeline.uncertainty.config import Stated
+    from pipeline.core.settings_uncertainty import Stated
 
     assert held_spread("v.a", 2.0, 2.0, (0, 4), (2.0, 0.3), {}).source == "prior"
     s = held_spread("v.a", 2.0, 2.0, (0, 4), None,
