@@ -42,7 +42,7 @@ MODULE_REQUIRED = ("mass", "inertia", "added_mass", "r_g", "r_b", "linear_dampin
 THRUSTER_KEYS = {"name", "position", "direction", "K_L", "K_Q", "neutral", "deadband",
                  "deadband_form", "fit", "thrust_scale"}
 SCENARIO_KEYS = {"description", "duration", "rate", "current", "modules", "joints", "initial",
-                 "inputs", "solver"}
+                 "inputs", "solver", "connectors"}
 JOINT_KEYS = {"name", "a", "b", "r_a", "r_b", "rpy_rel_deg", "q_rel"}
 INITIAL_KEYS = {"position", "rpy_deg", "quaternion", "velocity"}
 INPUT_KEYS = {"kind", "steps", "t", "value", "interpolation"}
@@ -128,6 +128,8 @@ class Scenario:
         current: constant irrotational current, m/s, NED (Assumption 1).
         solver: integration settings.
         source: the file it came from (for error messages).
+        connectors: connector name -> its derived body (model.connectors.ConnectorBody);
+            each is also one of ``modules`` (no thrusters) with its two ``joints``.
     """
 
     modules: Mapping[str, ModuleParams]
@@ -139,9 +141,11 @@ class Scenario:
     current: tuple[float, float, float] = (0.0, 0.0, 0.0)
     solver: SolverSettings = field(default_factory=SolverSettings)
     source: str = "<scenario>"
+    connectors: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         src = self.source
+        object.__setattr__(self, "connectors", MappingProxyType(dict(self.connectors)))
         object.__setattr__(self, "modules", MappingProxyType(dict(self.modules)))
         object.__setattr__(self, "initial", MappingProxyType(dict(self.initial)))
         object.__setattr__(self, "inputs", MappingProxyType(dict(self.inputs)))
@@ -428,6 +432,16 @@ def load_scenario(path: str | Path) -> Scenario:
         except ModelError as err:
             raise ScenarioError(p, f"{where}: {err.message}") from err
 
+    connectors: dict[str, Any] = {}
+    if "connectors" in doc:
+        # model.connectors builds on this module's parsers, hence imported here
+        from model.connectors import connectors_from_mapping
+
+        connectors = connectors_from_mapping(doc["connectors"], modules, joints, p)
+        for name, body in connectors.items():
+            modules[name] = body.module
+            joints += [body.joint_a, body.joint_b]
+
     initial = {}
     raw_initial = _check_keys(p, "[initial]", doc.get("initial", {}), set(doc.get("initial", {})))
     for name, table in raw_initial.items():
@@ -457,6 +471,6 @@ def load_scenario(path: str | Path) -> Scenario:
     try:
         return Scenario(modules=modules, joints=tuple(joints), initial=initial, inputs=inputs,
                         duration=duration, rate=rate, current=current, solver=solver,
-                        source=str(p))
+                        source=str(p), connectors=connectors)
     except ModelError as err:
         raise ScenarioError(p, err.message) from err
