@@ -8,7 +8,10 @@ import numpy as np
 
 import model
 from model import InitialState, Joint, ModuleParams, Scenario, SolverSettings, ThrustCurve, Thruster
-from model.rotation import quat_from_rpy
+from model.composite import Composite
+from model.rotation import quat_from_matrix, quat_from_rpy, rotation_matrix
+from model.simulation import integrate, sample_times
+from model.system import System
 
 SCENARIOS = Path(model.__file__).parent / "scenarios"
 CURVE = ThrustCurve(K_L=3.123e-2, K_Q=2.52e-4)
@@ -69,3 +72,40 @@ def chain_scenario(n: int, rng: np.random.Generator, damping: bool = True, loop:
                                           np.zeros(6))}
     return Scenario(modules=modules, joints=tuple(joints), initial=initial, duration=1.0,
                     rate=10.0, solver=SolverSettings(**solver))
+
+
+def composite_for(system: System, y0: np.ndarray) -> tuple[Composite, np.ndarray]:
+    """The composite rigid body of ``system``'s modules as placed in state ``y0``, in the
+    first module's frame, and its initial state."""
+    s = system.split(y0)
+    R0 = s.R[0]
+    r = (s.p - s.p[0]) @ R0  # R0^T (p_i - p_0), row-wise
+    Q = np.einsum("ji,njk->nik", R0, s.R)
+    comp = Composite.build(system.modules, r, Q)
+    nu_c = s.nu[0]  # the reference module's frame is the composite frame
+    return comp, np.concatenate([s.p[0], s.u[0], nu_c])
+
+
+def assert_matches_composite(scenario: Scenario, duration: float, tol: float) -> None:
+    """The multi-body simulation of a rigid ``scenario`` equals its composite rigid body
+    (model.composite) to ``tol`` (m, rad, m/s) over ``duration`` s, having moved > 0.2 m."""
+    system = System(scenario)
+    t = sample_times(duration, 5.0)
+    traj = integrate(system, t)
+    comp, yc0 = composite_for(system, traj.y[0])
+    yc = comp.integrate(yc0, t, np.array(scenario.current), system.applied)
+    worst_p = worst_a = worst_v = 0.0
+    for y_mb, y_c in zip(traj.y, yc, strict=True):
+        s = system.split(y_mb)
+        pos, Rm, nu_m = comp.module_states(y_c[:3], rotation_matrix(y_c[3:7]), y_c[7:])
+        worst_p = max(worst_p, np.abs(s.p - pos).max())
+        dR = np.einsum("nji,njk->nik", s.R, Rm)
+        worst_a = max(worst_a, max(2 * np.linalg.norm(quat_from_matrix(d)[1:]) for d in dR))
+        worst_v = max(worst_v, np.abs(s.nu - nu_m).max())
+    # the motion is large (metres, radians), the agreement at integration tolerance
+    moved = np.abs(traj.y[-1, :3 * system.n] - traj.y[0, :3 * system.n]).max()
+    assert moved > 0.2
+    print(f"composite: moved {moved:.3g} m, errors {worst_p:.2e} m {worst_a:.2e} rad {worst_v:.2e}")
+    assert worst_p < tol, worst_p
+    assert worst_a < tol, worst_a
+    assert worst_v < tol, worst_v
