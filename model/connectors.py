@@ -78,8 +78,9 @@ class Geometry:
         owner = f"{self.shape} connector"
         if self.shape not in SHAPES:
             raise ParameterError("connector", f"shape must be one of {SHAPES}, got {self.shape!r}")
-        dims = {"box": {"size": self.size}, "sphere": {"diameter": self.diameter}}.get(
-            self.shape, {"diameter": self.diameter, "length": self.length})
+        dims: dict[str, Any] = {"diameter": self.diameter, "length": self.length}
+        if self.shape in ("box", "sphere"):
+            dims = {"size": self.size} if self.shape == "box" else {"diameter": self.diameter}
         for key, value in dims.items():
             for v in np.atleast_1d(value):
                 if not (math.isfinite(v) and v > 0):

@@ -14,8 +14,8 @@ from hypothesis import strategies as st
 from model_builders import SCENARIOS, assert_matches_composite
 
 import model
-from model.connectors import connector_from_mapping
-from model.errors import ScenarioError
+from model.connectors import Geometry, connector_from_mapping
+from model.errors import ParameterError, ScenarioError
 from model.joints import Joint
 from model.simulation import integrate, sample_times
 from model.system import System
@@ -288,3 +288,17 @@ def test_a_connector_replaces_the_joint_and_its_name_is_free(tmp_path):
         v=SCENARIOS / "vehicles" / "hydrostatic.toml") + TUBE + "density = 7850.0\n")
     with pytest.raises(ScenarioError, match=r"connectors\.A has the name of a module"):
         model.load_scenario(path)
+
+
+@pytest.mark.parametrize("kwargs", [
+    dict(shape="cone", diameter=0.1, length=1.0),
+    dict(shape="cylinder", diameter=0.0, length=1.0),
+    dict(shape="cylinder", diameter=0.1, length=-1.0),
+    dict(shape="tube", diameter=0.1, inner_diameter=0.1, length=1.0),
+    dict(shape="box", size=(0.1, 0.0, 0.1)),
+    dict(shape="sphere", diameter=math.nan),
+    dict(shape="cylinder", diameter=0.1, length=1.0, axis=3),
+])
+def test_geometry_refuses_what_is_not_a_body(kwargs):
+    with pytest.raises(ParameterError):
+        Geometry(**kwargs)
