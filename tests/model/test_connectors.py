@@ -17,6 +17,7 @@ import model
 from model.connectors import Geometry, connector_from_mapping
 from model.errors import ParameterError, ScenarioError
 from model.joints import Joint
+from model.parameters import scenario_with
 from model.simulation import integrate, sample_times
 from model.system import System
 
@@ -302,3 +303,15 @@ def test_a_connector_replaces_the_joint_and_its_name_is_free(tmp_path):
 def test_geometry_refuses_what_is_not_a_body(kwargs):
     with pytest.raises(ParameterError):
         Geometry(**kwargs)
+
+
+def test_a_connector_parameter_is_set_by_name_like_a_module_one():
+    """The connector is a module named after it, so scenario_with reaches its parameters
+    (``rod.quadratic_damping.X_uu``) and leaves the modules alone."""
+    sc = model.load_scenario(DATA / "rod_pair.toml")
+    changed = scenario_with(sc, {"rod.quadratic_damping.X_uu": 2.0, "rod.mass": 0.7})
+    assert changed.modules["rod"].quadratic_damping[0] == 2.0
+    assert changed.modules["rod"].mass == 0.7
+    assert changed.modules["A"] is sc.modules["A"] or np.array_equal(
+        changed.modules["A"].M, sc.modules["A"].M)
+    assert list(changed.connectors) == ["rod"]
