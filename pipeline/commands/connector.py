@@ -54,17 +54,19 @@ def rows(body: Any) -> list[str]:
     """One line per quantity: name, value, unit, and the rule or "measured"."""
     import numpy as np
 
+    from model.parameters import unit_of
     from model.params import SNAME_LINEAR, SNAME_QUADRATIC
 
     quantities = [
-        ("mass", body.mass, "kg"),
-        ("weight", body.weight, "N"),
-        ("buoyancy", body.buoyancy, "N"),
+        ("mass", body.mass, unit_of("mass")),
+        ("weight", body.weight, unit_of("weight")),
+        ("buoyancy", body.buoyancy, unit_of("buoyancy")),
         ("inertia", np.diag(body.inertia) if np.allclose(body.inertia, np.diag(
-            np.diag(body.inertia))) else body.inertia, "kg m^2"),
-        ("centre_of_buoyancy", body.centre_of_buoyancy, "m"),
+            np.diag(body.inertia))) else body.inertia, unit_of("inertia")),
+        ("centre_of_buoyancy", body.centre_of_buoyancy, unit_of("r_b")),
         ("added_mass", np.diag(body.added_mass) if np.allclose(body.added_mass, np.diag(
-            np.diag(body.added_mass))) else body.added_mass, "kg, kg m^2"),
+            np.diag(body.added_mass))) else body.added_mass,
+         f"{unit_of('added_mass.X')}, {unit_of('added_mass.K')}"),
         ("linear_damping", dict(zip(SNAME_LINEAR, body.linear_damping.tolist(), strict=True)),
          "SNAME"),
         ("quadratic_damping", dict(zip(SNAME_QUADRATIC, body.quadratic_damping.tolist(),
