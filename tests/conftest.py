@@ -16,6 +16,18 @@ def project_root() -> Path:
     return PROJECT_ROOT
 
 
+@pytest.fixture(scope="module")
+def dask_cluster():
+    """A Dask LocalCluster on the loopback address (two single-threaded workers in this
+    process, over TCP as a real cluster talks): the pipeline engine's Dask side, tested
+    without a network."""
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, protocol="tcp://",
+                      host="127.0.0.1", dashboard_address=None) as cluster:
+        yield cluster
+
+
 def pytest_configure(config: pytest.Config) -> None:
     """Warm-worker servers started by the tests' ``reconflab`` calls live in a folder of this
     session's own, idle out soon, and are stopped when the session ends."""

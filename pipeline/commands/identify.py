@@ -24,6 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, help="identification.json (default: "
                    "PROCESSED/<campaign>/identify/identification.json)")
     p.add_argument("--workers", type=int, help="simulation processes (default: usable cores)")
+    p.add_argument("--scheduler", metavar="ADDR",
+                   help="simulate on the Dask cluster of this scheduler (default: "
+                   "identify.scheduler; without either, the local processes)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr (also under "
                    "make -s)")
     p.set_defaults(func=run)
@@ -39,7 +42,8 @@ def make_silent() -> bool:
 def run(args: argparse.Namespace) -> int:
     import model
     from pipeline.compare.result import write_comparison
-    from pipeline.core.errors import located
+    from pipeline.core.engine import open_engine
+    from pipeline.core.errors import Origin, located
     from pipeline.core.io import Provenance, write_json, write_table, write_text
     from pipeline.core.manifest import load_campaign
     from pipeline.identify.campaign import identify_campaign
@@ -61,8 +65,11 @@ def run(args: argparse.Namespace) -> int:
         if not quiet:
             print(f"identify {campaign.name}: {text}", file=sys.stderr, flush=True)
 
-    with located(args.manifest):
-        ident = identify_campaign(campaign, settings, args.processed, progress, args.workers)
+    scheduler = args.scheduler or settings.scheduler
+    origins = {} if args.scheduler or not settings.scheduler else {
+        "scheduler": Origin(args.manifest, "identify.scheduler", settings.scheduler)}
+    with located(args.manifest, origins), open_engine(scheduler, args.workers) as engine:
+        ident = identify_campaign(campaign, settings, args.processed, progress, engine=engine)
     base = out.parent
     params = {"manifest": str(args.manifest), "identify": campaign.identify,
               "processed": args.processed}

@@ -38,6 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import pandas as pd
 
+    from pipeline.core.engine import scheduler_address
     from pipeline.core.errors import Origin, PipelineError, located
     from pipeline.core.io import Provenance, read_json, write_json, write_table
     from pipeline.core.layout import run_outputs
@@ -46,7 +47,6 @@ def run(args: argparse.Namespace) -> int:
     from pipeline.uncertainty.analysis import QUANTILES
     from pipeline.uncertainty.config import parse_config
     from pipeline.uncertainty.distributions import build_design
-    from pipeline.uncertainty.engine import scheduler_address
     from pipeline.uncertainty.layout import (
         bands_path,
         document_path,

@@ -118,7 +118,7 @@ RUN_KEYS = ("kind", "files", "scenario", "time_source", "release_time_s", "onset
 CSV_KEYS = ("time_column", "time_unit", "position_unit", "angle_unit", "rotation", "delimiter",
             "min_repeats", "columns")
 IDENTIFY_KEYS = ("training", "validation", "max_evaluations", "correlation_limit",
-                 "parameters")
+                 "scheduler", "parameters")
 IDENTIFY_PARAMETER_KEYS = ("bounds", "start", "prior", "prior_sd")
 UNCERTAINTY_KEYS = ("samples", "seed", "engine", "scheduler", "chunk", "bootstrap",
                     "morris_trajectories", "runs", "parameters")

@@ -23,6 +23,7 @@ import model
 from model.parameters import scenario_with
 from pipeline.compare.compare import CompareOptions, JointGeometry, compare
 from pipeline.compare.result import Comparison, read_comparison
+from pipeline.core.engine import Engine, LocalEngine
 from pipeline.core.errors import CompareError, located
 from pipeline.core.io import read_json, read_table
 from pipeline.core.layout import run_outputs
@@ -37,12 +38,13 @@ from pipeline.identify.free import (
     run_values,
     unique,
 )
-from pipeline.identify.pool import SimulationPool, fork_map
+from pipeline.identify.pool import SimulationPool
 from pipeline.identify.problem import RunProblem, prepare
 from pipeline.identify.settings import IdentifySettings, ParameterSpec, Split, split_runs
-from pipeline.runsim.inputs import sim_inputs, with_fits
-from pipeline.runsim.record import RunSimulation, run_simulation_of
-from pipeline.runsim.simulate import reference_body, simulate_run
+from pipeline.runsim.inputs import with_fits
+from pipeline.runsim.rebuild import simulated_scenario as rebuilt_from_record
+from pipeline.runsim.record import RunSimulation
+from pipeline.runsim.simulate import simulate_run
 
 
 @dataclass(frozen=True)
@@ -99,17 +101,7 @@ def load_run(campaign: Campaign, run: Run, processed: str) -> RunData:
 
 def simulated_scenario(data: RunData) -> model.Scenario:
     """The scenario the nominal run simulation ran, rebuilt from its record."""
-    record = run_simulation_of(data.sim, data.files[2])
-    if record is None:
-        raise CompareError(data.files[2], "not written by simulate-run (no run_simulation "
-                                          "record); rebuild it")
-    ref = reference_body(data.template)
-    s = record.initial_state
-    init = model.InitialState(np.array(s.position_m), np.array(s.quaternion),
-                              np.array(s.velocity))
-    inputs = sim_inputs(data.template, record.event.event, record.event.t_event, data.pwm)
-    return dataclasses.replace(data.template, initial={ref: init}, inputs=dict(inputs),
-                               duration=record.duration_s, rate=record.rate_hz)
+    return rebuilt_from_record(data.template, data.sim, data.files[2], data.pwm)
 
 
 def models_of(campaign: Campaign, templates: Mapping[str, model.Scenario]) -> Models:
@@ -188,6 +180,22 @@ def redo(data: RunData, params: Sequence[FreeParameter], x: np.ndarray,
 
 
 @dataclass(frozen=True)
+class RedoJob:
+    """What every run's redo shares: the runs' data, the free parameters, their values
+    ``x``, the campaign's name."""
+
+    runs: Mapping[str, RunData]
+    params: tuple[FreeParameter, ...]
+    x: np.ndarray
+    campaign: str
+
+
+def redo_run(job: RedoJob, name: str) -> Redone:
+    """:func:`redo` of the run ``name`` (an engine's task)."""
+    return redo(job.runs[name], job.params, job.x, job.campaign)
+
+
+@dataclass(frozen=True)
 class Identification:
     """The campaign's identification.
 
@@ -209,8 +217,12 @@ class Identification:
 
 def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed: str,
                       progress: Callable[[str], None] | None = None,
-                      workers: int | None = None) -> Identification:
-    """Identify the campaign's parameters (module docstring)."""
+                      workers: int | None = None,
+                      engine: Engine | None = None) -> Identification:
+    """Identify the campaign's parameters (module docstring) on ``engine`` (an opened
+    :mod:`pipeline.core.engine` engine; default: the local one with ``workers``
+    processes)."""
+    engine = engine if engine is not None else LocalEngine(workers)
     # a run whose build failed is listed on the campaign page; the fit goes on without it
     failed = {n for n, r in campaign.runs.items() if run_failure(
         run_outputs(campaign, r, processed).values()) is not None}
@@ -247,13 +259,15 @@ def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed:
         with located(d.files[2]):
             problems.append(prepare(name, d.run.kind, simulated_scenario(d), d.sim, d.measured,
                                     d.comparison))
-    with SimulationPool(problems, workers) as pool:
+    with SimulationPool(problems, engine=engine) as pool:
         fit = identify(problems, params, pool, max_evaluations=settings.max_evaluations,
                        correlation_limit=settings.correlation_limit, progress=progress)
     names = [*split.training, *split.validation]
     if progress:
         progress(f"redoing {len(names)} run simulations and comparisons")
-    redone = fork_map(lambda n: redo(runs[n], params, fit.x, campaign.name), names, workers)
+    with engine.session(RedoJob(runs, tuple(params), fit.x, campaign.name),
+                        tasks=len(names)) as session:
+        redone = session.map(redo_run, names)
     files = tuple(dict.fromkeys(f for d in runs.values() for f in d.files))
     return Identification(split, fit, tuple(problems),
                           {n: runs[n].comparison for n in names}, dict(zip(names, redone,

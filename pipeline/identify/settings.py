@@ -7,6 +7,7 @@
     validation = ["hydrostatic_4", "hydrostatic_5"]                       # optional
     max_evaluations = 40            # residual evaluations of the least squares (optional)
     correlation_limit = 0.95        # |r| above which one of two parameters is held
+    scheduler = "tcp://10.0.0.5:8786"   # optional: simulate on this Dask cluster
     [identify.parameters]
     "sphere.linear_damping.K_p" = { bounds = [0.0, 0.5] }
     "sphere.quadratic_damping.K_pp" = { bounds = [0.0, 0.1], prior = 0.0082, prior_sd = 0.004 }
@@ -67,6 +68,8 @@ class IdentifySettings:
         correlation_limit: |r| above which one of two parameters is held.
         parameters: the free parameters (None: the defaults of the training runs' kinds).
         manifest: the manifest, for error messages.
+        scheduler: the Dask scheduler the simulations run on (None: the local pool, unless
+            ``--scheduler`` gives one).
     """
 
     training: tuple[str, ...] | None = None
@@ -75,6 +78,7 @@ class IdentifySettings:
     correlation_limit: float = 0.95
     parameters: tuple[ParameterSpec, ...] | None = None
     manifest: Path | None = None
+    scheduler: str | None = None
 
     def fail(self, key: str, message: str) -> ManifestError:
         """A manifest error on ``identify.KEY``."""
@@ -150,6 +154,10 @@ def parse_identify(table: Mapping[str, Any] | None,
     if not 0 < limit < 1:
         raise ManifestError(manifest, f"{TABLE}.correlation_limit: must be in (0, 1), got "
                                       f"{limit:g}")
+    scheduler = table.get("scheduler")
+    if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
+        raise ManifestError(manifest, f"{TABLE}.scheduler: expected an address such as "
+                                      f"tcp://HOST:8786, got {scheduler!r}")
     params = None
     if "parameters" in table:
         p = table["parameters"]
@@ -158,7 +166,7 @@ def parse_identify(table: Mapping[str, Any] | None,
                                           "one parameter (or leave the table out for the "
                                           "defaults)")
         params = tuple(_parameter(k, v, manifest) for k, v in p.items())
-    return IdentifySettings(training, validation, n, limit, params, manifest)
+    return IdentifySettings(training, validation, n, limit, params, manifest, scheduler)
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,5 @@
-"""Where the chunks run: a local process pool (all cores) or a Dask distributed cluster.
+"""Where the chunks run: the pipeline's engine (:mod:`pipeline.core.engine`), the local
+forked pool (all cores) or a Dask distributed cluster.
 
 Results come back in any order and are stored as they arrive (:class:`ChunkStore`); the
 sweep assembles them in task order, so the numbers do not depend on the engine or on the
@@ -12,14 +13,10 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from typing import Any
 
+from pipeline.core.engine import ENV_SCHEDULER, DaskEngine, LocalEngine
 from pipeline.core.errors import PipelineError
 from pipeline.uncertainty.chunks import ChunkResult, ChunkStore, ChunkTask, simulate_chunk
-
-CONNECT_TIMEOUT_S = 5.0
-ENV_SCHEDULER = "DASK_SCHEDULER_ADDRESS"
 
 
 def make_silent() -> bool:
@@ -61,24 +58,6 @@ class Progress:
             self.open = False
 
 
-def scheduler_address(given: str | None, manifest_value: str | None) -> str | None:
-    """``--scheduler``, else the manifest's, else DASK_SCHEDULER_ADDRESS (None: none)."""
-    return given or manifest_value or os.environ.get(ENV_SCHEDULER) or None
-
-
-def connect(address: str) -> Any:
-    """A distributed.Client on ``address``; PipelineError naming it when it does not answer."""
-    from distributed import Client
-
-    try:
-        return Client(address, timeout=CONNECT_TIMEOUT_S)
-    except (OSError, TimeoutError, ValueError) as err:
-        reason = str(err).splitlines()[0] if str(err) else type(err).__name__
-        raise PipelineError(None, f"the Dask scheduler at {address} does not answer "
-                            f"({reason[:120]}); start it or give another --scheduler",
-                            key="scheduler") from None
-
-
 def _pending(tasks: Sequence[ChunkTask], store: ChunkStore | None,
              results: dict[int, ChunkResult]) -> list[int]:
     todo = []
@@ -98,7 +77,7 @@ def run_tasks(tasks: Sequence[ChunkTask], *, engine: str = "pool", workers: int 
     """Every task's result, in task order (finished chunks in ``store`` are not re-run).
 
     Args:
-        engine: ``pool`` (ProcessPoolExecutor; ``workers`` processes, default all cores;
+        engine: ``pool`` (forked processes; ``workers`` of them, default all cores;
             ``workers=0``: in this process) or ``dask`` (the scheduler at ``scheduler``).
     """
     prog = progress or Progress(len(tasks), enabled=False)
@@ -121,28 +100,22 @@ def _run(tasks: Sequence[ChunkTask], engine: str, workers: int | None, scheduler
         results[i] = r
         prog.step()
 
-    if todo and engine == "dask":
+    if not todo:
+        return [results[i] for i in range(len(tasks))]
+    if engine == "dask":
         if not scheduler:
             raise PipelineError(None, "engine dask needs a scheduler address: give "
                                 "--scheduler, uncertainty.scheduler or "
                                 f"{ENV_SCHEDULER}", key="scheduler")
-        client = connect(scheduler)
-        try:
-            from distributed import as_completed as dask_completed
-
-            futures = client.map(work, [tasks[i] for i in todo], pure=False)
-            index = {f.key: i for f, i in zip(futures, todo, strict=True)}
-            for fut in dask_completed(futures):
-                done(index[fut.key], fut.result())
-        finally:
-            client.close()
-    elif todo and workers == 0:
-        for i in todo:
-            done(i, work(tasks[i]))
-    elif todo:
-        n = min(workers or os.cpu_count() or 1, len(todo))
-        with ProcessPoolExecutor(max_workers=n) as pool:
-            futs = {pool.submit(work, tasks[i]): i for i in todo}
-            for fut in as_completed(futs):
-                done(futs[fut], fut.result())
+        chosen: DaskEngine | LocalEngine = DaskEngine(scheduler)
+    else:  # the pool: every core unless told (0: in this process)
+        chosen = LocalEngine((os.cpu_count() or 1) if workers is None else workers)
+    with chosen, chosen.session(work, tasks=len(todo)) as session:
+        for k, r in session.unordered(_apply, [tasks[i] for i in todo]):
+            done(todo[k], r)
     return [results[i] for i in range(len(tasks))]
+
+
+def _apply(work: Callable[[ChunkTask], ChunkResult], task: ChunkTask) -> ChunkResult:
+    """A worker's task: ``work`` (the session's shared value) on one chunk."""
+    return work(task)

@@ -1,9 +1,8 @@
 """Each swept run set up once from the processed outputs of the earlier stages.
 
-The run-matched simulation's record (sim.parquet's ``run_simulation``: event, reference body,
-initial state) and the same inputs (:func:`pipeline.runsim.inputs.sim_inputs` from the PWM
-table, the thrust fits applied by :func:`~pipeline.runsim.inputs.with_fits`) rebuild the
-scenario that was simulated, as :func:`pipeline.runsim.simulate.simulate_once` built it;
+The run-matched simulation's record and the run's inputs (the PWM table, the thrust fits
+applied by :func:`~pipeline.runsim.inputs.with_fits`) rebuild the scenario that was
+simulated (:func:`pipeline.runsim.rebuild.simulated_scenario`);
 the comparison (comparison.json) gives the compared window, the time alignment and the
 applied frame transform, so a sweep's metrics are the comparison's metrics for other
 parameters. Nothing is detected or fitted again.
@@ -11,7 +10,7 @@ parameters. Nothing is detected or fitted again.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -25,8 +24,8 @@ from pipeline.core.io import read_json, read_table
 from pipeline.core.layout import run_outputs
 from pipeline.core.manifest import Campaign, Run
 from pipeline.core.posetable import drop_invalid, positions, quaternions
-from pipeline.runsim.inputs import sim_inputs, with_fits
-from pipeline.runsim.record import run_simulation_of
+from pipeline.runsim.inputs import with_fits
+from pipeline.runsim.rebuild import simulated_scenario
 from pipeline.uncertainty.batch import plan_sweep
 from pipeline.uncertainty.distributions import RunContext
 from pipeline.uncertainty.outputs import RunTarget
@@ -80,20 +79,11 @@ def setup_run(campaign: Campaign, run: Run, processed: str | Path) -> RunSetup:
     assert run.scenario is not None
     sim_path = _need(o["sim"])
     comparison = read_comparison(_need(o["comparison"]))
-    record = run_simulation_of(read_table(sim_path), sim_path)
-    if record is None:
-        raise PipelineError(sim_path, "no run_simulation record; rebuild it with simulate-run")
     fits = fit_paths(campaign, run, processed)
     template = with_fits(model.load_scenario(run.scenario),
                          {k: read_json(_need(p), "thrust_fit") for k, p in fits.items()}, fits)
     pwm = read_table(_need(o["pwm"])) if "pwm" in o else None
-    event = record.event
-    inputs = sim_inputs(template, event.event, event.t_event, pwm)
-    ini = record.initial_state
-    init = model.InitialState(np.array(ini.position_m), np.array(ini.quaternion),
-                              np.array(ini.velocity))
-    scenario = replace(template, initial={record.reference_body: init}, inputs=dict(inputs),
-                       duration=record.duration_s, rate=record.rate_hz)
+    scenario = simulated_scenario(template, read_table(sim_path), sim_path, pwm)
     measured = read_table(_need(o["mocap_filtered"]))
     bodies = tuple(comparison.bodies)
     tau, channels = measured_channels(measured, bodies, comparison)

@@ -26,15 +26,11 @@ def _stack(results):
             np.concatenate([r.series for r in results]))
 
 
-def test_pool_and_dask_local_cluster_give_identical_results():
-    from distributed import LocalCluster
-
+def test_pool_and_dask_local_cluster_give_identical_results(dask_cluster):
     tasks = sweep_script.tasks()[:6]
     ref = _stack(run_tasks(tasks, workers=0))
     pool = _stack(run_tasks(tasks, engine="pool", workers=2))
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False, protocol="tcp://", host="127.0.0.1",
-                      dashboard_address=None) as cluster:
-        dask = _stack(run_tasks(tasks, engine="dask", scheduler=cluster.scheduler_address))
+    dask = _stack(run_tasks(tasks, engine="dask", scheduler=dask_cluster.scheduler_address))
     for a, b, c in zip(ref, pool, dask, strict=True):
         assert np.array_equal(a, b) and np.array_equal(a, c)
 
