@@ -58,12 +58,20 @@ class Session(Protocol):
                   ) -> Iterator[tuple[int, R]]: ...
 
 
+class SessionContext(Session, Protocol):
+    """A session not yet entered: ``with engine.session(shared) as s``."""
+
+    def __enter__(self) -> Session: ...
+
+    def __exit__(self, *exc: object) -> None: ...
+
+
 class Engine(Protocol):
     """Opens sessions; a context manager (a Dask engine holds its client in between)."""
 
     name: str
 
-    def session(self, shared: Any, tasks: int | None = None) -> Any: ...
+    def session(self, shared: Any, tasks: int | None = None) -> SessionContext: ...
 
     def __enter__(self) -> Engine: ...
 
@@ -222,7 +230,7 @@ class _DaskSession(_Outcomes):
 
         futures = self.client.map(_remote, items, fn=fn, shared=self._ref, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
-        for fut in as_completed(futures):
+        for fut in as_completed(futures):  # type: ignore[no-untyped-call]
             ok, value = fut.result()
             yield index[fut.key], ok, value
 
@@ -259,7 +267,7 @@ def connect(address: str) -> Any:
     from distributed import Client
 
     try:
-        return Client(address, timeout=CONNECT_TIMEOUT_S)
+        return Client(address, timeout=CONNECT_TIMEOUT_S)  # type: ignore[no-untyped-call]
     except (OSError, TimeoutError, ValueError) as err:
         reason = str(err).splitlines()[0] if str(err) else type(err).__name__
         raise PipelineError(None, f"the Dask scheduler at {address} does not answer "

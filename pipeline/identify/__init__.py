@@ -4,7 +4,8 @@
 - :mod:`~pipeline.identify.free`: the free parameters resolved against the campaign's models
   (start values, bounds, priors, units, the runs each one moves);
 - :mod:`~pipeline.identify.problem`: one run's weighted residual for given parameter values;
-- :mod:`~pipeline.identify.pool`: the runs' simulations in forked worker processes;
+- :mod:`~pipeline.identify.pool`: the runs' simulations on the pipeline's engine (forked
+  processes or a Dask cluster);
 - :mod:`~pipeline.identify.fit`: the bounded least squares with the identifiability check;
 - :mod:`~pipeline.identify.covariance`: the autocorrelation-corrected covariance;
 - :mod:`~pipeline.identify.campaign`: a campaign's problems from its processed outputs, the

@@ -9,11 +9,10 @@ without ``fork``, everything runs in the calling process.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
 
 import numpy as np
 
-from pipeline.core.engine import Engine, LocalEngine
+from pipeline.core.engine import Engine, LocalEngine, Session, SessionContext
 from pipeline.identify.problem import RunProblem
 
 #: (run index, vehicle values, module values, initial-attitude values, alignment values of
@@ -40,20 +39,23 @@ class SimulationPool:
                  engine: Engine | None = None) -> None:
         self.problems = tuple(problems)
         self.engine = engine if engine is not None else LocalEngine(workers)
-        self._session: Any = None
+        self._context: SessionContext | None = None
+        self._session: Session | None = None
         self.simulations = 0
 
     def __enter__(self) -> SimulationPool:
-        self._session = self.engine.session(self.problems)
-        self._session.__enter__()
+        self._context = self.engine.session(self.problems)
+        self._session = self._context.__enter__()
         return self
 
     def __exit__(self, *exc: object) -> None:
-        session, self._session = self._session, None
-        if session is not None:
-            session.__exit__(*exc)
+        context, self._context, self._session = self._context, None, None
+        if context is not None:
+            context.__exit__(*exc)
 
     def evaluate(self, tasks: Sequence[Task]) -> list[list[np.ndarray]]:
         """The residual vectors of each task, in task order (the first failure is raised)."""
+        if self._session is None:
+            raise RuntimeError("use the pool as a context manager (with SimulationPool(...))")
         self.simulations += len(tasks)
         return self._session.map(evaluate_task, list(tasks))
