@@ -42,7 +42,7 @@ from pipeline.identify.pool import SimulationPool
 from pipeline.identify.problem import RunProblem, prepare
 from pipeline.identify.settings import IdentifySettings, ParameterSpec, Split, split_runs
 from pipeline.runsim.inputs import with_fits
-from pipeline.runsim.rebuild import simulated_scenario as rebuilt_from_record
+from pipeline.runsim.rebuild import simulated_scenario
 from pipeline.runsim.record import RunSimulation
 from pipeline.runsim.simulate import simulate_run
 
@@ -97,11 +97,6 @@ def load_run(campaign: Campaign, run: Run, processed: str) -> RunData:
     return RunData(run, template, read_table(files["mocap_filtered"]), pwm,
                    read_table(files["sim"]), comparison,
                    (str(run.scenario), *files.values()))
-
-
-def simulated_scenario(data: RunData) -> model.Scenario:
-    """The scenario the nominal run simulation ran, rebuilt from its record."""
-    return rebuilt_from_record(data.template, data.sim, data.files[2], data.pwm)
 
 
 def models_of(campaign: Campaign, templates: Mapping[str, model.Scenario]) -> Models:
@@ -257,7 +252,8 @@ def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed:
     for name in split.training:
         d = runs[name]
         with located(d.files[2]):
-            problems.append(prepare(name, d.run.kind, simulated_scenario(d), d.sim, d.measured,
+            scenario = simulated_scenario(d.template, d.sim, d.files[2], d.pwm)
+            problems.append(prepare(name, d.run.kind, scenario, d.sim, d.measured,
                                     d.comparison))
     with SimulationPool(problems, engine=engine) as pool:
         fit = identify(problems, params, pool, max_evaluations=settings.max_evaluations,
