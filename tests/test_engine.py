@@ -6,11 +6,13 @@ Dask worker once, not once per task."""
 from __future__ import annotations
 
 import os
+import signal
+import time
 
 import pytest
 
 from pipeline.core.engine import DaskEngine, LocalEngine, fork_map
-from pipeline.core.errors import CompareError
+from pipeline.core.errors import CompareError, PipelineError
 
 UNPICKLED = []  # one entry each time a Counted is unpickled (the Dask workers run here)
 
@@ -95,3 +97,19 @@ def test_dask_gives_the_same_results_and_gets_the_shared_value_once_per_worker(d
 def test_a_dask_engine_must_be_opened_first():
     with pytest.raises(RuntimeError, match="open the Dask engine"):
         DaskEngine("tcp://127.0.0.1:9").session(None)
+
+
+def _killed_at_3(shared, x: int) -> int:
+    if x == 3:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return x
+
+
+def test_a_local_worker_killed_by_the_system_is_one_error_not_a_hang():
+    t0 = time.monotonic()
+    with LocalEngine(2).session(None) as s, \
+            pytest.raises(PipelineError, match="a worker process of the local engine died"):
+        s.map(_killed_at_3, list(range(6)))
+    assert time.monotonic() - t0 < 60
+    with LocalEngine(2).session(None) as s:  # the next session works
+        assert s.map(_killed_at_3, [0, 1, 2]) == [0, 1, 2]

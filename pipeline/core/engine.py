@@ -15,7 +15,8 @@ The task function travels by name (a module-level function), items and results p
 ``map`` gives the results in item order, ``unordered`` as they arrive with their index; a
 failure is raised in the caller, that of the first failing item in item order, with its
 type. What a stage writes therefore depends neither on the engine nor on the number of
-workers or their timing.
+workers or their timing. A local worker that dies (killed by the system) is an error, not a
+wait for its lost task.
 
 The local engine runs in the calling process with one worker, without ``fork``, inside a
 worker of its own (a nested session) or while another thread's session runs (one pool at
@@ -39,6 +40,7 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 CONNECT_TIMEOUT_S = 5.0
+WATCH_S = 1.0  # how often a waiting local session checks that its workers live
 ENV_SCHEDULER = "DASK_SCHEDULER_ADDRESS"
 
 #: The shared value of this process's running local session ([] when none), inherited by
@@ -172,8 +174,23 @@ class _LocalSession(_Outcomes):
             for i, x in enumerate(items):
                 yield i, True, fn(self.shared, x)
             return
-        yield from self._pool.imap_unordered(_forked, [(fn, i, x) for i, x in
-                                                       enumerate(items)], chunksize=1)
+        pids = {w.pid for w in self._pool._pool}
+        results = self._pool.imap_unordered(_forked, [(fn, i, x) for i, x in
+                                                      enumerate(items)], chunksize=1)
+        for _ in items:
+            while True:
+                try:
+                    outcome = results.next(timeout=WATCH_S)
+                    break
+                except multiprocessing.TimeoutError:
+                    # a worker killed (out of memory, a signal) loses its task and the pool
+                    # forks a new one: the result would never come
+                    if {w.pid for w in self._pool._pool} != pids:
+                        raise PipelineError(None, "a worker process of the local engine "
+                                            "died (killed by the system: out of memory?); "
+                                            "run the command again (with fewer --workers)"
+                                            ) from None
+            yield outcome
 
 
 class LocalEngine:
