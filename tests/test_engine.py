@@ -1,7 +1,7 @@
 """The pipeline's engine (pipeline/core/engine.py): the same results in item order in this
 process, on forked workers and on a Dask LocalCluster; the first failure in item order with
 its type; the shared value inherited by forked workers (it need not pickle) and sent to each
-Dask worker once, not once per task."""
+Dask worker once, not once per task; a killed local worker is an error, not a hang."""
 
 from __future__ import annotations
 
