@@ -6,8 +6,9 @@ tree's processed/demo (run ``make`` first), alternately, ``--repeat`` times each
 output folder (the documents name their paths), after one untimed run each. Printed: wall
 and CPU seconds (the children's user + system time; less sensitive to other load than the
 wall time) per run, their medians and the ratio new/old, and whether both write the same
-bytes. ``--dask`` also times this tree on a Dask LocalCluster (two single-threaded worker
-processes on the loopback address) and compares its bytes.
+bytes (but for the git revision in the provenance). ``--dask`` also times this tree on a
+Dask LocalCluster (two single-threaded worker processes on the loopback address) and
+compares its bytes.
 
     .venv/bin/python benchmarks/bench_engine.py [--repeat 3] [--baseline REV] [--dask]
                                                 [--workers 2]
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import resource
 import shutil
 import statistics
@@ -49,7 +51,12 @@ def identify(tree: Path, out: Path, *options: str) -> tuple[float, float, bytes]
     subprocess.run([sys.executable, "-m", "pipeline.cli", "identify", str(MANIFEST),
                     "--processed", "processed", "--out", str(doc), "--quiet", *options],
                    cwd=ROOT, env=env, check=True)
-    return time.perf_counter() - t0, children_cpu() - cpu0, doc.read_bytes()
+    return time.perf_counter() - t0, children_cpu() - cpu0, comparable(doc.read_bytes())
+
+
+def comparable(doc: bytes) -> bytes:
+    """The document without its provenance's git revision (the trees' revisions differ)."""
+    return re.sub(rb'"git_revision": "[^"]*"', b'"git_revision": ""', doc)
 
 
 def main() -> int:
