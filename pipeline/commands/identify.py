@@ -29,6 +29,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, help="identification.json (default: "
                    "PROCESSED/<campaign>/identify/identification.json)")
     p.add_argument("--workers", type=int, help="simulation processes (default: usable cores)")
+    p.add_argument("--scheduler", metavar="ADDR",
+                   help="simulate on the Dask cluster of this scheduler (default: "
+                   "identify.scheduler; without either, the local processes)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr (also under "
                    "make -s)")
     p.set_defaults(func=run)
@@ -51,6 +54,8 @@ def sweep_parameters(campaign: Campaign) -> dict[str, Stated | Shared]:
 
 def run(args: argparse.Namespace) -> int:
     from pipeline.compare.result import write_comparison
+    from pipeline.core.engine import open_engine
+    from pipeline.core.errors import Origin
     from pipeline.core.io import Provenance, write_json, write_table, write_text
     from pipeline.core.settings_identify import IdentifySettings
     from pipeline.identify.campaign import identify_campaign
@@ -71,9 +76,12 @@ def run(args: argparse.Namespace) -> int:
         if not quiet:
             print(f"identify {campaign.name}: {text}", file=sys.stderr, flush=True)
 
-    with located(args.manifest):
-        ident = identify_campaign(campaign, settings, args.processed, progress, args.workers,
-                                  sweep_parameters(campaign))
+    scheduler = args.scheduler or settings.scheduler
+    origins = {} if args.scheduler or not settings.scheduler else {
+        "scheduler": Origin(args.manifest, "identify.scheduler", settings.scheduler)}
+    with located(args.manifest, origins), open_engine(scheduler, args.workers) as engine:
+        ident = identify_campaign(campaign, settings, args.processed, progress,
+                                  sweep=sweep_parameters(campaign), engine=engine)
     base = out.parent
     params = {"manifest": str(args.manifest),
               "identify": None if campaign.identify is None else campaign.identify.table,

@@ -26,6 +26,7 @@ import model
 from model.parameters import scenario_with
 from pipeline.compare.compare import CompareOptions, JointGeometry, compare
 from pipeline.compare.result import Comparison, read_comparison
+from pipeline.core.engine import Engine, LocalEngine
 from pipeline.core.errors import CompareError, located
 from pipeline.core.io import read_json, read_table
 from pipeline.core.layout import run_paths
@@ -42,13 +43,14 @@ from pipeline.identify.free import (
     run_values,
     unique,
 )
-from pipeline.identify.pool import SimulationPool, fork_map
+from pipeline.identify.pool import SimulationPool
 from pipeline.identify.problem import RunProblem, prepare
 from pipeline.identify.settings import Split, split_runs
 from pipeline.identify.validation import Calibration, Prediction, calibration, predict
-from pipeline.runsim.inputs import sim_inputs, with_fits
-from pipeline.runsim.record import RunSimulation, run_simulation_of
-from pipeline.runsim.simulate import reference_body, simulate_run
+from pipeline.runsim.inputs import with_fits
+from pipeline.runsim.rebuild import simulated_scenario
+from pipeline.runsim.record import RunSimulation
+from pipeline.runsim.simulate import simulate_run
 
 
 @dataclass(frozen=True)
@@ -101,21 +103,6 @@ def load_run(campaign: Campaign, run: Run, processed: str) -> RunData:
     return RunData(run, template, read_table(files["mocap_filtered"]), pwm,
                    read_table(files["sim"]), comparison,
                    (str(run.scenario), *files.values()))
-
-
-def simulated_scenario(data: RunData) -> model.Scenario:
-    """The scenario the nominal run simulation ran, rebuilt from its record."""
-    record = run_simulation_of(data.sim, data.files[2])
-    if record is None:
-        raise CompareError(data.files[2], "not written by simulate-run (no run_simulation "
-                                          "record); rebuild it")
-    ref = reference_body(data.template)
-    s = record.initial_state
-    init = model.InitialState(np.array(s.position_m), np.array(s.quaternion),
-                              np.array(s.velocity))
-    inputs = sim_inputs(data.template, record.event.event, record.event.t_event, data.pwm)
-    return dataclasses.replace(data.template, initial={ref: init}, inputs=dict(inputs),
-                               duration=record.duration_s, rate=record.rate_hz)
 
 
 def models_of(campaign: Campaign, templates: Mapping[str, model.Scenario]) -> Models:
@@ -194,6 +181,22 @@ def redo(data: RunData, params: Sequence[FreeParameter], x: np.ndarray,
 
 
 @dataclass(frozen=True)
+class RedoJob:
+    """What every run's redo shares: the runs' data, the free parameters, their values
+    ``x``, the campaign's name."""
+
+    runs: Mapping[str, RunData]
+    params: tuple[FreeParameter, ...]
+    x: np.ndarray
+    campaign: str
+
+
+def redo_run(job: RedoJob, name: str) -> Redone:
+    """:func:`redo` of the run ``name`` (an engine's task)."""
+    return redo(job.runs[name], job.params, job.x, job.campaign)
+
+
+@dataclass(frozen=True)
 class Identification:
     """The campaign's identification.
 
@@ -217,38 +220,62 @@ class Identification:
     calibration: Calibration | None = None
 
 
+@dataclass(frozen=True)
+class PredictJob:
+    """What every validation run's prediction shares: the runs' data, the free parameters,
+    their values ``x``, the frame calibration, the runs' redone comparisons (the alignment
+    fitted on the predicted motion, for the side-by-side MSE) and the campaign's name."""
+
+    runs: Mapping[str, RunData]
+    params: tuple[FreeParameter, ...]
+    x: np.ndarray
+    calibration: Calibration
+    after: Mapping[str, Comparison]
+    campaign: str
+
+
+def predict_run(job: PredictJob, name: str) -> Prediction:
+    """The validation run ``name`` predicted from data that is not its motion (an engine's
+    task)."""
+    d = job.runs[name]
+    r = d.run
+    template = identified_template(d, job.params, job.x)
+    return predict(name, r.kind, template, list(r.bodies), d.measured,
+                   r.release_time_s if r.kind == HYDROSTATIC else r.onset_time_s,
+                   d.pwm, joints_of(template), job.calibration, job.after[name],
+                   job.campaign)
+
+
 def predict_validation(runs: Mapping[str, RunData], split: Split,
                        params: Sequence[FreeParameter], x: np.ndarray,
                        after: Mapping[str, Redone], problems: Sequence[RunProblem],
-                       campaign_name: str, workers: int | None = None
+                       campaign_name: str, engine: Engine
                        ) -> tuple[Calibration, dict[str, Prediction]]:
     """The validation runs predicted from data that is not their motion, with the frame
     calibration of the training runs (:mod:`pipeline.identify.validation`; ``problems``:
-    the training runs', for their static tilts' standard errors)."""
+    the training runs', for their static tilts' standard errors), on ``engine``."""
     tilt_sd = {pr.run: float(np.hypot(pr.nuisance_sd.get("alignment.tilt_x_deg", 0.0),
                                       pr.nuisance_sd.get("alignment.tilt_y_deg", 0.0)))
                for pr in problems}
     cal = calibration({n: after[n].record for n in split.training},
                       {n: runs[n].run.kind for n in split.training}, tilt_sd)
-
-    def one(name: str) -> Prediction:
-        d = runs[name]
-        r = d.run
-        template = identified_template(d, params, x)
-        return predict(name, r.kind, template, list(r.bodies), d.measured,
-                       r.release_time_s if r.kind == HYDROSTATIC else r.onset_time_s,
-                       d.pwm, joints_of(template), cal, after[name].comparison, campaign_name)
-
-    return cal, dict(zip(split.validation, fork_map(one, split.validation, workers),
-                         strict=True))
+    job = PredictJob(runs, tuple(params), x, cal,
+                     {n: after[n].comparison for n in split.validation}, campaign_name)
+    with engine.session(job, tasks=len(split.validation)) as session:
+        predicted = session.map(predict_run, list(split.validation))
+    return cal, dict(zip(split.validation, predicted, strict=True))
 
 
 def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed: str,
                       progress: Callable[[str], None] | None = None,
                       workers: int | None = None,
-                      sweep: Mapping[str, Any] | None = None) -> Identification:
-    """Identify the campaign's parameters (module docstring). ``sweep``: the
-    ``[uncertainty.parameters]`` distributions by name (a held parameter's spread)."""
+                      sweep: Mapping[str, Any] | None = None,
+                      engine: Engine | None = None) -> Identification:
+    """Identify the campaign's parameters (module docstring) on ``engine`` (an opened
+    :mod:`pipeline.core.engine` engine; default: the local one with ``workers``
+    processes). ``sweep``: the ``[uncertainty.parameters]`` distributions by name (a held
+    parameter's spread)."""
+    engine = engine if engine is not None else LocalEngine(workers)
     # a run whose build failed is listed on the campaign page; the fit goes on without it
     failed = {n for n, r in campaign.runs.items() if run_failure(
         run_paths(campaign, r, processed).outputs()) is not None}
@@ -283,19 +310,22 @@ def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed:
     for name in split.training:
         d = runs[name]
         with located(d.files[2]):
-            problems.append(prepare(name, d.run.kind, simulated_scenario(d), d.sim, d.measured,
+            scenario = simulated_scenario(d.template, d.sim, d.files[2], d.pwm)
+            problems.append(prepare(name, d.run.kind, scenario, d.sim, d.measured,
                                     d.comparison))
-    with SimulationPool(problems, workers) as pool:
+    with SimulationPool(problems, engine=engine) as pool:
         fit = identify(problems, params, pool, max_evaluations=settings.max_evaluations,
                        correlation_limit=settings.correlation_limit, progress=progress,
                        sweep=sweep)
     names = [*split.training, *split.validation]
     if progress:
         progress(f"redoing {len(names)} run simulations and comparisons")
-    redone = fork_map(lambda n: redo(runs[n], params, fit.x, campaign.name), names, workers)
+    with engine.session(RedoJob(runs, tuple(params), fit.x, campaign.name),
+                        tasks=len(names)) as session:
+        redone = session.map(redo_run, names)
     after = dict(zip(names, redone, strict=True))
     cal, predictions = predict_validation(runs, split, params, fit.x, after, problems,
-                                          campaign.name, workers)
+                                          campaign.name, engine)
     files = tuple(dict.fromkeys(f for d in runs.values() for f in d.files))
     return Identification(split, fit, tuple(problems),
                           {n: runs[n].comparison for n in names}, after, files,
