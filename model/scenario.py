@@ -144,6 +144,12 @@ class Scenario:
     source: str = "<scenario>"
     connectors: Mapping[str, Any] = field(default_factory=dict)
 
+    def __reduce__(self) -> tuple[Any, tuple[dict[str, Any]]]:
+        """Picklable for worker processes: the read-only mapping proxies go as dicts."""
+        state = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        return (_scenario_of, ({k: dict(v) if isinstance(v, MappingProxyType) else v
+                                for k, v in state.items()},))
+
     def __post_init__(self) -> None:
         src = self.source
         object.__setattr__(self, "connectors", MappingProxyType(dict(self.connectors)))
@@ -185,6 +191,11 @@ class Scenario:
 
 
 # --------------------------------------------------------------------------- parsing helpers
+
+
+def _scenario_of(state: dict[str, Any]) -> Scenario:
+    """A scenario from its pickled state (:meth:`Scenario.__reduce__`)."""
+    return Scenario(**state)
 
 
 def _read_toml(path: Path) -> dict[str, Any]:

@@ -9,7 +9,6 @@ output times through :func:`pipeline.uncertainty.kernel.run_batch`.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -51,18 +50,6 @@ class SweepPlan:
     modules: tuple[str, ...]
     rtol: float = SWEEP_RTOL
     atol: float = SWEEP_ATOL
-
-    def __reduce__(self) -> tuple:
-        """Picklable for the workers (a Scenario holds read-only mapping proxies)."""
-        sc = {f.name: getattr(self.scenario, f.name) for f in dataclasses.fields(self.scenario)}
-        for k in ("modules", "initial", "inputs"):
-            sc[k] = dict(sc[k])
-        return (_plan_of, (sc, self.t_out, self.edges, self.y0, self.ibuf, self.modules,
-                           self.rtol, self.atol))
-
-
-def _plan_of(scenario: dict, *rest: object) -> SweepPlan:
-    return SweepPlan(model.Scenario(**scenario), *rest)  # type: ignore[arg-type]
 
 
 def _buffers(system: System) -> tuple[np.ndarray, np.ndarray]:

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from pipeline.cli import main
-from pipeline.core.layout import run_outputs
+from pipeline.core.layout import run_paths
 from pipeline.core.manifest import load_campaign
 
 pytestmark = pytest.mark.slow
@@ -49,14 +49,14 @@ def decay(tmp_path_factory):
     man.write_text(f"{head}\n{run}\n{IDENTIFY}")
     c = load_campaign(man)
     proc = root / "processed"
-    o = run_outputs(c, c.runs["hydrostatic_1"], str(proc))
-    _ok("ingest-run", man, "hydrostatic_1", "--stream", "mocap", "--out", o["mocap"])
-    _ok("filter-run", man, "hydrostatic_1", "--stream", "mocap", "--in", o["mocap"],
-        "--out", o["mocap_filtered"])
-    _ok("simulate-run", man, "hydrostatic_1", "--measured", o["mocap_filtered"],
-        "--out", o["sim"])
-    _ok("compare-run", man, "hydrostatic_1", "--sim", o["sim"], "--measured",
-        o["mocap_filtered"], "--out", o["comparison"])
+    o = run_paths(c, c.runs["hydrostatic_1"], str(proc))
+    _ok("ingest-run", man, "hydrostatic_1", "--stream", "mocap", "--out", o.need("mocap"))
+    _ok("filter-run", man, "hydrostatic_1", "--stream", "mocap", "--in", o.need("mocap"),
+        "--out", o.need("mocap_filtered"))
+    _ok("simulate-run", man, "hydrostatic_1", "--measured", o.need("mocap_filtered"),
+        "--out", o.need("sim"))
+    _ok("compare-run", man, "hydrostatic_1", "--sim", o.need("sim"), "--measured",
+        o.need("mocap_filtered"), "--out", o.need("comparison"))
     return man, proc
 
 
