@@ -100,7 +100,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     stage, inputs = RUN_STAGES.get(args.command, (None, ()))
     out = str(args.out) if stage and getattr(args, "out", None) else None
-    if out is not None:
+    if out is not None and stage:  # (out is only set for a stage; this says so to mypy)
         from pipeline.core.status import StageStatus, failed_input, write_status
 
         read = _stage_inputs(args, inputs)

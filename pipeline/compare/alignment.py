@@ -156,6 +156,8 @@ def alignment_record(method: str, rotation: str, um: FrameEstimate | None,
         if um is None:  # the cross-check could not be computed
             return FrameAlignment(est, assumed.tilt_method, tilt)
         return FrameAlignment(est, assumed.tilt_method, tilt, um, _difference(applied, um_tr))
+    # the Umeyama fit is the alignment applied: the caller has it unless the method is "initial"
+    assert um is not None
     if assumed.initial is None:
         return FrameAlignment(um, assumed.tilt_method, tilt)
     ia = assumed.initial

@@ -34,7 +34,7 @@ if TYPE_CHECKING:
 class TeeRenderer(RendererBase):
     """Forwards every drawing call to a PDF and an SVG renderer of the same page."""
 
-    def __init__(self, pdf: Any, svg: Any, height_pt: float) -> None:
+    def __init__(self, pdf: RendererBase, svg: RendererBase, height_pt: float) -> None:
         super().__init__()
         self._pdf, self._svg, self._height = pdf, svg, height_pt
 

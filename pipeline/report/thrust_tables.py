@@ -4,7 +4,7 @@ JSON documents (pipeline.thrust.document), read key by key with errors naming th
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, Literal, overload
 
 from pipeline.compare.paper import PAPER_TABLE_IV
 from pipeline.core.command import SYMBOLS, coefficient_units
@@ -12,6 +12,11 @@ from pipeline.core.errors import ReportError
 from pipeline.report.table import Column, Table
 
 
+@overload
+def _num(doc: Mapping[str, Any], key: str, where: str,
+         required: Literal[True] = True) -> float: ...
+@overload
+def _num(doc: Mapping[str, Any], key: str, where: str, required: bool) -> float | None: ...
 def _num(doc: Mapping[str, Any], key: str, where: str, required: bool = True) -> float | None:
     """A number from a JSON document; a ReportError naming the file and key otherwise."""
     if key not in doc or doc[key] is None:
@@ -245,7 +250,8 @@ def variance_table(fit: Mapping[str, Any]) -> Table | None:
         lo = lo_hi[0] * scale if isinstance(lo_hi[0], (int, float)) else None
         hi = lo_hi[1] * scale if isinstance(lo_hi[1], (int, float)) else None
         share = _opt(vc, "rig_share")
-        df = vc.get("df") if isinstance(vc.get("df"), Mapping) else {}
+        df = vc.get("df")
+        df = df if isinstance(df, Mapping) else {}
         rows.append((name, str(vc.get("form", "")),
                      None if tau is None else tau * scale, unit,
                      (lo, hi) if lo is not None and hi is not None else None,

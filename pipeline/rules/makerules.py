@@ -444,8 +444,9 @@ class _Generator:
             # every stage of the run reads its manifest entry first and fails on a missing
             # file of it, or of the vehicle it names, in one line with the key
             self.stage_reported.update(raw)
-            if run.vehicle in campaign.vehicles:
-                self.stage_reported.add(self.rel(campaign.vehicles[run.vehicle].params))
+            vehicle = None if run.vehicle is None else campaign.vehicles.get(run.vehicle)
+            if vehicle is not None:
+                self.stage_reported.add(self.rel(vehicle.params))
             rq = _q(name)
 
             def stamp(stage: Stage, stream: str = "", run: Run = run) -> str:
@@ -462,9 +463,9 @@ class _Generator:
                           f"{FILTER.command} {mq} {rq} --stream loadcell --in {_q(loadcell)} "
                           f"--out {_q(filtered)}")
                 # the fit is checked against its vehicle's weight (the file's mass)
-                weighed = ([self.name(campaign.vehicles[run.vehicle].params,
-                                      f"vehicles.{run.vehicle}.params", campaign.manifest)]
-                           if run.vehicle in campaign.vehicles else [])
+                weighed = ([self.name(vehicle.params, f"vehicles.{run.vehicle}.params",
+                                      campaign.manifest)]
+                           if vehicle is not None else [])
                 self.rule(fit, [filtered, stamp(THRUST_FIT), *weighed], THRUST_FIT,
                           f"{THRUST_FIT.command} {mq} {rq} --in {_q(filtered)} "
                           f"--out {_q(fit)}")

@@ -100,9 +100,12 @@ def stat_key(path: str) -> list[object] | None:
 
 
 def _newest_ns(key: list[object]) -> int:
-    if len(key) == 2 and all(isinstance(k, int) for k in key):
-        return int(key[1])  # type: ignore[arg-type]
-    return max([int(key[0]), *(int(k[2]) for k in key[1:])])  # type: ignore[index]
+    first, *rest = key
+    if len(rest) == 1 and isinstance(first, int) and isinstance(rest[0], int):
+        return rest[0]  # a file: [size, mtime_ns]
+    # a folder: [mtime_ns, [name, size, mtime_ns], ...]
+    times = [first, *(k[2] for k in rest if isinstance(k, list))]
+    return max(t for t in times if isinstance(t, int))
 
 
 def _file_digest(path: str) -> str:
