@@ -103,8 +103,8 @@ def small_multiple(run: str, kind: str, series: Mapping[str, tuple[np.ndarray, .
                               for p in (5, 95))
                     turn = np.round((s[0] - lo[keep][0]) / 360.0) * 360.0 if keep.any() else 0
                     tb, lo, hi = t[keep], lo[keep] + turn, hi[keep] + turn
-                    b = decimate.union((lo, hi), cols, tb)
-                    ax.fill_between(tb[b], lo[b], hi[b], alpha=0.22, lw=0,
+                    kb = decimate.union((lo, hi), cols, tb)
+                    ax.fill_between(tb[kb], lo[kb], hi[kb], alpha=0.22, lw=0,
                                     color=SIMULATED["color"], zorder=0,
                                     rasterized=decimate.raster(dpi))
                 i, j = decimate.envelope(m, cols, tm), decimate.envelope(s, cols, ts)

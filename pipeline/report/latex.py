@@ -16,7 +16,7 @@ import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 from pipeline.report.table import number_parts, pretty_unit
 from pipeline.report.tables import Column, Table, latex_symbol
@@ -80,7 +80,7 @@ class TexColumn:
     header: str | None = None
     unit: str | None = None
     digits: int | None = None
-    scale: int | str | None = "auto"
+    scale: int | Literal["auto"] | None = "auto"
     uncertainty: str | None = None
     raw: bool = False
     scale_in_unit: bool = True
@@ -179,7 +179,7 @@ def _set_column(table: Table, spec: TexColumn) -> _Set:
             flat += [float(x) for x in v if x is not None]
         elif isinstance(v, (int, float)) and not isinstance(v, bool):
             flat.append(float(v))
-    scale = auto_scale(flat) if spec.scale == "auto" else spec.scale
+    scale = auto_scale(flat) if isinstance(spec.scale, str) else spec.scale  # str: "auto"
     if col.fmt in ("int", "fixed"):
         scale = None
     factor = 10.0 ** (scale or 0)

@@ -68,8 +68,10 @@ def _mean(ps: list[Mapping[str, Any]]) -> float | None:
     return float(means.mean())
 
 
-def _flag(p: Mapping[str, Any], test: Mapping[str, Any] | None, excluded: set[int]) -> str:
+def _flag(p: Mapping[str, Any], tests: Mapping[int, Mapping[str, Any]],
+          excluded: set[int]) -> str:
     idx = p.get("index")
+    test = tests.get(idx) if isinstance(idx, int) else None
     parts = []
     if test is not None and test.get("outlier"):
         how = "excluded" if idx in excluded else "kept"
@@ -102,7 +104,7 @@ def levels_table(fit: Mapping[str, Any], source: str) -> Table | None:
         up, down = _mean(way["up"]), _mean(way["down"])
         order = sorted(g, key=lambda p: i if isinstance(i := p.get("index"), int) else 0)
         which = ", ".join(f"{p.get('index')} {p.get('direction')}" for p in order)
-        flags = "; ".join(f for f in (_flag(p, tests.get(p.get("index")), excluded)
+        flags = "; ".join(f for f in (_flag(p, tests, excluded)
                                       for p in order) if f)
         rows.append((float(np.mean([float(p["pwm"]) for p in g])), _mean(way["start"]), up,
                      down, None if up is None or down is None else down - up, which, flags))

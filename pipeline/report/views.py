@@ -166,7 +166,8 @@ def environment() -> jinja2.Environment:
 def table_html(table: Table, csv_name: str, links: Mapping[int, str] | None = None,
                link_key: str = "run") -> str:
     """One table as the page shows it (used by the golden-file tests)."""
-    macro = environment().get_template("macros.html").module.data_table
+    # a template's macros are set on its module at run time: the stubs cannot name them
+    macro = environment().get_template("macros.html").module.data_table  # type: ignore[attr-defined]
     return str(macro(table, csv_name, links=links, link_key=link_key))
 
 
