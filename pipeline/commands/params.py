@@ -66,6 +66,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.set_defaults(func=run)
 
 
+def _per_axis(args: argparse.Namespace, name: str,
+              default: float) -> tuple[float, float, float]:
+    """``--NAME-x``, ``-y``, ``-z`` where given, else ``default`` (the unit of ``--NAME``)."""
+    x, y, z = (default if (v := getattr(args, f"{name}_{a}")) is None else v for a in "xyz")
+    return x, y, z
+
+
 def run(args: argparse.Namespace) -> int:
     from model.derive import RULES, DragInputs, RotationInputs, derive_damping, sphere_area
 
@@ -91,10 +98,7 @@ def run(args: argparse.Namespace) -> int:
             stiffness = (own[0] if args.stiffness_roll is None else args.stiffness_roll,
                          own[1] if args.stiffness_pitch is None else args.stiffness_pitch)
         drag = DragInputs(
-            cd=tuple(args.cd if getattr(args, f"cd_{a}") is None else getattr(args, f"cd_{a}")
-                     for a in "xyz"),
-            area_m2=tuple(area if getattr(args, f"area_{a}") is None
-                          else getattr(args, f"area_{a}") for a in "xyz"),
+            cd=_per_axis(args, "cd", args.cd), area_m2=_per_axis(args, "area", area),
             rho_kg_m3=rho, linear_speed_m_s=args.linear_speed)
         rotation = RotationInputs(xi=(args.xi_roll, args.xi_pitch), quadratic=tuple(quad),
                                   stiffness=stiffness)

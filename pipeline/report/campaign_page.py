@@ -4,7 +4,7 @@ data quality, joint loads, thrust fits and parameters, opened by the glance figu
 from __future__ import annotations
 
 import functools
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,12 +30,13 @@ from pipeline.report.workers import fork_map
 
 def runs_table(cdata: CampaignData) -> Table:
     """What was run: kind, raw files, scenario or vehicle, MSE, joint check, notes."""
-    cols = (Column("run", "Run", fmt="text"), Column("kind", "Kind", fmt="text"),
-            Column("files", "Raw files", fmt="text"), Column("setup", "Scenario / vehicle",
-                                                            fmt="text"),
-            Column("mse", "Primary MSE"), Column("joint", "Joints held", fmt="text"),
-            Column("notes", "Notes", fmt="text"))
-    rows = []
+    cols: tuple[Column, ...] = (
+        Column("run", "Run", fmt="text"), Column("kind", "Kind", fmt="text"),
+        Column("files", "Raw files", fmt="text"),
+        Column("setup", "Scenario / vehicle", fmt="text"),
+        Column("mse", "Primary MSE"), Column("joint", "Joints held", fmt="text"),
+        Column("notes", "Notes", fmt="text"))
+    rows: list[tuple[str | float | None, ...]] = []
     c = cdata.campaign
     for run in c.runs.values():
         mse, joint, notes = None, "", run.notes
@@ -68,7 +69,7 @@ def vehicles_table(cdata: CampaignData) -> Table:
                                                              fmt="text"),
             Column("params", "Parameter file", fmt="text"), Column("mass", "Mass", "kg"),
             Column("thrusters", "Thrusters", fmt="text"))
-    rows = []
+    rows: list[tuple[str, str, str, float | None, str]] = []
     for v in cdata.campaign.vehicles.values():
         ps = cdata.vehicles.get(v.name)
         if ps is None:  # its parameter file is missing or unreadable: say so, with why
@@ -114,8 +115,7 @@ def design_loads_table(cdata: CampaignData) -> Table | None:
     peaks = {r: p for r, p in cdata.joint_peaks.items() if p}
     if not peaks:
         return None
-    scen = {r: show_path(c.runs[r].scenario, c.root) if c.runs[r].scenario else "–"
-            for r in peaks}
+    scen = {r: show_path(s, c.root) if (s := c.runs[r].scenario) else "–" for r in peaks}
     return joint_loads.design_table(joint_loads.design_loads(peaks, scen))
 
 
@@ -214,8 +214,10 @@ def glance_charts(cdata: CampaignData) -> list[FigureView]:
 def campaign_glance(cdata: CampaignData, runs: Sequence[RunData]) -> Glance:
     """The opening figures, each built in a worker process of its own."""
     compared = [r for r in runs if r.comparison is not None and r.sim is not None]
-    views = fork_map(call, [*(functools.partial(glance_view, r) for r in compared),
-                             functools.partial(glance_charts, cdata)])
+    jobs: list[Callable[[], FigureView | list[FigureView]]] = [
+        *(functools.partial(glance_view, r) for r in compared),
+        functools.partial(glance_charts, cdata)]
+    views = fork_map(call, jobs)
     return Glance(tuple((v, f"runs/{r.run.slug}.html") for v, r in
                         zip(views[:-1], compared, strict=True)), tuple(views[-1]))
 

@@ -12,7 +12,8 @@ from pipeline.report.workers import fork_map
 def quality_sections(data: RunData) -> list[Section]:
     """A measurement run's page: the data quality per body, the lost intervals and each
     body's trajectory and attitude."""
-    assert data.quality is not None and data.raw is not None and data.measured is not None
+    raw, measured = data.raw, data.measured
+    assert data.quality is not None and raw is not None and measured is not None
     src = str(data.files.get("quality", "quality.json"))
     tabs = [quality.body_table(data.quality, src)]
     lost = quality.intervals_table(data.quality, src)
@@ -22,11 +23,11 @@ def quality_sections(data: RunData) -> list[Section]:
 
     def view(body: str) -> FigureView:
         return figure_view(
-            quality.trajectory_figure(data.raw, data.measured, body), f"fig-trajectory-{body}",
+            quality.trajectory_figure(raw, measured, body), f"fig-trajectory-{body}",
             f"Measured trajectory and attitude of {body}",
             f"Body {body}: positions (m) and ZYX Euler angles (deg, wrapped to ±180) over "
             "the run; light: every ingested sample, dark: the filtered signal.",
-            data=quality.plotted_table(data.raw, data.measured, body, data.run.slug),
+            data=quality.plotted_table(raw, measured, body, data.run.slug),
             data_name=f"{data.run.slug}-{body}-trajectory.csv")
 
     return [Section("quality", "Data quality", tuple(tabs),

@@ -23,6 +23,7 @@ def overlay_figure(data: RunData, body: str, width: float = figures.FULL_WIDTH_I
                    reuse: bool = False, dpi: float = decimate.SCREEN_DPI) -> Any:
     """Figs. 5 and 6 for one module of a compared run (``reuse``, ``dpi``: see
     :func:`pipeline.report.figures.overlay_figure`; render it before the next one)."""
+    assert data.measured is not None and data.sim is not None  # a compared run read both
     # the figures read the comparison's document (time and frame alignment, window)
     comp = data.comparison.to_document() if data.comparison else {}
     src = str(data.files.get("comparison", "comparison.json"))

@@ -122,7 +122,8 @@ def paper_figures(cdata: CampaignData, runs: Sequence[RunData],
     """
 
     def exports(stem: str, fig: Any, desc: str, inputs: Sequence[str]) -> list[Export]:
-        size = tuple(float(x) for x in fig.get_size_inches())
+        w_in, h_in = fig.get_size_inches()
+        size = (float(w_in), float(h_in))
         pdf, svg = figures.pdf_and_svg_bytes(fig, stem)  # one draw for both
         return [Export(f"{stem}.pdf", pdf, "figure", desc, tuple(inputs), size),
                 Export(f"{stem}.svg", svg, "figure", desc, tuple(inputs), size)]
