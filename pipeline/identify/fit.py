@@ -105,6 +105,8 @@ class FitResult:
         evaluations: residual evaluations of the least squares. jacobians: Jacobians.
         simulations: simulations run. message: the optimiser's.
         elapsed_s: wall time of the fit, s.
+        residuals: per training run, its weighted residual at the solution (channel after
+            channel, noise levels): what :mod:`pipeline.identify.adequacy` tests.
     """
 
     parameters: tuple[FreeParameter, ...]
@@ -122,6 +124,7 @@ class FitResult:
     simulations: int
     message: str
     elapsed_s: float
+    residuals: tuple[np.ndarray, ...] = ()
 
 
 def scale_of(p: FreeParameter) -> float:
@@ -346,4 +349,5 @@ def identify(problems: Sequence[RunProblem], params: Sequence[FreeParameter],
     terms = obj.terms(x[active])
     return FitResult(tuple(params), x, tuple(active), held, cov, sv, terms.cost,
                      start_cost, terms, start_terms, evals, jacs_n, pool.simulations,
-                     str(result.message), time.monotonic() - t0)
+                     str(result.message), time.monotonic() - t0,
+                     tuple(obj.runs(x[active])))

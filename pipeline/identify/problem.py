@@ -59,6 +59,9 @@ class RunProblem:
             reference module's initial position, onto which the initial placement put its
             measured rest position (a tilt or heading error of the placement turns the
             measured poses about it).
+        held: the fitted channels over the held segment, model frame, (m, channels), or
+            None without one: the data of the channels' noise models
+            (:mod:`pipeline.identify.noise`).
     """
 
     run: str
@@ -73,6 +76,7 @@ class RunProblem:
     noise_method: str
     nuisance_sd: Mapping[str, float] = dataclasses.field(default_factory=dict)
     pivot: np.ndarray | None = None
+    held: np.ndarray | None = None
 
     @property
     def size(self) -> int:
@@ -196,11 +200,12 @@ def prepare(run: str, kind: str, scenario: model.Scenario, sim: pd.DataFrame,
             target[:, j] += 2 * np.pi * np.round((pred[0, j] - target[0, j]) / (2 * np.pi))
     sigma, method = noise_levels(sim, measured, bodies, channels, units, t_event, tr,
                                  target - pred)
+    held = held_channels(sim, measured, bodies, channels, t_event, tr)
     vehicles = {m: p.name for m, p in scenario.modules.items()}
     reference = next(iter(scenario.initial))
     return RunProblem(run, kind, scenario, vehicles, channels, units, tau, target, sigma,
                       method, held_nuisance_sd(measured, bodies, reference, t_event),
-                      np.array(scenario.initial[reference].position, dtype=float))
+                      np.array(scenario.initial[reference].position, dtype=float), held)
 
 
 def mean_variance(x: np.ndarray, n: int) -> float:
@@ -256,17 +261,26 @@ def held_nuisance_sd(measured: pd.DataFrame, bodies: Sequence[str], reference: s
     return out
 
 
+def held_channels(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str],
+                  channels: Sequence[str], t_event: float, tr) -> np.ndarray | None:
+    """The fitted channels over the held segment (:data:`HELD_S` before the event) in the
+    model frame, (m, channels); None with fewer than 20 samples there."""
+    t = measured["t"].to_numpy(dtype=float)
+    held = np.flatnonzero((t >= t_event - HELD_S[0]) & (t <= t_event - HELD_S[1]))
+    if len(held) < 20:
+        return None
+    poses, _ = model_frame_poses(sim, measured, bodies, held, np.zeros(len(held)), tr)
+    return _measured_channels(poses, channels)
+
+
 def noise_levels(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str],
                  channels: Sequence[str], units: Sequence[str], t_event: float, tr,
                  nominal_residual: np.ndarray) -> tuple[np.ndarray, str]:
     """Per channel noise level and how it was found (module docstring)."""
-    t = measured["t"].to_numpy(dtype=float)
-    held = np.flatnonzero((t >= t_event - HELD_S[0]) & (t <= t_event - HELD_S[1]))
+    values = held_channels(sim, measured, bodies, channels, t_event, tr)
     floor = np.array([NOISE_FLOOR[u] for u in units])
-    if len(held) >= 20:
-        tau0 = np.zeros(len(held))
-        poses, _ = model_frame_poses(sim, measured, bodies, held, tau0, tr)
-        values = _measured_channels(poses, channels)
+    if values is not None:
+        held = values
         sd = np.std(values - values.mean(axis=0), axis=0, ddof=1)
         return np.maximum(sd, floor), (
             f"standard deviation over the held segment {HELD_S[0]:g}..{HELD_S[1]:g} s "
