@@ -21,7 +21,7 @@ SCHEMA_VERSIONS: Mapping[str, int] = MappingProxyType({
     "comparison": 1,  # processed/<c>/<run>/comparison.json (and identify/<run>/)
     "quality": 1,  # processed/<c>/<run>/quality.json
     "summary": 1,  # processed/<c>/summary.json
-    "identification": 1,  # processed/<c>/identify/identification.json
+    "identification": 2,  # processed/<c>/identify/identification.json
     "uncertainty": 1,  # processed/<c>/uncertainty/uncertainty.json
     "paper_manifest": 1,  # reports/<c>/paper/MANIFEST.json
     "provenance": 1,  # every <file>.provenance.json and the record inside outputs

@@ -28,6 +28,7 @@ from pipeline.core.io import read_json, read_table
 from pipeline.core.layout import run_outputs
 from pipeline.core.manifest import Campaign, Run
 from pipeline.core.status import run_failure
+from pipeline.identify.adequacy import Adequacy, assess
 from pipeline.identify.fit import FitResult, identify
 from pipeline.identify.free import (
     FreeParameter,
@@ -197,6 +198,8 @@ class Identification:
         problems: the training runs' problems (noise levels, channels).
         before: run -> nominal comparison. after: run -> redone run.
         files: the files read.
+        adequacy: whether the fitted model explains each training run to its noise level
+            (:mod:`pipeline.identify.adequacy`).
     """
 
     split: Split
@@ -205,6 +208,7 @@ class Identification:
     before: Mapping[str, Comparison]
     after: Mapping[str, Redone]
     files: tuple[str, ...]
+    adequacy: Adequacy | None = None
 
 
 def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed: str,
@@ -258,4 +262,4 @@ def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed:
     return Identification(split, fit, tuple(problems),
                           {n: runs[n].comparison for n in names}, dict(zip(names, redone,
                                                                            strict=True)),
-                          files)
+                          files, assess(problems, fit.residuals))

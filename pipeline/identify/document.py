@@ -9,9 +9,11 @@ from typing import Any
 
 from pipeline.core.errors import CompareError
 from pipeline.core.io import read_json
+from pipeline.identify.adequacy import Adequacy
 from pipeline.identify.campaign import Identification
 from pipeline.identify.covariance import Z95
 from pipeline.identify.fit import CostTerms
+from pipeline.identify.noise import ArNoise
 
 METHOD = ("bounded nonlinear least squares (scipy.optimize.least_squares, trf) over the "
           "run-matched simulations of all training runs at once; residual: measured minus "
@@ -129,6 +131,31 @@ def identification_document(ident: Identification, vehicle_files: Mapping[str, s
         "mse_after": {r: {**_mse(d.comparison), "role": roles[r]}
                       for r, d in ident.after.items()},
         "vehicle_files": dict(vehicle_files),
+        **({} if ident.adequacy is None else {"adequacy": adequacy_document(ident.adequacy)}),
+    }
+
+
+def _noise(n: ArNoise) -> dict[str, Any]:
+    return {"source": n.source, "order": n.order, "coefficients": list(n.coefficients),
+            "innovation_sd": n.innovation_sd, "level_sd": n.level_sd, "samples": n.samples,
+            "dof": n.dof, "bic": n.bic, "stride": n.stride}
+
+
+def adequacy_document(a: Adequacy) -> dict[str, Any]:
+    """The ``adequacy`` block (docs/formats.md, identification JSON)."""
+    return {
+        "method": a.method, "alpha": a.alpha, "tests": a.tests, "adequate": a.adequate,
+        "sentence": a.sentence,
+        "runs": [{"run": r.run, "kind": r.kind, "adequate": r.adequate,
+                  "ratio": r.ratio, "widening": r.widening, "sentence": r.sentence,
+                  "channels": [{"channel": c.channel, "unit": c.unit, "noise": _noise(c.noise),
+                                "samples": c.samples, "ratio": c.ratio,
+                                "whitened_ratio": c.whitened_ratio, "level_p": c.level_p,
+                                "level_rejected": c.level_rejected, "lags": c.lags,
+                                "ljung_box": c.ljung_box, "whiteness_p": c.whiteness_p,
+                                "whiteness_rejected": c.whiteness_rejected}
+                               for c in r.channels]}
+                 for r in a.runs],
     }
 
 

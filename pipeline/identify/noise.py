@@ -21,6 +21,7 @@ it says less than one judged against the held segment.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +41,7 @@ class ArNoise:
         level_sd: the sd of the data it was fitted to, channel unit. samples: how many.
         source: :data:`HELD` (the held segment) or :data:`DIFFERENCED` (the residual's
             own first differences, no held segment). bic: the chosen order's BIC.
+        stride: the model is of every ``stride``-th sample (:func:`held_noise`).
     """
 
     order: int
@@ -49,6 +51,7 @@ class ArNoise:
     samples: int
     source: str
     bic: float
+    stride: int = 1
 
     @property
     def dof(self) -> int:
@@ -63,6 +66,29 @@ def _design(x: np.ndarray, p: int, start: int) -> tuple[np.ndarray, np.ndarray]:
     X = np.column_stack([x[start - k:len(x) - k] for k in range(1, p + 1)]) if p else \
         np.zeros((len(y), 0))
     return X, y
+
+
+def fit_order(x: np.ndarray, p: int, source: str = HELD, bic: float = 0.0) -> ArNoise:
+    """The AR(p) model of ``x`` (mean removed), conditional least squares on the samples
+    after the first p."""
+    x = np.asarray(x, dtype=float)
+    x = x - x.mean()
+    X, y = _design(x, p, p)
+    phi = np.linalg.lstsq(X, y, rcond=None)[0] if p else np.zeros(0)
+    e = y - X @ phi
+    s = float(np.sqrt(float(e @ e) / max(len(y) - p - 1, 1)))
+    return ArNoise(p, tuple(float(v) for v in phi), s, float(np.std(x, ddof=1)), len(x),
+                   source, bic)
+
+
+def simulate(noise: ArNoise, rng: np.random.Generator, n: int, draws: int) -> np.ndarray:
+    """``draws`` series of ``n`` samples of the model (columns), unit innovation sd, started
+    300 samples early so that they are stationary."""
+    from scipy.signal import lfilter
+
+    burn = 300
+    a = np.concatenate([[1.0], -np.asarray(noise.coefficients)])
+    return lfilter([1.0], a, rng.normal(size=(n + burn, draws)), axis=0)[burn:]
 
 
 def fit_ar(x: np.ndarray, max_order: int = MAX_ORDER, source: str = HELD) -> ArNoise:
@@ -84,12 +110,49 @@ def fit_ar(x: np.ndarray, max_order: int = MAX_ORDER, source: str = HELD) -> ArN
             best = (bic, p)
     assert best is not None
     bic, p = best
-    X, y = _design(x, p, p)
-    phi = np.linalg.lstsq(X, y, rcond=None)[0] if p else np.zeros(0)
-    e = y - X @ phi
-    s = float(np.sqrt(float(e @ e) / max(len(y) - p - 1, 1)))
-    return ArNoise(p, tuple(float(v) for v in phi), s, float(np.std(x, ddof=1)), n, source,
-                   float(bic))
+    return fit_order(x, p, source, float(bic))
+
+
+STRIDES = (1, 2, 4, 8, 16)
+DESCRIBED_P = 0.2
+
+
+def innovation_whiteness(x: np.ndarray, noise: ArNoise) -> float:
+    """Ljung-Box p-value of the model's in-sample innovations of ``x`` (lags 1..min(20,
+    n/5), h - p degrees of freedom)."""
+    from scipy import stats
+
+    w = whiten(x - np.mean(x), noise)
+    h = int(min(20, len(w) // 5))
+    if h <= noise.order:
+        return 1.0
+    w = w - w.mean()
+    c0 = float(w @ w)
+    k = np.arange(1, h + 1)
+    rho = np.array([float(w[j:] @ w[:-j]) for j in k]) / c0
+    q = len(w) * (len(w) + 2.0) * float(np.sum(rho ** 2 / (len(w) - k)))
+    return float(stats.chi2.sf(q, h - noise.order))
+
+
+def held_noise(held: np.ndarray) -> ArNoise:
+    """The held segment's noise model at the first stride (1, 2, 4, 8, 16 samples) at which
+    an AR(p <= 8) describes it, its innovations passing Ljung-Box at :data:`DESCRIBED_P`:
+    a heavily low-passed signal sampled far above its bandwidth (5 Hz filtered motion
+    capture at 200 Hz) has a spectrum no small AR model follows into its stop band, and its
+    whitening filter would amplify what little there is there by orders of magnitude. Past
+    the last stride with :data:`MIN_SAMPLES` samples, that stride's model."""
+    held = np.asarray(held, dtype=float)
+    best = None
+    for k in STRIDES:
+        x = held[::k]
+        if len(x) < MIN_SAMPLES and best is not None:
+            break
+        m = dataclasses.replace(fit_ar(x), stride=k)
+        best = m
+        if innovation_whiteness(x, m) > DESCRIBED_P:
+            break
+    assert best is not None
+    return best
 
 
 def differenced_noise(residual: np.ndarray, max_order: int = MAX_ORDER) -> ArNoise:

@@ -36,12 +36,14 @@ def parameter_table(doc: Mapping[str, Any],
     estimate's error in its sd and whether the interval holds it (a dash where a parameter
     has none)."""
     rows = []
+    missed = missed_runs(doc)
     for p in doc["parameters"]:
         path = p["name"].split(".", 1)[1] if not p["name"].startswith("runs.") else ""
         paper = PAPER_VALUES.get(path) if p["scope"] == "vehicle" else None
         ci = tuple(p["ci95"]) if p.get("ci95") else None
         status = p["status"] + (f" ({p['note']})" if p.get("note") else "")
-        row: tuple[Any, ...] = (p["name"], p["unit"], p["nominal"], p["estimate"], ci,
+        mark = f" {MISSED_MARK}" if p.get("ci95") and _from_missed(p, missed) else ""
+        row: tuple[Any, ...] = (p["name"] + mark, p["unit"], p["nominal"], p["estimate"], ci,
                                 p.get("sd"))
         if truth is not None:
             t = truth.get(p["name"])
@@ -65,7 +67,117 @@ def parameter_table(doc: Mapping[str, Any],
                      "95 % interval: estimate +- 1.96 sd, sd from the sandwich covariance "
                      "(each channel's information divided by its residual's autocorrelation "
                      "time); a held parameter stays at its "
-                     "prior (else vehicle-file) value.", *truth_notes, *conflict_notes(doc)))
+                     "prior (else vehicle-file) value.", *truth_notes, *conflict_notes(doc),
+                     *missed_notes(missed)))
+
+
+#: The mark of an estimate fitted on a training run the model does not explain.
+MISSED_MARK = "†"
+
+
+def missed_runs(doc: Mapping[str, Any]) -> dict[str, float]:
+    """Training run -> whitened residual level (noise levels) of the runs the adequacy
+    verdict says the model misses (none for a document without the verdict)."""
+    a = doc.get("adequacy") or {}
+    return {r["run"]: r["ratio"] for r in a.get("runs", ()) if not r["adequate"]}
+
+
+def _from_missed(p: Mapping[str, Any], missed: Mapping[str, float]) -> bool:
+    """A run parameter of a missed run, or a vehicle parameter (fitted on every training
+    run at once) when any run is missed."""
+    if p["scope"] == "run":
+        return p["name"].split(".")[1] in missed
+    return bool(missed)
+
+
+def missed_notes(missed: Mapping[str, float]) -> tuple[str, ...]:
+    """The footnote of :data:`MISSED_MARK` (none when every run is explained)."""
+    if not missed:
+        return ()
+    runs = "; ".join(f"{r}: residuals {v:.3g} times the noise" for r, v in missed.items())
+    return (f"{MISSED_MARK} fitted on a training run the model does not explain to its noise "
+            f"level ({runs}): the interval assumes a model it does not have; the "
+            "identification page states the widening the residual level implies.",)
+
+
+def adequacy_table(doc: Mapping[str, Any]) -> Table | None:
+    """Per training run, the adequacy verdict (None for a document without it)."""
+    a = doc.get("adequacy")
+    if not a:
+        return None
+    rows = tuple((r["run"], r["kind"], "explained" if r["adequate"] else "misses",
+                  r["ratio"], r["widening"], sum(c["level_rejected"] or c["whiteness_rejected"]
+                                                 for c in r["channels"]),
+                  len(r["channels"]), r["sentence"]) for r in a["runs"])
+    return Table("identified-adequacy", "Adequacy of the fitted model per training run",
+                 (Column("run", "Run", fmt="text"), Column("kind", "Kind", fmt="text"),
+                  Column("verdict", "Verdict", fmt="text"),
+                  Column("ratio", "Residual / noise", digits=3),
+                  Column("widening", "Interval factor", digits=3),
+                  Column("rejected", "Channels rejected", fmt="int"),
+                  Column("channels", "Channels", fmt="int"),
+                  Column("sentence", "Verdict sentence", fmt="text")),
+                 rows, notes=(
+                     f"{a['method']}; {a['tests']} tests in the family.",
+                     "Residual / noise: the rms over the run's channels of the residual over "
+                     "each channel's held-segment sd (1: at the noise level). Interval "
+                     "factor: the widening that level implies for the intervals of what the "
+                     "run tells (1: explained)."))
+
+
+def residual_table(doc: Mapping[str, Any]) -> Table | None:
+    """Per training run and fitted channel: the noise model, the residual against it and
+    the autocorrelation the intervals use (None without the adequacy verdict)."""
+    a = doc.get("adequacy")
+    if not a:
+        return None
+    sandwich = {r["name"]: r for r in doc.get("residuals", ())}
+    level = {(c["run"], c["channel"]): c["noise_level"] for c in doc.get("channels", ())}
+    rows = []
+    for r in a["runs"]:
+        for c in r["channels"]:
+            n, s = c["noise"], sandwich.get(f"{r['run']}:{c['channel']}", {})
+            source = "held segment" if n["source"] == "held" else "residual differences"
+            every = f", every {n['stride']}th sample" if n.get("stride", 1) > 1 else ""
+            rows.append((r["run"], c["channel"], c["unit"], level.get((r["run"], c["channel"])),
+                         f"AR({n['order']}), {source}{every}, {n['samples']} samples",
+                         n["innovation_sd"], s.get("rms_over_noise"), c["ratio"],
+                         c["level_p"], c["ljung_box"], c["lags"], c["whiteness_p"],
+                         not (c["level_rejected"] or c["whiteness_rejected"]),
+                         s.get("autocorrelation_time_samples"), s.get("effective_samples")))
+    return Table("identified-residuals", "Residual diagnostics per training run and channel",
+                 (Column("run", "Run", fmt="text"), Column("channel", "Channel", fmt="text"),
+                  Column("unit", "Unit", fmt="text"),
+                  Column("noise_level", "Noise level"),
+                  Column("noise_model", "Noise model", fmt="text"),
+                  Column("innovation_sd", "Innovation sd"),
+                  Column("rms_over_noise", "Residual rms / noise level", digits=3),
+                  Column("ratio", "Residual rms / held sd", digits=3),
+                  Column("level_p", "Level p", fmt="sci", digits=2),
+                  Column("ljung_box", "Ljung-Box Q", digits=3),
+                  Column("lags", "Lags", fmt="int"),
+                  Column("whiteness_p", "Whiteness p", fmt="sci", digits=2),
+                  Column("passes", "Passes (Holm)", fmt="bool"),
+                  Column("tau", "Autocorrelation time (samples)", digits=3),
+                  Column("n_eff", "Effective samples", digits=3)),
+                 tuple(rows), notes=(
+                     "Noise level: the channel's sd over the held segment (the weights of the "
+                     "fit); noise model: the AR model of the same segment (docs/identify.md, "
+                     "Adequacy), of every stride-th sample where a small AR model describes "
+                     "it; residual rms / noise level: the fit's weighted residual (all "
+                     "channels' samples); residual rms / held sd: the level tested; level p: "
+                     "its test against 1; whiteness p: two-sample Ljung-Box of the residual "
+                     "and the held segment whitened by the noise model; both p-values against "
+                     "their distributions simulated from the noise model; passes: neither "
+                     "test rejected after Holm over every channel of every training run; "
+                     "autocorrelation time and effective samples: what the sandwich "
+                     "covariance uses (Geyer).",))
+
+
+def adequacy_facts(doc: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """(label, text) of the fit's verdict (none for a document without it)."""
+    a = doc.get("adequacy")
+    return [("Adequacy", a["sentence"])] if a else []
 
 
 def cost_facts(doc: Mapping[str, Any]) -> list[tuple[str, str]]:

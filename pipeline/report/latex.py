@@ -32,7 +32,7 @@ _SPECIAL = {
     "\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
     "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}",
     "<": r"\textless{}", ">": r"\textgreater{}", "−": "-", "²": r"\textsuperscript{2}",
-    "³": r"\textsuperscript{3}",
+    "³": r"\textsuperscript{3}", "†": r"\textsuperscript{\dag}",
     "×": r"$\times$", "µ": r"\textmu{}", "–": "--", "·": r"$\cdot$", "̇": "",
 }
 _SPECIAL_RE = re.compile("|".join(re.escape(k) for k in _SPECIAL))
