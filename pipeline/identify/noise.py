@@ -38,7 +38,8 @@ class ArNoise:
 
     Attributes:
         order: p. coefficients: phi_1..phi_p. innovation_sd: s, channel unit (rad or m).
-        level_sd: the sd of the data it was fitted to, channel unit. samples: how many.
+        level_sd: the sd of the data it was fitted to (of every sample, whatever the
+            stride), channel unit. samples: how many it was fitted to.
         source: :data:`HELD` (the held segment) or :data:`DIFFERENCED` (the residual's
             own first differences, no held segment). bic: the chosen order's BIC.
         stride: the model is of every ``stride``-th sample (:func:`held_noise`).
@@ -152,7 +153,8 @@ def held_noise(held: np.ndarray) -> ArNoise:
         if innovation_whiteness(x, m) > DESCRIBED_P:
             break
     assert best is not None
-    return best
+    # the level: the sd of every held sample (the fit's noise level), not only the stride's
+    return dataclasses.replace(best, level_sd=float(np.std(held, ddof=1)))
 
 
 def differenced_noise(residual: np.ndarray, max_order: int = MAX_ORDER) -> ArNoise:

@@ -42,8 +42,9 @@ def parameter_table(doc: Mapping[str, Any],
         paper = PAPER_VALUES.get(path) if p["scope"] == "vehicle" else None
         ci = tuple(p["ci95"]) if p.get("ci95") else None
         status = p["status"] + (f" ({p['note']})" if p.get("note") else "")
-        mark = f" {MISSED_MARK}" if p.get("ci95") and _from_missed(p, missed) else ""
-        row: tuple[Any, ...] = (p["name"] + mark, p["unit"], p["nominal"], p["estimate"], ci,
+        if p.get("ci95") and _from_missed(p, missed):  # the footnote's mark (names stay keys)
+            status += f" {MISSED_MARK}"
+        row: tuple[Any, ...] = (p["name"], p["unit"], p["nominal"], p["estimate"], ci,
                                 p.get("sd"))
         if truth is not None:
             t = truth.get(p["name"])

@@ -142,10 +142,10 @@ def test_document_page_tables_and_paper_marks():
     assert r is not None and len(r.rows) == 4
     assert [row[12] for row in r.rows] == [True, True, False, True]  # passes (Holm)
     p = identified.parameter_table(doc)
-    names = [row[0] for row in p.rows]
+    status = [row[-1] for row in p.rows]
     # the vehicle parameter (fitted on every run) and step_1's are marked, decay_1's not
-    assert names == ["standard.linear_damping.X_u †", "runs.decay_1.initial.roll_deg",
-                     "runs.step_1.A.T1.yaw_deg †"]
+    assert status == ["fitted †", "fitted", "fitted †"]
+    assert [row[0] for row in p.rows] == [q["name"] for q in doc["parameters"]]
     assert any(n.startswith("† fitted on a training run") and "step_1: residuals" in n
                for n in p.notes)
     tex = latex.booktabs(p, "tab:identified")
