@@ -94,6 +94,9 @@ def main() -> int:
             share = r["flagged_among_missing"] / r["intervals_miss"]
             ok &= share >= 0.95
             print(f"    flagged among those whose intervals miss: {share:.1%} (at least 95 %)")
+        RESULTS.parent.mkdir(parents=True, exist_ok=True)  # what is done so far
+        RESULTS.write_text(json.dumps(result, indent=1, sort_keys=True) + "\n",
+                           encoding="utf-8")
     result["passed"] = bool(ok)
     result["wall_s"] = time.perf_counter() - t0
     RESULTS.parent.mkdir(parents=True, exist_ok=True)

@@ -211,8 +211,10 @@ def null_moments(noise: ArNoise, n: int, lags: int, draws: int = DRAWS
 def channel_tests(run: str, channel: str, unit: str, residual: np.ndarray,
                   held: np.ndarray | None) -> ChannelAdequacy:
     """The level and whiteness tests of one channel's residual (channel unit) against the
-    noise model of its held samples (None or too few: the residual's own differences)."""
-    held_ok = held is not None and len(held) >= MIN_HELD
+    noise model of its held samples (None, too few or constant: the residual's own
+    differences)."""
+    # a held segment that does not move (frozen samples) measures no noise
+    held_ok = held is not None and len(held) >= MIN_HELD and float(np.std(held)) > 0
     noise = held_noise(held) if held_ok else differenced_noise(residual)  # type: ignore[arg-type]
     r = np.asarray(residual, dtype=float)
     n = len(r)
