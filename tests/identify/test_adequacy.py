@@ -9,8 +9,8 @@ the page's tables, and on generated fits (tests/identify/adequacy_generated.py):
   every case whose intervals miss a truth flagged (at least 95 % required).
 
 Seeds: noise and parameter draws 7_380_000..7_380_039 (setting a) and 7_381_000..7_381_023
-(setting c), the pure-noise checks 7_382_000..7_382_001, used nowhere else; the method was
-tried on 7_390_000..7_390_105 (not used here). Full size: benchmarks/bench_adequacy.py.
+(setting c), the pure-noise checks 7_382_000..7_382_003, used nowhere else; the method was
+tried on 7_390_000..7_390_500 (not used here). Full size: benchmarks/bench_adequacy.py.
 """
 
 from __future__ import annotations
