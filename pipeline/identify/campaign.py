@@ -34,6 +34,7 @@ from pipeline.core.manifest import Campaign, Run
 from pipeline.core.settings_identify import IdentifySettings, ParameterSpec
 from pipeline.core.stages import HYDROSTATIC, MOTION_KINDS
 from pipeline.core.status import run_failure
+from pipeline.identify.adequacy import Adequacy, assess
 from pipeline.identify.fit import FitResult, identify
 from pipeline.identify.free import (
     FreeParameter,
@@ -208,6 +209,8 @@ class Identification:
         files: the files read.
         validation: validation run -> its prediction from data that is not its motion.
         calibration: the frame calibration those predictions used.
+        adequacy: whether the fitted model explains each training run to its noise level
+            (:mod:`pipeline.identify.adequacy`).
     """
 
     split: Split
@@ -218,6 +221,7 @@ class Identification:
     files: tuple[str, ...]
     validation: Mapping[str, Prediction] = field(default_factory=dict)
     calibration: Calibration | None = None
+    adequacy: Adequacy | None = None
 
 
 @dataclass(frozen=True)
@@ -329,4 +333,4 @@ def identify_campaign(campaign: Campaign, settings: IdentifySettings, processed:
     files = tuple(dict.fromkeys(f for d in runs.values() for f in d.files))
     return Identification(split, fit, tuple(problems),
                           {n: runs[n].comparison for n in names}, after, files,
-                          predictions, cal)
+                          predictions, cal, assess(problems, fit.residuals))

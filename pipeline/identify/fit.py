@@ -111,6 +111,8 @@ class FitResult:
         elapsed_s: wall time of the fit, s.
         intervals: the reported intervals (None when not computed); ``covariance.matrix``
             is then their final covariance.
+        residuals: per training run, its weighted residual at the solution (channel after
+            channel, noise levels): what :mod:`pipeline.identify.adequacy` tests.
     """
 
     parameters: tuple[FreeParameter, ...]
@@ -129,6 +131,7 @@ class FitResult:
     message: str
     elapsed_s: float
     intervals: Intervals | None = None
+    residuals: tuple[np.ndarray, ...] = ()
 
 
 def scale_of(p: FreeParameter) -> float:
@@ -368,4 +371,5 @@ def identify(problems: Sequence[RunProblem], params: Sequence[FreeParameter],
     terms = obj.terms(x[active])
     return FitResult(tuple(params), x, tuple(active), held, cov, sv, terms.cost,
                      start_cost, terms, start_terms, evals, jacs_n, pool.simulations,
-                     str(result.message), time.monotonic() - t0, found)
+                     str(result.message), time.monotonic() - t0, found,
+                     tuple(obj.runs(x[active])))
