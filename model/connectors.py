@@ -128,7 +128,9 @@ class Geometry:
             return out
         if self.shape == "box":
             sq = np.square(self.size)
-            return np.array([sq[1] + sq[2], sq[0] + sq[2], sq[0] + sq[1]]) / 12
+            box: NDArray[np.float64] = np.array([sq[1] + sq[2], sq[0] + sq[2],
+                                                 sq[0] + sq[1]]) / 12
+            return box
         return np.full(3, 0.4 * (self.diameter / 2) ** 2)
 
     def slug_unit_inertia(self) -> Array:

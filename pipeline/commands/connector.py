@@ -118,7 +118,9 @@ def module_document(body: Any) -> dict[str, Any]:
     m = body.module
 
     def compact(a: Any) -> list[Any]:  # a diagonal matrix as its diagonal, as files write it
-        return np.diag(a).tolist() if np.array_equal(a, np.diag(np.diag(a))) else a.tolist()
+        values: list[Any] = np.diag(a).tolist() if np.array_equal(a, np.diag(np.diag(a))) \
+            else a.tolist()
+        return values
 
     return {
         "name": body.name,

@@ -146,7 +146,9 @@ def autocorrelations(w: np.ndarray, lags: int) -> np.ndarray:
     k = np.arange(1, lags + 1)
     if c0 <= 0:
         return np.zeros(lags)
-    return np.array([float(x[j:] @ x[:-j]) for j in k]) / c0 * np.sqrt((n + 2.0) / (n - k))
+    acf: np.ndarray = np.array([float(x[j:] @ x[:-j]) for j in k]) / c0 \
+        * np.sqrt((n + 2.0) / (n - k))
+    return acf
 
 
 def ljung_box(w: np.ndarray, lags: int, noise: ArNoise, held: np.ndarray | None = None

@@ -82,7 +82,8 @@ def score_covariance(J: np.ndarray, e: np.ndarray, tau: float, dof_factor: float
     """The long-run covariance of the score rows ``g_t = J_t e_t`` for a Jacobian that varies
     slowly against the residual's correlation: ``tau sum_t g_t g_t^T`` (module docstring)."""
     g = J * e[:, None]
-    return tau * (g.T @ g) * dof_factor
+    long_run: np.ndarray = tau * (g.T @ g) * dof_factor
+    return long_run
 
 
 @dataclass(frozen=True)
@@ -101,7 +102,8 @@ class Covariance:
 
     @property
     def sd(self) -> np.ndarray:
-        return np.sqrt(np.clip(np.diag(self.matrix), 0.0, None))
+        sd: np.ndarray = np.sqrt(np.clip(np.diag(self.matrix), 0.0, None))
+        return sd
 
     @property
     def correlation(self) -> np.ndarray:

@@ -39,7 +39,7 @@ from pipeline.identify.free import (
     run_values,
 )
 from pipeline.identify.intervals import Intervals, compute_intervals, held_spreads_of
-from pipeline.identify.pool import SimulationPool
+from pipeline.identify.pool import SimulationPool, Task
 from pipeline.identify.problem import RunProblem
 
 UNEXCITED = 1e-6
@@ -165,7 +165,7 @@ class Objective:
         x[self.active] = z
         return x
 
-    def _task(self, i: int, x: np.ndarray):
+    def _task(self, i: int, x: np.ndarray) -> Task:
         pr = self.problems[i]
         vehicle, module = run_values(self.params, x, pr.run, pr.vehicles)
         return (i, vehicle, module, initial_values(self.params, x, pr.run),
@@ -243,7 +243,8 @@ class Objective:
         return np.vstack([*self.run_jacobians(z), self.prior_jacobian()])
 
 
-def _blocks(obj: Objective, z: np.ndarray, jacs: Sequence[np.ndarray]):
+def _blocks(obj: Objective, z: np.ndarray, jacs: Sequence[np.ndarray]
+            ) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """(name, J_c, e_c) per run and channel."""
     out = []
     for pr, e, J in zip(obj.problems, obj.runs(z), jacs, strict=True):

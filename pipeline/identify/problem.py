@@ -28,6 +28,7 @@ from model.rotation import axis_angle_matrix, quat_from_matrix, rotation_matrix,
 from pipeline.compare.alignment import compared_samples, sim_at
 from pipeline.compare.compare import model_frame_poses
 from pipeline.compare.result import Comparison
+from pipeline.core.frames import RigidTransform
 from pipeline.core.posetable import EULER_AXES, POSITION_AXES, drop_invalid, wrap_angle
 from pipeline.core.posetable import positions as positions_of
 from pipeline.core.posetable import quaternions as quaternions_of
@@ -114,7 +115,8 @@ class RunProblem:
         for j, u in enumerate(self.units):
             if u == "rad":
                 e[:, j] = wrap_angle(e[:, j])
-        return (e / self.sigma).T.ravel()
+        weighted: np.ndarray = (e / self.sigma).T.ravel()
+        return weighted
 
 
 def turned_initial(scenario: model.Scenario, values: Mapping[str, float]) -> model.Scenario:
@@ -262,7 +264,8 @@ def held_nuisance_sd(measured: pd.DataFrame, bodies: Sequence[str], reference: s
 
 
 def held_channels(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str],
-                  channels: Sequence[str], t_event: float, tr) -> np.ndarray | None:
+                  channels: Sequence[str], t_event: float, tr: RigidTransform
+                  ) -> np.ndarray | None:
     """The fitted channels over the held segment (:data:`HELD_S` before the event) in the
     model frame, (m, channels); None with fewer than 20 samples there."""
     t = measured["t"].to_numpy(dtype=float)
@@ -274,7 +277,8 @@ def held_channels(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[st
 
 
 def noise_levels(sim: pd.DataFrame, measured: pd.DataFrame, bodies: Sequence[str],
-                 channels: Sequence[str], units: Sequence[str], t_event: float, tr,
+                 channels: Sequence[str], units: Sequence[str], t_event: float,
+                 tr: RigidTransform,
                  nominal_residual: np.ndarray) -> tuple[np.ndarray, str]:
     """Per channel noise level and how it was found (module docstring)."""
     values = held_channels(sim, measured, bodies, channels, t_event, tr)

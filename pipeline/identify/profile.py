@@ -69,7 +69,8 @@ def direction(A_inv: np.ndarray, j: int, sd: np.ndarray, reach: float) -> np.nda
 def path(z: np.ndarray, step: np.ndarray, d: float, lo: np.ndarray, hi: np.ndarray
          ) -> np.ndarray:
     """The point ``d`` along a profile path, inside the bounds."""
-    return np.clip(z + d * step, lo, hi)
+    point: np.ndarray = np.clip(z + d * step, lo, hi)
+    return point
 
 
 def crossing(ds: Sequence[float], Ds: Sequence[float], t: float) -> float | None:

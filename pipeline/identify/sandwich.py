@@ -68,7 +68,8 @@ def long_run(g: np.ndarray, bandwidth: float) -> np.ndarray:
     # Gamma_k[a, b] = sum_t g_ta g_(t+k)b at index k of the inverse transform
     gamma = np.fft.irfft(np.conj(F)[:, :, None] * F[:, None, :], 2 * n, axis=0)[:K]
     S = np.tensordot(w, gamma, axes=(0, 0))
-    return S + S.T - w[0] * gamma[0]
+    long_run: np.ndarray = S + S.T - w[0] * gamma[0]
+    return long_run
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from pipeline.core.settings_identify import MOTION_KINDS, IdentifySettings
+from pipeline.core.settings_identify import IdentifySettings
+from pipeline.core.stages import MOTION_KINDS
 
 
 @dataclass(frozen=True)

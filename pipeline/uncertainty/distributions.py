@@ -122,7 +122,8 @@ def _chol(cov: np.ndarray, where: str, manifest: Any) -> np.ndarray:
     w, v = np.linalg.eigh(cov)
     if not np.all(np.isfinite(w)) or w.min() < -1e-12 * max(w.max(), 1e-300):
         raise ManifestError(manifest, f"{where}: the covariance is not positive semi-definite")
-    return v * np.sqrt(np.clip(w, 0.0, None))  # L with L L^T = cov (semi-definite allowed)
+    factor: np.ndarray = v * np.sqrt(np.clip(w, 0.0, None))  # L L^T = cov (semi-definite)
+    return factor
 
 
 def fit_documents(name: str, runs: Sequence[RunContext]) -> dict[str, list[tuple[str, str]]]:
@@ -237,10 +238,12 @@ def _stated_value(g: Group, u: float) -> float:
     if p.dist == "uniform":
         if p.rel is not None:
             return nominal * (1.0 + p.rel * (2.0 * u - 1.0))
-        return p.low + (p.high - p.low) * u  # type: ignore[operator]
-    if p.low is None:
-        return nominal + p.sd * float(ndtri(u))  # type: ignore[operator]
-    a, b = (p.low - nominal) / p.sd, (p.high - nominal) / p.sd  # type: ignore[operator]
+        assert p.low is not None and p.high is not None  # parse_parameter's uniform forms
+        return p.low + (p.high - p.low) * u
+    assert p.sd is not None  # a normal has its sd (parse_parameter)
+    if p.low is None or p.high is None:
+        return nominal + p.sd * float(ndtri(u))
+    a, b = (p.low - nominal) / p.sd, (p.high - nominal) / p.sd
     return float(truncnorm.ppf(u, a, b, loc=nominal, scale=p.sd))
 
 

@@ -13,9 +13,13 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numpy.typing import NDArray
 from scipy.integrate import RK45
 
 from model.kernels import rhs_packed
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 RK_C = np.ascontiguousarray(RK45.C, dtype=np.float64)
 RK_A = np.ascontiguousarray(RK45.A, dtype=np.float64)
@@ -26,17 +30,19 @@ MAX_STEPS = 2_000_000
 
 
 @njit(cache=True)
-def _norm(x, y, ynew, rtol, atol):
+def _norm(x: Array, y: Array, ynew: Array, rtol: float, atol: float) -> float:
     s = 0.0
     for i in range(x.shape[0]):
         sc = atol + rtol * max(abs(y[i]), abs(ynew[i]))
         v = x[i] / sc
         s += v * v
-    return np.sqrt(s / x.shape[0])
+    return float(np.sqrt(s / x.shape[0]))
 
 
 @njit(cache=True)
-def integrate_one(fbuf, ibuf, taus, edges, y0, t_out, rtol, atol, C, A, B, E, P, out):
+def integrate_one(fbuf: Array, ibuf: IntArray, taus: Array, edges: Array, y0: Array,
+                  t_out: Array, rtol: float, atol: float, C: Array, A: Array, B: Array,
+                  E: Array, P: Array, out: Array) -> int:
     """Integrate one parameter set; fills ``out`` (K, 13N) at ``t_out`` (increasing, s).
 
     taus: (S, N, 6) wrench per segment [edges[s], edges[s + 1]); edges: (S + 1,), s.
@@ -131,8 +137,9 @@ def integrate_one(fbuf, ibuf, taus, edges, y0, t_out, rtol, atol, C, A, B, E, P,
 
 
 @njit(cache=True)
-def integrate_batch(fbufs, ibuf, taus, edges, y0, t_out, rtol, atol, C, A, B, E, P, out,
-                    nfev):
+def integrate_batch(fbufs: Array, ibuf: IntArray, taus: Array, edges: Array, y0: Array,
+                    t_out: Array, rtol: float, atol: float, C: Array, A: Array, B: Array,
+                    E: Array, P: Array, out: Array, nfev: IntArray) -> None:
     """integrate_one for each row of ``fbufs`` (S, F) and ``taus`` (S, segments, N, 6);
     ``out``: (S, K, 13N); ``nfev``: (S,) evaluations (negative: failed)."""
     for k in range(fbufs.shape[0]):

@@ -78,7 +78,8 @@ def _mse(target: RunTarget, series: np.ndarray) -> np.ndarray:
     e = target.measured[None] - series
     angle = np.array([c.rsplit(".", 1)[1] in EULER_AXES for c in target.channels])
     e[:, angle] = wrap_angle(e[:, angle])
-    return np.mean(e * e, axis=2)
+    mse: np.ndarray = np.mean(e * e, axis=2)
+    return mse
 
 
 def _decay(t: np.ndarray, x: np.ndarray) -> list[float]:
@@ -86,7 +87,8 @@ def _decay(t: np.ndarray, x: np.ndarray) -> list[float]:
     decay_metrics on the series decimated to at most DECAY_SAMPLES samples)."""
     step = max(1, -(-len(t) // DECAY_SAMPLES))
     m = decay_metrics(t[::step], np.unwrap(x)[::step])
-    return [np.nan if m.get(q) is None else float(m[q]) for q in DECAY_OUTPUTS]
+    values = (m.get(q) for q in DECAY_OUTPUTS)
+    return [np.nan if v is None else float(v) for v in values]
 
 
 def evaluate(target: RunTarget, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

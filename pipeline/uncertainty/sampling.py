@@ -47,15 +47,18 @@ def sobol_design(problem: Mapping[str, Any], n: int, seed: int) -> np.ndarray:
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # a non-power-of-two n is the user's choice
-        return sobol.sample(dict(problem), n, calc_second_order=False, scramble=True,
-                            seed=seed)
+        design: np.ndarray = sobol.sample(dict(problem), n, calc_second_order=False,
+                                          scramble=True, seed=seed)
+    return design
 
 
 def morris_design(problem: Mapping[str, Any], trajectories: int, seed: int) -> np.ndarray:
     """SALib's Morris trajectories (``MORRIS_LEVELS`` levels)."""
     from SALib.sample import morris
 
-    return morris.sample(dict(problem), trajectories, num_levels=MORRIS_LEVELS, seed=seed)
+    design: np.ndarray = morris.sample(dict(problem), trajectories, num_levels=MORRIS_LEVELS,
+                                       seed=seed)
+    return design
 
 
 def designs(problem: Mapping[str, Any], n: int, seed: int, trajectories: int) -> Designs:

@@ -173,7 +173,7 @@ def run_document(result: RunResult, design: Design) -> dict[str, Any]:
         "primary_unit": t.primary_unit, "primary_channels": list(t.primary),
         "mse_primary": {"nominal": float(result.nominal[j]),
                         "comparison": result.setup.comparison.mse.primary,
-                        **distribution(result.draws[:, j]),
+                        **distribution(result.draws[:, j].tolist()),
                         "draws": [float(x) for x in result.draws[:, j]]},
         "coverage_90": result.bands.coverage,
         "coverage_90_by_channel": {c: float(v) for c, v in zip(t.channels, result.bands.inside,
