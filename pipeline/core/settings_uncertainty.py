@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from pipeline.core.errors import ManifestError
@@ -94,11 +95,11 @@ class UncertaintyConfig(Written):
     runs: tuple[str, ...] | None = None
 
 
-def _fail(manifest: Any, key: str, message: str) -> ManifestError:
+def _fail(manifest: str | Path | None, key: str, message: str) -> ManifestError:
     return ManifestError(manifest, f"uncertainty.{key}: {message}")
 
 
-def _int(raw: Mapping[str, Any], key: str, default: int, low: int, manifest: Any) -> int:
+def _int(raw: Mapping[str, Any], key: str, default: int, low: int, manifest: str | Path | None) -> int:
     v = raw.get(key, default)
     if isinstance(v, bool) or not isinstance(v, int):
         raise _fail(manifest, key, f"expected an integer, got {v!r}")
@@ -107,7 +108,7 @@ def _int(raw: Mapping[str, Any], key: str, default: int, low: int, manifest: Any
     return v
 
 
-def _number(spec: Mapping[str, Any], key: str, where: str, manifest: Any) -> float | None:
+def _number(spec: Mapping[str, Any], key: str, where: str, manifest: str | Path | None) -> float | None:
     v = spec.get(key)
     if v is None:
         return None
@@ -116,7 +117,7 @@ def _number(spec: Mapping[str, Any], key: str, where: str, manifest: Any) -> flo
     return float(v)
 
 
-def parse_parameter(name: str, spec: Any, manifest: Any) -> Stated | Shared:
+def parse_parameter(name: str, spec: Any, manifest: str | Path | None) -> Stated | Shared:
     """One entry of ``[uncertainty.parameters]``."""
     where = f'parameters."{name}"'
     vehicle, dot, path = name.partition(".")
@@ -163,7 +164,7 @@ def parse_parameter(name: str, spec: Any, manifest: Any) -> Stated | Shared:
     return Stated(name, dist, rel, sd, low, high)
 
 
-def parse_uncertainty(raw: Any, manifest: Any, kinds: Mapping[str, str]) -> UncertaintyConfig:
+def parse_uncertainty(raw: Any, manifest: str | Path | None, kinds: Mapping[str, str]) -> UncertaintyConfig:
     """The checked ``[uncertainty]`` table; errors name ``uncertainty.KEY``.
 
     Args:

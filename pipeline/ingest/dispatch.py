@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.core.errors import IngestError, ManifestError
+from pipeline.core.manifest import Campaign, Run
 from pipeline.core.settings_csv import CsvPoseSpec
 from pipeline.core.stages import THRUST
 from pipeline.ingest.csvpose import read_csv_pose
@@ -152,7 +153,7 @@ def read_mocap(path: str | Path, bodies: Mapping[str, str], time_source: str = "
                          columns_hint=f"{hint} (keys: docs/formats.md, plain-CSV motion capture)")
 
 
-def run_file(run: Any, stream: str, manifest: str | Path) -> Path:
+def run_file(run: Run, stream: str, manifest: str | Path) -> Path:
     """The raw file of ``run`` that feeds ``stream`` (see the module docstring)."""
     where = f"runs.{run.name}.files"
     if stream == "mocap":
@@ -181,7 +182,7 @@ class RunIngest:
     parameters: dict[str, Any]
 
 
-def _pwm_table(run: Any, bag: Path, manifest: Path) -> tuple[pd.DataFrame, dict[str, Any]]:
+def _pwm_table(run: Run, bag: Path, manifest: Path) -> tuple[pd.DataFrame, dict[str, Any]]:
     from pipeline.ingest.bags import read_array_topic
 
     if not run.pwm_topic:
@@ -216,7 +217,7 @@ def _pwm_table(run: Any, bag: Path, manifest: Path) -> tuple[pd.DataFrame, dict[
     return pd.DataFrame(columns), meta
 
 
-def ingest_run(campaign: Any, run_name: str, stream: str) -> RunIngest:
+def ingest_run(campaign: Campaign, run_name: str, stream: str) -> RunIngest:
     """Ingest one stream of one run of a parsed campaign
     (:func:`pipeline.core.manifest.load_campaign`).
 
