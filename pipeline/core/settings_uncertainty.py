@@ -42,6 +42,9 @@ TOP_KEYS = set(UNCERTAINTY_KEYS)
 STATED_KEYS = set(UNCERTAINTY_STATED_KEYS)
 
 
+#: the manifest, for error messages (None: the caller names it)
+ManifestPath = str | Path | None
+
 @dataclass(frozen=True)
 class Stated:
     """A distribution stated in the manifest.
@@ -95,11 +98,11 @@ class UncertaintyConfig(Written):
     runs: tuple[str, ...] | None = None
 
 
-def _fail(manifest: str | Path | None, key: str, message: str) -> ManifestError:
+def _fail(manifest: ManifestPath, key: str, message: str) -> ManifestError:
     return ManifestError(manifest, f"uncertainty.{key}: {message}")
 
 
-def _int(raw: Mapping[str, Any], key: str, default: int, low: int, manifest: str | Path | None) -> int:
+def _int(raw: Mapping[str, Any], key: str, default: int, low: int, manifest: ManifestPath) -> int:
     v = raw.get(key, default)
     if isinstance(v, bool) or not isinstance(v, int):
         raise _fail(manifest, key, f"expected an integer, got {v!r}")
@@ -108,7 +111,7 @@ def _int(raw: Mapping[str, Any], key: str, default: int, low: int, manifest: str
     return v
 
 
-def _number(spec: Mapping[str, Any], key: str, where: str, manifest: str | Path | None) -> float | None:
+def _number(spec: Mapping[str, Any], key: str, where: str, manifest: ManifestPath) -> float | None:
     v = spec.get(key)
     if v is None:
         return None
@@ -117,7 +120,7 @@ def _number(spec: Mapping[str, Any], key: str, where: str, manifest: str | Path 
     return float(v)
 
 
-def parse_parameter(name: str, spec: Any, manifest: str | Path | None) -> Stated | Shared:
+def parse_parameter(name: str, spec: Any, manifest: ManifestPath) -> Stated | Shared:
     """One entry of ``[uncertainty.parameters]``."""
     where = f'parameters."{name}"'
     vehicle, dot, path = name.partition(".")
@@ -164,7 +167,7 @@ def parse_parameter(name: str, spec: Any, manifest: str | Path | None) -> Stated
     return Stated(name, dist, rel, sd, low, high)
 
 
-def parse_uncertainty(raw: Any, manifest: str | Path | None, kinds: Mapping[str, str]) -> UncertaintyConfig:
+def parse_uncertainty(raw: Any, manifest: ManifestPath, kinds: Mapping[str, str]) -> UncertaintyConfig:
     """The checked ``[uncertainty]`` table; errors name ``uncertainty.KEY``.
 
     Args:
