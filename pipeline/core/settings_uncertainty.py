@@ -167,7 +167,8 @@ def parse_parameter(name: str, spec: Any, manifest: ManifestPath) -> Stated | Sh
     return Stated(name, dist, rel, sd, low, high)
 
 
-def parse_uncertainty(raw: Any, manifest: ManifestPath, kinds: Mapping[str, str]) -> UncertaintyConfig:
+def parse_uncertainty(raw: Any, manifest: ManifestPath, kinds: Mapping[str, str]
+                      ) -> UncertaintyConfig:
     """The checked ``[uncertainty]`` table; errors name ``uncertainty.KEY``.
 
     Args:
