@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import least_squares
 
+from pipeline.core.errors import CompareError
 from pipeline.identify.covariance import Covariance, correlation_of, sandwich
 from pipeline.identify.free import (
     FreeParameter,
@@ -307,8 +308,6 @@ def identify(problems: Sequence[RunProblem], params: Sequence[FreeParameter],
     """Fit ``params`` to the training ``problems`` (module docstring: the steps).
     ``sweep``: the ``[uncertainty.parameters]`` distributions (a held parameter's spread,
     :mod:`pipeline.identify.priors`); ``intervals``: compute the reported intervals."""
-    from pipeline.core.errors import CompareError
-
     t0 = time.monotonic()
     params = [with_nuisance_prior(p, problems) for p in params]
     x = np.array([p.start for p in params], dtype=float)

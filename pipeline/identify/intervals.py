@@ -26,7 +26,7 @@ import numpy as np
 from scipy import stats
 
 from pipeline.identify.clusters import Heterogeneity, RunEstimate, heterogeneity, run_step
-from pipeline.identify.priors import HeldSpread, held_covariance
+from pipeline.identify.priors import HeldSpread, held_covariance, held_spread
 from pipeline.identify.profile import (
     GRID,
     Profile,
@@ -224,8 +224,6 @@ def held_spreads_of(params: Sequence[Any], x: np.ndarray, held: Mapping[int, str
                     ) -> list[tuple[int, HeldSpread]]:
     """(index, spread) of the held parameters that move a training run
     (:func:`pipeline.identify.priors.held_spread`)."""
-    from pipeline.identify.priors import held_spread
-
     return [(j, held_spread(params[j].name, float(x[j]), params[j].nominal, params[j].bounds,
                             params[j].prior, sweep))
             for j in sorted(held) if moves(j)]

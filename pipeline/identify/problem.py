@@ -32,6 +32,7 @@ from pipeline.core.frames import RigidTransform
 from pipeline.core.posetable import EULER_AXES, POSITION_AXES, drop_invalid, wrap_angle
 from pipeline.core.posetable import positions as positions_of
 from pipeline.core.posetable import quaternions as quaternions_of
+from pipeline.identify.covariance import autocorrelation, geyer
 
 NOISE_FLOOR = {"m": 1e-5, "rad": 1e-5}
 HELD_S = (5.0, 0.15)  # the held segment: from 5 s to 0.15 s before the event
@@ -216,8 +217,6 @@ def mean_variance(x: np.ndarray, n: int) -> float:
     variance ``s^2`` and autocorrelation ``rho_k`` of the whole of ``x`` (summed up to where
     Geyer's initial positive sequence ends). A short part's own autocorrelation would
     understate it: over 0.5 s of 5 Hz filtered noise at 50 Hz its 95 % intervals held 84 %."""
-    from pipeline.identify.covariance import autocorrelation, geyer
-
     x = x - x.mean()
     rho = autocorrelation(x)
     _, last = geyer(rho)

@@ -46,6 +46,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.identify.covariance import autocorrelation, geyer
+
 PARZEN_C2 = 0.539285  #: int_{-1}^{1} w(x)^2 dx of Parzen's kernel
 BANDWIDTH_PER_LAG = 2.0  #: L = this times the lag where Geyer's sequence ended
 DOF_MAX = 1e6  #: an infinite degrees of freedom, written as a number
@@ -126,8 +128,6 @@ class Hac:
 def run_score(run: str, J: np.ndarray, e: np.ndarray, channels: int, moved: int) -> RunScore:
     """The score series of one run (``J``, ``e`` stacked channel after channel, each
     ``n`` samples) and its long-run covariance; ``moved``: parameters the run moves."""
-    from pipeline.identify.covariance import autocorrelation, geyer
-
     n = len(e) // channels
     p = J.shape[1]
     g = np.einsum("cnp,cn->np", J.reshape(channels, n, p), e.reshape(channels, n))
