@@ -11,6 +11,10 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+import model
+from model.params import SNAME_LINEAR, SNAME_QUADRATIC
 from pipeline.core.errors import PipelineError
 
 RULES = {
@@ -52,10 +56,7 @@ def _fmt(value: Any) -> str:
 
 def rows(body: Any) -> list[str]:
     """One line per quantity: name, value, unit, and the rule or "measured"."""
-    import numpy as np
-
     from model.parameters import unit_of
-    from model.params import SNAME_LINEAR, SNAME_QUADRATIC
 
     quantities = [
         ("mass", body.mass, unit_of("mass")),
@@ -84,8 +85,6 @@ def rows(body: Any) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    import model
-
     if args.out is not None:
         if args.out.suffix != ".toml":
             raise PipelineError(args.out, "the derived module file must end in .toml")
@@ -111,10 +110,6 @@ def run(args: argparse.Namespace) -> int:
 
 def module_document(body: Any) -> dict[str, Any]:
     """The body as a module parameter file's table (docs/formats.md)."""
-    import numpy as np
-
-    from model.params import SNAME_LINEAR, SNAME_QUADRATIC
-
     m = body.module
 
     def compact(a: Any) -> list[Any]:  # a diagonal matrix as its diagonal, as files write it

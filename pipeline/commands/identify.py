@@ -9,8 +9,9 @@ import time
 from pathlib import Path
 
 import model
-from pipeline.core.errors import CompareError, located
+from pipeline.core.errors import CompareError, Origin, located
 from pipeline.core.manifest import Campaign, load_campaign
+from pipeline.core.settings_identify import IdentifySettings
 from pipeline.core.settings_uncertainty import Shared, Stated
 
 
@@ -55,9 +56,7 @@ def sweep_parameters(campaign: Campaign) -> dict[str, Stated | Shared]:
 def run(args: argparse.Namespace) -> int:
     from pipeline.compare.result import write_comparison
     from pipeline.core.engine import open_engine
-    from pipeline.core.errors import Origin
     from pipeline.core.io import Provenance, write_json, write_table, write_text
-    from pipeline.core.settings_identify import IdentifySettings
     from pipeline.identify.campaign import identify_campaign
     from pipeline.identify.document import identification_document
     from pipeline.identify.vehicles import identified_vehicle_text

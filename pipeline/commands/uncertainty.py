@@ -6,8 +6,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pipeline.core.errors import Origin, PipelineError, located
+from pipeline.core.errors import ManifestError, Origin, PipelineError, located
 from pipeline.core.manifest import load_campaign
+from pipeline.core.stages import MOTION_KINDS
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -42,10 +43,8 @@ def run(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from pipeline.core.engine import scheduler_address
-    from pipeline.core.errors import ManifestError
     from pipeline.core.io import Provenance, read_json, write_json, write_table
     from pipeline.core.layout import run_paths
-    from pipeline.core.stages import MOTION_KINDS
     from pipeline.core.status import run_failure
     from pipeline.uncertainty.analysis import QUANTILES
     from pipeline.uncertainty.distributions import build_design

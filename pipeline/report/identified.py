@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+import model
 from pipeline.report import decimate
 from pipeline.report.table import Column, Table
 from pipeline.report.truth import TruthComparison
@@ -348,8 +349,6 @@ def validation_series(campaign: Any, run_name: str, processed: str, identify_dir
     sim = read_table(o.need("sim"))
     comparison = read_comparison(o.need("comparison"))
     measured = read_table(o.need("mocap_filtered"))
-    import model
-
     scenario = model.load_scenario(run.scenario)
     pr = prepare(run_name, run.kind, scenario, sim, measured, comparison)
     ident_sim = read_table(identify_dir / run.slug / "sim.parquet")
