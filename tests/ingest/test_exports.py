@@ -330,7 +330,7 @@ def test_run_format_key_selects_the_reader(tmp_path: Path) -> None:
     copy = tmp_path / "gt.dat.csv"
     copy.write_text(TUM.read_text().replace(" ", ","))  # not TUM any more: by key below
     run = SimpleNamespace(name="r", kind="hydrostatic", files=(VICON_N,), bodies={"R": "Root"},
-                          time_source="header", csv={}, format="vicon_euler_xyz",
+                          time_source="header", csv=None, format="vicon_euler_xyz",
                           frozen_repeats=None)
     result = ingest_run(_campaign(run, tmp_path / "campaign.toml"), "r", "mocap")
     assert result.parameters["format"] == "vicon_euler_xyz"
