@@ -100,6 +100,8 @@ def shares(log: Path) -> dict[str, dict[str, float]]:
     by: dict[str, list[tuple[int, int]]] = {}
     for line in log.read_text().splitlines():
         s, e, _rc, cmd = line.split(" ", 3)
+        if "RECONFLAB_LOCKED=1" in cmd:  # the make that runs the build under the tree's lock
+            continue
         by.setdefault(stage_of(cmd), []).append((int(s), int(e)))
     return {k: {"share_s": union_s(v), "recipe_s": sum(e - s for s, e in v) / 1e9,
                 "recipes": len(v)} for k, v in by.items()}

@@ -287,7 +287,7 @@ def rebuild_projects(tmp: Path, baseline: str) -> list[Project]:
     projects = []
     for name, path in (("new", new), ("old", old)):
         workers = tmp / f"w-{name}"
-        workers.mkdir()
+        workers.mkdir(mode=0o700)  # the client uses only a private folder (0700)
         env = {k: v for k, v in os.environ.items()
                if not k.startswith(("MAKE", "RECONFLAB_WORKER"))}
         env.update(PYTHONPATH=str(ROOT if name == "new" else path), SOURCE_DATE_EPOCH=EPOCH,

@@ -8,7 +8,8 @@ Reads processed/<c>/uncertainty/uncertainty.json and bands/<run>.parquet
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import functools
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import matplotlib as mpl
@@ -19,6 +20,8 @@ from matplotlib.figure import Figure
 from pipeline.core.posetable import EULER_AXES, POSITION_AXES
 from pipeline.report import decimate, figures
 from pipeline.report.table import Column, Table
+from pipeline.report.views import call
+from pipeline.report.workers import fork_map
 
 CHANNELS = (*POSITION_AXES, *EULER_AXES)
 ANGLES = EULER_AXES
@@ -156,29 +159,41 @@ def bodies_of(bands: pd.DataFrame) -> list[str]:
                               if c.endswith(".x.q05")))
 
 
+def _bands_view(view: Any, b: pd.DataFrame, run: str, body: str, draws: int,
+                coverage: float) -> Any:
+    return view(bands_figure(b, body, f"{run}, module {body}: bands"), f"bands-{run}-{body}",
+                f"Prediction bands of {run}, {body}",
+                f"{run}, module {body}: 5-95 % and 25-75 % bands of the simulations ({draws} "
+                f"draws), their median and the measurement; {coverage:.0%} of the measured "
+                "samples lie inside the 90 % band.")
+
+
+def _indices_view(view: Any, run: str, r: Mapping[str, Any]) -> Any:
+    fig = indices_figure(run, r)
+    if fig is None:
+        return None
+    return view(fig, f"sobol-{run}", f"Sobol' indices of {run}",
+                f"{run}: Sobol' indices of the primary MSE ({r['primary_unit']}) with "
+                "bootstrap 95 % intervals.")
+
+
 def page_sections(doc: Mapping[str, Any], bands: Mapping[str, pd.DataFrame],
                   view: Any) -> list[dict[str, Any]]:
     """Per run: its band figures and its indices figure, as FigureViews made by ``view``
-    (figure, id, alt, caption)."""
-    out = []
+    (figure, id, alt, caption), each drawn in a worker process of its own
+    (:func:`pipeline.report.workers.fork_map`; the page's figures are independent)."""
+    jobs: list[tuple[str, Callable[[], Any]]] = []
     for run, r in doc["runs"].items():
-        figs = []
         b = bands.get(run)
         if b is not None:
-            for body in bodies_of(b):
-                figs.append(view(bands_figure(b, body, f"{run}, module {body}: bands"),
-                                 f"bands-{run}-{body}", f"Prediction bands of {run}, {body}",
-                                 f"{run}, module {body}: 5-95 % and 25-75 % bands of the "
-                                 f"simulations ({len(r['mse_primary']['draws'])} draws), their "
-                                 f"median and the measurement; {r['coverage_90']:.0%} of the "
-                                 "measured samples lie inside the 90 % band."))
-        fig = indices_figure(run, r)
-        if fig is not None:
-            figs.append(view(fig, f"sobol-{run}", f"Sobol' indices of {run}",
-                             f"{run}: Sobol' indices of the primary MSE "
-                             f"({r['primary_unit']}) with bootstrap 95 % intervals."))
-        out.append({"run": run, "figures": figs})
-    return out
+            jobs += [(run, functools.partial(_bands_view, view, b, run, body,
+                                             len(r["mse_primary"]["draws"]),
+                                             r["coverage_90"])) for body in bodies_of(b)]
+        jobs.append((run, functools.partial(_indices_view, view, run, r)))
+    views = fork_map(call, [job for _, job in jobs])
+    return [{"run": run, "figures": [v for (owner, _), v in zip(jobs, views, strict=True)
+                                     if owner == run and v is not None]}
+            for run in doc["runs"]]
 
 
 def runs_order(doc: Mapping[str, Any]) -> Sequence[str]:
